@@ -1,0 +1,1 @@
+//! motdetr-data (being built).

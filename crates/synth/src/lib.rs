@@ -1,0 +1,1 @@
+//! motdetr-synth (being built).

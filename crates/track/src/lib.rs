@@ -1,0 +1,1 @@
+//! motdetr-track (being built).

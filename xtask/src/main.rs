@@ -1,0 +1,51 @@
+//! `cargo xtask <command>`: the runner that composes the MOT-DETR crates.
+//!
+//! Each command lives in its own module with a `clap::Args` struct and a `run`
+//! function. Errors go to stderr and exit with code 2.
+
+use clap::{Parser, Subcommand};
+
+mod cocoeval;
+mod generate;
+mod metrics;
+mod sequences;
+mod track;
+
+#[derive(Parser)]
+#[command(
+    name = "xtask",
+    about = "MOT-DETR in Rust: data, training, tracking, evaluation"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// HOTA / CLEAR MOT / Identity of a tracker against MOTChallenge ground truth.
+    Metrics(metrics::Args),
+    /// COCO bbox evaluation (pycocotools' 12 numbers) of a detections list.
+    Cocoeval(cocoeval::Args),
+    /// Generate synthetic tomato plants and render RGB-D views in the real data's format.
+    Generate(generate::Args),
+    /// Build Real-Sort / Real-Random / Synthetic-Random sequences from a dataset.
+    Sequences(sequences::Args),
+    /// Run a tracker on a JSON Lines detections file.
+    Track(track::Args),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Metrics(a) => metrics::run(a),
+        Command::Cocoeval(a) => cocoeval::run(a),
+        Command::Generate(a) => generate::run(a),
+        Command::Sequences(a) => sequences::run(a),
+        Command::Track(a) => track::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(2);
+    }
+}

@@ -1,0 +1,8 @@
+//! `cargo xtask sequences` (placeholder until its issue lands; owned by that issue's work).
+
+#[derive(clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`sequences` is not built yet")
+}
