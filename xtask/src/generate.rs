@@ -1,8 +1,115 @@
-//! `cargo xtask generate` (placeholder until its issue lands; owned by that issue's work).
+//! `cargo xtask generate`: synthetic tomato plants rendered into a dataset folder.
+//!
+//! ```text
+//! cargo xtask generate --plants N --views M --out DIR [--seed S] [--camera random|robot]
+//!                      [--width W --height H] [--background-plants K] [--test-plants T]
+//!                      [--val-fraction F] [--no-pcd] [--no-shadows] [--overwrite] [--threads J]
+//! ```
+//! Splits follow the data crate: whole test plants (default a tenth, at least one of two or
+//! more), a seeded `F` of each other plant's views for val. The folder is complete only when
+//! its `dataset.json` exists (written last); a failed run leaves none.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use motdetr_geometry::Intrinsics;
+use motdetr_synth::dataset::{CameraMode, GenerateConfig, default_test_plants, generate};
+use motdetr_synth::DropRule;
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum CameraArg {
+    /// The paper's random 5-DoF views in a cylinder around the stem.
+    Random,
+    /// Robot-like planar grids in front of the plant at 0.4 m and 0.6 m.
+    Robot,
+}
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Number of plants (the paper: 50).
+    #[arg(long)]
+    pub plants: usize,
+    /// Views per plant (the paper: 1,000).
+    #[arg(long)]
+    pub views: usize,
+    /// Output dataset folder (created; must be empty unless --overwrite).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, value_enum, default_value = "random")]
+    pub camera: CameraArg,
+    /// Image width (the RealSense L515 preset is scaled to it).
+    #[arg(long, default_value_t = 960)]
+    pub width: u32,
+    #[arg(long, default_value_t = 540)]
+    pub height: u32,
+    /// Extra plants in the background of every view.
+    #[arg(long, default_value_t = 3)]
+    pub background_plants: usize,
+    /// Test plants (default: a tenth of the plants, at least one when there are two).
+    #[arg(long)]
+    pub test_plants: Option<usize>,
+    /// Share of each train/val plant's views that go to val.
+    #[arg(long, default_value_t = 0.05)]
+    pub val_fraction: f64,
+    /// Skip the PCD files (8.3 MB a view at 960 x 540; the depth PNG holds the geometry).
+    #[arg(long)]
+    pub no_pcd: bool,
+    /// Render without cast shadows.
+    #[arg(long)]
+    pub no_shadows: bool,
+    /// Replace an existing dataset folder.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`generate` is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.width == 0 || args.height == 0 {
+        anyhow::bail!("image size {} x {} is empty: --width and --height must be at least 1", args.width, args.height);
+    }
+    let intrinsics = Intrinsics::realsense_l515_960x540()
+        .scaled(args.width as f64 / 960.0, args.height as f64 / 540.0)
+        .context("camera for --width/--height")?;
+    let intrinsics = Intrinsics::new(intrinsics.fx(), intrinsics.fy(), intrinsics.cx(), intrinsics.cy(), args.width, args.height)
+        .context("camera for --width/--height")?;
+    let mut cfg = GenerateConfig::new(args.plants, args.views, args.seed);
+    cfg.camera = match args.camera {
+        CameraArg::Random => CameraMode::Random,
+        CameraArg::Robot => CameraMode::Robot,
+    };
+    cfg.intrinsics = intrinsics;
+    cfg.drop_rule = DropRule::for_image(args.width, args.height);
+    cfg.background_plants = args.background_plants;
+    cfg.test_plants = args.test_plants.unwrap_or_else(|| default_test_plants(args.plants));
+    cfg.val_fraction = args.val_fraction;
+    cfg.pcd = !args.no_pcd;
+    cfg.render.shadows = !args.no_shadows;
+    cfg.overwrite = args.overwrite;
+
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = args.threads {
+        pool = pool.num_threads(t.max(1));
+    }
+    let pool = pool.build().context("thread pool")?;
+    let bar = ProgressBar::new((args.plants * args.views) as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} views ({per_sec}, eta {eta})")
+            .expect("valid template"),
+    );
+    let result = pool.install(|| generate(&args.out, &cfg, &|done, _| bar.set_position(done as u64)));
+    bar.finish_and_clear();
+    let s = result.with_context(|| format!("generating into {}", args.out.display()))?;
+    let splits: Vec<String> = s.manifest.splits.iter().map(|(k, v)| format!("{} {v}", k.as_str())).collect();
+    println!("generated {} ({})", args.out.display(), s.manifest.description.as_deref().unwrap_or(""));
+    println!("  views:        {} ({})", s.views, splits.join(", "));
+    println!("  plants:       {} ({} test)", args.plants, cfg.test_plants);
+    println!("  tomatoes:     {} on the plants, {} annotations ({:.1} per view)", s.tomatoes, s.annotations, s.annotations as f64 / s.views.max(1) as f64);
+    println!("  disk:         {:.1} MB ({:.2} MB per view)", s.bytes_on_disk as f64 / 1e6, s.bytes_on_disk as f64 / 1e6 / s.views.max(1) as f64);
+    println!("  time:         {:.1} s ({:.0} ms per view, {} threads)", s.seconds, 1e3 * s.seconds / s.views.max(1) as f64, pool.current_num_threads());
+    Ok(())
 }

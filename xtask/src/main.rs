@@ -5,9 +5,12 @@
 
 use clap::{Parser, Subcommand};
 
+mod bench_render;
 mod cocoeval;
 mod generate;
 mod metrics;
+#[cfg(feature = "model")]
+mod params;
 mod sequences;
 mod track;
 
@@ -29,10 +32,15 @@ enum Command {
     Cocoeval(cocoeval::Args),
     /// Generate synthetic tomato plants and render RGB-D views in the real data's format.
     Generate(generate::Args),
+    /// Time the synthetic renderer against Open3D's RaycastingScene on the same scene.
+    BenchRender(bench_render::Args),
     /// Build Real-Sort / Real-Random / Synthetic-Random sequences from a dataset.
     Sequences(sequences::Args),
     /// Run a tracker on a JSON Lines detections file.
     Track(track::Args),
+    /// Parameter counts of a model preset (CNN / transformer / total).
+    #[cfg(feature = "model")]
+    Params(params::Args),
 }
 
 fn main() {
@@ -41,8 +49,11 @@ fn main() {
         Command::Metrics(a) => metrics::run(a),
         Command::Cocoeval(a) => cocoeval::run(a),
         Command::Generate(a) => generate::run(a),
+        Command::BenchRender(a) => bench_render::run(a),
         Command::Sequences(a) => sequences::run(a),
         Command::Track(a) => track::run(a),
+        #[cfg(feature = "model")]
+        Command::Params(a) => params::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

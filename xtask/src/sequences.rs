@@ -1,8 +1,77 @@
-//! `cargo xtask sequences` (placeholder until its issue lands; owned by that issue's work).
+//! `cargo xtask sequences`: Real-Sort / Real-Random / Synthetic-Random sequences of a
+//! dataset's test views, written as MOTChallenge ground truth in TrackEval's layout.
+//!
+//! ```text
+//! cargo xtask sequences --data DATA --experiment real-sort --reps 5 --len 100 --seed 0 --out OUT
+//! ```
+//! writes `OUT/real-sort-r<k>/{gt/<seq>/gt/gt.txt, gt/<seq>/seqinfo.ini, seqmaps/real-sort-r<k>.txt,
+//! sequences.json}` for k = 1..=reps and `OUT/real-sort.json`. What each experiment draws is
+//! documented in `motdetr_data::sequences`.
+
+use anyhow::Context;
+use motdetr_data::sequences::{SequenceOptions, build_sequences, write_sequences};
+use motdetr_data::{Dataset, Experiment};
+use std::path::PathBuf;
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Dataset folder (with `dataset.json`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// real-sort, real-random or synthetic-random.
+    #[arg(long, value_parser = parse_experiment)]
+    pub experiment: Experiment,
+    /// Repetitions (independent random draws); the paper uses 5.
+    #[arg(long, default_value_t = 5)]
+    pub reps: usize,
+    /// Views per sequence; the paper uses 100.
+    #[arg(long, default_value_t = 100)]
+    pub len: usize,
+    /// Seed of the draws.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`sequences` is not built yet")
+fn parse_experiment(s: &str) -> Result<Experiment, String> {
+    s.parse()
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let dataset = Dataset::open(&args.data)
+        .with_context(|| format!("opening dataset {}", args.data.display()))?;
+    let options = SequenceOptions {
+        experiment: args.experiment,
+        reps: args.reps,
+        len: args.len,
+        seed: args.seed,
+    };
+    let reps = build_sequences(&dataset, &options)?;
+    for rep in reps.iter().take(1) {
+        for s in &rep.sequences {
+            if s.views.len() < args.len {
+                eprintln!(
+                    "warning: pool `{}` has only {} views; its sequences are shorter than --len {}",
+                    s.pool,
+                    s.views.len(),
+                    args.len
+                );
+            }
+        }
+    }
+    let benches = write_sequences(&dataset, &reps, &options, &args.out)?;
+    let n_seq: usize = reps.iter().map(|r| r.sequences.len()).sum();
+    eprintln!(
+        "{}: {} repetitions, {} sequences in total, written to {}",
+        args.experiment,
+        benches.len(),
+        n_seq,
+        args.out.display()
+    );
+    for b in &benches {
+        println!("{}", b.display());
+    }
+    Ok(())
 }

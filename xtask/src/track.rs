@@ -1,8 +1,212 @@
-//! `cargo xtask track` (placeholder until its issue lands; owned by that issue's work).
+//! `cargo xtask track`: run a tracker on a JSON Lines detections file (bring your
+//! own detector) and write `tracker.txt` (MOTChallenge), `map.json` and `map.ply`.
+//!
+//! ```text
+//! cargo xtask track --detections assets/sample-detections.jsonl --tracker motdetr --out runs/sample
+//! ```
+
+use anyhow::{Context, bail};
+use motdetr_track::nalgebra::Vector3;
+use motdetr_track::ply::read_xyzrgb;
+use motdetr_track::{
+    DetectionSequence, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, PlyFormat,
+    PlyOptions, Position3dConfig, Position3dTracker, PositionFilterParams, PositionNormalisation,
+    SortConfig, SortTracker, Tracker, evaluate_map, run_sequence, write_outputs,
+};
+use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum TrackerChoice {
+    /// The paper: cosine distance of smoothed embeddings, Hungarian, gate 0.8.
+    Motdetr,
+    /// The authors' code: (1 - w) * normalised Mahalanobis^2 + w * cosine distance.
+    Hybrid,
+    /// SORT: constant-velocity box Kalman filter + IoU Hungarian.
+    Sort,
+    /// 3D position only: Mahalanobis on the 3D Kalman filter, gate 7.82.
+    Position3d,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum Normalisation {
+    /// Divide by the matrix maximum (the authors' code).
+    Max,
+    /// Divide by the gate: a fixed scale, whatever the other detections.
+    Gate,
+}
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// JSON Lines, one detection a line: {"frame": 1, "bbox": [left, top, width, height],
+    /// "score": 0.9, "embedding": [...], "position": [x, y, z]}.
+    #[arg(long)]
+    pub detections: PathBuf,
+    #[arg(long, value_enum, default_value = "motdetr")]
+    pub tracker: TrackerChoice,
+    /// Output folder (created): tracker.txt, map.json, map.ply.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Largest admissible cosine distance (motdetr, hybrid).
+    #[arg(long, default_value_t = 0.8)]
+    pub cosine_gate: f64,
+    /// Largest admissible squared Mahalanobis distance [default: 7.8147 hybrid, 7.82 position3d].
+    #[arg(long)]
+    pub mahalanobis_gate: Option<f64>,
+    /// Hybrid: weight w of the cosine term (1 = appearance only).
+    #[arg(long, default_value_t = 0.5)]
+    pub weight: f64,
+    /// Hybrid: how the Mahalanobis term is scaled to [0, 1].
+    #[arg(long, value_enum, default_value = "max")]
+    pub normalise: Normalisation,
+    /// Delete tracks unseen for more than this many frames [default: never; sort: 3].
+    #[arg(long)]
+    pub max_age: Option<u32>,
+    /// SORT: hit streak before a track is reported (0 = from its first detection).
+    #[arg(long, default_value_t = 0)]
+    pub min_hits: u32,
+    /// SORT: smallest IoU of a match.
+    #[arg(long, default_value_t = 0.3)]
+    pub min_iou: f64,
+    /// 3D filter: initial covariance P0 = v I (m^2).
+    #[arg(long, default_value_t = 0.01)]
+    pub initial_variance: f64,
+    /// 3D filter: measurement noise R = v I (m^2).
+    #[arg(long, default_value_t = 0.01)]
+    pub measurement_variance: f64,
+    /// 3D filter: process noise Q = v I per frame (m^2).
+    #[arg(long, default_value_t = 0.001)]
+    pub process_variance: f64,
+    /// PLY: sphere radius of each tomato (m).
+    #[arg(long, default_value_t = 0.03)]
+    pub sphere_radius: f64,
+    /// PLY: write ASCII instead of binary little-endian.
+    #[arg(long)]
+    pub ply_ascii: bool,
+    /// PLY: a merged point cloud to include, `x y z r g b` per line (.xyzrgb).
+    #[arg(long)]
+    pub cloud: Option<PathBuf>,
+    /// Score the map against true object centres: a JSON array of [x, y, z];
+    /// writes map_eval.json.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// Largest distance (m) at which a map object can match a true centre.
+    #[arg(long, default_value_t = 0.05)]
+    pub match_radius: f64,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`track` is not built yet")
+fn build_tracker(args: &Args) -> anyhow::Result<Box<dyn Tracker>> {
+    let filter = PositionFilterParams {
+        initial_variance: args.initial_variance,
+        measurement_variance: args.measurement_variance,
+        process_variance: args.process_variance,
+    };
+    Ok(match args.tracker {
+        TrackerChoice::Motdetr => Box::new(MotDetrTracker::new(MotDetrConfig {
+            cosine_gate: args.cosine_gate,
+            max_age: args.max_age,
+            filter,
+        })?),
+        TrackerChoice::Hybrid => {
+            let defaults = HybridConfig::default();
+            Box::new(HybridTracker::new(HybridConfig {
+                weight: args.weight,
+                cosine_gate: args.cosine_gate,
+                mahalanobis_gate: args.mahalanobis_gate.unwrap_or(defaults.mahalanobis_gate),
+                normalisation: match args.normalise {
+                    Normalisation::Max => PositionNormalisation::MatrixMax,
+                    Normalisation::Gate => PositionNormalisation::Gate,
+                },
+                max_age: args.max_age,
+                filter,
+            })?)
+        }
+        TrackerChoice::Sort => Box::new(SortTracker::new(SortConfig {
+            min_iou: args.min_iou,
+            max_age: args.max_age.unwrap_or(SortConfig::default().max_age),
+            min_hits: args.min_hits,
+            filter,
+        })?),
+        TrackerChoice::Position3d => {
+            let defaults = Position3dConfig::default();
+            Box::new(Position3dTracker::new(Position3dConfig {
+                mahalanobis_gate: args.mahalanobis_gate.unwrap_or(defaults.mahalanobis_gate),
+                max_age: args.max_age,
+                filter,
+            })?)
+        }
+    })
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if !(args.sphere_radius.is_finite() && args.sphere_radius > 0.0) {
+        bail!(
+            "--sphere-radius {} must be finite and > 0",
+            args.sphere_radius
+        );
+    }
+    let mut tracker = build_tracker(&args)?;
+    let sequence = DetectionSequence::read(&args.detections)?;
+    sequence.check_needs(tracker.name(), tracker.needs())?;
+    let cloud = match &args.cloud {
+        Some(p) => read_xyzrgb(p)?,
+        None => Vec::new(),
+    };
+    let truth: Option<Vec<Vector3<f64>>> = match &args.truth {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
+            let centres: Vec<[f64; 3]> = serde_json::from_str(&text)
+                .with_context(|| format!("{}: expected a JSON array of [x, y, z]", p.display()))?;
+            Some(centres.into_iter().map(Vector3::from).collect())
+        }
+        None => None,
+    };
+
+    let output = run_sequence(tracker.as_mut(), &sequence)?;
+    let map = tracker.map();
+    let ply = PlyOptions {
+        sphere_radius: args.sphere_radius,
+        format: if args.ply_ascii {
+            PlyFormat::Ascii
+        } else {
+            PlyFormat::BinaryLittleEndian
+        },
+        ..PlyOptions::default()
+    };
+    let paths = write_outputs(&args.out, &output.rows, &map, &cloud, &ply)
+        .with_context(|| format!("writing to {}", args.out.display()))?;
+
+    let located = map.located(1);
+    // The summary is informational: a closed stdout (`| head`) must not fail the run.
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(
+        out,
+        "{}: {} frames, {} detections ({} dropped), {} tracks ({} located in 3D), {} MOTChallenge rows",
+        tracker.name(),
+        output.frames,
+        sequence.detection_count(),
+        output.dropped,
+        map.objects.len(),
+        located.len(),
+        output.rows.len()
+    );
+    for p in [&paths.tracker_txt, &paths.map_json, &paths.map_ply] {
+        let _ = writeln!(out, "wrote {}", p.display());
+    }
+    if let Some(truth) = truth {
+        let e = evaluate_map(&located, &truth, args.match_radius)?;
+        let _ = writeln!(
+            out,
+            "map vs truth (radius {} m): {} matched, {} spurious, {} missed, count error {:+}, \
+             mean error {:.4} m, RMSE {:.4} m",
+            args.match_radius, e.matched, e.spurious, e.missed, e.count_error, e.mean_error, e.rmse
+        );
+        let path = args.out.join("map_eval.json");
+        let mut text = serde_json::to_string_pretty(&e)?;
+        text.push('\n');
+        motdetr_track::io::write_atomic(&path, text.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        let _ = writeln!(out, "wrote {}", path.display());
+    }
+    Ok(())
 }

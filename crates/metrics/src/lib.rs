@@ -5,3 +5,23 @@
 //! tracking metric has an evaluate-one-sequence step and a combine-sequences
 //! step, as TrackEval's metric classes do. No Burn dependency: embed it in any
 //! tracker's test suite.
+
+pub mod benchmark;
+pub mod clear;
+pub mod coco;
+pub mod count;
+pub mod error;
+pub mod hota;
+pub mod identity;
+mod id_hash;
+pub mod layout;
+mod matching;
+pub mod mot;
+pub mod motchallenge;
+mod numeric;
+pub mod sequence;
+pub mod stats;
+
+pub use error::MetricsError;
+pub use mot::{MotResult, combine, evaluate_sequence};
+pub use motchallenge::MotRow;

@@ -1,1 +1,40 @@
-//! MOT-DETR in Burn.
+//! MOT-DETR in Burn 0.22: the network, its loss and inference.
+//!
+//! * [`config`]: [`MotDetrConfig`] and the presets `paper-3d`, `paper-2d`, `tiny-3d`, `tiny-2d`;
+//! * [`backbone`], [`frozen_bn`]: ResNet18/34/50 with frozen batch norm;
+//! * [`position`], [`transformer`], [`heads`], [`motdetr`]: the rest of the network;
+//! * [`loss`]: Hungarian matcher, detection + ID loss, uncertainty weighting;
+//! * [`inference`]: [`Detector::detect`] for one frame;
+//! * [`params`]: parameter counts in PyTorch's convention;
+//! * [`import`]: torchvision ImageNet weights; [`checkpoint`]: save / load;
+//! * [`train`]: AdamW step with the backbones at 0.1x lr, step decay, resumable checkpoints;
+//! * [`backend`]: flex (default), ndarray, wgpu (feature `gpu`).
+//!
+//! The backend is chosen at run time through the `Device` (Burn 0.22 has no backend type
+//! parameter); model code is backend-agnostic.
+
+pub mod backbone;
+pub mod backend;
+pub mod checkpoint;
+pub mod config;
+pub mod error;
+pub mod frozen_bn;
+pub mod heads;
+pub mod import;
+pub mod inference;
+pub mod loss;
+pub mod motdetr;
+pub mod params;
+pub mod position;
+pub mod train;
+pub mod transformer;
+
+pub use backend::Backend;
+/// Burn itself, so that callers (xtask) use exactly this crate's version and features.
+pub use burn;
+pub use config::{InputKind, MotDetrConfig, PRESETS};
+pub use error::ModelError;
+pub use inference::{Detection, Detector, ImageView};
+pub use loss::{ImageTargets, LossConfig, LossOutput, LossParts};
+pub use motdetr::{MotDetr, MotDetrOutput};
+pub use params::ParamCounts;

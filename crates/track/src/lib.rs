@@ -1,1 +1,66 @@
-//! motdetr-track (being built).
+//! Multi-view tracking of tomatoes and the 3D object map built from it.
+//!
+//! A robot photographs a plant from many viewpoints; a detector gives, per view,
+//! boxes with a score, a re-ID embedding and a 3D position. A [`Tracker`] turns
+//! those per-view detections into persistent identities, and every track keeps a
+//! 3D Kalman filter on its position, so the tracker's state *is* the map a robot
+//! acts on ([`ObjectMap`]).
+//!
+//! Trackers (one trait, four implementations), so the paper's comparison can be
+//! run on the same sequences:
+//! * [`MotDetrTracker`]: the paper's appearance-only association (cosine distance
+//!   between smoothed embeddings, Hungarian, gate 0.8);
+//! * [`HybridTracker`]: the authors' code, a weighted sum of normalised squared
+//!   Mahalanobis distance and cosine distance, with the faithful and a fixed-scale
+//!   normalisation ([`PositionNormalisation`]);
+//! * [`SortTracker`]: SORT (Bewley et al. 2016), constant-velocity box Kalman filter
+//!   and IoU Hungarian;
+//! * [`Position3dTracker`]: 3D position only, Mahalanobis on the 3D Kalman filter
+//!   (the group's earlier method).
+//!
+//! Outputs: MOTChallenge rows ([`MotRow`]), the map as JSON ([`ObjectMap`]) and PLY
+//! ([`ply`]), and the map's localisation and count error against ground truth
+//! ([`evaluate_map`]). [`detections_file`] reads the JSON Lines format of
+//! `cargo xtask track`. No Burn dependency: the crate embeds anywhere.
+
+pub mod association;
+pub mod box_filter;
+pub mod detection;
+pub mod detections_file;
+pub mod embedding;
+pub mod error;
+pub mod gated_tracker;
+pub mod io;
+pub mod map;
+pub mod map_eval;
+pub mod mot_rows;
+pub mod outputs;
+pub mod ply;
+pub mod position_filter;
+pub mod prepared;
+pub mod sequence;
+pub mod sort;
+pub mod track;
+pub mod tracker;
+
+pub use association::{AppearanceCost, HybridCost, PositionCost, PositionNormalisation};
+pub use detection::Detection;
+pub use detections_file::{DetectionSequence, DetectionsFileError, FrameDetections};
+pub use error::{ConfigError, TrackError};
+pub use gated_tracker::{
+    GatedTracker, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
+    Position3dTracker,
+};
+pub use map::{MapObject, ObjectMap};
+pub use map_eval::{MapEvaluation, evaluate_map};
+pub use mot_rows::{MotRow, to_mot_text};
+pub use outputs::{OutputPaths, write_outputs};
+pub use ply::{ColouredPoint, PlyFormat, PlyOptions};
+pub use position_filter::{PositionFilter, PositionFilterParams};
+pub use sequence::{SequenceError, SequenceOutput, run_sequence};
+pub use sort::{SortConfig, SortTracker};
+pub use track::Track;
+pub use tracker::{Assignment, Footprint, FrameAssociations, Needs, Tracker, TrackerKind};
+
+/// Re-exported so callers can build positions and covariances without naming the version.
+pub use nalgebra;

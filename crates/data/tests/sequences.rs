@@ -1,0 +1,223 @@
+//! Sequence building: pools, determinism, Real-Sort ordering, TrackEval layout.
+
+mod common;
+
+use motdetr_data::sequences::{SequenceOptions, build_sequences, pools, write_sequences};
+use motdetr_data::tour::{DistanceMatrix, best_nearest_neighbour_path, path_length};
+use motdetr_data::{Dataset, Experiment, SequenceManifest, WriterOptions};
+use std::path::Path;
+
+fn dataset(dir: &Path) -> Dataset {
+    let views = common::all_views(20, 15, 9);
+    let mut o = WriterOptions::new("seqtest");
+    o.pcd = None;
+    common::write_dataset(dir, &views, o);
+    Dataset::open(dir).unwrap()
+}
+
+fn read_tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = vec![];
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push((
+                    p.strip_prefix(dir).unwrap().display().to_string(),
+                    std::fs::read(&p).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn pools_follow_the_experiments() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(dir.path());
+    let real = pools(&ds, Experiment::RealSort);
+    assert_eq!(
+        real.keys().cloned().collect::<Vec<_>>(),
+        ["p1_d40", "p1_d60", "p2_d40", "p2_d60"]
+    );
+    assert!(real.values().all(|v| v.len() == 20));
+    assert_eq!(pools(&ds, Experiment::RealRandom), real);
+    let syn = pools(&ds, Experiment::SyntheticRandom);
+    assert_eq!(syn.keys().cloned().collect::<Vec<_>>(), ["p1", "p2"]);
+    assert!(syn.values().all(|v| v.len() == 15));
+    // Only test views.
+    for v in real.values().chain(syn.values()) {
+        for &i in v {
+            assert_eq!(ds.split(i), motdetr_data::Split::Test);
+        }
+    }
+}
+
+#[test]
+fn same_seed_same_files_and_different_seed_different_draws() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(&dir.path().join("ds"));
+    for exp in Experiment::ALL {
+        let opts = SequenceOptions {
+            experiment: exp,
+            reps: 3,
+            len: 10,
+            seed: 42,
+        };
+        let a = dir.path().join(format!("a-{exp}"));
+        let b = dir.path().join(format!("b-{exp}"));
+        let reps = build_sequences(&ds, &opts).unwrap();
+        write_sequences(&ds, &reps, &opts, &a).unwrap();
+        write_sequences(&ds, &build_sequences(&ds, &opts).unwrap(), &opts, &b).unwrap();
+        let (ta, tb) = (read_tree(&a), read_tree(&b));
+        assert_eq!(ta, tb);
+        assert!(ta.iter().any(|(p, _)| p.ends_with("gt/gt.txt")));
+        // Repetitions differ from each other, and another seed differs.
+        assert_ne!(reps[0].sequences[0].views, reps[1].sequences[0].views);
+        let other = build_sequences(&ds, &SequenceOptions { seed: 43, ..opts }).unwrap();
+        assert_ne!(other[0].sequences[0].views, reps[0].sequences[0].views);
+        for rep in &reps {
+            for s in &rep.sequences {
+                assert_eq!(s.views.len(), 10);
+                let mut u = s.views.clone();
+                u.sort();
+                u.dedup();
+                assert_eq!(u.len(), 10, "views drawn without replacement");
+            }
+        }
+    }
+}
+
+#[test]
+fn real_sort_orders_and_real_random_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(dir.path());
+    let len = 15;
+    let sort = build_sequences(
+        &ds,
+        &SequenceOptions {
+            experiment: Experiment::RealSort,
+            reps: 2,
+            len,
+            seed: 7,
+        },
+    )
+    .unwrap();
+    let random = build_sequences(
+        &ds,
+        &SequenceOptions {
+            experiment: Experiment::RealRandom,
+            reps: 2,
+            len,
+            seed: 7,
+        },
+    )
+    .unwrap();
+    let centres = |views: &[usize]| -> Vec<[f64; 3]> {
+        views
+            .iter()
+            .map(|&i| {
+                let c = ds.camera(i).unwrap().pose.centre();
+                [c.x, c.y, c.z]
+            })
+            .collect()
+    };
+    for (rs, rr) in sort.iter().zip(&random) {
+        for (s, r) in rs.sequences.iter().zip(&rr.sequences) {
+            // Same draw, different order.
+            let (mut a, mut b) = (s.views.clone(), r.views.clone());
+            a.sort();
+            b.sort();
+            assert_eq!(a, b);
+            let d_sort = DistanceMatrix::euclidean(&centres(&s.views));
+            let d_rand = DistanceMatrix::euclidean(&centres(&r.views));
+            let l_sort = path_length(&(0..len).collect::<Vec<_>>(), &d_sort);
+            let l_rand = path_length(&(0..len).collect::<Vec<_>>(), &d_rand);
+            assert!(l_sort < l_rand, "{l_sort} vs {l_rand}");
+            // And no worse than the best nearest-neighbour path.
+            let nn = best_nearest_neighbour_path(&d_sort);
+            assert!(l_sort <= path_length(&nn, &d_sort) + 1e-12);
+        }
+    }
+}
+
+#[test]
+fn trackeval_layout_and_gt_contents() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(&dir.path().join("ds"));
+    let out = dir.path().join("seqs");
+    let opts = SequenceOptions {
+        experiment: Experiment::SyntheticRandom,
+        reps: 5,
+        len: 100,
+        seed: 1,
+    };
+    let reps = build_sequences(&ds, &opts).unwrap();
+    let benches = write_sequences(&ds, &reps, &opts, &out).unwrap();
+    assert_eq!(benches.len(), 5);
+    let b1 = out.join("synthetic-random-r1");
+    assert_eq!(
+        std::fs::read_to_string(b1.join("seqmaps/synthetic-random-r1.txt")).unwrap(),
+        "name\np1\np2\n"
+    );
+    let ini = std::fs::read_to_string(b1.join("gt/p1/seqinfo.ini")).unwrap();
+    // The pool has 15 views: the sequence is shorter than requested.
+    assert!(
+        ini.contains("seqLength=15\n")
+            && ini.contains("imWidth=32\n")
+            && ini.contains("imHeight=24\n"),
+        "{ini}"
+    );
+    let m = SequenceManifest::read(&b1.join("sequences.json")).unwrap();
+    assert_eq!(m.sequences[0].length, 15);
+    assert_eq!(m.requested_len, 100);
+    // gt.txt rows match the annotations of the listed views, ids = track ids.
+    let gt = std::fs::read_to_string(b1.join("gt/p1/gt/gt.txt")).unwrap();
+    let rows: Vec<Vec<f64>> = gt
+        .lines()
+        .map(|l| l.split(',').map(|t| t.parse().unwrap()).collect())
+        .collect();
+    let mut expected = 0;
+    for f in &m.sequences[0].frames {
+        let i = ds.index_of(&f.view).unwrap();
+        for a in ds.annotations(i) {
+            expected += 1;
+            assert!(rows.iter().any(|r| r[0] == f.frame as f64
+                && r[1] == a.track_id as f64
+                && r[2] == a.bbox[0]
+                && r[5] == a.bbox[3]));
+        }
+    }
+    assert_eq!(rows.len(), expected);
+    assert!(
+        rows.iter()
+            .all(|r| r.len() == 9 && r[6] == 1.0 && r[7] == 1.0)
+    );
+    assert!(out.join("synthetic-random.json").exists());
+}
+
+#[test]
+fn empty_experiment_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let views: Vec<_> = common::all_views(3, 0, 2)
+        .into_iter()
+        .filter(|v| v.plant == "p0")
+        .collect();
+    common::write_dataset(dir.path(), &views, WriterOptions::new("x"));
+    let ds = Dataset::open(dir.path()).unwrap();
+    let e = build_sequences(
+        &ds,
+        &SequenceOptions {
+            experiment: Experiment::RealSort,
+            reps: 1,
+            len: 5,
+            seed: 0,
+        },
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("no test views"), "{e}");
+}

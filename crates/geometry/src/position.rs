@@ -1,0 +1,228 @@
+//! The 3D position of a detection: a robust average of the cloud's points inside the box.
+//!
+//! The authors' rule (reference notes, "Inference and tracking"): the mean of the valid
+//! (finite) points in the central half of the box, `cx ± w/4` by `cy ± h/4`; a detection
+//! without any valid point there gets no position (the tracker drops it).
+//!
+//! # Pixel-inclusion rule
+//! The box is in COCO/MOTChallenge pixel-edge coordinates (pixel `col` covers
+//! `[col, col + 1)`, see `camera.rs`). The central region is the half-open rectangle
+//! `[cx - w/4, cx + w/4) x [cy - h/4, cy + h/4)`, and pixel `(col, row)` belongs to it when
+//! its centre `(col + 0.5, row + 0.5)` does. Pixels off the image are ignored. So a box
+//! `[x, y, w, h] = [10, 20, 8, 4]` (centre (14, 22)) uses columns 12..=15 and rows 21..=22.
+//! A region too small to hold any pixel centre gives `None`.
+
+use crate::boxes::BoxXywh;
+use crate::cloud::{OrganisedCloud, is_valid_point};
+use serde::{Deserialize, Serialize};
+
+/// How the points of the region are reduced to one position.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PositionReducer {
+    /// Arithmetic mean per axis (the authors' choice).
+    #[default]
+    Mean,
+    /// Median per axis (component-wise; the middle two averaged for an even count): less
+    /// pulled by background points that leak into the region at the fruit's edge.
+    Median,
+}
+
+/// Column (or row) index range `[first, end)` whose pixel centres lie in `[lo, hi)`,
+/// clipped to `[0, size)`.
+fn centre_range(lo: f64, hi: f64, size: usize) -> (usize, usize) {
+    // centre = i + 0.5 in [lo, hi)  <=>  i in [lo - 0.5, hi - 0.5)
+    let first = (lo - 0.5).ceil().max(0.0);
+    let end = (hi - 0.5).ceil().clamp(0.0, size as f64);
+    (first as usize, (end as usize).max(first as usize))
+}
+
+/// The pixels `(col, row)` of the central half of `bbox` (see the module docs), clipped to
+/// a `width x height` image; empty for an invalid box.
+pub fn central_region(
+    bbox: BoxXywh,
+    width: usize,
+    height: usize,
+) -> impl Iterator<Item = (usize, usize)> {
+    let (cols, rows) = if bbox.is_valid() {
+        let (cx, cy) = bbox.centre();
+        (
+            centre_range(cx - bbox.w / 4.0, cx + bbox.w / 4.0, width),
+            centre_range(cy - bbox.h / 4.0, cy + bbox.h / 4.0, height),
+        )
+    } else {
+        ((0, 0), (0, 0))
+    };
+    (rows.0..rows.1).flat_map(move |r| (cols.0..cols.1).map(move |c| (c, r)))
+}
+
+/// The 3D position of the detection `bbox` (pixels) in the frame of `cloud`, or `None` when
+/// the central half of the box holds no valid point (or the box is invalid).
+pub fn detection_position(
+    cloud: &OrganisedCloud,
+    bbox: BoxXywh,
+    reducer: PositionReducer,
+) -> Option<[f64; 3]> {
+    let w = cloud.width();
+    let pts = cloud.points();
+    let valid = central_region(bbox, w, cloud.height())
+        .map(|(c, r)| pts[r * w + c])
+        .filter(is_valid_point);
+    match reducer {
+        PositionReducer::Mean => {
+            let (mut sum, mut n) = ([0.0f64; 3], 0usize);
+            for p in valid {
+                for k in 0..3 {
+                    sum[k] += p[k] as f64;
+                }
+                n += 1;
+            }
+            (n > 0).then(|| sum.map(|s| s / n as f64))
+        }
+        PositionReducer::Median => {
+            let mut axes: [Vec<f64>; 3] = Default::default();
+            for p in valid {
+                for k in 0..3 {
+                    axes[k].push(p[k] as f64);
+                }
+            }
+            if axes[0].is_empty() {
+                return None;
+            }
+            Some(std::array::from_fn(|k| median(&mut axes[k])))
+        }
+    }
+}
+
+/// Median of finite values (sorts in place).
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 40 x 30 cloud whose point at (col, row) is (col, row, 1) — easy to check by hand.
+    fn index_cloud() -> OrganisedCloud {
+        let pts = (0..30)
+            .flat_map(|r| (0..40).map(move |c| [c as f32, r as f32, 1.0]))
+            .collect();
+        OrganisedCloud::new(40, 30, pts).unwrap()
+    }
+
+    #[test]
+    fn documented_example_region() {
+        let px: Vec<_> = central_region(BoxXywh::new(10.0, 20.0, 8.0, 4.0), 40, 30).collect();
+        let cols: Vec<_> = px.iter().map(|p| p.0).collect();
+        assert_eq!(px.len(), 8);
+        assert_eq!(*cols.iter().min().unwrap(), 12);
+        assert_eq!(*cols.iter().max().unwrap(), 15);
+        assert!(px.iter().all(|p| p.1 == 21 || p.1 == 22));
+    }
+
+    #[test]
+    fn mean_of_the_central_half() {
+        let cloud = index_cloud();
+        let p = detection_position(
+            &cloud,
+            BoxXywh::new(10.0, 20.0, 8.0, 4.0),
+            PositionReducer::Mean,
+        )
+        .unwrap();
+        assert_eq!(p, [13.5, 21.5, 1.0]);
+        let m = detection_position(
+            &cloud,
+            BoxXywh::new(10.0, 20.0, 8.0, 4.0),
+            PositionReducer::Median,
+        )
+        .unwrap();
+        assert_eq!(m, [13.5, 21.5, 1.0]);
+    }
+
+    #[test]
+    fn sphere_on_a_plane() {
+        // A fruit (points at depth 0.5) in front of a wall (depth 2); the box is the fruit's.
+        let mut pts = vec![[0.0f32, 0.0, 2.0]; 40 * 30];
+        for r in 5..15 {
+            for c in 10..20 {
+                pts[r * 40 + c] = [0.1, 0.2, 0.5];
+            }
+        }
+        // Edge pixels of the fruit: background leaks into the full box, not the centre.
+        let cloud = OrganisedCloud::new(40, 30, pts).unwrap();
+        let b = BoxXywh::new(9.0, 4.0, 12.0, 12.0);
+        assert_eq!(
+            detection_position(&cloud, b, PositionReducer::Mean),
+            Some([0.1f32 as f64, 0.2f32 as f64, 0.5])
+        );
+    }
+
+    #[test]
+    fn nan_points_ignored_and_none_when_empty() {
+        let mut cloud = index_cloud();
+        let w = cloud.width();
+        // Knock out everything in the region except one pixel.
+        for (c, r) in central_region(BoxXywh::new(10.0, 20.0, 8.0, 4.0), 40, 30) {
+            if (c, r) != (12, 21) {
+                cloud.points_mut()[r * w + c] = [f32::NAN; 3];
+            }
+        }
+        let b = BoxXywh::new(10.0, 20.0, 8.0, 4.0);
+        assert_eq!(
+            detection_position(&cloud, b, PositionReducer::Mean),
+            Some([12.0, 21.0, 1.0])
+        );
+        cloud.points_mut()[21 * w + 12] = [f32::NAN; 3];
+        assert_eq!(detection_position(&cloud, b, PositionReducer::Mean), None);
+        assert_eq!(detection_position(&cloud, b, PositionReducer::Median), None);
+        // Tiny, invalid and off-image boxes.
+        let cloud = index_cloud();
+        assert_eq!(
+            detection_position(
+                &cloud,
+                BoxXywh::new(5.1, 5.1, 0.5, 0.5),
+                PositionReducer::Mean
+            ),
+            None
+        );
+        assert_eq!(
+            detection_position(
+                &cloud,
+                BoxXywh::new(5.0, 5.0, f64::NAN, 2.0),
+                PositionReducer::Mean
+            ),
+            None
+        );
+        assert_eq!(
+            detection_position(
+                &cloud,
+                BoxXywh::new(100.0, 5.0, 8.0, 8.0),
+                PositionReducer::Mean
+            ),
+            None
+        );
+        assert_eq!(
+            detection_position(
+                &cloud,
+                BoxXywh::new(-100.0, -100.0, 8.0, 8.0),
+                PositionReducer::Mean
+            ),
+            None
+        );
+        // Partly off-image: clipped.
+        let p = detection_position(
+            &cloud,
+            BoxXywh::new(-4.0, -4.0, 8.0, 8.0),
+            PositionReducer::Mean,
+        )
+        .unwrap();
+        assert_eq!(p, [0.5, 0.5, 1.0]);
+    }
+}

@@ -1,0 +1,235 @@
+//! Evaluating files on disk: one GT/tracker pair, or TrackEval's MOTChallenge
+//! folder layout.
+//!
+//! Folder layout (what TrackEval's `MotChallenge2DBox` reads with
+//! `GT_LOC_FORMAT = '{gt_folder}/{seq}/gt/gt.txt'`):
+//!
+//! ```text
+//! GT/<seq>/gt/gt.txt        ground truth of each sequence
+//! GT/<seq>/seqinfo.ini      optional, `[Sequence] seqLength=N`
+//! TR/<seq>.txt              the tracker's output for each GT sequence
+//! ```
+//!
+//! Every sub-folder of `GT` holding `gt/gt.txt` is a sequence; a sequence without
+//! a tracker file is an error (as in TrackEval); extra tracker files are ignored.
+//! A sequence's length is its `seqinfo.ini` `seqLength`, else the caller's
+//! default, else its last frame with a row. Sequences are evaluated in parallel
+//! (rayon) and combined in name order.
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde_json::{Map, Value};
+
+use crate::error::MetricsError;
+use crate::mot::{self, MotResult};
+use crate::motchallenge;
+
+/// The files of one sequence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SequenceFiles {
+    pub name: String,
+    pub gt: PathBuf,
+    pub tracker: PathBuf,
+    pub seqinfo: Option<PathBuf>,
+}
+
+/// Per-sequence results and their combination.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// In name order.
+    pub sequences: Vec<(String, MotResult)>,
+    /// TrackEval's `COMBINED_SEQ`.
+    pub combined: MotResult,
+}
+
+impl Evaluation {
+    /// `{"combined": {...}, "per_alpha": {...}, "sequences": {"<seq>": {"metrics", "per_alpha"}}}`,
+    /// names and conventions as in the oracle's `expected.json`.
+    pub fn to_json(&self) -> Value {
+        let combined = self.combined.to_json();
+        let sequences: Map<String, Value> = self
+            .sequences
+            .iter()
+            .map(|(name, r)| (name.clone(), r.to_json()))
+            .collect();
+        serde_json::json!({
+            "combined": combined["metrics"],
+            "per_alpha": combined["per_alpha"],
+            "sequences": sequences,
+        })
+    }
+}
+
+/// Lists the sequences of a MOTChallenge GT folder and their tracker files.
+pub fn discover(gt_root: &Path, tracker_root: &Path) -> Result<Vec<SequenceFiles>, MetricsError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| MetricsError::Io { path, source }
+    };
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(gt_root).map_err(io(gt_root))? {
+        let entry = entry.map_err(io(gt_root))?;
+        let path = entry.path();
+        if path.join("gt").join("gt.txt").is_file() {
+            names.push(entry.file_name().to_string_lossy().into_owned());
+        }
+    }
+    if names.is_empty() {
+        return Err(MetricsError::Layout {
+            path: gt_root.to_path_buf(),
+            message: "no sequence folders with gt/gt.txt (expected GT/<seq>/gt/gt.txt)".into(),
+        });
+    }
+    if !tracker_root.is_dir() {
+        return Err(MetricsError::Layout {
+            path: tracker_root.to_path_buf(),
+            message: "tracker folder does not exist (expected TR/<seq>.txt)".into(),
+        });
+    }
+    names.sort();
+    names
+        .into_iter()
+        .map(|name| {
+            let seq_dir = gt_root.join(&name);
+            let tracker = tracker_root.join(format!("{name}.txt"));
+            if !tracker.is_file() {
+                return Err(MetricsError::MissingTrackerSequence {
+                    sequence: name,
+                    path: tracker,
+                });
+            }
+            let seqinfo = Some(seq_dir.join("seqinfo.ini")).filter(|p| p.is_file());
+            Ok(SequenceFiles {
+                gt: seq_dir.join("gt").join("gt.txt"),
+                tracker,
+                seqinfo,
+                name,
+            })
+        })
+        .collect()
+}
+
+/// Reads and evaluates one sequence. Errors are wrapped with the sequence's name.
+pub fn evaluate_files(
+    files: &SequenceFiles,
+    default_num_frames: Option<usize>,
+) -> Result<MotResult, MetricsError> {
+    let run = || -> Result<MotResult, MetricsError> {
+        let num_frames = match &files.seqinfo {
+            Some(p) => Some(motchallenge::read_seqinfo(p)?.seq_length),
+            None => default_num_frames,
+        };
+        let (gt, tracker) = rayon::join(
+            || motchallenge::read_file(&files.gt),
+            || motchallenge::read_file(&files.tracker),
+        );
+        mot::evaluate_sequence(&gt?, &tracker?, num_frames)
+    };
+    run().map_err(|e| MetricsError::Sequence {
+        sequence: files.name.clone(),
+        source: Box::new(e),
+    })
+}
+
+/// Evaluates sequences in parallel and combines them.
+pub fn evaluate_all(
+    sequences: &[SequenceFiles],
+    default_num_frames: Option<usize>,
+) -> Result<Evaluation, MetricsError> {
+    let results: Vec<MotResult> = sequences
+        .par_iter()
+        .map(|s| evaluate_files(s, default_num_frames))
+        .collect::<Result<_, _>>()?;
+    let combined = mot::combine(&results);
+    Ok(Evaluation {
+        sequences: sequences.iter().map(|s| s.name.clone()).zip(results).collect(),
+        combined,
+    })
+}
+
+/// `gt` and `tracker` are two files (one sequence named after the GT file's
+/// stem) or two folders in the layout above.
+pub fn evaluate_paths(
+    gt: &Path,
+    tracker: &Path,
+    num_frames: Option<usize>,
+) -> Result<Evaluation, MetricsError> {
+    let sequences = if gt.is_dir() {
+        discover(gt, tracker)?
+    } else if gt.is_file() {
+        if !tracker.is_file() {
+            return Err(MetricsError::Layout {
+                path: tracker.to_path_buf(),
+                message: "GT is a file, so the tracker must be a file too".into(),
+            });
+        }
+        let name = gt
+            .file_stem()
+            .map_or_else(|| "sequence".to_string(), |s| s.to_string_lossy().into_owned());
+        vec![SequenceFiles {
+            name,
+            gt: gt.to_path_buf(),
+            tracker: tracker.to_path_buf(),
+            seqinfo: None,
+        }]
+    } else {
+        return Err(MetricsError::Layout {
+            path: gt.to_path_buf(),
+            message: "ground truth is neither a file nor a folder".into(),
+        });
+    };
+    evaluate_all(&sequences, num_frames)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(path: &Path, text: &str) {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(path, text).unwrap();
+    }
+
+    #[test]
+    fn folder_layout_with_and_without_seqinfo() {
+        let dir = tempfile::tempdir().unwrap();
+        let (gt, tr) = (dir.path().join("gt"), dir.path().join("tr"));
+        write(&gt.join("a/gt/gt.txt"), "1,1,0,0,10,10,1,-1,-1,-1\n2,1,0,0,10,10,1,-1,-1,-1\n");
+        write(&gt.join("a/seqinfo.ini"), "[Sequence]\nseqLength=5\n");
+        write(&gt.join("b/gt/gt.txt"), "1,1,0,0,10,10,1,-1,-1,-1\n");
+        write(&tr.join("a.txt"), "1,3,0,0,10,10,1,-1,-1,-1\n");
+        write(&tr.join("b.txt"), "");
+        write(&tr.join("unused.txt"), "garbage");
+        let e = evaluate_paths(&gt, &tr, Some(9)).unwrap();
+        let names: Vec<&str> = e.sequences.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["a", "b"]);
+        assert_eq!(e.sequences[0].1.clear.frames, 5);
+        assert_eq!(e.combined.clear.tp, 1);
+        assert_eq!(e.combined.clear.fn_, 2);
+        let j = e.to_json();
+        assert_eq!(j["combined"]["CLR_TP"], 1);
+        assert_eq!(j["sequences"]["b"]["metrics"]["CLR_FN"], 1);
+        assert_eq!(j["per_alpha"]["alpha"].as_array().unwrap().len(), 19);
+
+        std::fs::remove_file(tr.join("b.txt")).unwrap();
+        let err = evaluate_paths(&gt, &tr, None).unwrap_err().to_string();
+        assert!(err.contains("sequence b") && err.contains("b.txt"), "{err}");
+    }
+
+    #[test]
+    fn file_pair_and_errors_name_the_sequence() {
+        let dir = tempfile::tempdir().unwrap();
+        let (gt, tr) = (dir.path().join("seq7.txt"), dir.path().join("t.txt"));
+        write(&gt, "1,1,0,0,10,10\n");
+        write(&tr, "3,1,0,0,10,10\n");
+        let e = evaluate_paths(&gt, &tr, None).unwrap();
+        assert_eq!(e.sequences[0].0, "seq7");
+        assert_eq!(e.combined.clear.frames, 3);
+        let err = evaluate_paths(&gt, &tr, Some(2)).unwrap_err().to_string();
+        assert!(err.contains("seq7") && err.contains("frame 3"), "{err}");
+        write(&tr, "1,1,0,0,10\n");
+        let err = evaluate_paths(&gt, &tr, None).unwrap_err().to_string();
+        assert!(err.contains("t.txt:1"), "{err}");
+    }
+}

@@ -1,0 +1,647 @@
+//! MOTChallenge 2D-box text files and `seqinfo.ini`.
+//!
+//! One box per line, comma separated, no header:
+//! `frame,id,left,top,width,height,conf,x,y,z` (MOT15-MOT20; MOT17+ put the class
+//! and visibility in columns 8 and 9). Frames are 1-based; boxes are pixels,
+//! top-left corner plus size.
+//!
+//! What this reader accepts and refuses (each refusal names file and line):
+//! * at least 6 columns (`conf` defaults to 1 when the 7th is absent); extra
+//!   columns are allowed and must be numbers, as TrackEval converts whole rows
+//!   to floats;
+//! * spaces around fields and one trailing comma are tolerated (TrackEval's
+//!   `skipinitialspace` and trailing-field handling); blank lines are skipped;
+//! * `frame` an integer >= 1, `id` an integer (written `7` or `7.0`);
+//! * coordinates finite, `width > 0`, `height > 0`, `conf` finite;
+//! * an id at most once per frame;
+//! * an empty (0-byte) file is valid and has no rows.
+//!
+//! Rows come back in file order: TrackEval keeps file order within a frame, and
+//! that order decides ties in its assignments.
+
+use std::path::Path;
+
+use motdetr_geometry::BoxXywh;
+
+use crate::error::MetricsError;
+
+/// One line of a MOTChallenge file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotRow {
+    /// 1-based frame number.
+    pub frame: u32,
+    /// Object (GT) or track (tracker) id; any integer, relabelled per sequence.
+    pub id: i64,
+    /// Top-left corner and size, in pixels.
+    pub bbox: BoxXywh,
+    /// Tracker: a score (no influence on the metrics). Ground truth: the
+    /// "consider" flag; rows whose flag truncates to 0 are dropped, as TrackEval does.
+    pub conf: f64,
+}
+
+impl MotRow {
+    /// A row with `conf = 1`.
+    pub fn new(frame: u32, id: i64, x: f64, y: f64, w: f64, h: f64) -> Self {
+        Self {
+            frame,
+            id,
+            bbox: BoxXywh::new(x, y, w, h),
+            conf: 1.0,
+        }
+    }
+
+    /// The row as a MOTChallenge line, `frame,id,x,y,w,h,conf,-1,-1,-1`, with
+    /// full precision (Rust's shortest round-trip formatting), no newline.
+    pub fn to_line(&self) -> String {
+        format!(
+            "{},{},{},{},{},{},{},-1,-1,-1",
+            self.frame, self.id, self.bbox.x, self.bbox.y, self.bbox.w, self.bbox.h, self.conf
+        )
+    }
+}
+
+/// Parses MOTChallenge text. `source` names the text in error messages (a path
+/// or any label).
+pub fn parse_str(text: &str, source: &str) -> Result<Vec<MotRow>, MetricsError> {
+    let mut rows = Vec::with_capacity(text.len() / 32);
+    let mut lines: Vec<u32> = Vec::with_capacity(text.len() / 32);
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.trim_ascii();
+        if line.is_empty() {
+            continue;
+        }
+        let row = parse_line_fast(line.as_bytes()).map_or_else(|| parse_line(line), Ok);
+        let row = row.map_err(|message| MetricsError::Parse {
+            source_name: source.to_string(),
+            line: i + 1,
+            message,
+        })?;
+        rows.push(row);
+        lines.push((i + 1) as u32);
+    }
+    check_unique_ids(&rows, &lines, source)?;
+    Ok(rows)
+}
+
+/// Reads and parses a MOTChallenge file.
+pub fn read_file(path: impl AsRef<Path>) -> Result<Vec<MotRow>, MetricsError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_str(&text, &path.display().to_string())
+}
+
+/// Rows as MOTChallenge text, one line each, in the given order.
+pub fn to_text(rows: &[MotRow]) -> String {
+    let mut s = String::with_capacity(rows.len() * 48);
+    for r in rows {
+        s.push_str(&r.to_line());
+        s.push('\n');
+    }
+    s
+}
+
+/// Writes rows as a MOTChallenge file, atomically (`<path>.tmp`, then rename).
+pub fn write_file(path: impl AsRef<Path>, rows: &[MotRow]) -> Result<(), MetricsError> {
+    write_atomic(path.as_ref(), to_text(rows).as_bytes())
+}
+
+/// Writes `bytes` to `<path>.tmp`, then renames it to `path`.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MetricsError> {
+    let io = |source| MetricsError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    std::fs::write(&tmp, bytes).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// One pass over a well-formed comma-separated line, numbers parsed while
+/// scanning. `None` for anything unusual (whitespace separation, exponents,
+/// long numbers, invalid values...), which then goes through [`parse_line`]: that
+/// one accepts the same lines with the same results and words the errors.
+fn parse_line_fast(b: &[u8]) -> Option<MotRow> {
+    let mut pos = 0;
+    let frame = scan_integer(b, &mut pos)?;
+    let id = scan_integer(b, &mut pos)?;
+    let x = scan_decimal(b, &mut pos)?;
+    let y = scan_decimal(b, &mut pos)?;
+    let w = scan_decimal(b, &mut pos)?;
+    let h = scan_decimal(b, &mut pos)?;
+    let conf = if pos < b.len() { scan_decimal(b, &mut pos)? } else { 1.0 };
+    while pos < b.len() {
+        scan_decimal(b, &mut pos)?;
+    }
+    if frame < 1 || frame > u32::MAX as i64 || !(w > 0.0) || !(h > 0.0) {
+        return None;
+    }
+    Some(MotRow {
+        frame: frame as u32,
+        id,
+        bbox: BoxXywh::new(x, y, w, h),
+        conf,
+    })
+}
+
+/// Skips spaces, then the field's end: a comma (consumed, and not the line's
+/// last byte, which the slow path handles) or the end of the line.
+#[inline]
+fn scan_field_end(b: &[u8], pos: &mut usize) -> Option<()> {
+    while *pos < b.len() && b[*pos] == b' ' {
+        *pos += 1;
+    }
+    if *pos == b.len() {
+        return Some(());
+    }
+    if b[*pos] == b',' && *pos + 1 < b.len() {
+        *pos += 1;
+        return Some(());
+    }
+    None
+}
+
+/// `[-]digits` (at most 18) then the field's end.
+#[inline]
+fn scan_integer(b: &[u8], pos: &mut usize) -> Option<i64> {
+    while *pos < b.len() && b[*pos] == b' ' {
+        *pos += 1;
+    }
+    let negative = b.get(*pos) == Some(&b'-');
+    if negative {
+        *pos += 1;
+    }
+    let start = *pos;
+    let mut v: i64 = 0;
+    while *pos < b.len() && b[*pos].is_ascii_digit() {
+        v = v * 10 + (b[*pos] - b'0') as i64;
+        *pos += 1;
+    }
+    let len = *pos - start;
+    if len == 0 || len > 18 {
+        return None;
+    }
+    scan_field_end(b, pos)?;
+    Some(if negative { -v } else { v })
+}
+
+/// Like [`fast_decimal`] (same digit limits, so the same bits), scanning in place.
+#[inline]
+fn scan_decimal(b: &[u8], pos: &mut usize) -> Option<f64> {
+    while *pos < b.len() && b[*pos] == b' ' {
+        *pos += 1;
+    }
+    let negative = b.get(*pos) == Some(&b'-');
+    if negative {
+        *pos += 1;
+    }
+    let mut mantissa: u64 = 0;
+    let mut significant = 0usize;
+    let mut fraction = 0usize;
+    let mut seen_dot = false;
+    let mut seen_digit = false;
+    while *pos < b.len() {
+        let c = b[*pos];
+        if c.is_ascii_digit() {
+            seen_digit = true;
+            if mantissa != 0 || c != b'0' {
+                significant += 1;
+            }
+            mantissa = mantissa * 10 + (c - b'0') as u64;
+            fraction += seen_dot as usize;
+        } else if c == b'.' && !seen_dot {
+            seen_dot = true;
+        } else {
+            break;
+        }
+        *pos += 1;
+    }
+    if !seen_digit || significant > 15 || fraction > 15 {
+        return None;
+    }
+    scan_field_end(b, pos)?;
+    let v = mantissa as f64 / POW10[fraction];
+    Some(if negative { -v } else { v })
+}
+
+fn parse_line(line: &str) -> Result<MotRow, String> {
+    // MOTChallenge is comma separated; whitespace-only separation is accepted
+    // too, as TrackEval's dialect sniffing would. No allocation on the good path:
+    // this runs millions of times.
+    let bytes = line.as_bytes();
+    let comma = bytes.contains(&b',');
+    // One trailing empty field ("...,1,") is dropped, as TrackEval does.
+    let end = if comma && bytes.last() == Some(&b',') { bytes.len() - 1 } else { bytes.len() };
+    // Field boundaries of the first 7 fields in one pass over the bytes; the rest
+    // (`x,y,z` or class/visibility) is validated afterwards.
+    let mut head = [""; 7];
+    let mut count = 0;
+    let mut start = 0;
+    let mut rest = end;
+    let mut k = 0;
+    while k <= end && count < 7 {
+        let at_sep = k == end
+            || if comma { bytes[k] == b',' } else { bytes[k].is_ascii_whitespace() };
+        if at_sep {
+            let field = &line[start..k];
+            if comma || !field.is_empty() {
+                head[count] = field.trim_ascii();
+                count += 1;
+            }
+            start = k + 1;
+            if count == 7 {
+                rest = k;
+            }
+        }
+        k += 1;
+    }
+    if count < 6 {
+        return Err(format!(
+            "expected at least 6 comma-separated columns (frame,id,left,top,width,height), found {count}"
+        ));
+    }
+    let frame = parse_frame(head[0])?;
+    let id = parse_id(head[1])?;
+    let x = parse_number(head[2], "left")?;
+    let y = parse_number(head[3], "top")?;
+    let w = parse_number(head[4], "width")?;
+    let h = parse_number(head[5], "height")?;
+    if !(w > 0.0) || !(h > 0.0) {
+        return Err(format!("width and height must be > 0, found {w} x {h}"));
+    }
+    let conf = if count == 7 { parse_number(head[6], "conf")? } else { 1.0 };
+    // Extra columns must be numbers (TrackEval converts whole rows to float).
+    if rest < end {
+        let extra = line[rest + 1..end]
+            .split(move |c: char| if comma { c == ',' } else { c.is_ascii_whitespace() })
+            .filter(|f| comma || !f.is_empty())
+            .map(str::trim_ascii);
+        for (k, f) in extra.enumerate() {
+            if fast_decimal(f).is_none() && f.parse::<f64>().is_err() {
+                return Err(format!("column {} must be a number, found {f:?}", k + 8));
+            }
+        }
+    }
+    Ok(MotRow {
+        frame,
+        id,
+        bbox: BoxXywh::new(x, y, w, h),
+        conf,
+    })
+}
+
+fn parse_frame(s: &str) -> Result<u32, String> {
+    match s.parse::<i64>() {
+        Ok(f) if f >= 1 && f <= u32::MAX as i64 => Ok(f as u32),
+        Ok(f) => Err(format!("frame must be >= 1 (frames are 1-based), found {f}")),
+        Err(_) => Err(format!("frame must be an integer, found {s:?}")),
+    }
+}
+
+fn parse_id(s: &str) -> Result<i64, String> {
+    if let Ok(id) = s.parse::<i64>() {
+        return Ok(id);
+    }
+    // Some trackers write ids as floats ("7.0"); accept those when integral.
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v.fract() == 0.0 && v.abs() < 9.0e15 => Ok(v as i64),
+        _ => Err(format!("id must be an integer, found {s:?}")),
+    }
+}
+
+fn parse_number(s: &str, what: &str) -> Result<f64, String> {
+    if let Some(v) = fast_decimal(s) {
+        return Ok(v);
+    }
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(v) => Err(format!("{what} must be a finite number, found {v}")),
+        Err(_) => Err(format!("{what} must be a number, found {s:?}")),
+    }
+}
+
+/// Exact powers of ten representable in `f64`.
+const POW10: [f64; 16] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+];
+
+/// `[-]digits[.digits]` with at most 15 significant digits, parsed as
+/// `mantissa / 10^fraction_digits`: both operands are exact in `f64`, so the one
+/// division is correctly rounded and the result is bit-identical to
+/// `str::parse::<f64>` (Clinger's fast path). `None` for anything else, which
+/// then goes through `str::parse`. Boxes are written like `123.45`, so this
+/// path takes nearly every number of a MOTChallenge file.
+fn fast_decimal(s: &str) -> Option<f64> {
+    let b = s.as_bytes();
+    let (negative, digits) = match b.first()? {
+        b'-' => (true, &b[1..]),
+        b'+' => (false, &b[1..]),
+        _ => (false, b),
+    };
+    let mut mantissa: u64 = 0;
+    let mut significant = 0usize;
+    let mut fraction = 0usize;
+    let mut seen_dot = false;
+    let mut seen_digit = false;
+    for &c in digits {
+        match c {
+            b'0'..=b'9' => {
+                seen_digit = true;
+                if mantissa != 0 || c != b'0' {
+                    significant += 1;
+                }
+                mantissa = mantissa * 10 + (c - b'0') as u64;
+                if seen_dot {
+                    fraction += 1;
+                }
+                if significant > 15 || fraction > 15 {
+                    return None;
+                }
+            }
+            b'.' if !seen_dot => seen_dot = true,
+            _ => return None,
+        }
+    }
+    if !seen_digit {
+        return None;
+    }
+    let v = mantissa as f64 / POW10[fraction];
+    Some(if negative { -v } else { v })
+}
+
+fn check_unique_ids(rows: &[MotRow], lines: &[u32], source: &str) -> Result<(), MetricsError> {
+    let duplicate = |a: (i64, u32), b: (i64, u32), frame: u32| MetricsError::DuplicateIdInFile {
+        source_name: source.to_string(),
+        line: a.1.max(b.1) as usize,
+        first_line: a.1.min(b.1) as usize,
+        frame,
+        id: a.0,
+    };
+    // Files are nearly always sorted by frame: check each frame's run of rows on
+    // its own (small sorts); otherwise sort everything once.
+    if rows.windows(2).all(|w| w[0].frame <= w[1].frame) {
+        let mut run: Vec<(i64, u32)> = Vec::new();
+        let mut start = 0;
+        while start < rows.len() {
+            let frame = rows[start].frame;
+            let mut end = start;
+            run.clear();
+            while end < rows.len() && rows[end].frame == frame {
+                run.push((rows[end].id, lines[end]));
+                end += 1;
+            }
+            run.sort_unstable();
+            if let Some(w) = run.windows(2).find(|w| w[0].0 == w[1].0) {
+                return Err(duplicate(w[0], w[1], frame));
+            }
+            start = end;
+        }
+        return Ok(());
+    }
+    let mut keys: Vec<(u32, i64, u32)> = rows
+        .iter()
+        .zip(lines)
+        .map(|(r, &l)| (r.frame, r.id, l))
+        .collect();
+    keys.sort_unstable();
+    match keys.windows(2).find(|w| w[0].0 == w[1].0 && w[0].1 == w[1].1) {
+        Some(w) => Err(duplicate((w[0].1, w[0].2), (w[1].1, w[1].2), w[0].0)),
+        None => Ok(()),
+    }
+}
+
+/// What `seqinfo.ini` says about a sequence (only `seqLength` is required).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeqInfo {
+    pub name: Option<String>,
+    pub seq_length: usize,
+    pub frame_rate: Option<f64>,
+    pub im_width: Option<u32>,
+    pub im_height: Option<u32>,
+}
+
+/// Parses a `seqinfo.ini` text (`[Sequence]` section, `key=value` lines).
+///
+/// Hand-written rather than an INI crate: we need five keys of one section, and
+/// Python's configparser conventions (case-insensitive keys, `=` or `:`, `;`/`#`
+/// comments) fit in a few lines.
+pub fn parse_seqinfo(text: &str, path: &Path) -> Result<SeqInfo, MetricsError> {
+    let err = |message: String| MetricsError::SeqInfo {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut in_sequence = false;
+    let mut seen_section = false;
+    let mut seq_length = None;
+    let mut info = SeqInfo {
+        name: None,
+        seq_length: 0,
+        frame_rate: None,
+        im_width: None,
+        im_height: None,
+    };
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.trim();
+        if line.is_empty() || line.starts_with(';') || line.starts_with('#') {
+            continue;
+        }
+        if let Some(section) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            in_sequence = section.trim() == "Sequence";
+            seen_section |= in_sequence;
+            continue;
+        }
+        if !in_sequence {
+            continue;
+        }
+        let Some((key, value)) = line.split_once(['=', ':']) else {
+            return Err(err(format!("line {}: expected key=value, found {line:?}", i + 1)));
+        };
+        let (key, value) = (key.trim().to_ascii_lowercase(), value.trim());
+        let bad = |what: &str| err(format!("line {}: {what} must be a number, found {value:?}", i + 1));
+        match key.as_str() {
+            "seqlength" => {
+                seq_length = Some(value.parse::<usize>().map_err(|_| bad("seqLength"))?)
+            }
+            "name" => info.name = Some(value.to_string()),
+            "framerate" => info.frame_rate = Some(value.parse().map_err(|_| bad("frameRate"))?),
+            "imwidth" => info.im_width = Some(value.parse().map_err(|_| bad("imWidth"))?),
+            "imheight" => info.im_height = Some(value.parse().map_err(|_| bad("imHeight"))?),
+            _ => {}
+        }
+    }
+    if !seen_section {
+        return Err(err("no [Sequence] section".into()));
+    }
+    info.seq_length = seq_length.ok_or_else(|| err("[Sequence] has no seqLength".into()))?;
+    Ok(info)
+}
+
+/// Reads a `seqinfo.ini` file.
+pub fn read_seqinfo(path: impl AsRef<Path>) -> Result<SeqInfo, MetricsError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_seqinfo(&text, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err_text(text: &str) -> String {
+        parse_str(text, "seq/gt.txt").unwrap_err().to_string()
+    }
+
+    #[test]
+    fn parses_ten_columns_in_file_order() {
+        let rows = parse_str(
+            "2,5,1.5,2,10,20,0.9,-1,-1,-1\n1,3,0,0,1,1,1,-1,-1,-1\n",
+            "x",
+        )
+        .unwrap();
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[0], MotRow { conf: 0.9, ..MotRow::new(2, 5, 1.5, 2.0, 10.0, 20.0) });
+        assert_eq!(rows[1].frame, 1);
+    }
+
+    #[test]
+    fn six_columns_default_conf_and_tolerated_spacing() {
+        let rows = parse_str("1, 7.0, 1, 2, 3, 4,\n\n  3 4 1\t1 2 2  \n", "x").unwrap();
+        assert_eq!(rows[0].id, 7);
+        assert_eq!(rows[0].conf, 1.0);
+        assert_eq!(rows[1], MotRow::new(3, 4, 1.0, 1.0, 2.0, 2.0));
+    }
+
+    #[test]
+    fn empty_file_is_valid() {
+        assert!(parse_str("", "x").unwrap().is_empty());
+    }
+
+    #[test]
+    fn errors_name_file_and_line() {
+        let cases = [
+            ("1,1,0,0,1\n", ":1:", "at least 6"),
+            ("1,1,0,0,1,1\n1,2,0,0,1,abc\n", ":2:", "height must be a number"),
+            ("1,1,0,0,1,NaN\n", ":1:", "finite"),
+            ("1,1,0,0,0,1\n", ":1:", "> 0"),
+            ("1,1,0,0,-2,1\n", ":1:", "> 0"),
+            ("0,1,0,0,1,1\n", ":1:", ">= 1"),
+            ("1.5,1,0,0,1,1\n", ":1:", "frame must be an integer"),
+            ("1,1.5,0,0,1,1\n", ":1:", "id must be an integer"),
+            ("1,1,0,0,1,1,1,x\n", ":1:", "column 8"),
+            ("1,1,0,0,1,1,1,-1,,\n", ":1:", "column 9"),
+            ("1 1 0 0 1 1 1 -1 q\n", ":1:", "column 9"),
+            ("1,1,0,0,1,1\n\n2,1,0,0,1,1\n1,1,5,5,1,1\n", ":4:", "first at line 1"),
+        ];
+        for (text, line, what) in cases {
+            let e = err_text(text);
+            assert!(e.starts_with("seq/gt.txt"), "{e}");
+            assert!(e.contains(line), "{text:?}: {e}");
+            assert!(e.contains(what), "{text:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn read_file_reports_missing_path() {
+        let e = read_file("/nonexistent/gt.txt").unwrap_err().to_string();
+        assert!(e.contains("/nonexistent/gt.txt"), "{e}");
+    }
+
+    #[test]
+    fn lines_round_trip() {
+        let rows = vec![
+            MotRow { conf: 0.25, ..MotRow::new(1, 1000, 0.1, 0.2, 33.333, 1e-3) },
+            MotRow::new(4, -3, -5.0, 7.0, 1.0, 2.0),
+        ];
+        assert_eq!(parse_str(&to_text(&rows), "x").unwrap(), rows);
+    }
+
+    #[test]
+    fn fast_decimal_is_bit_identical_to_std() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut cases: Vec<String> = ["0", "-0", "1", "-1", "0.1", "123.45", "-5.5", "+2", ".5", "5.", "007.250",
+            "999999999999999", "0.000000000000001", "1234567.89012345"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        for _ in 0..20000 {
+            let digits = rng.random_range(1..16);
+            let v: u64 = rng.random_range(0..10u64.pow(digits));
+            let frac = rng.random_range(0..=digits as usize);
+            let mut t = format!("{v:0width$}", width = digits as usize);
+            t.insert(t.len() - frac, '.');
+            cases.push(if rng.random::<bool>() { format!("-{t}") } else { t });
+        }
+        for c in &cases {
+            let want: f64 = c.parse().unwrap();
+            match fast_decimal(c) {
+                Some(v) => assert_eq!(v.to_bits(), want.to_bits(), "{c}"),
+                None => assert!(c.len() > 16, "{c} should take the fast path"),
+            }
+        }
+        for bad in ["", "-", ".", "1e5", "1.2.3", "abc", "1,5", "nan", "inf"] {
+            assert_eq!(fast_decimal(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn typical_lines_take_the_fast_path() {
+        for line in ["1,1,1341.01,318.21,48.51,120.7,0.48,-1,-1,-1", "12,1000,0,5.5,10,20,1,-1,-1,-1",
+                     "3,4,1,2,3,4", "3,4,1,2,3,4,1,1,0.75"] {
+            assert!(parse_line_fast(line.as_bytes()).is_some(), "{line}");
+        }
+    }
+
+    #[test]
+    fn fast_and_general_line_parsers_agree() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let atoms = ["1", "12", "-3", "0", "7.5", "0.25", "-0.5", "1e2", "1.", ".5", " 4", "4 ", "x", "",
+            "1234567890123456", "99.999", "00012.3400", "-", "3.0"];
+        for _ in 0..50000 {
+            let cols = rng.random_range(4..12);
+            let mut line: Vec<&str> = (0..cols).map(|_| atoms[rng.random_range(0..atoms.len())]).collect();
+            if rng.random::<f64>() < 0.7 {
+                line[0] = "5";
+                line[1] = "77";
+            }
+            let mut text = line.join(",");
+            if rng.random::<f64>() < 0.1 {
+                text.push(',');
+            }
+            let text = text.trim_ascii();
+            if let Some(fast) = parse_line_fast(text.as_bytes()) {
+                assert_eq!(parse_line(text), Ok(fast), "{text:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn unsorted_files_still_catch_duplicates() {
+        let e = err_text("2,1,0,0,1,1\n1,1,0,0,1,1\n2,1,0,0,1,1\n").to_string();
+        assert!(e.contains(":3:") && e.contains("first at line 1"), "{e}");
+    }
+
+    #[test]
+    fn seqinfo() {
+        let p = Path::new("s/seqinfo.ini");
+        let info = parse_seqinfo(
+            "[Sequence]\nname=MOT17-02\nimDir=img1\nframeRate=30\nseqLength=600\nimWidth=1920\nimHeight=1080\nimExt=.jpg\n",
+            p,
+        )
+        .unwrap();
+        assert_eq!(info.seq_length, 600);
+        assert_eq!(info.name.as_deref(), Some("MOT17-02"));
+        assert_eq!(info.im_width, Some(1920));
+        assert!(parse_seqinfo("[Sequence]\nname=a\n", p).unwrap_err().to_string().contains("seqLength"));
+        assert!(parse_seqinfo("seqLength=3\n", p).unwrap_err().to_string().contains("[Sequence]"));
+        let e = parse_seqinfo("[Sequence]\nseqLength=ten\n", p).unwrap_err().to_string();
+        assert!(e.contains("s/seqinfo.ini") && e.contains("line 2"), "{e}");
+    }
+}

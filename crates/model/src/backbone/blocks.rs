@@ -1,0 +1,164 @@
+//! ResNet residual blocks (He et al. 2016), torchvision layout.
+//!
+//! Field names follow torchvision (`conv1`, `bn1`, ..., `downsample`) so that ImageNet
+//! checkpoints map onto them by name; torchvision's `downsample.0` / `downsample.1`
+//! (an `nn.Sequential`) become [`Downsample::conv`] / [`Downsample::bn`] (see
+//! [`crate::import`]).
+
+use burn::module::Module;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::{Initializer, PaddingConfig2d};
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+
+use crate::frozen_bn::{FrozenBatchNorm, FrozenBatchNormConfig};
+
+/// torchvision's ResNet init: `kaiming_normal_(mode="fan_out", nonlinearity="relu")`.
+pub(crate) fn kaiming_fan_out() -> Initializer {
+    Initializer::KaimingNormal {
+        gain: std::f64::consts::SQRT_2,
+        fan_out_only: true,
+    }
+}
+
+/// A bias-free `k x k` convolution with "same"-style symmetric padding `k / 2`.
+pub(crate) fn conv(in_c: usize, out_c: usize, k: usize, stride: usize, device: &Device) -> Conv2d {
+    let p = k / 2;
+    Conv2dConfig::new([in_c, out_c], [k, k])
+        .with_stride([stride, stride])
+        .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
+        .with_bias(false)
+        .with_initializer(kaiming_fan_out())
+        .init(device)
+}
+
+fn bn(c: usize, device: &Device) -> FrozenBatchNorm {
+    FrozenBatchNormConfig::new(c).init(device)
+}
+
+/// Projection shortcut: 1x1 convolution (with the block's stride) + frozen batch norm.
+#[derive(Module, Debug)]
+pub struct Downsample {
+    /// torchvision `downsample.0`.
+    pub conv: Conv2d,
+    /// torchvision `downsample.1`.
+    pub bn: FrozenBatchNorm,
+}
+
+impl Downsample {
+    fn new(in_c: usize, out_c: usize, stride: usize, device: &Device) -> Self {
+        Self {
+            conv: conv(in_c, out_c, 1, stride, device),
+            bn: bn(out_c, device),
+        }
+    }
+
+    /// `[B, C_in, H, W]` -> `[B, C_out, H / stride, W / stride]`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        self.bn.forward(self.conv.forward(x))
+    }
+}
+
+/// Two 3x3 convolutions (ResNet18/34). Expansion 1.
+#[derive(Module, Debug)]
+pub struct BasicBlock {
+    pub conv1: Conv2d,
+    pub bn1: FrozenBatchNorm,
+    pub conv2: Conv2d,
+    pub bn2: FrozenBatchNorm,
+    pub downsample: Option<Downsample>,
+}
+
+impl BasicBlock {
+    /// Output channels per unit of block width.
+    pub const EXPANSION: usize = 1;
+
+    /// `in_c` -> `width` channels; the stride sits on the first 3x3 convolution.
+    pub fn new(in_c: usize, width: usize, stride: usize, device: &Device) -> Self {
+        let out_c = width * Self::EXPANSION;
+        let downsample =
+            (stride != 1 || in_c != out_c).then(|| Downsample::new(in_c, out_c, stride, device));
+        Self {
+            conv1: conv(in_c, width, 3, stride, device),
+            bn1: bn(width, device),
+            conv2: conv(width, width, 3, 1, device),
+            bn2: bn(width, device),
+            downsample,
+        }
+    }
+
+    /// `[B, C_in, H, W]` -> `[B, width, H / stride, W / stride]`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let identity = match &self.downsample {
+            Some(d) => d.forward(x.clone()),
+            None => x.clone(),
+        };
+        let out = relu(self.bn1.forward(self.conv1.forward(x)));
+        let out = self.bn2.forward(self.conv2.forward(out));
+        relu(out + identity)
+    }
+}
+
+/// 1x1 reduce, 3x3, 1x1 expand (ResNet50+), torchvision's "ResNet V1.5" with the stride on
+/// the 3x3 convolution. Expansion 4.
+#[derive(Module, Debug)]
+pub struct Bottleneck {
+    pub conv1: Conv2d,
+    pub bn1: FrozenBatchNorm,
+    pub conv2: Conv2d,
+    pub bn2: FrozenBatchNorm,
+    pub conv3: Conv2d,
+    pub bn3: FrozenBatchNorm,
+    pub downsample: Option<Downsample>,
+}
+
+impl Bottleneck {
+    /// Output channels per unit of block width.
+    pub const EXPANSION: usize = 4;
+
+    /// `in_c` -> `4 * width` channels.
+    pub fn new(in_c: usize, width: usize, stride: usize, device: &Device) -> Self {
+        let out_c = width * Self::EXPANSION;
+        let downsample =
+            (stride != 1 || in_c != out_c).then(|| Downsample::new(in_c, out_c, stride, device));
+        Self {
+            conv1: conv(in_c, width, 1, 1, device),
+            bn1: bn(width, device),
+            conv2: conv(width, width, 3, stride, device),
+            bn2: bn(width, device),
+            conv3: conv(width, out_c, 1, 1, device),
+            bn3: bn(out_c, device),
+            downsample,
+        }
+    }
+
+    /// `[B, C_in, H, W]` -> `[B, 4 * width, H / stride, W / stride]`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let identity = match &self.downsample {
+            Some(d) => d.forward(x.clone()),
+            None => x.clone(),
+        };
+        let out = relu(self.bn1.forward(self.conv1.forward(x)));
+        let out = relu(self.bn2.forward(self.conv2.forward(out)));
+        let out = self.bn3.forward(self.conv3.forward(out));
+        relu(out + identity)
+    }
+}
+
+/// One residual block of either kind. The variant name is a path segment in Burn's module
+/// tree (`layer1.0.Basic.conv1.weight`); the importer skips it.
+#[derive(Module, Debug)]
+pub enum ResidualBlock {
+    Basic(BasicBlock),
+    Bottleneck(Bottleneck),
+}
+
+impl ResidualBlock {
+    /// `[B, C_in, H, W]` -> `[B, C_out, H / stride, W / stride]`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        match self {
+            Self::Basic(b) => b.forward(x),
+            Self::Bottleneck(b) => b.forward(x),
+        }
+    }
+}

@@ -1,0 +1,7 @@
+//! ResNet backbones without the classifier: image -> stride-32 feature map.
+
+pub mod blocks;
+pub mod resnet;
+
+pub use blocks::{BasicBlock, Bottleneck, Downsample, ResidualBlock};
+pub use resnet::{BlockKind, ResNet, ResNetConfig};

@@ -1,0 +1,203 @@
+//! ResNet18/34/50 feature extractor (torchvision's architecture, `fc` and `avgpool` removed).
+//!
+//! Stem: 7x7/2 convolution, frozen batch norm, ReLU, 3x3/2 max pool; then four stages of
+//! residual blocks with widths `w, 2w, 4w, 8w` (torchvision: `w = 64`) and strides
+//! `1, 2, 2, 2`. Output stride 32, `8w * expansion` channels (512 for ResNet18/34, 2048 for
+//! ResNet50).
+
+use burn::module::Module;
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::Conv2d;
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+use serde::{Deserialize, Serialize};
+
+use super::blocks::{BasicBlock, Bottleneck, ResidualBlock, conv};
+use crate::frozen_bn::{FrozenBatchNorm, FrozenBatchNormConfig};
+
+/// Which residual block a ResNet stacks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum BlockKind {
+    /// Two 3x3 convolutions, expansion 1 (ResNet18/34).
+    Basic,
+    /// 1x1-3x3-1x1, expansion 4 (ResNet50/101/152).
+    Bottleneck,
+}
+
+impl BlockKind {
+    /// Output channels per unit of stage width.
+    pub fn expansion(self) -> usize {
+        match self {
+            Self::Basic => BasicBlock::EXPANSION,
+            Self::Bottleneck => Bottleneck::EXPANSION,
+        }
+    }
+}
+
+/// ResNet architecture. `width = 64` with the standard `layers` is torchvision's network;
+/// smaller widths and fewer blocks give the CPU-sized "tiny" presets.
+#[derive(Config, Debug)]
+pub struct ResNetConfig {
+    /// Block type.
+    pub block: BlockKind,
+    /// Blocks per stage (`[2, 2, 2, 2]` ResNet18, `[3, 4, 6, 3]` ResNet34 and ResNet50).
+    pub layers: [usize; 4],
+    /// Width of the stem and the first stage (torchvision: 64); stage `k` has `width * 2^k`.
+    #[config(default = 64)]
+    pub width: usize,
+    /// Input channels (3 for RGB and for the normalised XYZ image).
+    #[config(default = 3)]
+    pub in_channels: usize,
+}
+
+impl ResNetConfig {
+    /// torchvision `resnet18`.
+    pub fn resnet18() -> Self {
+        Self::new(BlockKind::Basic, [2, 2, 2, 2])
+    }
+    /// torchvision `resnet34` (the paper's backbone).
+    pub fn resnet34() -> Self {
+        Self::new(BlockKind::Basic, [3, 4, 6, 3])
+    }
+    /// torchvision `resnet50`.
+    pub fn resnet50() -> Self {
+        Self::new(BlockKind::Bottleneck, [3, 4, 6, 3])
+    }
+    /// By depth: 18, 34 or 50.
+    pub fn from_depth(depth: usize) -> Option<Self> {
+        match depth {
+            18 => Some(Self::resnet18()),
+            34 => Some(Self::resnet34()),
+            50 => Some(Self::resnet50()),
+            _ => None,
+        }
+    }
+
+    /// Channels of the stride-32 output map.
+    pub fn out_channels(&self) -> usize {
+        self.width * 8 * self.block.expansion()
+    }
+
+    /// Kaiming-initialised network (torchvision's init), batch norm at identity statistics.
+    pub fn init(&self, device: &Device) -> ResNet {
+        let mut in_c = self.width;
+        let mut stages: Vec<Vec<ResidualBlock>> = Vec::with_capacity(4);
+        for (stage, &n_blocks) in self.layers.iter().enumerate() {
+            let width = self.width << stage;
+            let first_stride = if stage == 0 { 1 } else { 2 };
+            let mut blocks = Vec::with_capacity(n_blocks);
+            for b in 0..n_blocks {
+                let stride = if b == 0 { first_stride } else { 1 };
+                let block = match self.block {
+                    BlockKind::Basic => {
+                        ResidualBlock::Basic(BasicBlock::new(in_c, width, stride, device))
+                    }
+                    BlockKind::Bottleneck => {
+                        ResidualBlock::Bottleneck(Bottleneck::new(in_c, width, stride, device))
+                    }
+                };
+                in_c = width * self.block.expansion();
+                blocks.push(block);
+            }
+            stages.push(blocks);
+        }
+        let mut stages = stages.into_iter();
+        let mut next = || stages.next().unwrap_or_default();
+        ResNet {
+            conv1: conv(self.in_channels, self.width, 7, 2, device),
+            bn1: FrozenBatchNormConfig::new(self.width).init(device),
+            maxpool: MaxPool2dConfig::new([3, 3])
+                .with_strides([2, 2])
+                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+                .init(),
+            layer1: next(),
+            layer2: next(),
+            layer3: next(),
+            layer4: next(),
+            out_channels: self.out_channels(),
+        }
+    }
+}
+
+/// ResNet trunk. Field names are torchvision's (`conv1`, `bn1`, `layer1`..`layer4`).
+#[derive(Module, Debug)]
+pub struct ResNet {
+    pub conv1: Conv2d,
+    pub bn1: FrozenBatchNorm,
+    pub maxpool: MaxPool2d,
+    pub layer1: Vec<ResidualBlock>,
+    pub layer2: Vec<ResidualBlock>,
+    pub layer3: Vec<ResidualBlock>,
+    pub layer4: Vec<ResidualBlock>,
+    /// Channels of the output map.
+    pub out_channels: usize,
+}
+
+impl ResNet {
+    /// `[B, C_in, H, W]` -> `[B, out_channels, ceil(H / 32), ceil(W / 32)]` (exactly as
+    /// PyTorch: each stride-2 step maps `n` to `floor((n - 1) / 2) + 1`).
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let x = relu(self.bn1.forward(self.conv1.forward(x)));
+        let mut x = self.maxpool.forward(x);
+        for block in self
+            .layer1
+            .iter()
+            .chain(&self.layer2)
+            .chain(&self.layer3)
+            .chain(&self.layer4)
+        {
+            x = block.forward(x);
+        }
+        x
+    }
+}
+
+/// Spatial size after the ResNet trunk for an input side of `n` pixels (five stride-2 steps,
+/// each `n -> floor((n - 1) / 2) + 1` for the paddings used here).
+pub fn output_side(n: usize) -> usize {
+    let mut n = n;
+    for _ in 0..5 {
+        n = if n == 0 { 0 } else { (n - 1) / 2 + 1 };
+    }
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::pytorch_param_count;
+
+    #[test]
+    fn torchvision_parameter_counts_without_fc() {
+        // torchvision's totals with fc: resnet18 11_689_512, resnet34 21_797_672, resnet50
+        // 25_557_032; fc is 512 * 1000 + 1000 (18/34) and 2048 * 1000 + 1000 (50). Burn
+        // initialises parameters lazily, so counting does not allocate the weights.
+        let device = Device::flex();
+        let cases = [
+            (ResNetConfig::resnet18(), 11_689_512 - 513_000),
+            (ResNetConfig::resnet34(), 21_797_672 - 513_000),
+            (ResNetConfig::resnet50(), 25_557_032 - 2_049_000),
+        ];
+        for (cfg, want) in cases {
+            let net = cfg.init(&device);
+            assert_eq!(pytorch_param_count(&net), want, "{cfg:?}");
+        }
+    }
+
+    #[test]
+    fn output_stride_32() {
+        let device = Device::flex();
+        let net = ResNetConfig::new(BlockKind::Basic, [1, 1, 1, 1])
+            .with_width(8)
+            .init(&device);
+        let y = net.forward(Tensor::zeros([2, 3, 70, 64], &device));
+        assert_eq!(y.dims(), [2, 64, output_side(70), 2]);
+        assert_eq!(output_side(70), 3);
+        let net = ResNetConfig::new(BlockKind::Bottleneck, [1, 1, 1, 1])
+            .with_width(4)
+            .init(&device);
+        let y = net.forward(Tensor::zeros([1, 3, 64, 64], &device));
+        assert_eq!(y.dims(), [1, 128, 2, 2]);
+    }
+}

@@ -1,0 +1,111 @@
+//! Run-time backend choice. Burn 0.22 picks the backend through the `Device`; the model code
+//! is the same for all.
+//!
+//! * `flex`: Burn's pure-Rust CPU backend, the default (training and tests);
+//! * `ndarray`: the older CPU backend (deprecated upstream), kept as an independent
+//!   cross-check in tests;
+//! * `wgpu`: GPU through wgpu, only with the crate's `gpu` feature (slow to build).
+
+use burn::prelude::*;
+
+use crate::error::ModelError;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Backend {
+    Flex,
+    NdArray,
+    Wgpu,
+}
+
+impl Backend {
+    /// Parses `flex`, `ndarray` or `wgpu`.
+    pub fn parse(name: &str) -> Result<Self, ModelError> {
+        match name {
+            "flex" => Ok(Self::Flex),
+            "ndarray" => Ok(Self::NdArray),
+            "wgpu" => Ok(Self::Wgpu),
+            _ => Err(ModelError::Backend {
+                name: name.to_string(),
+                reason: "known backends: flex, ndarray, wgpu".into(),
+            }),
+        }
+    }
+
+    /// Inference device (no gradients).
+    pub fn device(self) -> Result<Device, ModelError> {
+        match self {
+            Self::Flex => Ok(Device::flex()),
+            #[allow(deprecated)] // burn-ndarray is deprecated upstream; kept as a cross-check
+            Self::NdArray => Ok(Device::ndarray()),
+            #[cfg(feature = "gpu")]
+            Self::Wgpu => Ok(Device::wgpu(Default::default())),
+            #[cfg(not(feature = "gpu"))]
+            Self::Wgpu => Err(ModelError::Backend {
+                name: "wgpu".into(),
+                reason: "built without the `gpu` feature".into(),
+            }),
+        }
+    }
+
+    /// Training device: the same with autodiff.
+    pub fn training_device(self) -> Result<Device, ModelError> {
+        Ok(self.device()?.autodiff())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::MotDetrConfig;
+    use crate::loss::matcher::to_f32;
+    use crate::motdetr::MotDetr;
+    use burn::store::{ModuleSnapshot, SafetensorsStore};
+
+    /// The same tiny network (weights copied through a safetensors round trip in memory)
+    /// gives the same outputs on flex and ndarray.
+    #[test]
+    fn flex_and_ndarray_agree_on_a_tiny_model() {
+        let cfg = MotDetrConfig::preset("tiny-3d").unwrap().with_num_ids(3);
+        let flex = Backend::Flex.device().unwrap();
+        let nd = Backend::NdArray.device().unwrap();
+        let model_flex = cfg.init(&flex);
+        let mut save = SafetensorsStore::from_bytes(None);
+        model_flex.save_into(&mut save).unwrap();
+        let bytes = save.get_bytes().unwrap();
+        let mut model_nd: MotDetr = cfg.init(&nd);
+        let result = model_nd
+            .load_from(&mut SafetensorsStore::from_bytes(Some(bytes)))
+            .unwrap();
+        assert!(
+            result.missing.is_empty() && result.errors.is_empty(),
+            "{result}"
+        );
+
+        let input: Vec<f32> = (0..3 * 64 * 64)
+            .map(|i| ((i * 31) % 97) as f32 / 97.0)
+            .collect();
+        let run = |m: &MotDetr, d: &Device| {
+            let x = Tensor::<4>::from_data(TensorData::new(input.clone(), [1, 3, 64, 64]), d);
+            let o = m.forward(x.clone(), Some(x.flip([3])));
+            [to_f32(o.logits), to_f32(o.boxes), to_f32(o.embeddings)]
+        };
+        let a = run(&model_flex, &flex);
+        let b = run(&model_nd, &nd);
+        for (x, y) in a.iter().zip(&b) {
+            let worst = x
+                .iter()
+                .zip(y)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0f32, f32::max);
+            assert!(worst < 1e-4, "max difference {worst}");
+        }
+    }
+
+    #[test]
+    fn names_parse() {
+        assert_eq!(Backend::parse("flex").unwrap(), Backend::Flex);
+        assert!(Backend::parse("cuda").is_err());
+        #[cfg(not(feature = "gpu"))]
+        assert!(Backend::Wgpu.device().is_err());
+    }
+}

@@ -1,0 +1,233 @@
+//! Network configuration and the named presets.
+//!
+//! | preset     | input     | backbone(s)        | C   | d_model | heads | FFN  | layers (enc + dec) | queries |
+//! |------------|-----------|--------------------|-----|---------|-------|------|--------------------|---------|
+//! | `paper-3d` | RGB + XYZ | 2 x ResNet34       | 128 | 256     | 8     | 2048 | 6 + 6              | 30      |
+//! | `paper-2d` | RGB       | 1 x ResNet34       | -   | 256     | 8     | 2048 | 6 + 6              | 30      |
+//! | `tiny-3d`  | RGB + XYZ | 2 x ResNet-10/16   | 32  | 64      | 4     | 128  | 2 + 2              | 10      |
+//! | `tiny-2d`  | RGB       | 1 x ResNet-10/16   | -   | 64      | 4     | 128  | 2 + 2              | 10      |
+//!
+//! **Layers.** The paper's text says 3 encoder + 3 decoder layers; the authors' training
+//! script defaults to 6 + 6, and the paper's parameter table (transformer 18 M) matches
+//! 6 + 6 (3 + 3 gives about 9 M). The paper presets follow the code and the table (6 + 6);
+//! set [`MotDetrConfig::layers`] to 3 to follow the text.
+//!
+//! **Tiny.** "ResNet-10/16" is ResNet18's basic-block layout with one block per stage
+//! (`[1, 1, 1, 1]`, i.e. ResNet-10) at a quarter of the width (16 instead of 64), so the
+//! stride-32 map has 128 channels. About 0.3 M parameters per backbone; meant for CPU
+//! training on small images and for tests, not for the paper's numbers.
+//!
+//! Both variants keep the transformer the same size: 3D projects each 512-channel map to
+//! `C` and concatenates (`2C`), 2D projects its one map to `2C` directly.
+
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::backbone::{BlockKind, ResNetConfig};
+use crate::error::ModelError;
+use crate::transformer::TransformerConfig;
+
+/// Which images the network reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum InputKind {
+    /// MOT-DETR-2D: the colour image only.
+    Rgb,
+    /// MOT-DETR-3D: the colour image and the normalised XYZ image, one backbone each.
+    RgbXyz,
+}
+
+impl InputKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rgb => "2d",
+            Self::RgbXyz => "3d",
+        }
+    }
+}
+
+/// Everything needed to build a [`crate::MotDetr`]. Saved as JSON next to every checkpoint.
+#[derive(Config, Debug)]
+pub struct MotDetrConfig {
+    /// 2D (RGB) or 3D (RGB + XYZ).
+    pub input: InputKind,
+    /// Backbone architecture (both backbones of the 3D variant share it).
+    pub backbone: ResNetConfig,
+    /// `C`: channels of each branch after the 1x1 projection; `d_model = 2C`.
+    pub fusion_channels: usize,
+    /// Attention heads.
+    pub n_heads: usize,
+    /// Feed-forward hidden width.
+    pub d_ff: usize,
+    /// Encoder layers and, equally, decoder layers (paper text: 3; code and table: 6).
+    pub layers: usize,
+    /// Number of object queries `N`.
+    pub num_queries: usize,
+    /// Transformer dropout.
+    #[config(default = 0.1)]
+    pub dropout: f64,
+    /// Object classes without background.
+    #[config(default = 1)]
+    pub num_classes: usize,
+    /// Re-ID embedding width.
+    #[config(default = 128)]
+    pub reid_dim: usize,
+    /// Identities of the training set (size of the ID classifier).
+    #[config(default = 1000)]
+    pub num_ids: usize,
+    /// Heads on every decoder layer and DETR's auxiliary losses (off in the paper presets).
+    #[config(default = false)]
+    pub aux_loss: bool,
+    /// Initial `s_det` of the uncertainty weighting (FairMOT: -1.85).
+    #[config(default = -1.85)]
+    pub s_det_init: f64,
+    /// Initial `s_id` of the uncertainty weighting (FairMOT: -1.05).
+    #[config(default = -1.05)]
+    pub s_id_init: f64,
+}
+
+/// Names accepted by [`MotDetrConfig::preset`].
+pub const PRESETS: [&str; 4] = ["paper-3d", "paper-2d", "tiny-3d", "tiny-2d"];
+
+impl MotDetrConfig {
+    /// A named preset (see the module docs for the table).
+    pub fn preset(name: &str) -> Result<Self, ModelError> {
+        let paper = |input| Self::new(input, ResNetConfig::resnet34(), 128, 8, 2048, 6, 30);
+        let tiny = |input| {
+            Self::new(
+                input,
+                ResNetConfig::new(BlockKind::Basic, [1, 1, 1, 1]).with_width(16),
+                32,
+                4,
+                128,
+                2,
+                10,
+            )
+        };
+        match name {
+            "paper-3d" => Ok(paper(InputKind::RgbXyz)),
+            "paper-2d" => Ok(paper(InputKind::Rgb)),
+            "tiny-3d" => Ok(tiny(InputKind::RgbXyz)),
+            "tiny-2d" => Ok(tiny(InputKind::Rgb)),
+            _ => Err(ModelError::UnknownPreset {
+                name: name.to_string(),
+                known: PRESETS.join(", "),
+            }),
+        }
+    }
+
+    /// Token width of the transformer, `2C`.
+    pub fn d_model(&self) -> usize {
+        2 * self.fusion_channels
+    }
+
+    /// The transformer's part of the configuration.
+    pub fn transformer(&self) -> TransformerConfig {
+        TransformerConfig::new(
+            self.d_model(),
+            self.n_heads,
+            self.d_ff,
+            self.layers,
+            self.layers,
+        )
+        .with_dropout(self.dropout)
+    }
+
+    /// Checks the sizes that Burn would otherwise reject with a panic.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |field, message: String| Err(ModelError::Config { field, message });
+        if self.fusion_channels == 0 {
+            return bad("fusion_channels", "must be positive".into());
+        }
+        if self.n_heads == 0 || self.d_model() % self.n_heads != 0 {
+            return bad(
+                "n_heads",
+                format!(
+                    "d_model {} must be a multiple of n_heads {}",
+                    self.d_model(),
+                    self.n_heads
+                ),
+            );
+        }
+        if self.d_model() % 4 != 0 {
+            // d_model / 2 sine features per axis, in sin/cos pairs.
+            return bad(
+                "fusion_channels",
+                format!("2C = {} must be a multiple of 4", self.d_model()),
+            );
+        }
+        if self.num_queries == 0 {
+            return bad("num_queries", "must be positive".into());
+        }
+        if self.layers == 0 {
+            return bad("layers", "must be positive".into());
+        }
+        if self.backbone.width == 0 || self.backbone.layers.contains(&0) {
+            return bad(
+                "backbone",
+                "every stage needs a positive width and at least one block".into(),
+            );
+        }
+        if self.num_classes == 0 || self.reid_dim == 0 || self.num_ids == 0 {
+            return bad("num_classes/reid_dim/num_ids", "must be positive".into());
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad("dropout", format!("{} is not in [0, 1)", self.dropout));
+        }
+        Ok(())
+    }
+
+    /// Reads a config JSON (as written next to a checkpoint).
+    pub fn load_json(path: &std::path::Path) -> Result<Self, ModelError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let cfg: Self = serde_json::from_str(&text).map_err(|source| ModelError::Json {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Writes the config JSON atomically (`<path>.tmp`, then rename).
+    pub fn save_json(&self, path: &std::path::Path) -> Result<(), ModelError> {
+        let text = serde_json::to_string_pretty(self).map_err(|source| ModelError::Json {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        crate::checkpoint::write_atomically(path, text.as_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_round_trip_through_json() {
+        for name in PRESETS {
+            let cfg = MotDetrConfig::preset(name).unwrap();
+            cfg.validate().unwrap();
+            let json = serde_json::to_string(&cfg).unwrap();
+            let back: MotDetrConfig = serde_json::from_str(&json).unwrap();
+            assert_eq!(serde_json::to_string(&back).unwrap(), json, "{name}");
+        }
+        assert!(matches!(
+            MotDetrConfig::preset("paper-4d"),
+            Err(ModelError::UnknownPreset { .. })
+        ));
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let mut cfg = MotDetrConfig::preset("tiny-2d").unwrap();
+        cfg.n_heads = 5;
+        match cfg.validate() {
+            Err(ModelError::Config {
+                field: "n_heads", ..
+            }) => {}
+            other => panic!("{other:?}"),
+        }
+    }
+}

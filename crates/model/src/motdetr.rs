@@ -1,0 +1,201 @@
+//! The MOT-DETR network: backbone(s) -> 1x1 projection(s) -> sine positions -> transformer ->
+//! heads.
+//!
+//! ```text
+//! rgb [B, 3, H, W] -> ResNet -> [B, 512, h, w] -> 1x1 conv -> [B, C, h, w] --+
+//! xyz [B, 3, H, W] -> ResNet -> [B, 512, h, w] -> 1x1 conv -> [B, C, h, w] --+-> concat [B, 2C, h, w]
+//!   (2D variant: one branch, 1x1 conv to 2C)
+//! flatten -> [B, h*w, 2C] + sine positions -> encoder -> memory
+//! queries [N, 2C] -> decoder(memory) -> [B, N, 2C] -> class / box / re-ID (/ ID) heads
+//! ```
+//! `h = ceil(H / 32)`, `w = ceil(W / 32)`.
+
+use burn::module::{Module, Param};
+use burn::nn::Initializer;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::prelude::*;
+
+use crate::backbone::ResNet;
+use crate::config::{InputKind, MotDetrConfig};
+use crate::heads::{HeadOutputs, Heads, HeadsConfig};
+use crate::position::SinePositionConfig;
+use crate::transformer::Transformer;
+
+/// FairMOT's learnable task weights `s_det`, `s_id` (log-variances).
+#[derive(Module, Debug)]
+pub struct TaskUncertainty {
+    /// `[1]`
+    pub s_det: Param<Tensor<1>>,
+    /// `[1]`
+    pub s_id: Param<Tensor<1>>,
+}
+
+/// The network. Build it with [`MotDetrConfig::init`].
+#[derive(Module, Debug)]
+pub struct MotDetr {
+    pub rgb_backbone: ResNet,
+    /// Present in the 3D variant only.
+    pub xyz_backbone: Option<ResNet>,
+    /// 1x1 conv `512 -> C` (3D) or `512 -> 2C` (2D).
+    pub rgb_proj: Conv2d,
+    /// 1x1 conv `512 -> C` (3D only).
+    pub xyz_proj: Option<Conv2d>,
+    pub transformer: Transformer,
+    /// `[N, 2C]` learnable object queries, the decoder's input.
+    pub queries: Param<Tensor<2>>,
+    pub heads: Heads,
+    pub uncertainty: TaskUncertainty,
+    /// `2C`.
+    pub d_model: usize,
+    /// Whether every decoder layer gets heads (auxiliary losses).
+    pub aux_loss: bool,
+}
+
+/// Network outputs for a batch.
+#[derive(Debug, Clone)]
+pub struct MotDetrOutput {
+    /// `[B, N, classes + 1]` class logits of the last decoder layer, background last.
+    pub logits: Tensor<3>,
+    /// `[B, N, 4]` normalised `(cx, cy, w, h)` of the last layer.
+    pub boxes: Tensor<3>,
+    /// `[B, N, reid_dim]` re-ID embeddings.
+    pub embeddings: Tensor<3>,
+    /// `[B, N, num_ids]` identity logits (training only).
+    pub id_logits: Tensor<3>,
+    /// Class and box predictions of the earlier decoder layers (empty without `aux_loss`).
+    pub aux: Vec<HeadOutputs>,
+}
+
+impl MotDetrConfig {
+    /// Builds the network with Kaiming-initialised backbones (no pre-trained weights; see
+    /// [`crate::import`] for ImageNet weights). Call [`MotDetrConfig::validate`] first for a
+    /// readable error instead of a Burn panic on inconsistent sizes.
+    pub fn init(&self, device: &Device) -> MotDetr {
+        let c = self.fusion_channels;
+        let feat = self.backbone.out_channels();
+        let proj = |out: usize| {
+            // DETR's `input_proj` is a plain nn.Conv2d with bias (PyTorch default init).
+            Conv2dConfig::new([feat, out], [1, 1]).init(device)
+        };
+        let (xyz_backbone, xyz_proj, rgb_out) = match self.input {
+            InputKind::RgbXyz => (Some(self.backbone.init(device)), Some(proj(c)), c),
+            InputKind::Rgb => (None, None, 2 * c),
+        };
+        let d = self.d_model();
+        MotDetr {
+            rgb_backbone: self.backbone.init(device),
+            xyz_backbone,
+            rgb_proj: proj(rgb_out),
+            xyz_proj,
+            transformer: self.transformer().init(device),
+            // nn.Embedding's N(0, 1).
+            queries: Initializer::Normal {
+                mean: 0.0,
+                std: 1.0,
+            }
+            .init([self.num_queries, d], device),
+            heads: HeadsConfig::new(d, self.num_classes, self.reid_dim, self.num_ids).init(device),
+            uncertainty: TaskUncertainty {
+                s_det: Initializer::Constant {
+                    value: self.s_det_init,
+                }
+                .init([1], device),
+                s_id: Initializer::Constant {
+                    value: self.s_id_init,
+                }
+                .init([1], device),
+            },
+            d_model: d,
+            aux_loss: self.aux_loss,
+        }
+    }
+}
+
+impl MotDetr {
+    /// Whether the network reads an XYZ image.
+    pub fn is_3d(&self) -> bool {
+        self.xyz_backbone.is_some()
+    }
+
+    /// Fused image tokens before the positional encoding: `[B, 2C, h, w]`.
+    ///
+    /// `xyz` is required for the 3D variant and ignored by the 2D one. Shapes are the
+    /// caller's responsibility here (the [`crate::Detector`] checks them).
+    pub fn features(&self, rgb: Tensor<4>, xyz: Option<Tensor<4>>) -> Tensor<4> {
+        let rgb = self.rgb_proj.forward(self.rgb_backbone.forward(rgb));
+        match (&self.xyz_backbone, &self.xyz_proj, xyz) {
+            (Some(bb), Some(proj), Some(xyz)) => {
+                let xyz = proj.forward(bb.forward(xyz));
+                Tensor::cat(vec![rgb, xyz], 1)
+            }
+            (Some(_), _, None) => panic!("MotDetr::features: the 3D variant needs an XYZ image"),
+            _ => rgb,
+        }
+    }
+
+    /// Full forward pass.
+    ///
+    /// * `rgb`: `[B, 3, H, W]` in `[0, 1]` (no ImageNet mean/std, as in the reference code);
+    /// * `xyz`: `[B, 3, H, W]` normalised point cloud (3D variant), `None` for 2D.
+    ///
+    /// This is the raw network: it panics (inside Burn) on inconsistent shapes or a 3D model
+    /// without XYZ. [`crate::Detector::detect`] and [`crate::train::Trainer::step`] check
+    /// their input and return errors instead.
+    pub fn forward(&self, rgb: Tensor<4>, xyz: Option<Tensor<4>>) -> MotDetrOutput {
+        let device = rgb.device();
+        let features = self.features(rgb, xyz);
+        let [b, d, h, w] = features.dims();
+        // [B, d, h, w] -> [B, h*w, d], token t = y * w + x.
+        let tokens = features.flatten::<3>(2, 3).swap_dims(1, 2);
+        let pos = SinePositionConfig::new(d).tensor(h, w, &device);
+        let src = tokens + pos;
+        let n = self.queries.dims()[0];
+        let queries = self.queries.val().unsqueeze_dim::<3>(0).expand([b, n, d]);
+        let mut layers = self.transformer.forward(src, queries, self.aux_loss);
+        let hs = layers.pop().expect("at least one decoder layer");
+        let aux = layers.into_iter().map(|l| self.heads.detect(l)).collect();
+        let HeadOutputs { logits, boxes } = self.heads.detect(hs.clone());
+        let embeddings = self.heads.embed(hs);
+        let id_logits = self.heads.classify_ids(embeddings.clone());
+        MotDetrOutput {
+            logits,
+            boxes,
+            embeddings,
+            id_logits,
+            aux,
+        }
+    }
+
+    /// The backbones, the part counted as "CNN" in the paper's parameter table.
+    pub fn backbones(&self) -> impl Iterator<Item = &ResNet> {
+        std::iter::once(&self.rgb_backbone).chain(self.xyz_backbone.as_ref())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn output_shapes_tiny_3d_and_2d() {
+        let device = Device::flex();
+        for (name, with_xyz) in [("tiny-3d", true), ("tiny-2d", false)] {
+            let cfg = MotDetrConfig::preset(name)
+                .unwrap()
+                .with_num_ids(7)
+                .with_aux_loss(true);
+            let model = cfg.init(&device);
+            let rgb =
+                Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+            let xyz = with_xyz.then(|| rgb.clone());
+            let out = model.forward(rgb, xyz);
+            assert_eq!(out.logits.dims(), [2, 10, 2]);
+            assert_eq!(out.boxes.dims(), [2, 10, 4]);
+            assert_eq!(out.embeddings.dims(), [2, 10, 128]);
+            assert_eq!(out.id_logits.dims(), [2, 10, 7]);
+            assert_eq!(out.aux.len(), 1);
+            let b = out.boxes.into_data().try_to_vec::<f32>().unwrap();
+            assert!(b.iter().all(|v| (0.0..=1.0).contains(v)));
+        }
+    }
+}

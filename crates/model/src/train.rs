@@ -1,0 +1,352 @@
+//! Training: AdamW with the backbones at a tenth of the learning rate, step decay, and
+//! resumable checkpoints.
+//!
+//! Reference recipe (reference-implementation.md): AdamW, lr 1e-4, backbones 1e-5, weight
+//! decay 1e-4, learning rate x0.5 at iterations 30k, 50k, 70k, 90k. The data side (loading,
+//! augmentation, multi-scale batches) is the caller's: a [`Batch`] is already tensors and
+//! targets.
+//!
+//! A checkpoint folder holds `model.bpk` + `config.json` (see [`crate::checkpoint`]),
+//! `optimizer.bin` (AdamW moments) and `train_state.json` (iteration and training config).
+//! It is written whole into `<dir>.tmp` and then swapped in by renames (`<dir>` ->
+//! `<dir>.old`, `<dir>.tmp` -> `<dir>`, remove `<dir>.old`), so an interrupted save leaves the
+//! previous checkpoint readable (loading falls back to `<dir>.old`).
+
+use std::path::{Path, PathBuf};
+
+use burn::module::list_param_ids;
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer, OptimizerRecord};
+use burn::prelude::*;
+use burn::tensor::Bytes;
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::{load_checkpoint, save_checkpoint, write_atomically};
+use crate::config::MotDetrConfig;
+use crate::error::ModelError;
+use crate::loss::{ImageTargets, LossConfig, LossParts};
+use crate::motdetr::MotDetr;
+
+/// Optimiser and schedule.
+#[derive(Config, Debug)]
+pub struct TrainConfig {
+    /// Learning rate of everything but the backbones.
+    #[config(default = 1e-4)]
+    pub lr: f64,
+    /// Backbone learning rate as a fraction of `lr` (reference: 0.1).
+    #[config(default = 0.1)]
+    pub backbone_lr_factor: f64,
+    /// AdamW weight decay.
+    #[config(default = 1e-4)]
+    pub weight_decay: f64,
+    /// Iterations at which the learning rate is multiplied by `lr_gamma`.
+    #[config(default = "vec![30_000, 50_000, 70_000, 90_000]")]
+    pub lr_steps: Vec<usize>,
+    /// Step-decay factor.
+    #[config(default = 0.5)]
+    pub lr_gamma: f64,
+    /// Loss weights.
+    #[config(default = "LossConfig::new()")]
+    pub loss: LossConfig,
+}
+
+impl TrainConfig {
+    /// Learning rate (non-backbone) at `iteration` (0-based).
+    pub fn lr_at(&self, iteration: usize) -> f64 {
+        let decays = self.lr_steps.iter().filter(|&&s| iteration >= s).count();
+        self.lr * self.lr_gamma.powi(decays as i32)
+    }
+}
+
+/// One training batch: images of one size, targets per image.
+#[derive(Debug, Clone)]
+pub struct Batch {
+    /// `[B, 3, H, W]` RGB in `[0, 1]`.
+    pub rgb: Tensor<4>,
+    /// `[B, 3, H, W]` normalised XYZ (3D variant).
+    pub xyz: Option<Tensor<4>>,
+    pub targets: Vec<ImageTargets>,
+}
+
+impl Batch {
+    /// Shapes the network would otherwise panic on.
+    pub fn check(&self, needs_xyz: bool) -> Result<(), ModelError> {
+        let dims = self.rgb.dims();
+        if dims[1] != 3
+            || dims[2] < crate::inference::MIN_SIDE
+            || dims[3] < crate::inference::MIN_SIDE
+        {
+            return Err(ModelError::Shape {
+                what: "batch rgb",
+                expected: format!("[B, 3, H >= {0}, W >= {0}]", crate::inference::MIN_SIDE),
+                got: format!("{dims:?}"),
+            });
+        }
+        match &self.xyz {
+            None if needs_xyz => return Err(ModelError::MissingXyz { variant: "3d" }),
+            Some(x) if needs_xyz && x.dims() != dims => {
+                return Err(ModelError::Shape {
+                    what: "batch xyz",
+                    expected: format!("{dims:?} like rgb"),
+                    got: format!("{:?}", x.dims()),
+                });
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct TrainState {
+    iteration: usize,
+    train: TrainConfig,
+}
+
+const OPTIMIZER_FILE: &str = "optimizer.bin";
+const STATE_FILE: &str = "train_state.json";
+
+/// Model + optimiser + iteration counter.
+pub struct Trainer {
+    model: MotDetr,
+    config: MotDetrConfig,
+    train: TrainConfig,
+    optim: ModuleOptimizer,
+    iteration: usize,
+    device: Device,
+}
+
+impl Trainer {
+    /// A fresh run: Kaiming-initialised network on `device` (an autodiff device, e.g.
+    /// `Backend::Flex.training_device()`). Load ImageNet backbones into
+    /// [`Trainer::model_mut`] before the first step if wanted.
+    pub fn new(
+        config: MotDetrConfig,
+        train: TrainConfig,
+        device: Device,
+    ) -> Result<Self, ModelError> {
+        config.validate()?;
+        let model = config.init(&device);
+        Ok(Self::from_parts(model, config, train, 0, device))
+    }
+
+    fn from_parts(
+        model: MotDetr,
+        config: MotDetrConfig,
+        train: TrainConfig,
+        iteration: usize,
+        device: Device,
+    ) -> Self {
+        let optim = AdamWConfig::new()
+            .with_weight_decay(train.weight_decay as f32)
+            .init();
+        Self {
+            model,
+            config,
+            train,
+            optim,
+            iteration,
+            device,
+        }
+    }
+
+    pub fn model(&self) -> &MotDetr {
+        &self.model
+    }
+
+    pub fn model_mut(&mut self) -> &mut MotDetr {
+        &mut self.model
+    }
+
+    pub fn config(&self) -> &MotDetrConfig {
+        &self.config
+    }
+
+    /// Steps taken so far.
+    pub fn iteration(&self) -> usize {
+        self.iteration
+    }
+
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// Forward, loss, backward and one AdamW update; returns the loss before the update.
+    pub fn step(&mut self, batch: &Batch) -> Result<LossParts, ModelError> {
+        batch.check(self.model.is_3d())?;
+        let out = self.model.forward(batch.rgb.clone(), batch.xyz.clone());
+        let loss = self.train.loss.compute(&self.model, &out, &batch.targets)?;
+        if !loss.parts.total.is_finite() {
+            return Err(ModelError::NonFinite {
+                what: "training loss",
+                index: self.iteration,
+                value: loss.parts.total as f32,
+            });
+        }
+        let mut grads = loss.total.backward();
+        let backbone_ids: Vec<_> = self.model.backbones().flat_map(list_param_ids).collect();
+        let backbone = GradientsParams::from_params(&mut grads, &self.model, &backbone_ids);
+        let rest = GradientsParams::from_grads(grads, &self.model);
+        let lr = self.train.lr_at(self.iteration);
+        let model = self.model.clone();
+        let model = self
+            .optim
+            .step(lr * self.train.backbone_lr_factor, model, backbone);
+        self.model = self.optim.step(lr, model, rest);
+        self.iteration += 1;
+        Ok(loss.parts)
+    }
+
+    /// Writes a resumable checkpoint folder (see the module docs).
+    pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
+        let tmp = with_suffix(dir, ".tmp");
+        let old = with_suffix(dir, ".old");
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| ModelError::Io { path, source }
+        };
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+        }
+        save_checkpoint(&tmp, &self.model, &self.config)?;
+        let optim = self
+            .optim
+            .to_record()
+            .into_bytes()
+            .map_err(|e| ModelError::Weights {
+                path: tmp.join(OPTIMIZER_FILE),
+                message: e.to_string(),
+            })?;
+        write_atomically(&tmp.join(OPTIMIZER_FILE), &optim)?;
+        let state = TrainState {
+            iteration: self.iteration,
+            train: self.train.clone(),
+        };
+        let json = serde_json::to_string_pretty(&state).map_err(|source| ModelError::Json {
+            path: tmp.join(STATE_FILE),
+            source,
+        })?;
+        write_atomically(&tmp.join(STATE_FILE), json.as_bytes())?;
+        if dir.exists() {
+            if old.exists() {
+                std::fs::remove_dir_all(&old).map_err(io(&old))?;
+            }
+            std::fs::rename(dir, &old).map_err(io(dir))?;
+        }
+        std::fs::rename(&tmp, dir).map_err(io(dir))?;
+        if old.exists() {
+            std::fs::remove_dir_all(&old).map_err(io(&old))?;
+        }
+        Ok(())
+    }
+
+    /// Resumes from a checkpoint folder written by [`Trainer::save`] (or `<dir>.old` when a
+    /// save was interrupted between its renames).
+    pub fn resume(dir: &Path, device: Device) -> Result<Self, ModelError> {
+        let dir = if !dir.exists() && with_suffix(dir, ".old").exists() {
+            with_suffix(dir, ".old")
+        } else {
+            dir.to_path_buf()
+        };
+        let (model, config) = load_checkpoint(&dir, &device)?;
+        let state_path = dir.join(STATE_FILE);
+        let text = std::fs::read_to_string(&state_path).map_err(|source| ModelError::Io {
+            path: state_path.clone(),
+            source,
+        })?;
+        let state: TrainState = serde_json::from_str(&text).map_err(|source| ModelError::Json {
+            path: state_path.clone(),
+            source,
+        })?;
+        let mut trainer = Self::from_parts(model, config, state.train, state.iteration, device);
+        let optim_path = dir.join(OPTIMIZER_FILE);
+        let bytes = std::fs::read(&optim_path).map_err(|source| ModelError::Io {
+            path: optim_path.clone(),
+            source,
+        })?;
+        let record = OptimizerRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(|e| {
+            ModelError::Weights {
+                path: optim_path,
+                message: e.to_string(),
+            }
+        })?;
+        trainer.optim = trainer.optim.load_record(record);
+        Ok(trainer)
+    }
+}
+
+fn with_suffix(dir: &Path, suffix: &str) -> PathBuf {
+    let mut s = dir.as_os_str().to_owned();
+    s.push(suffix);
+    PathBuf::from(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Distribution;
+    use motdetr_geometry::BoxCxcywh;
+
+    fn batch(device: &Device) -> Batch {
+        let rgb = Tensor::<4>::random([2, 3, 64, 64], Distribution::Default, device);
+        Batch {
+            xyz: None,
+            rgb,
+            targets: vec![
+                ImageTargets {
+                    boxes: vec![BoxCxcywh::new(0.3, 0.4, 0.2, 0.3)],
+                    classes: vec![0],
+                    ids: vec![Some(0)],
+                },
+                ImageTargets {
+                    boxes: vec![BoxCxcywh::new(0.6, 0.5, 0.3, 0.3)],
+                    classes: vec![0],
+                    ids: vec![Some(1)],
+                },
+            ],
+        }
+    }
+
+    #[test]
+    fn schedule_steps_down() {
+        let t = TrainConfig::new();
+        assert_eq!(t.lr_at(0), 1e-4);
+        assert_eq!(t.lr_at(30_000), 5e-5);
+        assert_eq!(t.lr_at(95_000), 1e-4 / 16.0);
+    }
+
+    #[test]
+    fn overfits_one_batch_and_resumes_identically() {
+        let device = Device::flex().autodiff();
+        let cfg = MotDetrConfig::preset("tiny-2d")
+            .unwrap()
+            .with_num_ids(2)
+            .with_dropout(0.0);
+        let mut trainer =
+            Trainer::new(cfg, TrainConfig::new().with_lr(1e-3), device.clone()).unwrap();
+        let b = batch(&device);
+        let first = trainer.step(&b).unwrap().total;
+        for _ in 0..14 {
+            trainer.step(&b).unwrap();
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let ckpt = dir.path().join("ckpt");
+        trainer.save(&ckpt).unwrap();
+        trainer.save(&ckpt).unwrap(); // overwriting an existing checkpoint works
+        let mut resumed = Trainer::resume(&ckpt, device.clone()).unwrap();
+        assert_eq!(resumed.iteration(), 15);
+        let a = trainer.step(&b).unwrap();
+        let r = resumed.step(&b).unwrap();
+        assert!((a.total - r.total).abs() < 1e-5, "{a:?} vs {r:?}");
+        let a = trainer.step(&b).unwrap();
+        let r = resumed.step(&b).unwrap();
+        assert!(
+            (a.total - r.total).abs() < 1e-4,
+            "after a resumed step: {a:?} vs {r:?}"
+        );
+        assert!(
+            a.total < first,
+            "loss did not go down: {first} -> {}",
+            a.total
+        );
+    }
+}

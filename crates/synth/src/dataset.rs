@@ -1,0 +1,310 @@
+//! Generating a synthetic dataset: plants -> scenes -> viewpoints -> renders -> ground truth,
+//! written through the data crate's [`DatasetWriter`] (RGB PNG, 16-bit depth PNG, binary
+//! PCD in the camera frame with the pose as `VIEWPOINT`, camera JSON, COCO with `seq` =
+//! plant name and `track_id`).
+//!
+//! Seeds: plant `p` is generated from `mix_seed(seed, p)`; its views, lights and background
+//! plants from seeds derived from that, so a dataset is reproducible byte for byte and a
+//! plant's views do not change when more plants are added.
+//! Splits follow the data crate's convention ([`SplitPlan`]): whole test plants, and a
+//! seeded val fraction of each pool plant's views.
+//!
+//! Views are rendered and written in parallel (rayon); the writer is thread-safe and sorts
+//! by name, so the output does not depend on the thread count. Nothing is written before
+//! every input is checked; a failure half-way leaves the folder without its manifest
+//! (`dataset.json`), which readers refuse as incomplete.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use motdetr_data::split::{SplitPlan, mix_seed};
+use motdetr_data::{
+    CaptureKind, DataError, DatasetWriter, DepthMap, Manifest, RgbImage, SeqId, Split, ViewAnnotation, ViewRecord,
+    WriterOptions,
+};
+use motdetr_geometry::{Intrinsics, PoseError};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::ground_truth::{DropRule, TomatoTruth, tomato_truths};
+use crate::params::PlantParams;
+use crate::plant::Plant;
+use crate::render::{Frame, RenderOptions, render};
+use crate::scene::Scene;
+use crate::shading::Lighting;
+use crate::viewpoints::{RandomViews, RobotPath, Viewpoint};
+
+/// Which viewpoints to render.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraMode {
+    /// The paper's random 5-DoF views ([`RandomViews`]).
+    Random,
+    /// Robot-like planar grids at 0.4 m and 0.6 m ([`RobotPath`]).
+    Robot,
+}
+
+/// Why generation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    #[error("invalid setting `{field}`: {message}")]
+    Config { field: &'static str, message: String },
+    #[error(transparent)]
+    Data(#[from] DataError),
+    #[error("viewpoint of plant {plant}: {source}")]
+    Pose {
+        plant: String,
+        #[source]
+        source: PoseError,
+    },
+}
+
+/// Everything that defines a generated dataset.
+#[derive(Debug, Clone)]
+pub struct GenerateConfig {
+    pub plants: usize,
+    pub views_per_plant: usize,
+    pub seed: u64,
+    pub camera: CameraMode,
+    pub intrinsics: Intrinsics,
+    pub background_plants: usize,
+    pub params: PlantParams,
+    pub render: RenderOptions,
+    pub drop_rule: DropRule,
+    /// Number of test plants (the paper: 5 of 50).
+    pub test_plants: usize,
+    /// Share of each pool plant's views that go to val (the paper: 0.05).
+    pub val_fraction: f64,
+    /// Write PCD files (the real data's format; 8.3 MB a view at 960 x 540).
+    pub pcd: bool,
+    /// Replace an existing dataset folder.
+    pub overwrite: bool,
+    pub random_views: RandomViews,
+    pub robot_path: RobotPath,
+}
+
+impl GenerateConfig {
+    /// The paper's settings for `plants` x `views` at the L515 resolution: random views,
+    /// three background plants, a tenth of the plants (at least one when there are two or
+    /// more) for test, 5 % val.
+    pub fn new(plants: usize, views_per_plant: usize, seed: u64) -> Self {
+        let intrinsics = Intrinsics::realsense_l515_960x540();
+        Self {
+            plants,
+            views_per_plant,
+            seed,
+            camera: CameraMode::Random,
+            intrinsics,
+            background_plants: 3,
+            params: PlantParams::default(),
+            render: RenderOptions::default(),
+            drop_rule: DropRule::for_image(intrinsics.width(), intrinsics.height()),
+            test_plants: default_test_plants(plants),
+            val_fraction: motdetr_data::split::SYNTHETIC_VAL_FRACTION,
+            pcd: true,
+            overwrite: false,
+            random_views: RandomViews::default(),
+            robot_path: RobotPath::default(),
+        }
+    }
+
+    fn validate(&self) -> Result<(), SynthError> {
+        let bad = |field, message: String| Err(SynthError::Config { field, message });
+        if self.plants == 0 {
+            return bad("plants", "must be at least 1".into());
+        }
+        if self.views_per_plant == 0 {
+            return bad("views", "must be at least 1".into());
+        }
+        if self.test_plants > self.plants {
+            return bad("test_plants", format!("{} test plants but only {} plants", self.test_plants, self.plants));
+        }
+        if !(0.0..=1.0).contains(&self.val_fraction) {
+            return bad("val_fraction", format!("{} is not in [0, 1]", self.val_fraction));
+        }
+        if !(self.render.max_depth.is_finite() && self.render.max_depth > 0.0) {
+            return bad("max_depth", format!("{} must be finite and > 0", self.render.max_depth));
+        }
+        let rv = &self.random_views;
+        if !(rv.radius[0] > 0.0 && rv.radius[0] <= rv.radius[1] && rv.height[0] <= rv.height[1]) {
+            return bad("random_views", format!("radius {:?} / height {:?} are not increasing ranges", rv.radius, rv.height));
+        }
+        Ok(())
+    }
+}
+
+/// A tenth of the plants for test, at least one when there are two or more.
+pub fn default_test_plants(plants: usize) -> usize {
+    if plants < 2 { 0 } else { ((plants as f64) / 10.0).round().max(1.0) as usize }
+}
+
+/// What was written.
+#[derive(Debug, Clone)]
+pub struct GenerateSummary {
+    pub manifest: Manifest,
+    pub views: usize,
+    /// Annotated tomatoes over all views.
+    pub annotations: usize,
+    /// Distinct tomatoes over all plants.
+    pub tomatoes: usize,
+    pub bytes_on_disk: u64,
+    pub seconds: f64,
+}
+
+/// Name of plant `p` (also its COCO `seq`).
+pub fn plant_name(p: usize) -> String {
+    format!("plant_{p:03}")
+}
+
+/// One rendered, annotated view before it is written.
+pub struct RenderedView {
+    pub viewpoint: Viewpoint,
+    pub frame: Frame,
+    pub truths: Vec<TomatoTruth>,
+}
+
+/// The views of plant `p` of the config (poses only).
+pub fn plant_viewpoints(cfg: &GenerateConfig, p: usize) -> Result<Vec<Viewpoint>, SynthError> {
+    let seed = mix_seed(cfg.seed, p as u64);
+    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 0x7669_6577));
+    let err = |source| SynthError::Pose {
+        plant: plant_name(p),
+        source,
+    };
+    match cfg.camera {
+        CameraMode::Random => cfg.random_views.sample_n(cfg.views_per_plant, &mut rng).map_err(err),
+        CameraMode::Robot => {
+            let mut path = cfg.robot_path.clone();
+            path.azimuth = rng.random::<f64>() * std::f64::consts::TAU;
+            path.views(cfg.views_per_plant).map_err(err)
+        }
+    }
+}
+
+/// Renders view `v` of a plant's scene (light seeded by plant and view).
+pub fn render_view(cfg: &GenerateConfig, scene: &Scene, p: usize, v: usize, viewpoint: &Viewpoint) -> RenderedView {
+    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(mix_seed(cfg.seed, p as u64), 0x6c69_6768_7400_0000 + v as u64));
+    let light = Lighting::random(&mut rng);
+    let frame = render(scene, &cfg.intrinsics, &viewpoint.pose, &light, &cfg.render);
+    let truths = tomato_truths(&frame, scene, &cfg.intrinsics, &viewpoint.pose);
+    RenderedView {
+        viewpoint: *viewpoint,
+        frame,
+        truths,
+    }
+}
+
+/// Generates the dataset into `dir`. `progress(done_views, total_views)` is called after
+/// each written view (from worker threads).
+pub fn generate(dir: &Path, cfg: &GenerateConfig, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<GenerateSummary, SynthError> {
+    let start = std::time::Instant::now();
+    cfg.validate()?;
+    // Every viewpoint first: a degenerate pose is an error before any file exists.
+    let viewpoints: Vec<Vec<Viewpoint>> = (0..cfg.plants).map(|p| plant_viewpoints(cfg, p)).collect::<Result<_, _>>()?;
+    let names: Vec<String> = (0..cfg.plants).map(plant_name).collect();
+    let plan = SplitPlan::random(&names, cfg.test_plants, cfg.val_fraction, cfg.seed);
+    let mut options = WriterOptions::new("motdetr-synth");
+    options.description = Some(format!(
+        "{} synthetic plants x {} {} views, {}x{}, seed {}",
+        cfg.plants,
+        cfg.views_per_plant,
+        match cfg.camera {
+            CameraMode::Random => "random 5-DoF",
+            CameraMode::Robot => "robot-path",
+        },
+        cfg.intrinsics.width(),
+        cfg.intrinsics.height(),
+        cfg.seed
+    ));
+    if !cfg.pcd {
+        options.pcd = None;
+    }
+    options.overwrite = cfg.overwrite;
+    let writer = DatasetWriter::create(dir, options)?;
+    let total = cfg.plants * cfg.views_per_plant;
+    let done = AtomicUsize::new(0);
+    let annotations = AtomicUsize::new(0);
+    let mut tomatoes = 0;
+    for p in 0..cfg.plants {
+        let plant = Plant::generate(&cfg.params, mix_seed(cfg.seed, p as u64));
+        tomatoes += plant.num_tomatoes();
+        let scene = Scene::greenhouse(&plant, &cfg.params, cfg.background_plants);
+        let splits = plan.splits_for_plant(&names[p], cfg.views_per_plant);
+        viewpoints[p].par_iter().enumerate().try_for_each(|(v, vp)| -> Result<(), SynthError> {
+            let rendered = render_view(cfg, &scene, p, v, vp);
+            let record = view_record(cfg, &names[p], v, splits[v], rendered)?;
+            annotations.fetch_add(record.annotations.len(), Ordering::Relaxed);
+            writer.add_view(&record)?;
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+            Ok(())
+        })?;
+    }
+    let manifest = writer.finish()?;
+    Ok(GenerateSummary {
+        views: manifest.num_views,
+        annotations: annotations.into_inner(),
+        tomatoes,
+        manifest,
+        bytes_on_disk: dir_size(dir),
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// The data crate's record of a rendered view.
+fn view_record(cfg: &GenerateConfig, plant: &str, v: usize, split: Split, r: RenderedView) -> Result<ViewRecord, SynthError> {
+    let (w, h) = (cfg.intrinsics.width(), cfg.intrinsics.height());
+    let invalid = |field: &'static str, message: String| SynthError::Config { field, message };
+    let rgb = RgbImage::new(w, h, r.frame.rgb).map_err(|m| invalid("rgb", m))?;
+    let depth = DepthMap::new(w, h, r.frame.depth).map_err(|m| invalid("depth", m))?;
+    let annotations = r
+        .truths
+        .iter()
+        .filter(|t| cfg.drop_rule.keeps(t))
+        .map(|t| {
+            let mut a = ViewAnnotation::tomato(t.track_id as i64, t.bbox);
+            a.area = Some(t.visible_pixels as f64);
+            a.visible_fraction = Some(t.visible_fraction.clamp(0.0, 1.0));
+            a.center_3d = Some(t.centre);
+            a.radius = Some(t.radius);
+            a
+        })
+        .collect();
+    let (seq, capture) = match r.viewpoint.path_distance {
+        Some(d) => (
+            Some(SeqId::Str(format!("{plant}_d{:02}", (d * 100.0).round() as i64))),
+            CaptureKind::RobotPath,
+        ),
+        None => (None, CaptureKind::Random5Dof),
+    };
+    Ok(ViewRecord {
+        name: format!("{plant}_{v:05}"),
+        plant: plant.to_string(),
+        split,
+        seq,
+        frame: Some(r.viewpoint.frame),
+        capture: Some(capture),
+        intrinsics: cfg.intrinsics,
+        pose: r.viewpoint.pose,
+        rgb,
+        depth: Some(depth),
+        cloud: None,
+        annotations,
+    })
+}
+
+/// Total size of the files under `dir` (bytes).
+pub fn dir_size(dir: &Path) -> u64 {
+    let mut total = 0;
+    let mut stack: Vec<PathBuf> = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&d) else { continue };
+        for e in entries.flatten() {
+            match e.metadata() {
+                Ok(m) if m.is_dir() => stack.push(e.path()),
+                Ok(m) => total += m.len(),
+                Err(_) => {}
+            }
+        }
+    }
+    total
+}

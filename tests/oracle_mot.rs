@@ -1,0 +1,176 @@
+//! The tracking metrics against TrackEval's own numbers.
+//!
+//! Every case folder under `<oracle>/metrics/` is run (discovered, not listed):
+//! * a single-sequence case holds `gt.txt`, `tracker.txt`, `meta.json` and
+//!   `expected.json` (`metrics` and `per_alpha` are TrackEval's COMBINED values);
+//! * a multi-sequence case has `sequences` in `expected.json` and the files of
+//!   each sequence in a sub-folder (`<case>/<seq>/gt.txt` + `tracker.txt`, or
+//!   TrackEval's layout `<case>/gt/<seq>/gt/gt.txt` + `<case>/tracker/<seq>.txt`);
+//!   the combined values and each sequence's raw values are checked.
+//!
+//! Every number of `metrics` and `per_alpha` is compared: integers exactly,
+//! floats within 1e-9 absolute. All mismatches of all cases are reported at once.
+
+use std::path::{Path, PathBuf};
+
+use motdetr_metrics::motchallenge::{self, MotRow};
+use motdetr_metrics::mot::{self, MotResult};
+use serde_json::Value;
+
+const TOLERANCE: f64 = 1e-9;
+
+fn read_json(path: &Path) -> Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// `num_frames` for a sequence from whatever the case provides: a number, or a
+/// `{seq: number}` map, in `meta.json` or `expected.json`; a per-sequence
+/// `meta.json` or `seqinfo.ini`.
+fn num_frames(case: &Path, seq: Option<&str>, meta: &Value, expected: &Value) -> Option<usize> {
+    let pick = |v: &Value| -> Option<usize> {
+        match (v, seq) {
+            (Value::Number(n), _) => n.as_u64().map(|n| n as usize),
+            (Value::Object(m), Some(s)) => m.get(s).and_then(Value::as_u64).map(|n| n as usize),
+            _ => None,
+        }
+    };
+    if let Some(s) = seq {
+        if let Some(n) = expected["sequences"][s]["num_frames"].as_u64() {
+            return Some(n as usize);
+        }
+        for dir in [case.join(s), case.join("gt").join(s)] {
+            let meta = dir.join("meta.json");
+            if meta.is_file() {
+                if let Some(n) = read_json(&meta)["num_frames"].as_u64() {
+                    return Some(n as usize);
+                }
+            }
+            let ini = dir.join("seqinfo.ini");
+            if ini.is_file() {
+                return Some(motchallenge::read_seqinfo(&ini).unwrap().seq_length);
+            }
+        }
+    }
+    pick(&meta["num_frames"]).or_else(|| pick(&expected["num_frames"]))
+}
+
+fn sequence_files(case: &Path, seq: &str) -> (PathBuf, PathBuf) {
+    let sub = case.join(seq);
+    if sub.join("gt.txt").is_file() {
+        return (sub.join("gt.txt"), sub.join("tracker.txt"));
+    }
+    let gt = case.join("gt").join(seq).join("gt").join("gt.txt");
+    for tracker_dir in ["tracker", "trackers", "tr"] {
+        let tr = case.join(tracker_dir).join(format!("{seq}.txt"));
+        if gt.is_file() && tr.is_file() {
+            return (gt, tr);
+        }
+    }
+    panic!("{}: no files found for sequence {seq}", case.display());
+}
+
+fn evaluate(gt: &Path, tracker: &Path, n: Option<usize>) -> MotResult {
+    let gt_rows: Vec<MotRow> = motchallenge::read_file(gt).unwrap();
+    let tr_rows: Vec<MotRow> = motchallenge::read_file(tracker).unwrap();
+    mot::evaluate_sequence(&gt_rows, &tr_rows, n).unwrap()
+}
+
+/// Compares one expected number with ours; returns a message on mismatch.
+fn compare(what: &str, expected: &Value, got: Option<f64>) -> Option<String> {
+    let Some(got) = got else {
+        return Some(format!("{what}: missing from our result"));
+    };
+    if expected.is_i64() || expected.is_u64() {
+        let want = expected.as_f64().unwrap();
+        (got != want).then(|| format!("{what}: expected {want} (integer), got {got}"))
+    } else if let Some(want) = expected.as_f64() {
+        ((got - want).abs() > TOLERANCE || got.is_nan())
+            .then(|| format!("{what}: expected {want:?}, got {got:?} (diff {:e})", got - want))
+    } else {
+        Some(format!("{what}: expected value {expected} is not a number"))
+    }
+}
+
+/// Checks `metrics` and `per_alpha` of `expected` against `got`; returns the number of values checked.
+fn check(label: &str, expected: &Value, got: &MotResult, failures: &mut Vec<String>) -> usize {
+    let metrics = got.metrics();
+    let per_alpha = got.per_alpha();
+    let mut checked = 0;
+    let expected_metrics = expected["metrics"]
+        .as_object()
+        .unwrap_or_else(|| panic!("{label}: expected.json has no `metrics` object"));
+    for (name, want) in expected_metrics {
+        checked += 1;
+        failures.extend(compare(&format!("{label} metrics.{name}"), want, metrics.get(name).copied()));
+    }
+    let expected_alpha = expected["per_alpha"]
+        .as_object()
+        .unwrap_or_else(|| panic!("{label}: expected.json has no `per_alpha` object"));
+    for (name, want) in expected_alpha {
+        let want = want.as_array().unwrap_or_else(|| panic!("{label} per_alpha.{name}: not an array"));
+        let ours = per_alpha.get(name);
+        if ours.map(Vec::len) != Some(want.len()) {
+            failures.push(format!(
+                "{label} per_alpha.{name}: expected {} values, got {:?}",
+                want.len(),
+                ours.map(Vec::len)
+            ));
+            continue;
+        }
+        for (a, w) in want.iter().enumerate() {
+            checked += 1;
+            failures.extend(compare(&format!("{label} per_alpha.{name}[{a}]"), w, ours.map(|v| v[a])));
+        }
+    }
+    checked
+}
+
+#[test]
+fn every_oracle_case_matches_trackeval() {
+    let Some(oracle) = motdetr_integration_tests::oracle_dir() else {
+        return;
+    };
+    let root = oracle.join("metrics");
+    let mut cases: Vec<PathBuf> = std::fs::read_dir(&root)
+        .unwrap_or_else(|e| panic!("{}: {e}", root.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.join("expected.json").is_file())
+        .collect();
+    cases.sort();
+    assert!(!cases.is_empty(), "no cases under {}", root.display());
+
+    let mut failures = Vec::new();
+    let mut checked = 0;
+    for case in &cases {
+        let name = case.file_name().unwrap().to_string_lossy().into_owned();
+        let expected = read_json(&case.join("expected.json"));
+        let meta_path = case.join("meta.json");
+        let meta = if meta_path.is_file() { read_json(&meta_path) } else { Value::Null };
+        let combined = if let Some(seqs) = expected["sequences"].as_object() {
+            let mut results = Vec::new();
+            for seq in seqs.keys() {
+                let (gt, tr) = sequence_files(case, seq);
+                let r = evaluate(&gt, &tr, num_frames(case, Some(seq), &meta, &expected));
+                checked += check(&format!("{name}/{seq}"), &seqs[seq], &r, &mut failures);
+                results.push(r);
+            }
+            mot::combine(&results)
+        } else {
+            let r = evaluate(
+                &case.join("gt.txt"),
+                &case.join("tracker.txt"),
+                num_frames(case, None, &meta, &expected),
+            );
+            mot::combine(&[r])
+        };
+        checked += check(&name, &expected, &combined, &mut failures);
+    }
+    eprintln!("oracle_mot: {} cases, {checked} values checked", cases.len());
+    assert!(
+        failures.is_empty(),
+        "{} mismatches:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+}
