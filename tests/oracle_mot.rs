@@ -13,8 +13,8 @@
 
 use std::path::{Path, PathBuf};
 
-use motdetr_metrics::motchallenge::{self, MotRow};
 use motdetr_metrics::mot::{self, MotResult};
+use motdetr_metrics::motchallenge::{self, MotRow};
 use serde_json::Value;
 
 const TOLERANCE: f64 = 1e-9;
@@ -41,10 +41,10 @@ fn num_frames(case: &Path, seq: Option<&str>, meta: &Value, expected: &Value) ->
         }
         for dir in [case.join(s), case.join("gt").join(s)] {
             let meta = dir.join("meta.json");
-            if meta.is_file() {
-                if let Some(n) = read_json(&meta)["num_frames"].as_u64() {
-                    return Some(n as usize);
-                }
+            if meta.is_file()
+                && let Some(n) = read_json(&meta)["num_frames"].as_u64()
+            {
+                return Some(n as usize);
             }
             let ini = dir.join("seqinfo.ini");
             if ini.is_file() {
@@ -85,8 +85,12 @@ fn compare(what: &str, expected: &Value, got: Option<f64>) -> Option<String> {
         let want = expected.as_f64().unwrap();
         (got != want).then(|| format!("{what}: expected {want} (integer), got {got}"))
     } else if let Some(want) = expected.as_f64() {
-        ((got - want).abs() > TOLERANCE || got.is_nan())
-            .then(|| format!("{what}: expected {want:?}, got {got:?} (diff {:e})", got - want))
+        ((got - want).abs() > TOLERANCE || got.is_nan()).then(|| {
+            format!(
+                "{what}: expected {want:?}, got {got:?} (diff {:e})",
+                got - want
+            )
+        })
     } else {
         Some(format!("{what}: expected value {expected} is not a number"))
     }
@@ -102,13 +106,19 @@ fn check(label: &str, expected: &Value, got: &MotResult, failures: &mut Vec<Stri
         .unwrap_or_else(|| panic!("{label}: expected.json has no `metrics` object"));
     for (name, want) in expected_metrics {
         checked += 1;
-        failures.extend(compare(&format!("{label} metrics.{name}"), want, metrics.get(name).copied()));
+        failures.extend(compare(
+            &format!("{label} metrics.{name}"),
+            want,
+            metrics.get(name).copied(),
+        ));
     }
     let expected_alpha = expected["per_alpha"]
         .as_object()
         .unwrap_or_else(|| panic!("{label}: expected.json has no `per_alpha` object"));
     for (name, want) in expected_alpha {
-        let want = want.as_array().unwrap_or_else(|| panic!("{label} per_alpha.{name}: not an array"));
+        let want = want
+            .as_array()
+            .unwrap_or_else(|| panic!("{label} per_alpha.{name}: not an array"));
         let ours = per_alpha.get(name);
         if ours.map(Vec::len) != Some(want.len()) {
             failures.push(format!(
@@ -120,7 +130,11 @@ fn check(label: &str, expected: &Value, got: &MotResult, failures: &mut Vec<Stri
         }
         for (a, w) in want.iter().enumerate() {
             checked += 1;
-            failures.extend(compare(&format!("{label} per_alpha.{name}[{a}]"), w, ours.map(|v| v[a])));
+            failures.extend(compare(
+                &format!("{label} per_alpha.{name}[{a}]"),
+                w,
+                ours.map(|v| v[a]),
+            ));
         }
     }
     checked
@@ -146,7 +160,11 @@ fn every_oracle_case_matches_trackeval() {
         let name = case.file_name().unwrap().to_string_lossy().into_owned();
         let expected = read_json(&case.join("expected.json"));
         let meta_path = case.join("meta.json");
-        let meta = if meta_path.is_file() { read_json(&meta_path) } else { Value::Null };
+        let meta = if meta_path.is_file() {
+            read_json(&meta_path)
+        } else {
+            Value::Null
+        };
         let combined = if let Some(seqs) = expected["sequences"].as_object() {
             let mut results = Vec::new();
             for seq in seqs.keys() {
@@ -166,7 +184,10 @@ fn every_oracle_case_matches_trackeval() {
         };
         checked += check(&name, &expected, &combined, &mut failures);
     }
-    eprintln!("oracle_mot: {} cases, {checked} values checked", cases.len());
+    eprintln!(
+        "oracle_mot: {} cases, {checked} values checked",
+        cases.len()
+    );
     assert!(
         failures.is_empty(),
         "{} mismatches:\n{}",

@@ -8,8 +8,9 @@
 //!                          [--out DIR]
 //! ```
 //! Rows of the table (median and best over `views x reps` timed renders):
-//! * synth RGB-D: the full renderer (RGB with shading and cast shadows, depth, labels);
-//! * synth RGB-D, no shadows;
+//! * synth RGB-D: the full renderer with its default options (RGB with shading, texture,
+//!   highlights, sensor noise; depth; instance labels);
+//! * synth RGB-D with cast shadows (one BVH shadow ray per lit pixel);
 //! * synth depth only: primary rays only, what `cast_rays` computes;
 //! * Open3D cast_rays: `RaycastingScene.cast_rays` on the exported mesh (its first call,
 //!   which builds Embree's BVH, excluded and printed separately).
@@ -61,7 +62,9 @@ pub struct Args {
 /// (Linux; 0 elsewhere). Wall time on a shared 2-core machine swings with the other
 /// processes; CPU time much less.
 fn cpu_ns() -> u64 {
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else { return 0 };
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return 0;
+    };
     tasks
         .flatten()
         .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
@@ -79,10 +82,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.width == 0 || args.height == 0 || args.views == 0 || args.reps == 0 {
         anyhow::bail!("--width, --height, --views and --reps must be at least 1");
     }
-    let cam = Intrinsics::realsense_l515_960x540().scaled(args.width as f64 / 960.0, args.height as f64 / 540.0)?;
-    let cam = Intrinsics::new(cam.fx(), cam.fy(), cam.cx(), cam.cy(), args.width, args.height)?;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads.max(1)).build()?;
+    let cam = Intrinsics::realsense_l515_960x540()
+        .scaled(args.width as f64 / 960.0, args.height as f64 / 540.0)?;
+    let cam = Intrinsics::new(
+        cam.fx(),
+        cam.fy(),
+        cam.cx(),
+        cam.cy(),
+        args.width,
+        args.height,
+    )?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.max(1))
+        .build()?;
 
     let params = PlantParams::default();
     let t = Instant::now();
@@ -90,8 +104,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let scene = Scene::greenhouse(&plant, &params, args.background_plants);
     let build_ms = t.elapsed().as_secs_f64() * 1e3;
     let views = RandomViews::default().sample_seeded(args.views, args.seed)?;
+    // Default options (no cast shadows), and the same with cast shadows.
     let opts = RenderOptions::default();
-    let no_shadow = RenderOptions { shadows: false, ..opts };
+    let shadowed = RenderOptions {
+        shadows: true,
+        ..opts
+    };
 
     // Warm up caches and the thread pool.
     pool.install(|| render(&scene, &cam, &views[0].pose, &Lighting::seeded(0), &opts));
@@ -106,11 +124,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             full.push(t.elapsed().as_secs_f64() * 1e3);
             cpu[0] += cpu_ns() - c;
             let (t, c) = (Instant::now(), cpu_ns());
-            std::hint::black_box(pool.install(|| render(&scene, &cam, &v.pose, &light, &no_shadow)));
+            std::hint::black_box(pool.install(|| render(&scene, &cam, &v.pose, &light, &shadowed)));
             flat.push(t.elapsed().as_secs_f64() * 1e3);
             cpu[1] += cpu_ns() - c;
             let (t, c) = (Instant::now(), cpu_ns());
-            let d = std::hint::black_box(pool.install(|| render_depth(&scene, &cam, &v.pose, opts.max_depth)));
+            let d = std::hint::black_box(
+                pool.install(|| render_depth(&scene, &cam, &v.pose, opts.max_depth)),
+            );
             depth_only.push(t.elapsed().as_secs_f64() * 1e3);
             cpu[2] += cpu_ns() - c;
             if ours.len() == i {
@@ -152,7 +172,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::write(&config_path, serde_json::to_vec_pretty(&config)?)?;
     let script_path = args.out.join("open3d_raycast.py");
     std::fs::write(&script_path, include_str!("../scripts/open3d_raycast.py"))?;
-    let o3d = Command::new(&args.python).arg(&script_path).arg(&config_path).output();
+    let o3d = Command::new(&args.python)
+        .arg(&script_path)
+        .arg(&config_path)
+        .output();
 
     println!(
         "scene: seed {}, {} tomatoes on the main plant, {} background plants, {} analytic primitives (built in {:.0} ms); mesh {} triangles (PLY in {:.0} ms)",
@@ -164,10 +187,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         mesh.faces.len(),
         mesh_ms
     );
-    println!("camera: {} x {}, {} random 5-DoF views x {} reps, renderer on {} threads\n", args.width, args.height, args.views, args.reps, args.threads);
-    println!("| what | median wall ms / view | best wall ms / view | CPU ms / view (all threads) |");
+    println!(
+        "camera: {} x {}, {} random 5-DoF views x {} reps, renderer on {} threads\n",
+        args.width, args.height, args.views, args.reps, args.threads
+    );
+    println!(
+        "| what | median wall ms / view | best wall ms / view | CPU ms / view (all threads) |"
+    );
     println!("|---|---|---|---|");
-    for (k, (name, ms)) in [("synth RGB-D (shaded, shadows, labels)", &full), ("synth RGB-D, no shadows", &flat), ("synth depth only (primary rays)", &depth_only)].into_iter().enumerate() {
+    for (k, (name, ms)) in [
+        (
+            "synth RGB-D + labels (default: shaded, no cast shadows)",
+            &full,
+        ),
+        ("synth RGB-D + labels, with cast shadows", &flat),
+        ("synth depth only (primary rays)", &depth_only),
+    ]
+    .into_iter()
+    .enumerate()
+    {
         let (m, b) = stats(ms);
         println!("| {name} | {m:.1} | {b:.1} | {:.1} |", cpu_ms[k]);
     }
@@ -175,12 +213,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Ok(out) if out.status.success() => {
             let text = String::from_utf8_lossy(&out.stdout);
             let line = text.lines().last().unwrap_or("");
-            let r: serde_json::Value = serde_json::from_str(line).with_context(|| format!("Open3D script printed `{line}`"))?;
-            let cast: Vec<f64> = r["cast_ms"].as_array().into_iter().flatten().flat_map(|v| v.as_array().cloned().unwrap_or_default()).filter_map(|x| x.as_f64()).collect();
+            let r: serde_json::Value = serde_json::from_str(line)
+                .with_context(|| format!("Open3D script printed `{line}`"))?;
+            let cast: Vec<f64> = r["cast_ms"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .flat_map(|v| v.as_array().cloned().unwrap_or_default())
+                .filter_map(|x| x.as_f64())
+                .collect();
             let (m, b) = stats(&cast);
-            let o3d_cpu: Vec<f64> = r["cast_cpu_ms"].as_array().into_iter().flatten().filter_map(|x| x.as_f64()).collect();
+            let o3d_cpu: Vec<f64> = r["cast_cpu_ms"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(|x| x.as_f64())
+                .collect();
             let o3d_cpu = o3d_cpu.iter().sum::<f64>() / o3d_cpu.len().max(1) as f64;
-            println!("| Open3D {} RaycastingScene.cast_rays ({} triangles) | {m:.1} | {b:.1} | {o3d_cpu:.1} |", r["open3d"].as_str().unwrap_or("?"), r["triangles"]);
+            println!(
+                "| Open3D {} RaycastingScene.cast_rays ({} triangles) | {m:.1} | {b:.1} | {o3d_cpu:.1} |",
+                r["open3d"].as_str().unwrap_or("?"),
+                r["triangles"]
+            );
             let (fm, _) = stats(&full);
             let (dm, _) = stats(&depth_only);
             println!(
@@ -191,14 +245,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 o3d_cpu / cpu_ms[2],
                 r["load_and_add_ms"].as_f64().unwrap_or(f64::NAN),
                 r["first_cast_ms"].as_f64().unwrap_or(f64::NAN),
-                stats(&r["ray_generation_ms"].as_array().into_iter().flatten().filter_map(|x| x.as_f64()).collect::<Vec<_>>()).0,
+                stats(
+                    &r["ray_generation_ms"]
+                        .as_array()
+                        .into_iter()
+                        .flatten()
+                        .filter_map(|x| x.as_f64())
+                        .collect::<Vec<_>>()
+                )
+                .0,
             );
             // Depth agreement.
-            let (mut both, mut close, mut only_ours, mut only_o3d, mut diffs) = (0usize, 0usize, 0usize, 0usize, Vec::new());
+            let (mut both, mut close, mut only_ours, mut only_o3d, mut diffs) =
+                (0usize, 0usize, 0usize, 0usize, Vec::new());
             for (i, d) in ours.iter().enumerate() {
                 let bytes = std::fs::read(out_abs.join(format!("o3d_depth_{i}.f32")))?;
-                let theirs: Vec<f32> = bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
-                anyhow::ensure!(theirs.len() == d.len(), "Open3D depth {i} has {} values, expected {}", theirs.len(), d.len());
+                let theirs: Vec<f32> = bytes
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect();
+                anyhow::ensure!(
+                    theirs.len() == d.len(),
+                    "Open3D depth {i} has {} values, expected {}",
+                    theirs.len(),
+                    d.len()
+                );
                 for (a, b) in d.iter().zip(&theirs) {
                     match (a.is_finite(), b.is_finite()) {
                         (true, true) => {
@@ -229,7 +300,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Ok(out) => println!(
             "| Open3D | (failed: {}) | |\n{}",
             out.status,
-            String::from_utf8_lossy(&out.stderr).lines().rev().take(3).collect::<Vec<_>>().join("\n")
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .rev()
+                .take(3)
+                .collect::<Vec<_>>()
+                .join("\n")
         ),
         Err(e) => println!("| Open3D | (not run: `{}`: {e}) | |", args.python),
     }

@@ -3,7 +3,7 @@
 //! ```text
 //! cargo xtask generate --plants N --views M --out DIR [--seed S] [--camera random|robot]
 //!                      [--width W --height H] [--background-plants K] [--test-plants T]
-//!                      [--val-fraction F] [--no-pcd] [--no-shadows] [--overwrite] [--threads J]
+//!                      [--val-fraction F] [--no-pcd] [--shadows] [--overwrite] [--threads J]
 //! ```
 //! Splits follow the data crate: whole test plants (default a tenth, at least one of two or
 //! more), a seeded `F` of each other plant's views for val. The folder is complete only when
@@ -14,8 +14,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use motdetr_geometry::Intrinsics;
-use motdetr_synth::dataset::{CameraMode, GenerateConfig, default_test_plants, generate};
 use motdetr_synth::DropRule;
+use motdetr_synth::dataset::{CameraMode, GenerateConfig, default_test_plants, generate};
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum CameraArg {
@@ -57,9 +57,9 @@ pub struct Args {
     /// Skip the PCD files (8.3 MB a view at 960 x 540; the depth PNG holds the geometry).
     #[arg(long)]
     pub no_pcd: bool,
-    /// Render without cast shadows.
+    /// Cast sun shadows (about 60 % slower; the paper's renders have none).
     #[arg(long)]
-    pub no_shadows: bool,
+    pub shadows: bool,
     /// Replace an existing dataset folder.
     #[arg(long)]
     pub overwrite: bool,
@@ -70,13 +70,24 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.width == 0 || args.height == 0 {
-        anyhow::bail!("image size {} x {} is empty: --width and --height must be at least 1", args.width, args.height);
+        anyhow::bail!(
+            "image size {} x {} is empty: --width and --height must be at least 1",
+            args.width,
+            args.height
+        );
     }
     let intrinsics = Intrinsics::realsense_l515_960x540()
         .scaled(args.width as f64 / 960.0, args.height as f64 / 540.0)
         .context("camera for --width/--height")?;
-    let intrinsics = Intrinsics::new(intrinsics.fx(), intrinsics.fy(), intrinsics.cx(), intrinsics.cy(), args.width, args.height)
-        .context("camera for --width/--height")?;
+    let intrinsics = Intrinsics::new(
+        intrinsics.fx(),
+        intrinsics.fy(),
+        intrinsics.cx(),
+        intrinsics.cy(),
+        args.width,
+        args.height,
+    )
+    .context("camera for --width/--height")?;
     let mut cfg = GenerateConfig::new(args.plants, args.views, args.seed);
     cfg.camera = match args.camera {
         CameraArg::Random => CameraMode::Random,
@@ -85,10 +96,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     cfg.intrinsics = intrinsics;
     cfg.drop_rule = DropRule::for_image(args.width, args.height);
     cfg.background_plants = args.background_plants;
-    cfg.test_plants = args.test_plants.unwrap_or_else(|| default_test_plants(args.plants));
+    cfg.test_plants = args
+        .test_plants
+        .unwrap_or_else(|| default_test_plants(args.plants));
     cfg.val_fraction = args.val_fraction;
     cfg.pcd = !args.no_pcd;
-    cfg.render.shadows = !args.no_shadows;
+    cfg.render.shadows = args.shadows;
     cfg.overwrite = args.overwrite;
 
     let mut pool = rayon::ThreadPoolBuilder::new();
@@ -98,18 +111,44 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let pool = pool.build().context("thread pool")?;
     let bar = ProgressBar::new((args.plants * args.views) as u64);
     bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} views ({per_sec}, eta {eta})")
-            .expect("valid template"),
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} views ({per_sec}, eta {eta})",
+        )
+        .expect("valid template"),
     );
-    let result = pool.install(|| generate(&args.out, &cfg, &|done, _| bar.set_position(done as u64)));
+    let result =
+        pool.install(|| generate(&args.out, &cfg, &|done, _| bar.set_position(done as u64)));
     bar.finish_and_clear();
     let s = result.with_context(|| format!("generating into {}", args.out.display()))?;
-    let splits: Vec<String> = s.manifest.splits.iter().map(|(k, v)| format!("{} {v}", k.as_str())).collect();
-    println!("generated {} ({})", args.out.display(), s.manifest.description.as_deref().unwrap_or(""));
+    let splits: Vec<String> = s
+        .manifest
+        .splits
+        .iter()
+        .map(|(k, v)| format!("{} {v}", k.as_str()))
+        .collect();
+    println!(
+        "generated {} ({})",
+        args.out.display(),
+        s.manifest.description.as_deref().unwrap_or("")
+    );
     println!("  views:        {} ({})", s.views, splits.join(", "));
     println!("  plants:       {} ({} test)", args.plants, cfg.test_plants);
-    println!("  tomatoes:     {} on the plants, {} annotations ({:.1} per view)", s.tomatoes, s.annotations, s.annotations as f64 / s.views.max(1) as f64);
-    println!("  disk:         {:.1} MB ({:.2} MB per view)", s.bytes_on_disk as f64 / 1e6, s.bytes_on_disk as f64 / 1e6 / s.views.max(1) as f64);
-    println!("  time:         {:.1} s ({:.0} ms per view, {} threads)", s.seconds, 1e3 * s.seconds / s.views.max(1) as f64, pool.current_num_threads());
+    println!(
+        "  tomatoes:     {} on the plants, {} annotations ({:.1} per view)",
+        s.tomatoes,
+        s.annotations,
+        s.annotations as f64 / s.views.max(1) as f64
+    );
+    println!(
+        "  disk:         {:.1} MB ({:.2} MB per view)",
+        s.bytes_on_disk as f64 / 1e6,
+        s.bytes_on_disk as f64 / 1e6 / s.views.max(1) as f64
+    );
+    println!(
+        "  time:         {:.1} s ({:.0} ms per view, {} threads)",
+        s.seconds,
+        1e3 * s.seconds / s.views.max(1) as f64,
+        pool.current_num_threads()
+    );
     Ok(())
 }

@@ -5,6 +5,8 @@
 
 use clap::{Parser, Subcommand};
 
+#[cfg(feature = "model")]
+mod bench_model;
 mod bench_render;
 mod cocoeval;
 mod generate;
@@ -41,6 +43,9 @@ enum Command {
     /// Parameter counts of a model preset (CNN / transformer / total).
     #[cfg(feature = "model")]
     Params(params::Args),
+    /// CPU time of the paper-size networks: forward and one training step.
+    #[cfg(feature = "model")]
+    BenchModel(bench_model::Args),
 }
 
 fn main() {
@@ -54,6 +59,8 @@ fn main() {
         Command::Track(a) => track::run(a),
         #[cfg(feature = "model")]
         Command::Params(a) => params::run(a),
+        #[cfg(feature = "model")]
+        Command::BenchModel(a) => bench_model::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

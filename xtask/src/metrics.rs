@@ -87,6 +87,8 @@ fn table(evaluation: &Evaluation) -> String {
         row(name, r);
     }
     row("COMBINED", &evaluation.combined);
-    out.push_str("(HOTA..IDF1 in %; COMBINED is TrackEval's combination, not the mean of the rows)\n");
+    out.push_str(
+        "(HOTA..IDF1 in %; COMBINED is TrackEval's combination, not the mean of the rows)\n",
+    );
     out
 }

@@ -3,13 +3,10 @@
 //! 1x1 projections, queries, heads and the ID classifier), in PyTorch's convention (frozen
 //! batch-norm running statistics are buffers, not parameters).
 
-#[cfg(feature = "model")]
 use anyhow::Context;
-#[cfg(feature = "model")]
 use motdetr_model::{MotDetrConfig, ParamCounts};
 
 #[derive(clap::Args)]
-#[cfg_attr(not(feature = "model"), allow(dead_code))]
 pub struct Args {
     /// Preset: paper-3d, paper-2d, tiny-3d or tiny-2d.
     #[arg(long)]
@@ -26,12 +23,6 @@ pub struct Args {
     json: bool,
 }
 
-#[cfg(not(feature = "model"))]
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`params` needs the model: build xtask with `--features model`")
-}
-
-#[cfg(feature = "model")]
 pub fn run(args: Args) -> anyhow::Result<()> {
     let mut cfg = MotDetrConfig::preset(&args.preset)?.with_num_ids(args.num_ids);
     if let Some(l) = args.layers {

@@ -1,13 +1,19 @@
 //! Exact linear assignment (the "Hungarian" step of every matcher in the project).
 //!
-//! We use the `lsap` crate, a line-by-line port of SciPy's
-//! `linear_sum_assignment` (Crouse's shortest augmenting path, a Jonker-Volgenant
-//! variant). That matters beyond correctness: TrackEval, pycocotools-style
-//! matchers and the authors' tracker all call SciPy, and when several
-//! assignments are optimal (ties are common in HOTA's score matrices) the same
-//! algorithm picks the same one, so our metrics reproduce TrackEval's exactly.
-//! This module adds input validation with positions in the error, and a
-//! pair-list API.
+//! The algorithm is SciPy's `linear_sum_assignment`: Crouse's shortest augmenting
+//! path (a Jonker-Volgenant variant), with SciPy's tie-breaking. That matters
+//! beyond correctness: TrackEval and the authors' tracker call SciPy, and when
+//! several assignments are optimal (ties are common in HOTA's score matrices) the
+//! same algorithm with the same visiting order picks the same one, so our metrics
+//! reproduce TrackEval's exactly.
+//!
+//! Why written here rather than taken from a crate: `lsap` is a faithful port of
+//! SciPy's code and gives the same assignments, but it indexes `Vec`s with bounds
+//! checks in the inner loop and was 4-18 % slower than SciPy itself on 200 x 200 and
+//! 500 x 40 matrices (crates/track/benches). This module is the same algorithm over
+//! slices (row slices hoisted out of the inner loop); the tests check it returns
+//! the identical pairs to `lsap` (ties included) and the optimum by brute force.
+//! `pathfinding`'s Kuhn-Munkres needs integer weights, and `lapjv` square matrices.
 
 use thiserror::Error;
 
@@ -62,17 +68,120 @@ pub fn linear_sum_assignment(
             value: cost[k],
         });
     }
-    // lsap takes `&Vec<f64>`; the copy is O(rows * cols), negligible next to the solve.
-    let owned = cost.to_vec();
-    let (r, c) = lsap::solve(rows, cols, &owned, maximize).map_err(|e| match e {
-        lsap::LSAPError::Infeasible => AssignmentError::Infeasible,
-        lsap::LSAPError::Invalid => AssignmentError::NonFinite {
-            row: 0,
-            col: 0,
-            value: f64::NAN,
-        },
-    })?;
-    Ok(r.into_iter().zip(c).collect())
+    Ok(solve_finite(cost, rows, cols, maximize))
+}
+
+/// Crouse's shortest augmenting path on a finite `rows x cols` matrix, as SciPy's
+/// `rectangular_lsap.cpp` does it (same transposition, same reverse visiting order of
+/// the columns, same preference for a free column among equally short paths).
+fn solve_finite(cost: &[f64], rows: usize, cols: usize, maximize: bool) -> Vec<(usize, usize)> {
+    // Work on the wide orientation (nr <= nc), negated for maximisation.
+    let transpose = cols < rows;
+    let (nr, nc) = if transpose {
+        (cols, rows)
+    } else {
+        (rows, cols)
+    };
+    let sign = if maximize { -1.0 } else { 1.0 };
+    let c: std::borrow::Cow<[f64]> = if transpose {
+        let mut t = vec![0.0; rows * cols];
+        for i in 0..rows {
+            for j in 0..cols {
+                t[j * rows + i] = sign * cost[i * cols + j];
+            }
+        }
+        t.into()
+    } else if maximize {
+        cost.iter().map(|v| -v).collect::<Vec<_>>().into()
+    } else {
+        cost.into()
+    };
+
+    const NONE: usize = usize::MAX;
+    let mut u = vec![0.0f64; nr]; // row duals
+    let mut v = vec![0.0f64; nc]; // column duals
+    let mut shortest = vec![f64::INFINITY; nc];
+    let mut path = vec![NONE; nc];
+    let mut col4row = vec![NONE; nr];
+    let mut row4col = vec![NONE; nc];
+    let mut row_seen = vec![false; nr];
+    let mut col_seen = vec![false; nc];
+    let mut remaining = vec![0usize; nc];
+
+    for cur_row in 0..nr {
+        // Dijkstra-like search for the shortest augmenting path from `cur_row`.
+        let mut min_val = 0.0f64;
+        let mut num_remaining = nc;
+        // Reverse order so that a constant matrix yields the identity (SciPy #11602).
+        for (it, r) in remaining.iter_mut().enumerate() {
+            *r = nc - it - 1;
+        }
+        row_seen.fill(false);
+        col_seen.fill(false);
+        shortest.fill(f64::INFINITY);
+        let mut i = cur_row;
+        let mut sink = NONE;
+        while sink == NONE {
+            row_seen[i] = true;
+            let row = &c[i * nc..(i + 1) * nc];
+            let ui = u[i];
+            let mut index = NONE;
+            let mut lowest = f64::INFINITY;
+            for (it, &j) in remaining[..num_remaining].iter().enumerate() {
+                let r = min_val + row[j] - ui - v[j];
+                if r < shortest[j] {
+                    path[j] = i;
+                    shortest[j] = r;
+                }
+                // Among equally short paths prefer one ending in a free column.
+                if shortest[j] < lowest || (shortest[j] == lowest && row4col[j] == NONE) {
+                    lowest = shortest[j];
+                    index = it;
+                }
+            }
+            // All costs are finite, so every row reaches a free column: never infeasible.
+            min_val = lowest;
+            let j = remaining[index];
+            if row4col[j] == NONE {
+                sink = j;
+            } else {
+                i = row4col[j];
+            }
+            col_seen[j] = true;
+            num_remaining -= 1;
+            remaining[index] = remaining[num_remaining];
+        }
+        // Update the duals.
+        u[cur_row] += min_val;
+        for k in 0..nr {
+            if row_seen[k] && k != cur_row {
+                u[k] += min_val - shortest[col4row[k]];
+            }
+        }
+        for j in 0..nc {
+            if col_seen[j] {
+                v[j] -= min_val - shortest[j];
+            }
+        }
+        // Augment along the path.
+        let mut j = sink;
+        loop {
+            let k = path[j];
+            row4col[j] = k;
+            std::mem::swap(&mut col4row[k], &mut j);
+            if k == cur_row {
+                break;
+            }
+        }
+    }
+
+    let mut pairs: Vec<(usize, usize)> = if transpose {
+        (0..nr).map(|r| (col4row[r], r)).collect()
+    } else {
+        (0..nr).map(|r| (r, col4row[r])).collect()
+    };
+    pairs.sort_unstable();
+    pairs
 }
 
 /// Total cost of a list of pairs (convenience for tests and callers).
@@ -186,6 +295,32 @@ mod tests {
             assert!(
                 (got - want).abs() < 1e-9,
                 "trial {trial}: {got} vs {want} ({rows}x{cols})"
+            );
+        }
+    }
+
+    #[test]
+    fn identical_pairs_to_the_scipy_port_lsap_ties_included() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for trial in 0..400 {
+            let rows = rng.random_range(1..=40);
+            let cols = rng.random_range(1..=40);
+            let maximize = trial % 2 == 1;
+            let cost: Vec<f64> = (0..rows * cols)
+                .map(|_| {
+                    if trial % 3 == 0 {
+                        rng.random_range(0..3) as f64
+                    } else {
+                        rng.random::<f64>()
+                    }
+                })
+                .collect();
+            let (r, c) = lsap::solve(rows, cols, &cost, maximize).unwrap();
+            let want: Vec<(usize, usize)> = r.into_iter().zip(c).collect();
+            let got = linear_sum_assignment(&cost, rows, cols, maximize).unwrap();
+            assert_eq!(
+                got, want,
+                "trial {trial}: {rows}x{cols} maximize={maximize}"
             );
         }
     }

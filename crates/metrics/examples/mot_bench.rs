@@ -18,7 +18,9 @@ use motdetr_metrics::benchmark::{DatasetConfig, write_dataset};
 use motdetr_metrics::layout;
 
 fn usage() -> ! {
-    eprintln!("usage: mot_bench generate DIR [--sequences N] [--frames N] [--objects N] [--seed S] [--fp-rate R]");
+    eprintln!(
+        "usage: mot_bench generate DIR [--sequences N] [--frames N] [--objects N] [--seed S] [--fp-rate R]"
+    );
     eprintln!("       mot_bench eval DIR [--repeat N] [--json OUT]");
     std::process::exit(2);
 }
@@ -26,7 +28,9 @@ fn usage() -> ! {
 /// `--name value` pairs after the positional arguments (hand-parsed: two
 /// commands with a few numbers do not justify a CLI dependency for an example).
 fn flag(args: &[String], name: &str) -> Option<String> {
-    args.iter().position(|a| a == name).map(|i| args.get(i + 1).cloned().unwrap_or_else(|| usage()))
+    args.iter()
+        .position(|a| a == name)
+        .map(|i| args.get(i + 1).cloned().unwrap_or_else(|| usage()))
 }
 
 fn num<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {

@@ -96,7 +96,10 @@ pub fn write_dataset(root: &Path, config: &DatasetConfig) -> Result<Dataset, Met
             config.frames
         );
         write_atomic(&seq_dir.join("seqinfo.ini"), ini.as_bytes())?;
-        write_atomic(&tracker_root.join(format!("{name}.txt")), to_text(&tracker).as_bytes())?;
+        write_atomic(
+            &tracker_root.join(format!("{name}.txt")),
+            to_text(&tracker).as_bytes(),
+        )?;
         names.push(name);
     }
     Ok(Dataset {
@@ -128,7 +131,8 @@ fn r2(v: f64) -> f64 {
 /// `(gt rows, tracker rows)` of sequence `s`, GT frame-major, tracker rows
 /// shuffled within each frame (real trackers do not sort by GT).
 pub fn generate_sequence(config: &DatasetConfig, s: usize) -> (Vec<MotRow>, Vec<MotRow>) {
-    let mut rng = ChaCha8Rng::seed_from_u64(config.seed.wrapping_mul(1_000_003).wrapping_add(s as u64));
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(config.seed.wrapping_mul(1_000_003).wrapping_add(s as u64));
     let noise = Normal::new(0.0, 1.0).expect("unit normal");
     let fp_count = Poisson::new(config.fp_tracks_per_frame.max(1e-9)).expect("positive rate");
     let mut next_gt_id = 1000i64 + 17 * s as i64;
@@ -178,7 +182,14 @@ pub fn generate_sequence(config: &DatasetConfig, s: usize) -> (Vec<MotRow>, Vec<
             wk.y += wk.vy + 0.3 * noise.sample(&mut rng);
             wk.w = (wk.w * (1.0 + 0.003 * noise.sample(&mut rng))).max(10.0);
             wk.h = (wk.h * (1.0 + 0.003 * noise.sample(&mut rng))).max(20.0);
-            gt_rows.push(MotRow::new(t, wk.gt_id, r2(wk.x), r2(wk.y), r2(wk.w), r2(wk.h)));
+            gt_rows.push(MotRow::new(
+                t,
+                wk.gt_id,
+                r2(wk.x),
+                r2(wk.y),
+                r2(wk.w),
+                r2(wk.h),
+            ));
 
             if wk.missed_left == 0 && rng.random::<f64>() < config.miss_start {
                 wk.missed_left = 1 + (rng.random::<f64>() * 2.0 * config.miss_mean_len) as u32;
@@ -209,7 +220,12 @@ pub fn generate_sequence(config: &DatasetConfig, s: usize) -> (Vec<MotRow>, Vec<
         for _ in 0..fp_count.sample(&mut rng) as usize {
             let h = rng.random_range(40.0..250.0);
             let w = h * rng.random_range(0.3..0.6);
-            let b = [rng.random_range(0.0..WIDTH - w), rng.random_range(0.0..HEIGHT - h), w, h];
+            let b = [
+                rng.random_range(0.0..WIDTH - w),
+                rng.random_range(0.0..HEIGHT - h),
+                w,
+                h,
+            ];
             fps.push((next_tracker_id, b, rng.random_range(1..20)));
             next_tracker_id += 1;
         }
@@ -230,12 +246,11 @@ pub fn generate_sequence(config: &DatasetConfig, s: usize) -> (Vec<MotRow>, Vec<
         tr_rows.extend_from_slice(&frame_tr);
 
         // Objects that leave (end of life or out of the image) are replaced.
-        for i in 0..walkers.len() {
-            let wk = &mut walkers[i];
+        for wk in walkers.iter_mut() {
             wk.frames_left = wk.frames_left.saturating_sub(1);
             let outside = wk.x + wk.w < 0.0 || wk.x > WIDTH || wk.y + wk.h < 0.0 || wk.y > HEIGHT;
             if wk.frames_left == 0 || outside {
-                walkers[i] = spawn(&mut rng, &mut next_gt_id, &mut next_tracker_id);
+                *wk = spawn(&mut rng, &mut next_gt_id, &mut next_tracker_id);
             }
         }
     }

@@ -54,7 +54,12 @@ pub struct ClearResult {
 impl ClearResult {
     /// TrackEval's `_compute_final_fields`: every ratio from the counts.
     fn with_final_fields(mut self) -> Self {
-        let (tp, fn_, fp, idsw) = (self.tp as f64, self.fn_ as f64, self.fp as f64, self.idsw as f64);
+        let (tp, fn_, fp, idsw) = (
+            self.tp as f64,
+            self.fn_ as f64,
+            self.fp as f64,
+            self.idsw as f64,
+        );
         let num_gt_ids = (self.mt + self.ml + self.pt) as f64;
         self.mtr = self.mt as f64 / num_gt_ids.max(1.0);
         self.mlr = self.ml as f64 / num_gt_ids.max(1.0);
@@ -130,8 +135,8 @@ pub fn eval_sequence(data: &SequenceData) -> Result<ClearResult, MetricsError> {
         for o in &frame.overlaps {
             let (i, j, sim) = (o.gt as usize, o.tracker as usize, o.iou);
             if sim >= THRESHOLD - EPS {
-                let continues =
-                    prev_timestep_tracker_id[frame.gt_ids[i] as usize] == Some(frame.tracker_ids[j]);
+                let continues = prev_timestep_tracker_id[frame.gt_ids[i] as usize]
+                    == Some(frame.tracker_ids[j]);
                 edges.push((i, j, 1000.0 * (continues as u8 as f64) + sim));
                 edge_iou.push(sim);
             }
@@ -196,7 +201,11 @@ pub fn eval_sequence(data: &SequenceData) -> Result<ClearResult, MetricsError> {
         }
     }
     r.ml = num_gt_ids as u64 - r.mt - r.pt;
-    r.frag = gt_frag_count.iter().filter(|&&c| c > 0).map(|c| c - 1).sum();
+    r.frag = gt_frag_count
+        .iter()
+        .filter(|&&c| c > 0)
+        .map(|c| c - 1)
+        .sum();
     r.frames = data.num_frames() as u64;
     Ok(r.with_final_fields())
 }
@@ -230,7 +239,10 @@ mod tests {
     }
 
     fn track(id: i64, frames: impl IntoIterator<Item = u32>, x: f64) -> Vec<MotRow> {
-        frames.into_iter().map(|t| MotRow::new(t, id, x, 0.0, 10.0, 10.0)).collect()
+        frames
+            .into_iter()
+            .map(|t| MotRow::new(t, id, x, 0.0, 10.0, 10.0))
+            .collect()
     }
 
     #[test]
@@ -238,7 +250,10 @@ mod tests {
         let gt = [track(1, 1..=10, 0.0), track(2, 1..=10, 50.0)].concat();
         let tr = [track(7, 1..=10, 0.0), track(9, 1..=10, 50.0)].concat();
         let r = eval(&gt, &tr);
-        assert_eq!((r.tp, r.fn_, r.fp, r.idsw, r.mt, r.frag), (20, 0, 0, 0, 2, 0));
+        assert_eq!(
+            (r.tp, r.fn_, r.fp, r.idsw, r.mt, r.frag),
+            (20, 0, 0, 0, 2, 0)
+        );
         assert_eq!((r.mota, r.motp, r.clr_f1, r.frames), (1.0, 1.0, 1.0, 10));
     }
 
@@ -261,7 +276,11 @@ mod tests {
         // GT 1 present 10 frames; tracked in 1-4 and 7-10 (8/10 = 0.8: PT, not MT), 2 fragments.
         // Another GT keeps the frames 5-6 processed.
         let gt = [track(1, 1..=10, 0.0), track(2, 1..=10, 100.0)].concat();
-        let tr = [track(3, (1..=4).chain(7..=10), 0.0), track(4, 1..=10, 100.0)].concat();
+        let tr = [
+            track(3, (1..=4).chain(7..=10), 0.0),
+            track(4, 1..=10, 100.0),
+        ]
+        .concat();
         let r = eval(&gt, &tr);
         assert_eq!((r.mt, r.pt, r.ml), (1, 1, 0));
         assert_eq!(r.frag, 1);
@@ -285,12 +304,18 @@ mod tests {
     fn early_returns_and_combine() {
         let gt = track(1, 1..=5, 0.0);
         let no_tr = eval(&gt, &[]);
-        assert_eq!((no_tr.fn_, no_tr.ml, no_tr.mlr, no_tr.mota, no_tr.frames), (5, 1, 1.0, 0.0, 0));
+        assert_eq!(
+            (no_tr.fn_, no_tr.ml, no_tr.mlr, no_tr.mota, no_tr.frames),
+            (5, 1, 1.0, 0.0, 0)
+        );
         let no_gt = eval(&[], &gt);
         assert_eq!((no_gt.fp, no_gt.mlr, no_gt.mota), (5, 1.0, 0.0));
         let c = combine_sequences(&[no_gt]);
         assert_eq!((c.mota, c.mlr), (-5.0, 0.0));
         let c = combine_sequences(&[no_tr.clone(), eval(&gt, &gt)]);
-        assert_eq!((c.tp, c.fn_, c.ml, c.mt, c.mota, c.mlr), (5, 5, 1, 1, 0.5, 0.5));
+        assert_eq!(
+            (c.tp, c.fn_, c.ml, c.mt, c.mota, c.mlr),
+            (5, 5, 1, 1, 0.5, 0.5)
+        );
     }
 }

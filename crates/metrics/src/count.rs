@@ -42,10 +42,24 @@ mod tests {
 
     #[test]
     fn counts_and_sums() {
-        let gt = [MotRow::new(1, 4, 0.0, 0.0, 1.0, 1.0), MotRow::new(2, 4, 0.0, 0.0, 1.0, 1.0)];
-        let tr = [MotRow::new(1, 1, 0.0, 0.0, 1.0, 1.0), MotRow::new(1, 2, 0.0, 0.0, 1.0, 1.0)];
+        let gt = [
+            MotRow::new(1, 4, 0.0, 0.0, 1.0, 1.0),
+            MotRow::new(2, 4, 0.0, 0.0, 1.0, 1.0),
+        ];
+        let tr = [
+            MotRow::new(1, 1, 0.0, 0.0, 1.0, 1.0),
+            MotRow::new(1, 2, 0.0, 0.0, 1.0, 1.0),
+        ];
         let c = eval_sequence(&SequenceData::from_rows(&gt, &tr, None).unwrap());
-        assert_eq!(c, CountResult { dets: 2, gt_dets: 2, ids: 2, gt_ids: 1 });
+        assert_eq!(
+            c,
+            CountResult {
+                dets: 2,
+                gt_dets: 2,
+                ids: 2,
+                gt_ids: 1
+            }
+        );
         assert_eq!(combine_sequences(&[c, c]).ids, 4);
     }
 }

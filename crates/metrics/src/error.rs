@@ -133,7 +133,9 @@ pub enum MetricsError {
 
     /// A detection on an image the ground truth does not list (pycocotools'
     /// `loadRes` asserts the same).
-    #[error("{source_name}: {field}: image_id {image_id} is not an image of the ground truth {gt_name}")]
+    #[error(
+        "{source_name}: {field}: image_id {image_id} is not an image of the ground truth {gt_name}"
+    )]
     CocoUnknownImage {
         source_name: String,
         field: String,

@@ -157,7 +157,10 @@ struct PairTable {
 /// Pair `(g, k)` -> slot: a dense `[num_gt_ids, num_tracker_ids]` table when
 /// that is small (direct indexing, the common case), a hash map otherwise.
 enum PairIndex {
-    Dense { num_tracker_ids: usize, slots: Vec<u32> },
+    Dense {
+        num_tracker_ids: usize,
+        slots: Vec<u32>,
+    },
     Sparse(IdMap<u64, u32>),
 }
 
@@ -187,7 +190,10 @@ impl PairTable {
     fn slot(&mut self, g: u32, k: u32) -> usize {
         let next = self.gt_id.len() as u32;
         let slot = match &mut self.index {
-            PairIndex::Dense { num_tracker_ids, slots } => {
+            PairIndex::Dense {
+                num_tracker_ids,
+                slots,
+            } => {
                 let s = &mut slots[g as usize * *num_tracker_ids + k as usize];
                 if *s == u32::MAX {
                     *s = next;
@@ -225,7 +231,10 @@ fn frame_sums(
         row_buf.clear();
         let mut end = start;
         while end < frame.overlaps.len() && frame.overlaps[end].gt == i {
-            row_buf.push((frame.overlaps[end].tracker as usize, frame.overlaps[end].iou));
+            row_buf.push((
+                frame.overlaps[end].tracker as usize,
+                frame.overlaps[end].iou,
+            ));
             end += 1;
         }
         row_sums[i as usize] = sparse_pairwise_sum(row_buf, 0, m);
@@ -399,7 +408,9 @@ pub fn eval_sequence(data: &SequenceData) -> Result<HotaResult, MetricsError> {
         ass_pr[a] = sp / tp_a;
         loc_a[a] = loc_sum[a].max(1e-10) / (tp[a] as f64).max(1e-10);
     }
-    Ok(HotaResult::from_counts(tp, fn_, fp, ass_a, ass_re, ass_pr, loc_a))
+    Ok(HotaResult::from_counts(
+        tp, fn_, fp, ass_a, ass_re, ass_pr, loc_a,
+    ))
 }
 
 /// Combines sequences (TrackEval `HOTA.combine_sequences`): counts summed, AssA /
@@ -461,11 +472,19 @@ mod tests {
             for i in 0..n {
                 for j in 0..m {
                     if rng.random::<f64>() < 0.2 {
-                        overlaps.push(Overlap { gt: i as u32, tracker: j as u32, iou: rng.random::<f64>() });
+                        overlaps.push(Overlap {
+                            gt: i as u32,
+                            tracker: j as u32,
+                            iou: rng.random::<f64>(),
+                        });
                     }
                 }
             }
-            let frame = Frame { gt_ids: (0..n as u32).collect(), tracker_ids: (0..m as u32).collect(), overlaps };
+            let frame = Frame {
+                gt_ids: (0..n as u32).collect(),
+                tracker_ids: (0..m as u32).collect(),
+                overlaps,
+            };
             let (mut buf, mut cols, mut rows) = (Vec::new(), Vec::new(), Vec::new());
             frame_sums(&frame, &mut buf, &mut cols, &mut rows);
             let (want_cols, want_rows) = axis_sums(&frame.similarity(), n, m);
@@ -479,14 +498,22 @@ mod tests {
     fn alphas_are_numpy_arange() {
         let delta = (0.05f64 + 0.05) - 0.05;
         for (i, &a) in ALPHAS.iter().enumerate() {
-            let want = if i == 0 { 0.05 } else if i == 1 { 0.05 + 0.05 } else { 0.05 + i as f64 * delta };
+            let want = if i == 0 {
+                0.05
+            } else if i == 1 {
+                0.05 + 0.05
+            } else {
+                0.05 + i as f64 * delta
+            };
             assert_eq!(a.to_bits(), want.to_bits(), "alpha {i}");
         }
     }
 
     #[test]
     fn identical_tracks_score_one() {
-        let gt: Vec<MotRow> = (1..=5).map(|t| MotRow::new(t, 1, t as f64, 0.0, 10.0, 10.0)).collect();
+        let gt: Vec<MotRow> = (1..=5)
+            .map(|t| MotRow::new(t, 1, t as f64, 0.0, 10.0, 10.0))
+            .collect();
         let tr: Vec<MotRow> = gt.iter().map(|r| MotRow { id: 77, ..*r }).collect();
         let r = eval_sequence(&seq(&gt, &tr)).unwrap();
         assert!(r.hota.iter().all(|&v| (v - 1.0).abs() < 1e-15));
@@ -497,12 +524,16 @@ mod tests {
     #[test]
     fn half_overlap_counts_up_to_alpha_half() {
         // IoU exactly 0.5 in every frame: TP for alpha <= 0.5, FN+FP above.
-        let gt: Vec<MotRow> = (1..=4).map(|t| MotRow::new(t, 1, 0.0, 0.0, 10.0, 10.0)).collect();
-        let tr: Vec<MotRow> = (1..=4).map(|t| MotRow::new(t, 2, 0.0, 0.0, 10.0, 5.0)).collect();
+        let gt: Vec<MotRow> = (1..=4)
+            .map(|t| MotRow::new(t, 1, 0.0, 0.0, 10.0, 10.0))
+            .collect();
+        let tr: Vec<MotRow> = (1..=4)
+            .map(|t| MotRow::new(t, 2, 0.0, 0.0, 10.0, 5.0))
+            .collect();
         let r = eval_sequence(&seq(&gt, &tr)).unwrap();
-        for a in 0..NUM_ALPHAS {
-            let hit = ALPHAS[a] <= 0.5;
-            assert_eq!(r.tp[a], if hit { 4 } else { 0 }, "alpha {}", ALPHAS[a]);
+        for (a, &alpha) in ALPHAS.iter().enumerate() {
+            let hit = alpha <= 0.5;
+            assert_eq!(r.tp[a], if hit { 4 } else { 0 }, "alpha {alpha}");
             assert_eq!(r.loc_a[a], if hit { 0.5 } else { 1.0 });
             assert_eq!(r.ass_a[a], if hit { 1.0 } else { 0.0 });
         }
@@ -512,7 +543,9 @@ mod tests {
     #[test]
     fn id_switch_halves_association() {
         // One GT of 4 frames tracked by id 1 then id 2: AssA = 2 * (2/(4+2-2)) * 2 / 4 = 0.5.
-        let gt: Vec<MotRow> = (1..=4).map(|t| MotRow::new(t, 1, 0.0, 0.0, 10.0, 10.0)).collect();
+        let gt: Vec<MotRow> = (1..=4)
+            .map(|t| MotRow::new(t, 1, 0.0, 0.0, 10.0, 10.0))
+            .collect();
         let tr: Vec<MotRow> = (1..=4)
             .map(|t| MotRow::new(t, if t <= 2 { 1 } else { 2 }, 0.0, 0.0, 10.0, 10.0))
             .collect();
@@ -526,7 +559,10 @@ mod tests {
 
     #[test]
     fn empty_sides_and_combine() {
-        let gt = [MotRow::new(1, 1, 0.0, 0.0, 1.0, 1.0), MotRow::new(2, 1, 0.0, 0.0, 1.0, 1.0)];
+        let gt = [
+            MotRow::new(1, 1, 0.0, 0.0, 1.0, 1.0),
+            MotRow::new(2, 1, 0.0, 0.0, 1.0, 1.0),
+        ];
         let no_tr = eval_sequence(&seq(&gt, &[])).unwrap();
         assert_eq!(no_tr.fn_, [2; NUM_ALPHAS]);
         assert_eq!(no_tr.loc_a, [1.0; NUM_ALPHAS]);
@@ -537,7 +573,7 @@ mod tests {
         assert_eq!(c.tp, [2; NUM_ALPHAS]);
         assert_eq!(c.det_a, [2.0 / 6.0; NUM_ALPHAS]);
         assert_eq!(c.ass_a, [1.0; NUM_ALPHAS]);
-        assert_eq!(combine_sequences(&[perfect.clone()]), perfect);
+        assert_eq!(combine_sequences(std::slice::from_ref(&perfect)), perfect);
         assert_eq!(combine_sequences(&[]).loc_a, [1.0; NUM_ALPHAS]);
     }
 }

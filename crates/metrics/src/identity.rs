@@ -4,6 +4,12 @@
 //! sequence, minimising `IDFN + IDFP`; each id may also stay unassigned (a dummy
 //! node). A pair's boxes count as an identity TP in every frame where their IoU
 //! is at least 0.5 (no epsilon, unlike CLEAR).
+//!
+//! TrackEval builds a dense `(num_gt_ids + num_tracker_ids)`-square cost matrix
+//! for this; every optimal solution of it has the same IDFN and IDFP (see
+//! `max_weight_matching`), so we solve the equivalent problem on the connected
+//! components of the overlap graph, and keep TrackEval's construction as the
+//! test reference.
 
 use motdetr_geometry::linear_sum_assignment;
 
@@ -48,7 +54,11 @@ pub fn eval_sequence(data: &SequenceData) -> Result<IdentityResult, MetricsError
         return Ok(IdentityResult::from_counts(0, data.num_gt_dets as u64, 0));
     }
     if data.num_gt_dets == 0 {
-        return Ok(IdentityResult::from_counts(0, 0, data.num_tracker_dets as u64));
+        return Ok(IdentityResult::from_counts(
+            0,
+            0,
+            data.num_tracker_dets as u64,
+        ));
     }
     let (ng, nt) = (data.num_gt_ids, data.num_tracker_ids);
 
@@ -59,7 +69,10 @@ pub fn eval_sequence(data: &SequenceData) -> Result<IdentityResult, MetricsError
     for frame in &data.frames {
         for o in &frame.overlaps {
             if o.iou >= THRESHOLD {
-                let (g, k) = (frame.gt_ids[o.gt as usize], frame.tracker_ids[o.tracker as usize]);
+                let (g, k) = (
+                    frame.gt_ids[o.gt as usize],
+                    frame.tracker_ids[o.tracker as usize],
+                );
                 potential[g as usize * nt + k as usize] += 1.0;
             }
         }
@@ -209,7 +222,10 @@ mod tests {
     }
 
     fn track(id: i64, frames: impl IntoIterator<Item = u32>, x: f64) -> Vec<MotRow> {
-        frames.into_iter().map(|t| MotRow::new(t, id, x, 0.0, 10.0, 10.0)).collect()
+        frames
+            .into_iter()
+            .map(|t| MotRow::new(t, id, x, 0.0, 10.0, 10.0))
+            .collect()
     }
 
     #[test]
@@ -236,7 +252,9 @@ mod tests {
     #[test]
     fn iou_exactly_half_matches() {
         let gt = track(1, 1..=2, 0.0);
-        let tr: Vec<MotRow> = (1..=2).map(|t| MotRow::new(t, 3, 0.0, 0.0, 10.0, 5.0)).collect();
+        let tr: Vec<MotRow> = (1..=2)
+            .map(|t| MotRow::new(t, 3, 0.0, 0.0, 10.0, 5.0))
+            .collect();
         assert_eq!(eval(&gt, &tr).idtp, 2);
     }
 
@@ -253,13 +271,21 @@ mod tests {
             let potential: Vec<f64> = (0..ng * nt)
                 .map(|i| {
                     let cap = gc[i / nt].min(tc[i % nt]);
-                    if rng.random::<f64>() < 0.3 { rng.random_range(0..=cap as u32) as f64 } else { 0.0 }
+                    if rng.random::<f64>() < 0.3 {
+                        rng.random_range(0..=cap as u32) as f64
+                    } else {
+                        0.0
+                    }
                 })
                 .collect();
             let matched = max_weight_matching(&potential, ng, nt).unwrap();
             let (sum_g, sum_t): (f64, f64) = (gc.iter().sum(), tc.iter().sum());
             let want = dense_trackeval_counts(&potential, &gc, &tc);
-            assert_eq!(((sum_g - matched) as u64, (sum_t - matched) as u64), want, "trial {trial}");
+            assert_eq!(
+                ((sum_g - matched) as u64, (sum_t - matched) as u64),
+                want,
+                "trial {trial}"
+            );
         }
     }
 

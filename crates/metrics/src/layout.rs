@@ -143,7 +143,11 @@ pub fn evaluate_all(
         .collect::<Result<_, _>>()?;
     let combined = mot::combine(&results);
     Ok(Evaluation {
-        sequences: sequences.iter().map(|s| s.name.clone()).zip(results).collect(),
+        sequences: sequences
+            .iter()
+            .map(|s| s.name.clone())
+            .zip(results)
+            .collect(),
         combined,
     })
 }
@@ -164,9 +168,10 @@ pub fn evaluate_paths(
                 message: "GT is a file, so the tracker must be a file too".into(),
             });
         }
-        let name = gt
-            .file_stem()
-            .map_or_else(|| "sequence".to_string(), |s| s.to_string_lossy().into_owned());
+        let name = gt.file_stem().map_or_else(
+            || "sequence".to_string(),
+            |s| s.to_string_lossy().into_owned(),
+        );
         vec![SequenceFiles {
             name,
             gt: gt.to_path_buf(),
@@ -195,7 +200,10 @@ mod tests {
     fn folder_layout_with_and_without_seqinfo() {
         let dir = tempfile::tempdir().unwrap();
         let (gt, tr) = (dir.path().join("gt"), dir.path().join("tr"));
-        write(&gt.join("a/gt/gt.txt"), "1,1,0,0,10,10,1,-1,-1,-1\n2,1,0,0,10,10,1,-1,-1,-1\n");
+        write(
+            &gt.join("a/gt/gt.txt"),
+            "1,1,0,0,10,10,1,-1,-1,-1\n2,1,0,0,10,10,1,-1,-1,-1\n",
+        );
         write(&gt.join("a/seqinfo.ini"), "[Sequence]\nseqLength=5\n");
         write(&gt.join("b/gt/gt.txt"), "1,1,0,0,10,10,1,-1,-1,-1\n");
         write(&tr.join("a.txt"), "1,3,0,0,10,10,1,-1,-1,-1\n");

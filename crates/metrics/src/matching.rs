@@ -124,7 +124,22 @@ impl Matcher {
             }
             return Ok(());
         }
-        out.sort_unstable();
+        // Rows are unique in a matching: order by row without a general sort.
+        if out.len() > 1 {
+            self.row_match.clear();
+            self.row_match.resize(n, usize::MAX);
+            for &(i, j) in out.iter() {
+                self.row_match[i] = j;
+            }
+            out.clear();
+            out.extend(
+                self.row_match
+                    .iter()
+                    .enumerate()
+                    .filter(|&(_, &j)| j != usize::MAX)
+                    .map(|(i, &j)| (i, j)),
+            );
+        }
         Ok(())
     }
 
@@ -142,9 +157,9 @@ impl Matcher {
             self.rows.push(edges[e].0);
             self.cols.push(edges[e].1);
         }
-        self.rows.sort_unstable();
+        // Edges come in row-major order, so rows are already sorted.
         self.rows.dedup();
-        self.cols.sort_unstable();
+        insertion_sort(&mut self.cols);
         self.cols.dedup();
         let (r, c) = (self.rows.len(), self.cols.len());
         // Component edges in local coordinates, and its dense weights.
@@ -154,7 +169,10 @@ impl Matcher {
         for &e in comp {
             let (i, j, w) = edges[e];
             let a = self.rows.binary_search(&i).expect("row of the component");
-            let b = self.cols.binary_search(&j).expect("column of the component");
+            let b = self
+                .cols
+                .binary_search(&j)
+                .expect("column of the component");
             self.local.push((a, b));
             self.sub[a * c + b] = w;
         }
@@ -163,8 +181,15 @@ impl Matcher {
         self.order.clear();
         self.order.extend(0..self.local.len());
         let local = &self.local;
-        self.order
-            .sort_by(|&x, &y| sub[local[y].0 * c + local[y].1].total_cmp(&sub[local[x].0 * c + local[x].1]));
+        // Heaviest first, stable (ties keep row-major order); components are small.
+        let weight = |e: usize| sub[local[e].0 * c + local[e].1];
+        for k in 1..self.order.len() {
+            let mut q = k;
+            while q > 0 && weight(self.order[q - 1]) < weight(self.order[q]) {
+                self.order.swap(q - 1, q);
+                q -= 1;
+            }
+        }
         self.row_match.clear();
         self.row_match.resize(r, usize::MAX);
         self.col_match.clear();
@@ -208,7 +233,10 @@ impl Matcher {
     /// matched vertex (strict complementary slackness). Tries a few splits of each
     /// matched edge's weight between its two ends.
     fn certified(&mut self, matching: &[(usize, usize)], r: usize, c: usize) -> bool {
-        let scale = matching.iter().map(|&(a, b)| self.sub[a * c + b]).fold(0.0, f64::max);
+        let scale = matching
+            .iter()
+            .map(|&(a, b)| self.sub[a * c + b])
+            .fold(0.0, f64::max);
         let delta = UNIQUE_MARGIN * scale.max(1.0);
         self.row_match.clear();
         self.row_match.resize(r, usize::MAX);
@@ -240,6 +268,18 @@ impl Matcher {
             return true;
         }
         false
+    }
+}
+
+/// Sorts a short slice (the columns of one component) without the general sort's
+/// set-up cost.
+fn insertion_sort(v: &mut [usize]) {
+    for k in 1..v.len() {
+        let mut q = k;
+        while q > 0 && v[q - 1] > v[q] {
+            v.swap(q - 1, q);
+            q -= 1;
+        }
     }
 }
 
@@ -302,14 +342,21 @@ mod tests {
                         // Few distinct values: exact ties everywhere.
                         rng.random_range(1..4) as f64 * 0.25
                     } else if trial % 3 == 1 {
-                        rng.random::<f64>() + if rng.random::<f64>() < 0.3 { 1000.0 } else { 0.0 }
+                        rng.random::<f64>()
+                            + if rng.random::<f64>() < 0.3 {
+                                1000.0
+                            } else {
+                                0.0
+                            }
                     } else {
                         // ... and weak cross overlaps.
                         0.3 * rng.random::<f64>()
                     }
                 })
                 .collect();
-            matcher.positive_pairs(&edges_of(&w, m), n, m, &mut out).unwrap();
+            matcher
+                .positive_pairs(&edges_of(&w, m), n, m, &mut out)
+                .unwrap();
             assert_eq!(out, dense(&w, n, m), "trial {trial}: {n}x{m} {w:?}");
         }
     }
@@ -318,7 +365,9 @@ mod tests {
     fn disjoint_pairs_need_no_solve() {
         let w = [0.0, 0.7, 0.0, 0.0, 0.0, 0.0, 0.9, 0.0, 0.0];
         let mut out = Vec::new();
-        Matcher::default().positive_pairs(&edges_of(&w, 3), 3, 3, &mut out).unwrap();
+        Matcher::default()
+            .positive_pairs(&edges_of(&w, 3), 3, 3, &mut out)
+            .unwrap();
         assert_eq!(out, vec![(0, 1), (2, 0)]);
     }
 }

@@ -40,8 +40,25 @@ pub struct MotResult {
 
 /// Names in [`MotResult::metrics`] whose values are counts (integers).
 pub const INTEGER_METRICS: &[&str] = &[
-    "CLR_TP", "CLR_FN", "CLR_FP", "IDSW", "MT", "PT", "ML", "Frag", "CLR_Frames", "TP", "FP",
-    "FN", "IDTP", "IDFN", "IDFP", "Dets", "GT_Dets", "IDs", "GT_IDs",
+    "CLR_TP",
+    "CLR_FN",
+    "CLR_FP",
+    "IDSW",
+    "MT",
+    "PT",
+    "ML",
+    "Frag",
+    "CLR_Frames",
+    "TP",
+    "FP",
+    "FN",
+    "IDTP",
+    "IDFN",
+    "IDFP",
+    "Dets",
+    "GT_Dets",
+    "IDs",
+    "GT_IDs",
 ];
 
 /// Names in [`MotResult::per_alpha`] whose values are counts (integers).
@@ -144,7 +161,10 @@ impl MotResult {
             ("IDs", n.ids as f64),
             ("GT_IDs", n.gt_ids as f64),
         ];
-        entries.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
+        entries
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect()
     }
 
     /// The per-alpha HOTA arrays (19 values each) and `alpha` itself.
@@ -188,7 +208,10 @@ impl MotResult {
             .into_iter()
             .map(|(k, v)| {
                 let is_int = INTEGER_PER_ALPHA.contains(&k.as_str());
-                (k, Value::Array(v.into_iter().map(|x| number(x, is_int)).collect()))
+                (
+                    k,
+                    Value::Array(v.into_iter().map(|x| number(x, is_int)).collect()),
+                )
             })
             .collect();
         serde_json::json!({ "metrics": metrics, "per_alpha": per_alpha })

@@ -24,6 +24,7 @@ use std::path::Path;
 use motdetr_geometry::BoxXywh;
 
 use crate::error::MetricsError;
+use crate::id_hash::IdMap;
 
 /// One line of a MOTChallenge file.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,21 +64,39 @@ impl MotRow {
 /// Parses MOTChallenge text. `source` names the text in error messages (a path
 /// or any label).
 pub fn parse_str(text: &str, source: &str) -> Result<Vec<MotRow>, MetricsError> {
-    let mut rows = Vec::with_capacity(text.len() / 32);
-    let mut lines: Vec<u32> = Vec::with_capacity(text.len() / 32);
-    for (i, raw) in text.lines().enumerate() {
-        let line = raw.trim_ascii();
+    let b = text.as_bytes();
+    let mut rows = Vec::with_capacity(b.len() / 32);
+    let mut lines: Vec<u32> = Vec::with_capacity(b.len() / 32);
+    let mut pos = 0;
+    let mut line_no = 0u32;
+    // Lines as `str::lines` cuts them: at '\n', a trailing '\r' removed, no empty
+    // last line. Well-formed lines are parsed in one pass from the buffer; any
+    // other line is cut out and parsed (or refused, with a message) on its own.
+    while pos < b.len() {
+        line_no += 1;
+        if let Some((row, next)) = parse_line_fast(b, pos) {
+            rows.push(row);
+            lines.push(line_no);
+            pos = next;
+            continue;
+        }
+        let end = b[pos..]
+            .iter()
+            .position(|&c| c == b'\n')
+            .map_or(b.len(), |k| pos + k);
+        let raw = &text[pos..end];
+        pos = end + 1;
+        let line = raw.strip_suffix('\r').unwrap_or(raw).trim_ascii();
         if line.is_empty() {
             continue;
         }
-        let row = parse_line_fast(line.as_bytes()).map_or_else(|| parse_line(line), Ok);
-        let row = row.map_err(|message| MetricsError::Parse {
+        let row = parse_line(line).map_err(|message| MetricsError::Parse {
             source_name: source.to_string(),
-            line: i + 1,
+            line: line_no as usize,
             message,
         })?;
         rows.push(row);
-        lines.push((i + 1) as u32);
+        lines.push(line_no);
     }
     check_unique_ids(&rows, &lines, source)?;
     Ok(rows)
@@ -120,111 +139,141 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MetricsError
     std::fs::rename(&tmp, path).map_err(io)
 }
 
-/// One pass over a well-formed comma-separated line, numbers parsed while
-/// scanning. `None` for anything unusual (whitespace separation, exponents,
-/// long numbers, invalid values...), which then goes through [`parse_line`]: that
-/// one accepts the same lines with the same results and words the errors.
-fn parse_line_fast(b: &[u8]) -> Option<MotRow> {
-    let mut pos = 0;
-    let frame = scan_integer(b, &mut pos)?;
-    let id = scan_integer(b, &mut pos)?;
-    let x = scan_decimal(b, &mut pos)?;
-    let y = scan_decimal(b, &mut pos)?;
-    let w = scan_decimal(b, &mut pos)?;
-    let h = scan_decimal(b, &mut pos)?;
-    let conf = if pos < b.len() { scan_decimal(b, &mut pos)? } else { 1.0 };
-    while pos < b.len() {
-        scan_decimal(b, &mut pos)?;
+/// One pass over a well-formed line starting at `b[start]`: comma-separated
+/// numbers without spaces, numbers parsed while scanning. Returns the row and the
+/// position after the line's end. `None` for anything unusual (spaces, tabs,
+/// exponents, long numbers, a trailing comma, invalid values, an empty line...),
+/// which then goes through [`parse_line`]: that one accepts the same lines with
+/// the same results, and words the errors.
+fn parse_line_fast(b: &[u8], start: usize) -> Option<(MotRow, usize)> {
+    let mut p = start;
+    let mut ints = [0i64; 2];
+    let mut values = [0f64; 7];
+    let mut field = 0;
+    loop {
+        let (number, next) = number_at(b, p, field >= 2)?;
+        p = next;
+        match field {
+            0 | 1 => ints[field] = number.integer()?,
+            2..=6 => values[field] = number.value(),
+            _ => {}
+        }
+        field += 1;
+        match b.get(p) {
+            Some(b',') if !at_line_end(b, p + 1) => p += 1,
+            Some(b'\n') => {
+                p += 1;
+                break;
+            }
+            Some(b'\r') if b.get(p + 1) == Some(&b'\n') => {
+                p += 2;
+                break;
+            }
+            None => break,
+            _ => return None,
+        }
     }
-    if frame < 1 || frame > u32::MAX as i64 || !(w > 0.0) || !(h > 0.0) {
+    let [frame, id] = ints;
+    let [_, _, x, y, w, h, conf] = values;
+    let conf = if field >= 7 { conf } else { 1.0 };
+    if field < 6 || frame < 1 || frame > u32::MAX as i64 || !positive(w) || !positive(h) {
         return None;
     }
-    Some(MotRow {
+    let row = MotRow {
         frame: frame as u32,
         id,
         bbox: BoxXywh::new(x, y, w, h),
         conf,
-    })
+    };
+    Some((row, p))
 }
 
-/// Skips spaces, then the field's end: a comma (consumed, and not the line's
-/// last byte, which the slow path handles) or the end of the line.
-#[inline]
-fn scan_field_end(b: &[u8], pos: &mut usize) -> Option<()> {
-    while *pos < b.len() && b[*pos] == b' ' {
-        *pos += 1;
-    }
-    if *pos == b.len() {
-        return Some(());
-    }
-    if b[*pos] == b',' && *pos + 1 < b.len() {
-        *pos += 1;
-        return Some(());
-    }
-    None
+/// `v > 0`, false for NaN (a width or height must be a positive number).
+#[inline(always)]
+fn positive(v: f64) -> bool {
+    v > 0.0
 }
 
-/// `[-]digits` (at most 18) then the field's end.
-#[inline]
-fn scan_integer(b: &[u8], pos: &mut usize) -> Option<i64> {
-    while *pos < b.len() && b[*pos] == b' ' {
-        *pos += 1;
+/// Whether `pos` is at the end of the line: end of text, "\n" or "\r\n".
+#[inline(always)]
+fn at_line_end(b: &[u8], pos: usize) -> bool {
+    match b.get(pos) {
+        None | Some(b'\n') => true,
+        Some(b'\r') => b.get(pos + 1) == Some(&b'\n'),
+        _ => false,
     }
-    let negative = b.get(*pos) == Some(&b'-');
-    if negative {
-        *pos += 1;
-    }
-    let start = *pos;
-    let mut v: i64 = 0;
-    while *pos < b.len() && b[*pos].is_ascii_digit() {
-        v = v * 10 + (b[*pos] - b'0') as i64;
-        *pos += 1;
-    }
-    let len = *pos - start;
-    if len == 0 || len > 18 {
-        return None;
-    }
-    scan_field_end(b, pos)?;
-    Some(if negative { -v } else { v })
 }
 
-/// Like [`fast_decimal`] (same digit limits, so the same bits), scanning in place.
-#[inline]
-fn scan_decimal(b: &[u8], pos: &mut usize) -> Option<f64> {
-    while *pos < b.len() && b[*pos] == b' ' {
-        *pos += 1;
+/// A number as scanned: `[-]digits[.digits]`, at most 15 digits in all.
+#[derive(Clone, Copy)]
+struct Decimal {
+    negative: bool,
+    mantissa: u64,
+    fraction_digits: usize,
+}
+
+impl Decimal {
+    /// `mantissa / 10^fraction_digits`: both operands are exact in `f64`, so the
+    /// one division is correctly rounded and the result is bit-identical to
+    /// `str::parse::<f64>` (Clinger's fast path).
+    #[inline(always)]
+    fn value(self) -> f64 {
+        let v = self.mantissa as f64 / POW10[self.fraction_digits];
+        if self.negative { -v } else { v }
     }
-    let negative = b.get(*pos) == Some(&b'-');
-    if negative {
-        *pos += 1;
+
+    #[inline(always)]
+    fn integer(self) -> Option<i64> {
+        let v = self.mantissa as i64;
+        (self.fraction_digits == 0).then_some(if self.negative { -v } else { v })
     }
-    let mut mantissa: u64 = 0;
-    let mut significant = 0usize;
-    let mut fraction = 0usize;
-    let mut seen_dot = false;
-    let mut seen_digit = false;
-    while *pos < b.len() {
-        let c = b[*pos];
-        if c.is_ascii_digit() {
-            seen_digit = true;
-            if mantissa != 0 || c != b'0' {
-                significant += 1;
-            }
-            mantissa = mantissa * 10 + (c - b'0') as u64;
-            fraction += seen_dot as usize;
-        } else if c == b'.' && !seen_dot {
-            seen_dot = true;
-        } else {
+}
+
+/// Scans `[-]digits[.digits]` (the fraction only if `fraction`) at `b[p]`; at
+/// most 15 digits, so the mantissa is exact. Returns the number and the position
+/// after it. Boxes are written like `123.45`: nearly every number of a
+/// MOTChallenge file takes this path.
+#[inline(always)]
+fn number_at(b: &[u8], mut p: usize, fraction: bool) -> Option<(Decimal, usize)> {
+    let negative = p < b.len() && b[p] == b'-';
+    p += negative as usize;
+    let mut mantissa = 0u64;
+    let int_start = p;
+    while p < b.len() {
+        let d = b[p].wrapping_sub(b'0');
+        if d > 9 {
             break;
         }
-        *pos += 1;
+        mantissa = mantissa.wrapping_mul(10).wrapping_add(d as u64);
+        p += 1;
     }
-    if !seen_digit || significant > 15 || fraction > 15 {
+    let mut digits = p - int_start;
+    let mut fraction_digits = 0;
+    if fraction && p < b.len() && b[p] == b'.' {
+        p += 1;
+        let frac_start = p;
+        while p < b.len() {
+            let d = b[p].wrapping_sub(b'0');
+            if d > 9 {
+                break;
+            }
+            mantissa = mantissa.wrapping_mul(10).wrapping_add(d as u64);
+            p += 1;
+        }
+        fraction_digits = p - frac_start;
+        digits += fraction_digits;
+    }
+    if digits == 0 || digits > 15 {
         return None;
     }
-    scan_field_end(b, pos)?;
-    let v = mantissa as f64 / POW10[fraction];
-    Some(if negative { -v } else { v })
+    Some((
+        Decimal {
+            negative,
+            mantissa,
+            fraction_digits,
+        },
+        p,
+    ))
 }
 
 fn parse_line(line: &str) -> Result<MotRow, String> {
@@ -234,7 +283,11 @@ fn parse_line(line: &str) -> Result<MotRow, String> {
     let bytes = line.as_bytes();
     let comma = bytes.contains(&b',');
     // One trailing empty field ("...,1,") is dropped, as TrackEval does.
-    let end = if comma && bytes.last() == Some(&b',') { bytes.len() - 1 } else { bytes.len() };
+    let end = if comma && bytes.last() == Some(&b',') {
+        bytes.len() - 1
+    } else {
+        bytes.len()
+    };
     // Field boundaries of the first 7 fields in one pass over the bytes; the rest
     // (`x,y,z` or class/visibility) is validated afterwards.
     let mut head = [""; 7];
@@ -244,7 +297,11 @@ fn parse_line(line: &str) -> Result<MotRow, String> {
     let mut k = 0;
     while k <= end && count < 7 {
         let at_sep = k == end
-            || if comma { bytes[k] == b',' } else { bytes[k].is_ascii_whitespace() };
+            || if comma {
+                bytes[k] == b','
+            } else {
+                bytes[k].is_ascii_whitespace()
+            };
         if at_sep {
             let field = &line[start..k];
             if comma || !field.is_empty() {
@@ -269,14 +326,24 @@ fn parse_line(line: &str) -> Result<MotRow, String> {
     let y = parse_number(head[3], "top")?;
     let w = parse_number(head[4], "width")?;
     let h = parse_number(head[5], "height")?;
-    if !(w > 0.0) || !(h > 0.0) {
+    if !positive(w) || !positive(h) {
         return Err(format!("width and height must be > 0, found {w} x {h}"));
     }
-    let conf = if count == 7 { parse_number(head[6], "conf")? } else { 1.0 };
+    let conf = if count == 7 {
+        parse_number(head[6], "conf")?
+    } else {
+        1.0
+    };
     // Extra columns must be numbers (TrackEval converts whole rows to float).
     if rest < end {
         let extra = line[rest + 1..end]
-            .split(move |c: char| if comma { c == ',' } else { c.is_ascii_whitespace() })
+            .split(move |c: char| {
+                if comma {
+                    c == ','
+                } else {
+                    c.is_ascii_whitespace()
+                }
+            })
             .filter(|f| comma || !f.is_empty())
             .map(str::trim_ascii);
         for (k, f) in extra.enumerate() {
@@ -296,7 +363,9 @@ fn parse_line(line: &str) -> Result<MotRow, String> {
 fn parse_frame(s: &str) -> Result<u32, String> {
     match s.parse::<i64>() {
         Ok(f) if f >= 1 && f <= u32::MAX as i64 => Ok(f as u32),
-        Ok(f) => Err(format!("frame must be >= 1 (frames are 1-based), found {f}")),
+        Ok(f) => Err(format!(
+            "frame must be >= 1 (frames are 1-based), found {f}"
+        )),
         Err(_) => Err(format!("frame must be an integer, found {s:?}")),
     }
 }
@@ -328,48 +397,11 @@ const POW10: [f64; 16] = [
     1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
 ];
 
-/// `[-]digits[.digits]` with at most 15 significant digits, parsed as
-/// `mantissa / 10^fraction_digits`: both operands are exact in `f64`, so the one
-/// division is correctly rounded and the result is bit-identical to
-/// `str::parse::<f64>` (Clinger's fast path). `None` for anything else, which
-/// then goes through `str::parse`. Boxes are written like `123.45`, so this
-/// path takes nearly every number of a MOTChallenge file.
+/// [`number_at`] on a whole field: `Some` only when the field is such a number,
+/// with `str::parse::<f64>`'s exact result; `None` sends it to `str::parse`.
 fn fast_decimal(s: &str) -> Option<f64> {
-    let b = s.as_bytes();
-    let (negative, digits) = match b.first()? {
-        b'-' => (true, &b[1..]),
-        b'+' => (false, &b[1..]),
-        _ => (false, b),
-    };
-    let mut mantissa: u64 = 0;
-    let mut significant = 0usize;
-    let mut fraction = 0usize;
-    let mut seen_dot = false;
-    let mut seen_digit = false;
-    for &c in digits {
-        match c {
-            b'0'..=b'9' => {
-                seen_digit = true;
-                if mantissa != 0 || c != b'0' {
-                    significant += 1;
-                }
-                mantissa = mantissa * 10 + (c - b'0') as u64;
-                if seen_dot {
-                    fraction += 1;
-                }
-                if significant > 15 || fraction > 15 {
-                    return None;
-                }
-            }
-            b'.' if !seen_dot => seen_dot = true,
-            _ => return None,
-        }
-    }
-    if !seen_digit {
-        return None;
-    }
-    let v = mantissa as f64 / POW10[fraction];
-    Some(if negative { -v } else { v })
+    let (number, end) = number_at(s.as_bytes(), 0, true)?;
+    (end == s.len()).then(|| number.value())
 }
 
 fn check_unique_ids(rows: &[MotRow], lines: &[u32], source: &str) -> Result<(), MetricsError> {
@@ -380,24 +412,17 @@ fn check_unique_ids(rows: &[MotRow], lines: &[u32], source: &str) -> Result<(), 
         frame,
         id: a.0,
     };
-    // Files are nearly always sorted by frame: check each frame's run of rows on
-    // its own (small sorts); otherwise sort everything once.
+    // Files are nearly always sorted by frame, so each frame's rows are
+    // contiguous: remembering each id's last (frame, line) finds duplicates with
+    // one lookup per row. Otherwise sort everything once.
     if rows.windows(2).all(|w| w[0].frame <= w[1].frame) {
-        let mut run: Vec<(i64, u32)> = Vec::new();
-        let mut start = 0;
-        while start < rows.len() {
-            let frame = rows[start].frame;
-            let mut end = start;
-            run.clear();
-            while end < rows.len() && rows[end].frame == frame {
-                run.push((rows[end].id, lines[end]));
-                end += 1;
+        let mut last: IdMap<i64, (u32, u32)> = IdMap::default();
+        for (r, &line) in rows.iter().zip(lines) {
+            if let Some(prev) = last.insert(r.id, (r.frame, line))
+                && prev.0 == r.frame
+            {
+                return Err(duplicate((r.id, prev.1), (r.id, line), r.frame));
             }
-            run.sort_unstable();
-            if let Some(w) = run.windows(2).find(|w| w[0].0 == w[1].0) {
-                return Err(duplicate(w[0], w[1], frame));
-            }
-            start = end;
         }
         return Ok(());
     }
@@ -407,7 +432,10 @@ fn check_unique_ids(rows: &[MotRow], lines: &[u32], source: &str) -> Result<(), 
         .map(|(r, &l)| (r.frame, r.id, l))
         .collect();
     keys.sort_unstable();
-    match keys.windows(2).find(|w| w[0].0 == w[1].0 && w[0].1 == w[1].1) {
+    match keys
+        .windows(2)
+        .find(|w| w[0].0 == w[1].0 && w[0].1 == w[1].1)
+    {
         Some(w) => Err(duplicate((w[0].1, w[0].2), (w[1].1, w[1].2), w[0].0)),
         None => Ok(()),
     }
@@ -457,14 +485,20 @@ pub fn parse_seqinfo(text: &str, path: &Path) -> Result<SeqInfo, MetricsError> {
             continue;
         }
         let Some((key, value)) = line.split_once(['=', ':']) else {
-            return Err(err(format!("line {}: expected key=value, found {line:?}", i + 1)));
+            return Err(err(format!(
+                "line {}: expected key=value, found {line:?}",
+                i + 1
+            )));
         };
         let (key, value) = (key.trim().to_ascii_lowercase(), value.trim());
-        let bad = |what: &str| err(format!("line {}: {what} must be a number, found {value:?}", i + 1));
+        let bad = |what: &str| {
+            err(format!(
+                "line {}: {what} must be a number, found {value:?}",
+                i + 1
+            ))
+        };
         match key.as_str() {
-            "seqlength" => {
-                seq_length = Some(value.parse::<usize>().map_err(|_| bad("seqLength"))?)
-            }
+            "seqlength" => seq_length = Some(value.parse::<usize>().map_err(|_| bad("seqLength"))?),
             "name" => info.name = Some(value.to_string()),
             "framerate" => info.frame_rate = Some(value.parse().map_err(|_| bad("frameRate"))?),
             "imwidth" => info.im_width = Some(value.parse().map_err(|_| bad("imWidth"))?),
@@ -505,7 +539,13 @@ mod tests {
         )
         .unwrap();
         assert_eq!(rows.len(), 2);
-        assert_eq!(rows[0], MotRow { conf: 0.9, ..MotRow::new(2, 5, 1.5, 2.0, 10.0, 20.0) });
+        assert_eq!(
+            rows[0],
+            MotRow {
+                conf: 0.9,
+                ..MotRow::new(2, 5, 1.5, 2.0, 10.0, 20.0)
+            }
+        );
         assert_eq!(rows[1].frame, 1);
     }
 
@@ -518,6 +558,24 @@ mod tests {
     }
 
     #[test]
+    fn line_ends_blank_lines_and_spaces() {
+        let text = "1,1,0,0,1,1\r\n\r\n  2,1,0,0,1,1  \r\n\n3, 1 ,0,0,1,1\n4,1,0,0,1,1";
+        let rows = parse_str(text, "x").unwrap();
+        assert_eq!(
+            rows.iter().map(|r| r.frame).collect::<Vec<_>>(),
+            vec![1, 2, 3, 4]
+        );
+        let e = parse_str("1,1,0,0,1,1\r\n\r\n2,1,0,0,1\r\n", "crlf.txt")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("crlf.txt:3:"), "{e}");
+        let e = parse_str("1,1,0,0,1,1,\n2,1,0,0,1,1,,\n", "t.txt")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("t.txt:2:"), "{e}");
+    }
+
+    #[test]
     fn empty_file_is_valid() {
         assert!(parse_str("", "x").unwrap().is_empty());
     }
@@ -526,7 +584,11 @@ mod tests {
     fn errors_name_file_and_line() {
         let cases = [
             ("1,1,0,0,1\n", ":1:", "at least 6"),
-            ("1,1,0,0,1,1\n1,2,0,0,1,abc\n", ":2:", "height must be a number"),
+            (
+                "1,1,0,0,1,1\n1,2,0,0,1,abc\n",
+                ":2:",
+                "height must be a number",
+            ),
             ("1,1,0,0,1,NaN\n", ":1:", "finite"),
             ("1,1,0,0,0,1\n", ":1:", "> 0"),
             ("1,1,0,0,-2,1\n", ":1:", "> 0"),
@@ -536,7 +598,11 @@ mod tests {
             ("1,1,0,0,1,1,1,x\n", ":1:", "column 8"),
             ("1,1,0,0,1,1,1,-1,,\n", ":1:", "column 9"),
             ("1 1 0 0 1 1 1 -1 q\n", ":1:", "column 9"),
-            ("1,1,0,0,1,1\n\n2,1,0,0,1,1\n1,1,5,5,1,1\n", ":4:", "first at line 1"),
+            (
+                "1,1,0,0,1,1\n\n2,1,0,0,1,1\n1,1,5,5,1,1\n",
+                ":4:",
+                "first at line 1",
+            ),
         ];
         for (text, line, what) in cases {
             let e = err_text(text);
@@ -555,7 +621,10 @@ mod tests {
     #[test]
     fn lines_round_trip() {
         let rows = vec![
-            MotRow { conf: 0.25, ..MotRow::new(1, 1000, 0.1, 0.2, 33.333, 1e-3) },
+            MotRow {
+                conf: 0.25,
+                ..MotRow::new(1, 1000, 0.1, 0.2, 33.333, 1e-3)
+            },
             MotRow::new(4, -3, -5.0, 7.0, 1.0, 2.0),
         ];
         assert_eq!(parse_str(&to_text(&rows), "x").unwrap(), rows);
@@ -565,24 +634,45 @@ mod tests {
     fn fast_decimal_is_bit_identical_to_std() {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let mut cases: Vec<String> = ["0", "-0", "1", "-1", "0.1", "123.45", "-5.5", "+2", ".5", "5.", "007.250",
-            "999999999999999", "0.000000000000001", "1234567.89012345"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
+        let mut cases: Vec<String> = [
+            "0",
+            "-0",
+            "1",
+            "-1",
+            "0.1",
+            "123.45",
+            "-5.5",
+            "+2",
+            ".5",
+            "5.",
+            "007.250",
+            "999999999999999",
+            "0.000000000000001",
+            "1234567.89012345",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
         for _ in 0..20000 {
             let digits = rng.random_range(1..16);
             let v: u64 = rng.random_range(0..10u64.pow(digits));
             let frac = rng.random_range(0..=digits as usize);
             let mut t = format!("{v:0width$}", width = digits as usize);
             t.insert(t.len() - frac, '.');
-            cases.push(if rng.random::<bool>() { format!("-{t}") } else { t });
+            cases.push(if rng.random::<bool>() {
+                format!("-{t}")
+            } else {
+                t
+            });
         }
         for c in &cases {
             let want: f64 = c.parse().unwrap();
             match fast_decimal(c) {
                 Some(v) => assert_eq!(v.to_bits(), want.to_bits(), "{c}"),
-                None => assert!(c.len() > 16, "{c} should take the fast path"),
+                None => assert!(
+                    c.starts_with('+') || c.chars().filter(char::is_ascii_digit).count() > 15,
+                    "{c} should take the fast path"
+                ),
             }
         }
         for bad in ["", "-", ".", "1e5", "1.2.3", "abc", "1,5", "nan", "inf"] {
@@ -592,9 +682,17 @@ mod tests {
 
     #[test]
     fn typical_lines_take_the_fast_path() {
-        for line in ["1,1,1341.01,318.21,48.51,120.7,0.48,-1,-1,-1", "12,1000,0,5.5,10,20,1,-1,-1,-1",
-                     "3,4,1,2,3,4", "3,4,1,2,3,4,1,1,0.75"] {
-            assert!(parse_line_fast(line.as_bytes()).is_some(), "{line}");
+        for line in [
+            "1,1,1341.01,318.21,48.51,120.7,0.48,-1,-1,-1",
+            "12,1000,0,5.5,10,20,1,-1,-1,-1",
+            "3,4,1,2,3,4",
+            "3,4,1,2,3,4,1,1,0.75",
+        ] {
+            assert_eq!(
+                parse_line_fast(line.as_bytes(), 0).map(|(_, e)| e),
+                Some(line.len()),
+                "{line}"
+            );
         }
     }
 
@@ -602,11 +700,32 @@ mod tests {
     fn fast_and_general_line_parsers_agree() {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        let atoms = ["1", "12", "-3", "0", "7.5", "0.25", "-0.5", "1e2", "1.", ".5", " 4", "4 ", "x", "",
-            "1234567890123456", "99.999", "00012.3400", "-", "3.0"];
+        let atoms = [
+            "1",
+            "12",
+            "-3",
+            "0",
+            "7.5",
+            "0.25",
+            "-0.5",
+            "1e2",
+            "1.",
+            ".5",
+            " 4",
+            "4 ",
+            "x",
+            "",
+            "1234567890123456",
+            "99.999",
+            "00012.3400",
+            "-",
+            "3.0",
+        ];
         for _ in 0..50000 {
             let cols = rng.random_range(4..12);
-            let mut line: Vec<&str> = (0..cols).map(|_| atoms[rng.random_range(0..atoms.len())]).collect();
+            let mut line: Vec<&str> = (0..cols)
+                .map(|_| atoms[rng.random_range(0..atoms.len())])
+                .collect();
             if rng.random::<f64>() < 0.7 {
                 line[0] = "5";
                 line[1] = "77";
@@ -616,7 +735,8 @@ mod tests {
                 text.push(',');
             }
             let text = text.trim_ascii();
-            if let Some(fast) = parse_line_fast(text.as_bytes()) {
+            if let Some((fast, end)) = parse_line_fast(text.as_bytes(), 0) {
+                assert_eq!(end, text.len());
                 assert_eq!(parse_line(text), Ok(fast), "{text:?}");
             }
         }
@@ -639,9 +759,21 @@ mod tests {
         assert_eq!(info.seq_length, 600);
         assert_eq!(info.name.as_deref(), Some("MOT17-02"));
         assert_eq!(info.im_width, Some(1920));
-        assert!(parse_seqinfo("[Sequence]\nname=a\n", p).unwrap_err().to_string().contains("seqLength"));
-        assert!(parse_seqinfo("seqLength=3\n", p).unwrap_err().to_string().contains("[Sequence]"));
-        let e = parse_seqinfo("[Sequence]\nseqLength=ten\n", p).unwrap_err().to_string();
+        assert!(
+            parse_seqinfo("[Sequence]\nname=a\n", p)
+                .unwrap_err()
+                .to_string()
+                .contains("seqLength")
+        );
+        assert!(
+            parse_seqinfo("seqLength=3\n", p)
+                .unwrap_err()
+                .to_string()
+                .contains("[Sequence]")
+        );
+        let e = parse_seqinfo("[Sequence]\nseqLength=ten\n", p)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("s/seqinfo.ini") && e.contains("line 2"), "{e}");
     }
 }

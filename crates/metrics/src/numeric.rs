@@ -114,7 +114,9 @@ mod tests {
     #[test]
     fn pairwise_sum_is_not_the_naive_sum() {
         // Values chosen so that the 8-accumulator order rounds differently.
-        let a: Vec<f64> = (0..20).map(|i| 0.1 * (i as f64) + 1e-3 / (i as f64 + 1.0)).collect();
+        let a: Vec<f64> = (0..20)
+            .map(|i| 0.1 * (i as f64) + 1e-3 / (i as f64 + 1.0))
+            .collect();
         let naive: f64 = a.iter().sum();
         let pw = pairwise_sum(&a);
         assert!((naive - pw).abs() < 1e-12);
@@ -123,7 +125,12 @@ mod tests {
         for j in 0..8 {
             r[j] += a[8 + j];
         }
-        let want = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7])) + a[16] + a[17] + a[18] + a[19];
+        let want = ((r[0] + r[1]) + (r[2] + r[3]))
+            + ((r[4] + r[5]) + (r[6] + r[7]))
+            + a[16]
+            + a[17]
+            + a[18]
+            + a[19];
         assert_eq!(pw.to_bits(), want.to_bits());
         assert_eq!(pairwise_sum(&[]), 0.0);
         assert_eq!(mean(&[1.0, 2.0, 6.0]), 3.0);
@@ -137,11 +144,25 @@ mod tests {
             let n = rng.random_range(0..400);
             let density = rng.random::<f64>();
             let dense: Vec<f64> = (0..n)
-                .map(|_| if rng.random::<f64>() < density { rng.random::<f64>() } else { 0.0 })
+                .map(|_| {
+                    if rng.random::<f64>() < density {
+                        rng.random::<f64>()
+                    } else {
+                        0.0
+                    }
+                })
                 .collect();
-            let entries: Vec<(usize, f64)> =
-                dense.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(i, &v)| (i + 5, v)).collect();
-            assert_eq!(sparse_pairwise_sum(&entries, 5, n).to_bits(), pairwise_sum(&dense).to_bits(), "n {n}");
+            let entries: Vec<(usize, f64)> = dense
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| **v != 0.0)
+                .map(|(i, &v)| (i + 5, v))
+                .collect();
+            assert_eq!(
+                sparse_pairwise_sum(&entries, 5, n).to_bits(),
+                pairwise_sum(&dense).to_bits(),
+                "n {n}"
+            );
         }
     }
 

@@ -193,7 +193,14 @@ fn overlap_candidates(
                 row_hits.push(k);
             }
         }
-        row_hits.sort_unstable();
+        // Few hits per row: an insertion sort beats the general sort's set-up.
+        for k in 1..row_hits.len() {
+            let mut q = k;
+            while q > 0 && row_hits[q - 1] > row_hits[q] {
+                row_hits.swap(q - 1, q);
+                q -= 1;
+            }
+        }
         for &j in row_hits.iter() {
             visit(i, j);
         }
@@ -240,9 +247,9 @@ impl Relabelled {
         // Ids in first-seen order, then ranked: label = rank of the id among the
         // distinct ids, as `np.unique` numbers them. Ids usually span a small
         // range: index a table by `id - min` then; hash them otherwise.
-        let (min_id, max_id) = rows
-            .iter()
-            .fold((i64::MAX, i64::MIN), |(lo, hi), r| (lo.min(r.id), hi.max(r.id)));
+        let (min_id, max_id) = rows.iter().fold((i64::MAX, i64::MIN), |(lo, hi), r| {
+            (lo.min(r.id), hi.max(r.id))
+        });
         let span = (max_id as i128 - min_id as i128 + 1).max(0) as u128;
         let mut provisional = Vec::with_capacity(rows.len());
         let mut unique: Vec<i64> = Vec::new();
@@ -322,7 +329,10 @@ mod tests {
         let gt = vec![
             MotRow::new(2, 900, 0.0, 0.0, 10.0, 10.0),
             MotRow::new(1, 50, 0.0, 0.0, 10.0, 10.0),
-            MotRow { conf: 0.0, ..MotRow::new(1, 7, 0.0, 0.0, 10.0, 10.0) },
+            MotRow {
+                conf: 0.0,
+                ..MotRow::new(1, 7, 0.0, 0.0, 10.0, 10.0)
+            },
             MotRow::new(2, 50, 20.0, 0.0, 10.0, 10.0),
         ];
         let tr = vec![MotRow::new(2, -4, 0.0, 0.0, 10.0, 5.0)];
@@ -334,7 +344,14 @@ mod tests {
         assert_eq!(s.frames[1].gt_ids, vec![1, 0]);
         assert_eq!(s.frames[1].tracker_ids, vec![0]);
         assert_eq!(s.frames[1].similarity(), vec![0.5, 0.0]);
-        assert_eq!(s.frames[1].overlaps, vec![Overlap { gt: 0, tracker: 0, iou: 0.5 }]);
+        assert_eq!(
+            s.frames[1].overlaps,
+            vec![Overlap {
+                gt: 0,
+                tracker: 0,
+                iou: 0.5
+            }]
+        );
         assert_eq!((s.frames[1].iou(0, 0), s.frames[1].iou(1, 0)), (0.5, 0.0));
         assert!(s.frames[2].gt_ids.is_empty() && s.frames[2].similarity().is_empty());
     }
@@ -347,14 +364,22 @@ mod tests {
         for _ in 0..300 {
             let boxes = |rng: &mut rand_chacha::ChaCha8Rng, n: usize| -> Vec<BoxXywh> {
                 (0..n)
-                    .map(|_| BoxXywh::new(rng.random_range(0.0..200.0), rng.random_range(0.0..50.0),
-                        rng.random_range(0.5..60.0), rng.random_range(0.5..60.0)))
+                    .map(|_| {
+                        BoxXywh::new(
+                            rng.random_range(0.0..200.0),
+                            rng.random_range(0.0..50.0),
+                            rng.random_range(0.5..60.0),
+                            rng.random_range(0.5..60.0),
+                        )
+                    })
                     .collect()
             };
             let (na, nb) = (rng.random_range(0..15), rng.random_range(0..15));
             let (a, b) = (boxes(&mut rng, na), boxes(&mut rng, nb));
-            let (ax, bx): (Vec<BoxXyxy>, Vec<BoxXyxy>) =
-                (a.iter().map(|x| x.to_xyxy()).collect(), b.iter().map(|x| x.to_xyxy()).collect());
+            let (ax, bx): (Vec<BoxXyxy>, Vec<BoxXyxy>) = (
+                a.iter().map(|x| x.to_xyxy()).collect(),
+                b.iter().map(|x| x.to_xyxy()).collect(),
+            );
             let mut got = vec![0.0; na * nb];
             let mut order = Vec::new();
             overlap_candidates(&ax, &bx, &mut Vec::new(), &mut Vec::new(), |i, j| {
@@ -373,7 +398,10 @@ mod tests {
     #[test]
     fn huge_id_ranges_relabel_like_small_ones() {
         let ids = [i64::MIN, -5, 0, 7, i64::MAX];
-        let gt: Vec<MotRow> = ids.iter().map(|&id| MotRow::new(1, id, 0.0, 0.0, 1.0, 1.0)).collect();
+        let gt: Vec<MotRow> = ids
+            .iter()
+            .map(|&id| MotRow::new(1, id, 0.0, 0.0, 1.0, 1.0))
+            .collect();
         let s = SequenceData::from_rows(&gt, &[], None).unwrap();
         assert_eq!(s.frames[0].gt_ids, vec![0, 1, 2, 3, 4]);
         let rev: Vec<MotRow> = gt.iter().rev().copied().collect();
@@ -392,12 +420,16 @@ mod tests {
             (vec![MotRow { frame: 9, ..ok }], "only 5 frames"),
         ];
         for (rows, what) in cases {
-            let e = SequenceData::from_rows(&[], &rows, Some(5)).unwrap_err().to_string();
+            let e = SequenceData::from_rows(&[], &rows, Some(5))
+                .unwrap_err()
+                .to_string();
             assert!(e.contains(what) && e.contains("tracker"), "{e}");
         }
         // Duplicates in GT count even when one of them is zero-marked.
         let gt = vec![ok, MotRow { conf: 0.0, ..ok }];
-        let e = SequenceData::from_rows(&gt, &[], None).unwrap_err().to_string();
+        let e = SequenceData::from_rows(&gt, &[], None)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("ground-truth"), "{e}");
     }
 }

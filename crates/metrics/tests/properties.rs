@@ -3,8 +3,8 @@
 //! ground truth scores 1, the order of the lines in a file does not matter,
 //! zero-marked GT rows are ignored. Plus reader errors naming file and line.
 
-use motdetr_metrics::motchallenge::{self, MotRow};
 use motdetr_metrics::mot::{self, INTEGER_METRICS, MotResult};
+use motdetr_metrics::motchallenge::{self, MotRow};
 use proptest::prelude::*;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

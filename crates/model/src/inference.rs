@@ -168,12 +168,12 @@ impl Detector {
         for q in 0..n {
             let p = &probs[q * k1..(q + 1) * k1];
             // Top-1 over all classes including background (first maximum on ties).
-            let (class, score) = p
-                .iter()
-                .enumerate()
-                .fold((0, f32::NEG_INFINITY), |best, (c, &v)| {
-                    if v > best.1 { (c, v) } else { best }
-                });
+            let (class, score) =
+                p.iter()
+                    .enumerate()
+                    .fold((0, f32::NEG_INFINITY), |best, (c, &v)| {
+                        if v > best.1 { (c, v) } else { best }
+                    });
             if class == k1 - 1 {
                 continue;
             }

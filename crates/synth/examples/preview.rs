@@ -17,11 +17,26 @@ fn main() {
     let t0 = std::time::Instant::now();
     let plant = Plant::generate(&params, seed);
     let scene = Scene::greenhouse(&plant, &params, 3);
-    eprintln!("plant: {} tomatoes, {} leaves, bounds {:?}; scene {} prims; {:?}", plant.num_tomatoes(), plant.leaves.len(), plant.bounds(), scene.shapes.len(), t0.elapsed());
-    let cam = Intrinsics::realsense_l515_960x540().scaled(w as f64 / 960.0, h as f64 / 540.0).unwrap();
+    eprintln!(
+        "plant: {} tomatoes, {} leaves, bounds {:?}; scene {} prims; {:?}",
+        plant.num_tomatoes(),
+        plant.leaves.len(),
+        plant.bounds(),
+        scene.shapes.len(),
+        t0.elapsed()
+    );
+    let cam = Intrinsics::realsense_l515_960x540()
+        .scaled(w as f64 / 960.0, h as f64 / 540.0)
+        .unwrap();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut views: Vec<_> = RandomViews::default().sample_n(4, &mut rng).unwrap();
-    views.extend(RobotPath::default().views(8).unwrap().into_iter().step_by(3));
+    views.extend(
+        RobotPath::default()
+            .views(8)
+            .unwrap()
+            .into_iter()
+            .step_by(3),
+    );
     for (i, v) in views.iter().enumerate() {
         let light = Lighting::random(&mut rng);
         let t = std::time::Instant::now();
@@ -30,9 +45,20 @@ fn main() {
         let truths = tomato_truths(&frame, &scene, &cam, &v.pose);
         let rule = DropRule::for_image(w, h);
         let kept: Vec<_> = truths.iter().filter(|t| rule.keeps(t)).collect();
-        eprintln!("view {i}: {:?} render, {} visible tomatoes, {} kept", dt, truths.len(), kept.len());
+        eprintln!(
+            "view {i}: {:?} render, {} visible tomatoes, {} kept",
+            dt,
+            truths.len(),
+            kept.len()
+        );
         save_png(&out.join(format!("v{i}_rgb.png")), w, h, &frame.rgb).unwrap();
-        save_png(&out.join(format!("v{i}_depth.png")), w, h, &depth_to_rgb(&frame.depth, 0.2, 2.0)).unwrap();
+        save_png(
+            &out.join(format!("v{i}_depth.png")),
+            w,
+            h,
+            &depth_to_rgb(&frame.depth, 0.2, 2.0),
+        )
+        .unwrap();
         let mut boxed = frame.rgb.clone();
         let boxes: Vec<_> = kept.iter().map(|t| (t.bbox, [255, 255, 0])).collect();
         draw_boxes(&mut boxed, w, h, &boxes, 1);

@@ -125,14 +125,27 @@ impl Bvh {
     /// The nearest hit with `t` in `(t_min, t_max)`. `hint`: a primitive (caller's index)
     /// likely to be hit, tested first so that its distance prunes the traversal (the
     /// renderer passes the previous pixel's primitive).
-    pub fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32, hint: Option<u32>) -> Option<BvhHit> {
+    pub fn intersect(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        hint: Option<u32>,
+    ) -> Option<BvhHit> {
         self.intersect_with(&mut TraversalStack::default(), ray, t_min, t_max, hint)
     }
 
     /// [`Bvh::intersect`] with a caller-owned stack (reused across the rays of a row: a
     /// fresh zeroed stack per ray cost 6 % of the render).
     #[inline]
-    pub fn intersect_with(&self, stack: &mut TraversalStack, ray: &Ray, t_min: f32, t_max: f32, hint: Option<u32>) -> Option<BvhHit> {
+    pub fn intersect_with(
+        &self,
+        stack: &mut TraversalStack,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        hint: Option<u32>,
+    ) -> Option<BvhHit> {
         if self.shapes.is_empty() {
             return None;
         }
@@ -181,7 +194,13 @@ impl Bvh {
     }
 
     /// [`Bvh::occluded`] with a caller-owned stack.
-    pub fn occluded_with(&self, stack: &mut TraversalStack, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+    pub fn occluded_with(
+        &self,
+        stack: &mut TraversalStack,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+    ) -> bool {
         if self.shapes.is_empty() || slab_box(&self.bounds, ray, t_max).is_none() {
             return false;
         }
@@ -200,9 +219,9 @@ impl Bvh {
             }
             let node = &self.nodes[child as usize];
             let t = slab4(node, ray, t_max);
-            for k in 0..4 {
-                if t[k] < f32::INFINITY {
-                    stack.push((node.child[k], node.count[k], t[k]));
+            for (k, &tk) in t.iter().enumerate() {
+                if tk < f32::INFINITY {
+                    stack.push((node.child[k], node.count[k], tk));
                 }
             }
         }
@@ -322,7 +341,11 @@ fn collapse(bin: &[Node], i: usize, out: &mut Vec<Node4>) -> u32 {
     });
     for (slot, &k) in kids.iter().enumerate() {
         let n = bin[k];
-        let child = if n.count > 0 { n.first } else { collapse(bin, k, out) };
+        let child = if n.count > 0 {
+            n.first
+        } else {
+            collapse(bin, k, out)
+        };
         let node = &mut out[me];
         for a in 0..3 {
             node.min[a][slot] = n.min[a];
@@ -355,8 +378,14 @@ fn slab_box(b: &Aabb, ray: &Ray, t_max: f32) -> Option<f32> {
     let ty2 = (b.max.y - ray.origin.y) * ray.inv_dir.y;
     let tz1 = (b.min.z - ray.origin.z) * ray.inv_dir.z;
     let tz2 = (b.max.z - ray.origin.z) * ray.inv_dir.z;
-    let t_enter = fmax(fmax(fmax(fmin(tx1, tx2), fmin(ty1, ty2)), fmin(tz1, tz2)), 0.0);
-    let t_exit = fmin(fmin(fmin(fmax(tx1, tx2), fmax(ty1, ty2)), fmax(tz1, tz2)), t_max);
+    let t_enter = fmax(
+        fmax(fmax(fmin(tx1, tx2), fmin(ty1, ty2)), fmin(tz1, tz2)),
+        0.0,
+    );
+    let t_exit = fmin(
+        fmin(fmin(fmax(tx1, tx2), fmax(ty1, ty2)), fmax(tz1, tz2)),
+        t_max,
+    );
     (t_enter <= t_exit).then_some(t_enter)
 }
 
@@ -378,7 +407,11 @@ fn slab4(node: &Node4, ray: &Ray, t_max: f32) -> [f32; 4] {
     }
     let mut out = [f32::INFINITY; 4];
     for k in 0..4 {
-        out[k] = if t_enter[k] <= t_exit[k] { t_enter[k] } else { f32::INFINITY };
+        out[k] = if t_enter[k] <= t_exit[k] {
+            t_enter[k]
+        } else {
+            f32::INFINITY
+        };
     }
     out
 }
@@ -449,11 +482,20 @@ fn build_node(
     };
     let (lo_part, hi_part) = order.split_at_mut(mid);
     build_node(nodes, left, lo_part, offset, depth + 1, boxes, centres);
-    build_node(nodes, left + 1, hi_part, offset + mid, depth + 1, boxes, centres);
+    build_node(
+        nodes,
+        left + 1,
+        hi_part,
+        offset + mid,
+        depth + 1,
+        boxes,
+        centres,
+    );
 }
 
 /// Binned surface-area heuristic: `(axis, first bin of the right side)` of the cheapest
 /// split, or `None` when no split beats a leaf.
+#[allow(clippy::needless_range_loop)] // `axis` indexes vectors and boxes alike
 fn best_split(
     order: &[u32],
     boxes: &[Aabb],
@@ -465,7 +507,7 @@ fn best_split(
     for axis in 0..3 {
         let lo = cbounds.min[axis];
         let extent = cbounds.max[axis] - lo;
-        if !(extent > 1e-9) {
+        if extent.is_nan() || extent <= 1e-9 {
             continue;
         }
         let scale = BINS as f32 / extent;

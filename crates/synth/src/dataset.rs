@@ -19,8 +19,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use motdetr_data::split::{SplitPlan, mix_seed};
 use motdetr_data::{
-    CaptureKind, DataError, DatasetWriter, DepthMap, Manifest, RgbImage, SeqId, Split, ViewAnnotation, ViewRecord,
-    WriterOptions,
+    CaptureKind, DataError, DatasetWriter, DepthMap, Manifest, RgbImage, SeqId, Split,
+    ViewAnnotation, ViewRecord, WriterOptions,
 };
 use motdetr_geometry::{Intrinsics, PoseError};
 use rand::{RngExt, SeedableRng};
@@ -48,7 +48,10 @@ pub enum CameraMode {
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
     #[error("invalid setting `{field}`: {message}")]
-    Config { field: &'static str, message: String },
+    Config {
+        field: &'static str,
+        message: String,
+    },
     #[error(transparent)]
     Data(#[from] DataError),
     #[error("viewpoint of plant {plant}: {source}")]
@@ -117,17 +120,35 @@ impl GenerateConfig {
             return bad("views", "must be at least 1".into());
         }
         if self.test_plants > self.plants {
-            return bad("test_plants", format!("{} test plants but only {} plants", self.test_plants, self.plants));
+            return bad(
+                "test_plants",
+                format!(
+                    "{} test plants but only {} plants",
+                    self.test_plants, self.plants
+                ),
+            );
         }
         if !(0.0..=1.0).contains(&self.val_fraction) {
-            return bad("val_fraction", format!("{} is not in [0, 1]", self.val_fraction));
+            return bad(
+                "val_fraction",
+                format!("{} is not in [0, 1]", self.val_fraction),
+            );
         }
         if !(self.render.max_depth.is_finite() && self.render.max_depth > 0.0) {
-            return bad("max_depth", format!("{} must be finite and > 0", self.render.max_depth));
+            return bad(
+                "max_depth",
+                format!("{} must be finite and > 0", self.render.max_depth),
+            );
         }
         let rv = &self.random_views;
         if !(rv.radius[0] > 0.0 && rv.radius[0] <= rv.radius[1] && rv.height[0] <= rv.height[1]) {
-            return bad("random_views", format!("radius {:?} / height {:?} are not increasing ranges", rv.radius, rv.height));
+            return bad(
+                "random_views",
+                format!(
+                    "radius {:?} / height {:?} are not increasing ranges",
+                    rv.radius, rv.height
+                ),
+            );
         }
         Ok(())
     }
@@ -135,7 +156,11 @@ impl GenerateConfig {
 
 /// A tenth of the plants for test, at least one when there are two or more.
 pub fn default_test_plants(plants: usize) -> usize {
-    if plants < 2 { 0 } else { ((plants as f64) / 10.0).round().max(1.0) as usize }
+    if plants < 2 {
+        0
+    } else {
+        ((plants as f64) / 10.0).round().max(1.0) as usize
+    }
 }
 
 /// What was written.
@@ -172,7 +197,10 @@ pub fn plant_viewpoints(cfg: &GenerateConfig, p: usize) -> Result<Vec<Viewpoint>
         source,
     };
     match cfg.camera {
-        CameraMode::Random => cfg.random_views.sample_n(cfg.views_per_plant, &mut rng).map_err(err),
+        CameraMode::Random => cfg
+            .random_views
+            .sample_n(cfg.views_per_plant, &mut rng)
+            .map_err(err),
         CameraMode::Robot => {
             let mut path = cfg.robot_path.clone();
             path.azimuth = rng.random::<f64>() * std::f64::consts::TAU;
@@ -182,8 +210,17 @@ pub fn plant_viewpoints(cfg: &GenerateConfig, p: usize) -> Result<Vec<Viewpoint>
 }
 
 /// Renders view `v` of a plant's scene (light seeded by plant and view).
-pub fn render_view(cfg: &GenerateConfig, scene: &Scene, p: usize, v: usize, viewpoint: &Viewpoint) -> RenderedView {
-    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(mix_seed(cfg.seed, p as u64), 0x6c69_6768_7400_0000 + v as u64));
+pub fn render_view(
+    cfg: &GenerateConfig,
+    scene: &Scene,
+    p: usize,
+    v: usize,
+    viewpoint: &Viewpoint,
+) -> RenderedView {
+    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(
+        mix_seed(cfg.seed, p as u64),
+        0x6c69_6768_7400_0000 + v as u64,
+    ));
     let light = Lighting::random(&mut rng);
     let frame = render(scene, &cfg.intrinsics, &viewpoint.pose, &light, &cfg.render);
     let truths = tomato_truths(&frame, scene, &cfg.intrinsics, &viewpoint.pose);
@@ -196,11 +233,17 @@ pub fn render_view(cfg: &GenerateConfig, scene: &Scene, p: usize, v: usize, view
 
 /// Generates the dataset into `dir`. `progress(done_views, total_views)` is called after
 /// each written view (from worker threads).
-pub fn generate(dir: &Path, cfg: &GenerateConfig, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<GenerateSummary, SynthError> {
+pub fn generate(
+    dir: &Path,
+    cfg: &GenerateConfig,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<GenerateSummary, SynthError> {
     let start = std::time::Instant::now();
     cfg.validate()?;
     // Every viewpoint first: a degenerate pose is an error before any file exists.
-    let viewpoints: Vec<Vec<Viewpoint>> = (0..cfg.plants).map(|p| plant_viewpoints(cfg, p)).collect::<Result<_, _>>()?;
+    let viewpoints: Vec<Vec<Viewpoint>> = (0..cfg.plants)
+        .map(|p| plant_viewpoints(cfg, p))
+        .collect::<Result<_, _>>()?;
     let names: Vec<String> = (0..cfg.plants).map(plant_name).collect();
     let plan = SplitPlan::random(&names, cfg.test_plants, cfg.val_fraction, cfg.seed);
     let mut options = WriterOptions::new("motdetr-synth");
@@ -230,14 +273,17 @@ pub fn generate(dir: &Path, cfg: &GenerateConfig, progress: &(dyn Fn(usize, usiz
         tomatoes += plant.num_tomatoes();
         let scene = Scene::greenhouse(&plant, &cfg.params, cfg.background_plants);
         let splits = plan.splits_for_plant(&names[p], cfg.views_per_plant);
-        viewpoints[p].par_iter().enumerate().try_for_each(|(v, vp)| -> Result<(), SynthError> {
-            let rendered = render_view(cfg, &scene, p, v, vp);
-            let record = view_record(cfg, &names[p], v, splits[v], rendered)?;
-            annotations.fetch_add(record.annotations.len(), Ordering::Relaxed);
-            writer.add_view(&record)?;
-            progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
-            Ok(())
-        })?;
+        viewpoints[p]
+            .par_iter()
+            .enumerate()
+            .try_for_each(|(v, vp)| -> Result<(), SynthError> {
+                let rendered = render_view(cfg, &scene, p, v, vp);
+                let record = view_record(cfg, &names[p], v, splits[v], rendered)?;
+                annotations.fetch_add(record.annotations.len(), Ordering::Relaxed);
+                writer.add_view(&record)?;
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+                Ok(())
+            })?;
     }
     let manifest = writer.finish()?;
     Ok(GenerateSummary {
@@ -251,7 +297,13 @@ pub fn generate(dir: &Path, cfg: &GenerateConfig, progress: &(dyn Fn(usize, usiz
 }
 
 /// The data crate's record of a rendered view.
-fn view_record(cfg: &GenerateConfig, plant: &str, v: usize, split: Split, r: RenderedView) -> Result<ViewRecord, SynthError> {
+fn view_record(
+    cfg: &GenerateConfig,
+    plant: &str,
+    v: usize,
+    split: Split,
+    r: RenderedView,
+) -> Result<ViewRecord, SynthError> {
     let (w, h) = (cfg.intrinsics.width(), cfg.intrinsics.height());
     let invalid = |field: &'static str, message: String| SynthError::Config { field, message };
     let rgb = RgbImage::new(w, h, r.frame.rgb).map_err(|m| invalid("rgb", m))?;
@@ -271,7 +323,10 @@ fn view_record(cfg: &GenerateConfig, plant: &str, v: usize, split: Split, r: Ren
         .collect();
     let (seq, capture) = match r.viewpoint.path_distance {
         Some(d) => (
-            Some(SeqId::Str(format!("{plant}_d{:02}", (d * 100.0).round() as i64))),
+            Some(SeqId::Str(format!(
+                "{plant}_d{:02}",
+                (d * 100.0).round() as i64
+            ))),
             CaptureKind::RobotPath,
         ),
         None => (None, CaptureKind::Random5Dof),
@@ -297,7 +352,9 @@ pub fn dir_size(dir: &Path) -> u64 {
     let mut total = 0;
     let mut stack: Vec<PathBuf> = vec![dir.to_path_buf()];
     while let Some(d) = stack.pop() {
-        let Ok(entries) = std::fs::read_dir(&d) else { continue };
+        let Ok(entries) = std::fs::read_dir(&d) else {
+            continue;
+        };
         for e in entries.flatten() {
             match e.metadata() {
                 Ok(m) if m.is_dir() => stack.push(e.path()),

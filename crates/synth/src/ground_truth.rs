@@ -64,7 +64,12 @@ pub struct TomatoTruth {
 
 /// Every main-plant tomato with at least one visible pixel, by track id (apply a
 /// [`DropRule`] to choose the annotated ones).
-pub fn tomato_truths(frame: &Frame, scene: &Scene, camera: &Intrinsics, pose: &CameraPose) -> Vec<TomatoTruth> {
+pub fn tomato_truths(
+    frame: &Frame,
+    scene: &Scene,
+    camera: &Intrinsics,
+    pose: &CameraPose,
+) -> Vec<TomatoTruth> {
     // Per tomato: pixel count and box of the visible mask.
     let n = scene.tomatoes.len();
     let max_id = scene.tomatoes.iter().map(|t| t.track_id).max().unwrap_or(0) as usize;
@@ -105,7 +110,12 @@ pub fn tomato_truths(frame: &Frame, scene: &Scene, camera: &Intrinsics, pose: &C
         let centre_cam = pose.world_to_camera_point(&t.centre);
         out.push(TomatoTruth {
             track_id: t.track_id,
-            bbox: BoxXywh::new(b[0] as f64, b[1] as f64, (b[2] - b[0] + 1) as f64, (b[3] - b[1] + 1) as f64),
+            bbox: BoxXywh::new(
+                b[0] as f64,
+                b[1] as f64,
+                (b[2] - b[0] + 1) as f64,
+                (b[3] - b[1] + 1) as f64,
+            ),
             visible_pixels: count[i],
             unoccluded_pixels: unoccluded,
             visible_fraction: count[i] as f64 / unoccluded as f64,
@@ -120,7 +130,12 @@ pub fn tomato_truths(frame: &Frame, scene: &Scene, camera: &Intrinsics, pose: &C
 
 /// Pixels (on the unbounded pixel grid) whose ray hits `shape` alone. Only spheroids are
 /// counted (tomatoes); others give 0.
-pub fn unoccluded_pixels(shape: &Shape, rays: &PixelRays, camera: &Intrinsics, pose: &CameraPose) -> u32 {
+pub fn unoccluded_pixels(
+    shape: &Shape,
+    rays: &PixelRays,
+    camera: &Intrinsics,
+    pose: &CameraPose,
+) -> u32 {
     let Shape::Spheroid {
         centre,
         radius,
@@ -132,7 +147,12 @@ pub fn unoccluded_pixels(shape: &Shape, rays: &PixelRays, camera: &Intrinsics, p
     // Projected bounding box of the spheroid's bounding box corners.
     let e = [radius as f64, radius as f64, (radius * flatten) as f64];
     let c = [centre.x as f64, centre.y as f64, centre.z as f64];
-    let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    let (mut u0, mut v0, mut u1, mut v1) = (
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    );
     let limit = 4.0 * (camera.width() + camera.height()) as f64;
     let mut clipped = false;
     for k in 0..8 {
@@ -159,8 +179,14 @@ pub fn unoccluded_pixels(shape: &Shape, rays: &PixelRays, camera: &Intrinsics, p
         u1 = camera.width() as f64 + limit;
         v1 = camera.height() as f64 + limit;
     }
-    let (c0, c1) = ((u0.max(-limit).floor() as i32) - 1, (u1.min(camera.width() as f64 + limit).ceil() as i32) + 1);
-    let (r0, r1) = ((v0.max(-limit).floor() as i32) - 1, (v1.min(camera.height() as f64 + limit).ceil() as i32) + 1);
+    let (c0, c1) = (
+        (u0.max(-limit).floor() as i32) - 1,
+        (u1.min(camera.width() as f64 + limit).ceil() as i32) + 1,
+    );
+    let (r0, r1) = (
+        (v0.max(-limit).floor() as i32) - 1,
+        (v1.min(camera.height() as f64 + limit).ceil() as i32) + 1,
+    );
     let mut n = 0;
     for row in r0..=r1 {
         for col in c0..=c1 {

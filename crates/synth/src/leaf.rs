@@ -65,7 +65,13 @@ impl Geometry for Leaf {
 }
 
 /// Builds the leaf at stem node `node` (stem radius `stem_radius`) facing `azimuth`.
-pub fn build_leaf(traits: &LeafTraits, node: Point3<f64>, stem_radius: f64, azimuth: f64, age: f64) -> Leaf {
+pub fn build_leaf(
+    traits: &LeafTraits,
+    node: Point3<f64>,
+    stem_radius: f64,
+    azimuth: f64,
+    age: f64,
+) -> Leaf {
     let mut rng = ChaCha8Rng::seed_from_u64(traits.seed);
     let l = traits.length;
     let anchor = node + direction(azimuth, 0.0) * stem_radius * 0.8;
@@ -78,7 +84,10 @@ pub fn build_leaf(traits: &LeafTraits, node: Point3<f64>, stem_radius: f64, azim
     let mut dirs = Vec::new();
     for i in 0..RACHIS_SEGMENTS {
         let f = (i as f64 + 0.5) / RACHIS_SEGMENTS as f64;
-        let d = direction(azimuth + sway * f, traits.angle - traits.droop * f.powf(1.4));
+        let d = direction(
+            azimuth + sway * f,
+            traits.angle - traits.droop * f.powf(1.4),
+        );
         dirs.push(d);
         let last = *pts.last().unwrap();
         pts.push(last + d * (rachis_len / RACHIS_SEGMENTS as f64));
@@ -101,10 +110,17 @@ pub fn build_leaf(traits: &LeafTraits, node: Point3<f64>, stem_radius: f64, azim
     let pairs = traits.pairs.max(1) as usize;
     let lmax = LEAFLET_LENGTH * l;
     let aspect = LEAFLET_ASPECT * traits.width;
-    let mut place = |rng: &mut ChaCha8Rng, axes: &mut Vec<Segment>, f: f64, side: f64, len: f64, spread: f64| {
+    let mut place = |rng: &mut ChaCha8Rng,
+                     axes: &mut Vec<Segment>,
+                     f: f64,
+                     side: f64,
+                     len: f64,
+                     spread: f64| {
         let (p, t) = at(f);
         let up0 = Vector3::z();
-        let n0 = (up0 - t * up0.dot(&t)).try_normalize(1e-9).unwrap_or(Vector3::x());
+        let n0 = (up0 - t * up0.dot(&t))
+            .try_normalize(1e-9)
+            .unwrap_or(Vector3::x());
         let lat = t.cross(&n0) * side;
         let beta = spread + (rng.random::<f64>() - 0.5) * 0.25;
         let tilt = -0.35 + 0.45 * rng.random::<f64>();
@@ -115,7 +131,11 @@ pub fn build_leaf(traits: &LeafTraits, node: Point3<f64>, stem_radius: f64, azim
         leaflets.push(build_blade(rng, base, eu, n0, len, aspect));
     };
     for j in 0..pairs {
-        let g = if pairs > 1 { j as f64 / (pairs - 1) as f64 } else { 1.0 };
+        let g = if pairs > 1 {
+            j as f64 / (pairs - 1) as f64
+        } else {
+            1.0
+        };
         let f = FIRST_PAIR_AT + (0.93 - FIRST_PAIR_AT) * g;
         let len = lmax * (0.62 + 0.38 * g);
         for side in [-1.0, 1.0] {
@@ -135,7 +155,9 @@ pub fn build_leaf(traits: &LeafTraits, node: Point3<f64>, stem_radius: f64, azim
     }
     // Terminal leaflet, continuing the rachis.
     let (tip, t) = at(1.0);
-    let n0 = (Vector3::z() - t * t.z).try_normalize(1e-9).unwrap_or(Vector3::x());
+    let n0 = (Vector3::z() - t * t.z)
+        .try_normalize(1e-9)
+        .unwrap_or(Vector3::x());
     leaflets.push(build_blade(&mut rng, tip, t, n0, lmax * 0.95, aspect));
 
     Leaf {
@@ -150,10 +172,19 @@ pub fn build_leaf(traits: &LeafTraits, node: Point3<f64>, stem_radius: f64, azim
 }
 
 /// One leaflet blade from `base` along `eu` (unit), upper side towards `up` (roughly).
-fn build_blade(rng: &mut ChaCha8Rng, base: Point3<f64>, eu: Vector3<f64>, up: Vector3<f64>, len: f64, aspect: f64) -> Patch {
+fn build_blade(
+    rng: &mut ChaCha8Rng,
+    base: Point3<f64>,
+    eu: Vector3<f64>,
+    up: Vector3<f64>,
+    len: f64,
+    aspect: f64,
+) -> Patch {
     let samples = if len > 0.04 { 11 } else { 5 };
     let twist = (rng.random::<f64>() - 0.5) * 0.6;
-    let nb0 = (up - eu * up.dot(&eu)).try_normalize(1e-9).unwrap_or(Vector3::z());
+    let nb0 = (up - eu * up.dot(&eu))
+        .try_normalize(1e-9)
+        .unwrap_or(Vector3::z());
     let ev0 = nb0.cross(&eu);
     // Twist the blade about its midrib.
     let nb = nb0 * twist.cos() + ev0 * twist.sin();
@@ -172,7 +203,10 @@ fn build_blade(rng: &mut ChaCha8Rng, base: Point3<f64>, eu: Vector3<f64>, up: Ve
         let u = k as f64 / (samples - 1) as f64;
         let m = base + eu * (len * u) - nb * (curl * len * u * u);
         // Ovate outline, widest at ~40 % of the length, pointed tip; serrated edge.
-        let shape = (std::f64::consts::PI * u.powf(0.75)).sin().max(0.0).powf(0.9);
+        let shape = (std::f64::consts::PI * u.powf(0.75))
+            .sin()
+            .max(0.0)
+            .powf(0.9);
         mid.push(patch.push_vertex(m, [u, 0.0]));
         for (s, side) in [-1.0f64, 1.0].iter().enumerate() {
             // Shallow lobes and small teeth: tomato leaflet margins are never smooth.

@@ -28,6 +28,7 @@ pub mod scene;
 pub mod shading;
 pub mod truss;
 pub mod viewpoints;
+pub mod visibility;
 
 pub use ground_truth::{DropRule, TomatoTruth, tomato_truths};
 pub use label::Label;

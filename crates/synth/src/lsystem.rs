@@ -121,7 +121,9 @@ pub fn derive(params: &PlantParams, rng: &mut impl Rng) -> Derivation {
         let mut next = Vec::with_capacity(modules.len() + 12);
         for m in modules {
             match m {
-                Module::Apex { phytomer } => produce_apex(phytomer, phytomers, params, rng, &mut next),
+                Module::Apex { phytomer } => {
+                    produce_apex(phytomer, phytomers, params, rng, &mut next)
+                }
                 other => next.push(other),
             }
         }
@@ -130,7 +132,13 @@ pub fn derive(params: &PlantParams, rng: &mut impl Rng) -> Derivation {
     // Growth constraint: shorten every internode alike if the stem is too tall.
     let height: f64 = modules
         .iter()
-        .map(|m| if let Module::Internode { length } = m { *length } else { 0.0 })
+        .map(|m| {
+            if let Module::Internode { length } = m {
+                *length
+            } else {
+                0.0
+            }
+        })
         .sum();
     if height > params.max_stem_height {
         let s = params.max_stem_height / height;
@@ -162,8 +170,13 @@ fn produce_apex(k: u32, total: u32, p: &PlantParams, rng: &mut impl Rng, out: &m
                     1 => 0.75 + 0.15 * rng.random::<f64>(),
                     _ => 1.0,
                 };
-                let rel = if total > 1 { k as f64 / (total - 1) as f64 } else { 0.0 };
-                let ripeness = (1.1 - 1.25 * rel + 0.3 * (rng.random::<f64>() - 0.5)).clamp(0.0, 1.0);
+                let rel = if total > 1 {
+                    k as f64 / (total - 1) as f64
+                } else {
+                    0.0
+                };
+                let ripeness =
+                    (1.1 - 1.25 * rel + 0.3 * (rng.random::<f64>() - 0.5)).clamp(0.0, 1.0);
                 out.push(Module::Truss(TrussTraits {
                     phytomer: k,
                     fruits: p.truss_fruits.sample(rng),
@@ -197,7 +210,13 @@ fn produce_apex(k: u32, total: u32, p: &PlantParams, rng: &mut impl Rng, out: &m
 
 /// The traits of one leaf of phytomer `k`; `top_rank` orders the young top leaves
 /// (0 = the youngest, highest one).
-fn sample_leaf(k: u32, young: bool, top_rank: u32, p: &PlantParams, rng: &mut impl Rng) -> LeafTraits {
+fn sample_leaf(
+    k: u32,
+    young: bool,
+    top_rank: u32,
+    p: &PlantParams,
+    rng: &mut impl Rng,
+) -> LeafTraits {
     use rand::RngExt;
     let deg = f64::to_radians;
     let mut t = LeafTraits {
@@ -235,7 +254,10 @@ mod tests {
             let body = "LLLT".repeat(d.phytomers as usize);
             assert!(pat.starts_with(&body), "{pat}");
             let top = &pat[body.len()..];
-            assert!(top.chars().all(|c| c == 'L') && (1..=3).contains(&top.len()), "{pat}");
+            assert!(
+                top.chars().all(|c| c == 'L') && (1..=3).contains(&top.len()),
+                "{pat}"
+            );
             assert!(d.stem_height() <= PlantParams::default().max_stem_height + 1e-9);
         }
     }

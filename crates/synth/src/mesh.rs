@@ -60,7 +60,11 @@ pub enum PlyError {
         source: std::io::Error,
     },
     #[error("{path}: line {line} of the header: {message}")]
-    Header { path: String, line: usize, message: String },
+    Header {
+        path: String,
+        line: usize,
+        message: String,
+    },
     #[error("{path}: body: {message}")]
     Body { path: String, message: String },
 }
@@ -75,7 +79,11 @@ fn io_err(path: &Path) -> impl Fn(std::io::Error) -> PlyError + '_ {
 fn srgb(c: V3) -> [u8; 3] {
     let e = |x: f32| {
         let x = x.clamp(0.0, 1.0);
-        let s = if x <= 0.003_130_8 { 12.92 * x } else { 1.055 * x.powf(1.0 / 2.4) - 0.055 };
+        let s = if x <= 0.003_130_8 {
+            12.92 * x
+        } else {
+            1.055 * x.powf(1.0 / 2.4) - 0.055
+        };
         (s * 255.0).round() as u8
     };
     [e(c.x), e(c.y), e(c.z)]
@@ -139,7 +147,16 @@ impl TriMesh {
             } => {
                 let axis = V3::z();
                 let (u, v) = (V3::x(), V3::y());
-                self.push_lathe(centre, centre, radius, (u, v, axis), flatten, tess.sphere_rings / 2, tess.sphere_segments, colour);
+                self.push_lathe(
+                    centre,
+                    centre,
+                    radius,
+                    (u, v, axis),
+                    flatten,
+                    tess.sphere_rings / 2,
+                    tess.sphere_segments,
+                    colour,
+                );
             }
             Shape::Capsule { a, b, radius } => {
                 let d = b - a;
@@ -147,7 +164,16 @@ impl TriMesh {
                 let helper = if axis.x.abs() < 0.9 { V3::x() } else { V3::y() };
                 let u = axis.cross(&helper).normalize();
                 let v = axis.cross(&u);
-                self.push_lathe(a, b, radius, (u, v, axis), 1.0, tess.cap_rings, tess.capsule_sides, colour);
+                self.push_lathe(
+                    a,
+                    b,
+                    radius,
+                    (u, v, axis),
+                    1.0,
+                    tess.cap_rings,
+                    tess.capsule_sides,
+                    colour,
+                );
             }
         }
     }
@@ -156,7 +182,17 @@ impl TriMesh {
     /// same at `b` (towards +axis), joined by the cylinder; `squash` scales the axial
     /// extent of the caps (a spheroid is `a == b`).
     #[allow(clippy::too_many_arguments)]
-    fn push_lathe(&mut self, a: V3, b: V3, r: f32, (u, v, axis): (V3, V3, V3), squash: f32, cap_rings: u32, sides: u32, colour: [u8; 3]) {
+    fn push_lathe(
+        &mut self,
+        a: V3,
+        b: V3,
+        r: f32,
+        (u, v, axis): (V3, V3, V3),
+        squash: f32,
+        cap_rings: u32,
+        sides: u32,
+        colour: [u8; 3],
+    ) {
         let base = self.vertices.len() as u32;
         let rings = cap_rings.max(1);
         let sides = sides.max(3);
@@ -172,7 +208,11 @@ impl TriMesh {
             let centre = if half == 0 { a } else { b };
             for k in 0..=rings {
                 // Polar angle measured from the equator: -90..0 (bottom), 0..90 (top).
-                let t = if half == 0 { k as f32 / rings as f32 - 1.0 } else { k as f32 / rings as f32 };
+                let t = if half == 0 {
+                    k as f32 / rings as f32 - 1.0
+                } else {
+                    k as f32 / rings as f32
+                };
                 if (half == 0 && k == 0) || (half == 1 && k == rings) {
                     continue; // the poles
                 }
@@ -194,12 +234,15 @@ impl TriMesh {
         let ring = |i: u32, j: u32| base + 1 + i * sides + (j % sides);
         for j in 0..sides {
             self.faces.push([base, ring(0, j + 1), ring(0, j)]);
-            self.faces.push([top, ring(ring_count - 1, j), ring(ring_count - 1, j + 1)]);
+            self.faces
+                .push([top, ring(ring_count - 1, j), ring(ring_count - 1, j + 1)]);
         }
         for i in 0..ring_count - 1 {
             for j in 0..sides {
-                self.faces.push([ring(i, j), ring(i, j + 1), ring(i + 1, j + 1)]);
-                self.faces.push([ring(i, j), ring(i + 1, j + 1), ring(i + 1, j)]);
+                self.faces
+                    .push([ring(i, j), ring(i, j + 1), ring(i + 1, j + 1)]);
+                self.faces
+                    .push([ring(i, j), ring(i + 1, j + 1), ring(i + 1, j)]);
             }
         }
     }
@@ -263,7 +306,9 @@ impl TriMesh {
             }
             let words: Vec<&str> = line.split_whitespace().collect();
             if words.len() == 3 && words[0] == "element" {
-                let n: usize = words[2].parse().map_err(|_| header_err(line_no, "element count is not a number"))?;
+                let n: usize = words[2]
+                    .parse()
+                    .map_err(|_| header_err(line_no, "element count is not a number"))?;
                 match words[1] {
                     "vertex" => nv = Some(n),
                     "face" => nf = Some(n),
@@ -276,7 +321,12 @@ impl TriMesh {
         }
         let (nv, nf) = match (nv, nf) {
             (Some(v), Some(f)) => (v, f),
-            _ => return Err(header_err(line_no, "missing `element vertex` or `element face`")),
+            _ => {
+                return Err(header_err(
+                    line_no,
+                    "missing `element vertex` or `element face`",
+                ));
+            }
         };
         let mut body = Vec::new();
         r.read_to_end(&mut body).map_err(io_err(path))?;
@@ -284,7 +334,10 @@ impl TriMesh {
         if body.len() != want {
             return Err(PlyError::Body {
                 path: p,
-                message: format!("{} bytes, expected {want} for {nv} vertices and {nf} faces", body.len()),
+                message: format!(
+                    "{} bytes, expected {want} for {nv} vertices and {nf} faces",
+                    body.len()
+                ),
             });
         }
         let f32_at = |o: usize| f32::from_le_bytes(body[o..o + 4].try_into().unwrap());
@@ -302,7 +355,9 @@ impl TriMesh {
                     message: format!("face {k} has {} vertices, expected 3", body[o]),
                 });
             }
-            let idx = |j: usize| i32::from_le_bytes(body[o + 1 + 4 * j..o + 5 + 4 * j].try_into().unwrap());
+            let idx = |j: usize| {
+                i32::from_le_bytes(body[o + 1 + 4 * j..o + 5 + 4 * j].try_into().unwrap())
+            };
             let f = [idx(0), idx(1), idx(2)];
             if f.iter().any(|&i| i < 0 || i as usize >= nv) {
                 return Err(PlyError::Body {

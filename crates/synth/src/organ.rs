@@ -117,5 +117,9 @@ pub fn patch_extents(patches: &[Patch], out: &mut Vec<(Point3<f64>, [f64; 3])>) 
 
 /// A unit vector at azimuth `phi` (about z from x) and elevation `theta` (above xy).
 pub fn direction(phi: f64, theta: f64) -> Vector3<f64> {
-    Vector3::new(theta.cos() * phi.cos(), theta.cos() * phi.sin(), theta.sin())
+    Vector3::new(
+        theta.cos() * phi.cos(),
+        theta.cos() * phi.sin(),
+        theta.sin(),
+    )
 }

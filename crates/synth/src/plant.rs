@@ -38,8 +38,10 @@ impl Plant {
         let derivation = derive(params, &mut rng);
         let mut turtle_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7475_7274_6c65);
         let height = derivation.stem_height().max(1e-3);
-        let stem_radius =
-            |z: f64| params.stem_radius_base + (params.stem_radius_top - params.stem_radius_base) * (z / height).clamp(0.0, 1.0);
+        let stem_radius = |z: f64| {
+            params.stem_radius_base
+                + (params.stem_radius_top - params.stem_radius_base) * (z / height).clamp(0.0, 1.0)
+        };
 
         let mut pos = Point3::origin();
         let mut heading = turtle_rng.random::<f64>() * std::f64::consts::TAU;

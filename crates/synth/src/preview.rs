@@ -22,15 +22,27 @@ pub fn depth_to_rgb(depth: &[f32], near: f32, far: f32) -> Vec<u8> {
 
 /// Google's Turbo colour map (polynomial approximation by its author, public domain).
 fn turbo(x: f64) -> [u8; 3] {
-    let r = 0.13572138 + x * (4.61539260 + x * (-42.66032258 + x * (132.13108234 + x * (-152.94239396 + x * 59.28637943))));
-    let g = 0.09140261 + x * (2.19418839 + x * (4.84296658 + x * (-14.18503333 + x * (4.27729857 + x * 2.82956604))));
-    let b = 0.10667330 + x * (12.64194608 + x * (-60.58204836 + x * (110.36276771 + x * (-89.90310912 + x * 27.34824973))));
+    let r = 0.13572138
+        + x * (4.61539260
+            + x * (-42.66032258 + x * (132.13108234 + x * (-152.94239396 + x * 59.28637943))));
+    let g = 0.09140261
+        + x * (2.19418839
+            + x * (4.84296658 + x * (-14.18503333 + x * (4.27729857 + x * 2.82956604))));
+    let b = 0.10667330
+        + x * (12.64194608
+            + x * (-60.58204836 + x * (110.36276771 + x * (-89.90310912 + x * 27.34824973))));
     [r, g, b].map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
 }
 
 /// Draws box outlines (pixel-edge convention, `thickness` pixels, inside the box) on an RGB
 /// image of `width x height`.
-pub fn draw_boxes(rgb: &mut [u8], width: u32, height: u32, boxes: &[(BoxXywh, [u8; 3])], thickness: u32) {
+pub fn draw_boxes(
+    rgb: &mut [u8],
+    width: u32,
+    height: u32,
+    boxes: &[(BoxXywh, [u8; 3])],
+    thickness: u32,
+) {
     let (w, h) = (width as i64, height as i64);
     for (b, colour) in boxes {
         let x0 = b.x.floor() as i64;
@@ -59,7 +71,14 @@ pub fn draw_boxes(rgb: &mut [u8], width: u32, height: u32, boxes: &[(BoxXywh, [u
 /// Writes an 8-bit RGB PNG (through a temporary file, then renamed).
 pub fn save_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> std::io::Result<()> {
     let tmp = path.with_extension("png.tmp");
-    image::save_buffer_with_format(&tmp, rgb, width, height, image::ExtendedColorType::Rgb8, image::ImageFormat::Png)
-        .map_err(std::io::Error::other)?;
+    image::save_buffer_with_format(
+        &tmp,
+        rgb,
+        width,
+        height,
+        image::ExtendedColorType::Rgb8,
+        image::ImageFormat::Png,
+    )
+    .map_err(std::io::Error::other)?;
     std::fs::rename(&tmp, path)
 }

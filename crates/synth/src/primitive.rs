@@ -32,6 +32,16 @@ impl Ray {
             inv_dir: V3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z),
         }
     }
+    /// A ray for shape tests only: `inv_dir` is left at zero (BVH traversal needs
+    /// [`Ray::new`]). Saves three divisions per primary ray.
+    #[inline]
+    pub fn unbinned(origin: V3, dir: V3) -> Self {
+        Self {
+            origin,
+            dir,
+            inv_dir: V3::zeros(),
+        }
+    }
     pub fn at(&self, t: f32) -> V3 {
         self.origin + self.dir * t
     }
@@ -144,7 +154,11 @@ impl Shape {
                 return intersect_triangle(ray, v0, v1, v2, t_min, t_max);
             }
         };
-        Some(ShapeHit { t, b1: 0.0, b2: 0.0 })
+        Some(ShapeHit {
+            t,
+            b1: 0.0,
+            b2: 0.0,
+        })
     }
 
     /// Unit outward normal at the surface point `p` (for a triangle: the geometric normal,
@@ -310,7 +324,11 @@ mod tests {
 
     #[test]
     fn triangle_both_sides() {
-        let (v0, v1, v2) = (V3::new(0.0, 0.0, 0.0), V3::new(1.0, 0.0, 0.0), V3::new(0.0, 1.0, 0.0));
+        let (v0, v1, v2) = (
+            V3::new(0.0, 0.0, 0.0),
+            V3::new(1.0, 0.0, 0.0),
+            V3::new(0.0, 1.0, 0.0),
+        );
         let front = ray([0.2, 0.2, 1.0], [0.0, 0.0, -1.0]);
         let back = ray([0.2, 0.2, -1.0], [0.0, 0.0, 1.0]);
         for r in [front, back] {

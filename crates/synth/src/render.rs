@@ -25,6 +25,7 @@ use crate::label::Label;
 use crate::primitive::{Ray, Shape, V3};
 use crate::scene::{FLOOR_Z, Material, Scene};
 use crate::shading::{Lighting, ShadePoint, SrgbTable, environment, shade, to_srgb8};
+use crate::visibility::ScreenBins;
 
 /// Nearest accepted hit distance (m): avoids self-hits of secondary rays.
 const T_MIN: f32 = 1e-5;
@@ -34,15 +35,17 @@ const T_MIN: f32 = 1e-5;
 pub struct RenderOptions {
     /// Depth beyond this (m) is written as no return.
     pub max_depth: f32,
-    /// Cast sun shadows (one shadow ray per lit pixel).
+    /// Cast sun shadows (one BVH shadow ray per lit pixel).
     pub shadows: bool,
 }
 
 impl Default for RenderOptions {
+    /// 3 m depth range, no cast shadows (the paper's renders have none; shadows cost ~60 %
+    /// more time, see the README's benchmark).
     fn default() -> Self {
         Self {
             max_depth: 3.0,
-            shadows: true,
+            shadows: false,
         }
     }
 }
@@ -68,6 +71,8 @@ pub struct PixelRays {
     rot: Matrix3<f32>,
     fx: f32,
     fy: f32,
+    inv_fx: f32,
+    inv_fy: f32,
     cx: f32,
     cy: f32,
     pub width: u32,
@@ -83,6 +88,8 @@ impl PixelRays {
             rot: r.matrix().map(|v| v as f32),
             fx: camera.fx() as f32,
             fy: camera.fy() as f32,
+            inv_fx: (1.0 / camera.fx()) as f32,
+            inv_fy: (1.0 / camera.fy()) as f32,
             cx: camera.cx() as f32,
             cy: camera.cy() as f32,
             width: camera.width(),
@@ -94,14 +101,86 @@ impl PixelRays {
     /// image extend the same grid) and the factor that turns its `t` into z-depth.
     #[inline]
     pub fn ray(&self, col: i32, row: i32) -> (Ray, f32) {
-        let d = V3::new((col as f32 - self.cx) / self.fx, (row as f32 - self.cy) / self.fy, 1.0);
-        let len = d.norm();
-        let dir = self.rot * (d / len);
-        (Ray::new(self.origin, dir), 1.0 / len)
+        let (dir, z_per_t) = self.direction(col, row);
+        (Ray::new(self.origin, dir), z_per_t)
+    }
+
+    /// [`PixelRays::ray`] without the inverse direction (no BVH walk needed).
+    #[inline]
+    pub fn ray_unbinned(&self, col: i32, row: i32) -> (Ray, f32) {
+        let (dir, z_per_t) = self.direction(col, row);
+        (Ray::unbinned(self.origin, dir), z_per_t)
+    }
+
+    #[inline]
+    fn direction(&self, col: i32, row: i32) -> (V3, f32) {
+        let d = V3::new(
+            (col as f32 - self.cx) * self.inv_fx,
+            (row as f32 - self.cy) * self.inv_fy,
+            1.0,
+        );
+        let inv_len = 1.0 / d.norm();
+        (self.rot * (d * inv_len), inv_len)
     }
 
     pub fn origin(&self) -> V3 {
         self.origin
+    }
+
+    /// A world point in the camera frame.
+    #[inline]
+    pub fn to_camera(&self, p: &V3) -> V3 {
+        self.rot.tr_mul(&(p - self.origin))
+    }
+
+    /// Continuous image coordinates of a camera-frame point with `z > 0`.
+    #[inline]
+    pub fn project(&self, q: &V3) -> (f32, f32) {
+        (self.fx * q.x / q.z + self.cx, self.fy * q.y / q.z + self.cy)
+    }
+}
+
+/// Largest image side the screen binning handles (its pixel boxes are `u16`); larger
+/// images fall back to one BVH walk per ray.
+pub const MAX_BINNED_SIDE: u32 = 65_535;
+
+/// Primary visibility of one frame: screen bins, or the BVH for huge images.
+enum Primary {
+    Bins(ScreenBins),
+    Bvh,
+}
+
+impl Primary {
+    fn new(scene: &Scene, rays: &PixelRays) -> Self {
+        if rays.width <= MAX_BINNED_SIDE && rays.height <= MAX_BINNED_SIDE {
+            Primary::Bins(ScreenBins::new(scene, rays))
+        } else {
+            Primary::Bvh
+        }
+    }
+
+    #[inline]
+    fn ray(&self, rays: &PixelRays, col: usize, row: usize) -> (Ray, f32) {
+        match self {
+            Primary::Bins(_) => rays.ray_unbinned(col as i32, row as i32),
+            Primary::Bvh => rays.ray(col as i32, row as i32),
+        }
+    }
+
+    #[inline]
+    fn trace(
+        &self,
+        stack: &mut TraversalStack,
+        scene: &Scene,
+        ray: &Ray,
+        col: usize,
+        row: usize,
+        hint: Option<u32>,
+    ) -> Option<TraceHit> {
+        match self {
+            Primary::Bins(b) => b.trace(scene, ray, col, row),
+            Primary::Bvh => trace_with(stack, scene, ray, hint),
+        }
     }
 }
 
@@ -121,7 +200,12 @@ pub fn trace(scene: &Scene, ray: &Ray, hint: Option<u32>) -> Option<TraceHit> {
 
 /// [`trace`] with a reusable traversal stack.
 #[inline]
-pub fn trace_with(stack: &mut TraversalStack, scene: &Scene, ray: &Ray, hint: Option<u32>) -> Option<TraceHit> {
+pub fn trace_with(
+    stack: &mut TraversalStack,
+    scene: &Scene,
+    ray: &Ray,
+    hint: Option<u32>,
+) -> Option<TraceHit> {
     let mut t_max = f32::INFINITY;
     let mut best = None;
     if scene.floor && ray.dir.z < 0.0 && ray.origin.z > FLOOR_Z {
@@ -145,13 +229,20 @@ pub fn trace_with(stack: &mut TraversalStack, scene: &Scene, ray: &Ray, hint: Op
 }
 
 /// Renders the scene from `pose` with intrinsics `camera`.
-pub fn render(scene: &Scene, camera: &Intrinsics, pose: &CameraPose, light: &Lighting, opts: &RenderOptions) -> Frame {
+pub fn render(
+    scene: &Scene,
+    camera: &Intrinsics,
+    pose: &CameraPose,
+    light: &Lighting,
+    opts: &RenderOptions,
+) -> Frame {
     let rays = PixelRays::new(camera, pose);
     let (w, h) = (camera.width() as usize, camera.height() as usize);
     let mut rgb = vec![0u8; w * h * 3];
     let mut depth = vec![f32::NAN; w * h];
     let mut labels = vec![0u32; w * h];
     let table = SrgbTable::new();
+    let primary = Primary::new(scene, &rays);
     rgb.par_chunks_mut(w * 3)
         .zip(depth.par_chunks_mut(w))
         .zip(labels.par_chunks_mut(w))
@@ -160,12 +251,16 @@ pub fn render(scene: &Scene, camera: &Intrinsics, pose: &CameraPose, light: &Lig
             let mut hint = None;
             let mut stack = TraversalStack::default();
             for col in 0..w {
-                let (ray, z_per_t) = rays.ray(col as i32, row as i32);
-                let hit = trace_with(&mut stack, scene, &ray, hint);
+                let (ray, z_per_t) = primary.ray(&rays, col, row);
+                let hit = primary.trace(&mut stack, scene, &ray, col, row, hint);
                 hint = hit.and_then(|h| h.prim);
                 let pixel = (row * w + col) as u32;
                 let (colour, d, label) = match hit {
-                    None => (environment(&ray.origin, &ray.dir, light), f32::NAN, Label::Nothing),
+                    None => (
+                        environment(&ray.origin, &ray.dir, light),
+                        f32::NAN,
+                        Label::Nothing,
+                    ),
                     Some(hit) => {
                         let z = hit.t * z_per_t;
                         let d = if z <= opts.max_depth { z } else { f32::NAN };
@@ -173,7 +268,8 @@ pub fn render(scene: &Scene, camera: &Intrinsics, pose: &CameraPose, light: &Lig
                         (c, d, label)
                     }
                 };
-                rgb_row[col * 3..col * 3 + 3].copy_from_slice(&to_srgb8(colour, light, &table, pixel));
+                rgb_row[col * 3..col * 3 + 3]
+                    .copy_from_slice(&to_srgb8(colour, light, &table, pixel));
                 depth_row[col] = d;
                 label_row[col] = label.to_u32();
             }
@@ -188,7 +284,14 @@ pub fn render(scene: &Scene, camera: &Intrinsics, pose: &CameraPose, light: &Lig
 }
 
 /// Colour and label of a hit.
-fn shade_hit(stack: &mut TraversalStack, scene: &Scene, ray: &Ray, hit: &TraceHit, light: &Lighting, opts: &RenderOptions) -> (V3, Label) {
+fn shade_hit(
+    stack: &mut TraversalStack,
+    scene: &Scene,
+    ray: &Ray,
+    hit: &TraceHit,
+    light: &Lighting,
+    opts: &RenderOptions,
+) -> (V3, Label) {
     let p = ray.at(hit.t);
     let to_eye = -ray.dir;
     let (material, seed, label, n, uv, two_sided) = match hit.prim {
@@ -212,12 +315,19 @@ fn shade_hit(stack: &mut TraversalStack, scene: &Scene, ray: &Ray, hit: &TraceHi
     let mut sun_visible = 1.0;
     if opts.shadows {
         // Shoot towards the sun from the side of the surface the sun is on.
-        let facing = if two_sided && n.dot(&to_eye) < 0.0 { -n } else { n };
+        let facing = if two_sided && n.dot(&to_eye) < 0.0 {
+            -n
+        } else {
+            n
+        };
         let ndl = facing.dot(&light.sun_dir);
         if ndl > 0.0 || two_sided {
             let side = if ndl >= 0.0 { facing } else { -facing };
             let shadow = Ray::new(p + side * 2e-4, light.sun_dir);
-            if scene.bvh.occluded_with(stack, &shadow, T_MIN, f32::INFINITY) {
+            if scene
+                .bvh
+                .occluded_with(stack, &shadow, T_MIN, f32::INFINITY)
+            {
                 sun_visible = 0.0;
             }
         }
@@ -237,23 +347,32 @@ fn shade_hit(stack: &mut TraversalStack, scene: &Scene, ray: &Ray, hit: &TraceHi
 
 /// Depth only (no shading, no labels): the same primary rays as [`render`], for comparing
 /// the ray-casting core with other ray casters (Open3D's `RaycastingScene.cast_rays`).
-pub fn render_depth(scene: &Scene, camera: &Intrinsics, pose: &CameraPose, max_depth: f32) -> Vec<f32> {
+pub fn render_depth(
+    scene: &Scene,
+    camera: &Intrinsics,
+    pose: &CameraPose,
+    max_depth: f32,
+) -> Vec<f32> {
     let rays = PixelRays::new(camera, pose);
     let (w, h) = (camera.width() as usize, camera.height() as usize);
     let mut depth = vec![f32::NAN; w * h];
-    depth.par_chunks_mut(w).enumerate().for_each(|(row, depth_row)| {
-        let mut hint = None;
-        let mut stack = TraversalStack::default();
-        for (col, d) in depth_row.iter_mut().enumerate() {
-            let (ray, z_per_t) = rays.ray(col as i32, row as i32);
-            if let Some(hit) = trace_with(&mut stack, scene, &ray, hint) {
-                hint = hit.prim;
-                let z = hit.t * z_per_t;
-                if z <= max_depth {
-                    *d = z;
+    let primary = Primary::new(scene, &rays);
+    depth
+        .par_chunks_mut(w)
+        .enumerate()
+        .for_each(|(row, depth_row)| {
+            let mut hint = None;
+            let mut stack = TraversalStack::default();
+            for (col, d) in depth_row.iter_mut().enumerate() {
+                let (ray, z_per_t) = primary.ray(&rays, col, row);
+                if let Some(hit) = primary.trace(&mut stack, scene, &ray, col, row, hint) {
+                    hint = hit.prim;
+                    let z = hit.t * z_per_t;
+                    if z <= max_depth {
+                        *d = z;
+                    }
                 }
             }
-        }
-    });
+        });
     depth
 }

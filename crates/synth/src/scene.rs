@@ -149,7 +149,9 @@ impl SceneBuilder {
         }
         for leaf in &plant.leaves {
             let stem_surf = Surface {
-                material: Material::Stem { age: leaf.age as f32 },
+                material: Material::Stem {
+                    age: leaf.age as f32,
+                },
                 label: organ(Label::Stem),
                 seed: next_seed(),
             };
@@ -272,7 +274,10 @@ impl SceneBuilder {
             .tomatoes
             .iter()
             .filter_map(|t| {
-                let id = self.surfaces.iter().position(|s| s.label == Label::Tomato(t.track_id))?;
+                let id = self
+                    .surfaces
+                    .iter()
+                    .position(|s| s.label == Label::Tomato(t.track_id))?;
                 Some((*t, id as u32))
             })
             .unzip();
@@ -296,8 +301,14 @@ impl Scene {
         b.push_plant(plant, true);
         let top = plant.stem.last().map_or(Point3::origin(), |s| s.b);
         b.push_plant_scenery(Point3::origin(), top, plant.seed as u32);
-        for (k, iso) in background_placements(plant.seed, background).iter().enumerate() {
-            let seed = plant.seed.wrapping_mul(0x5851_F42D_4C95_7F2D).wrapping_add(k as u64 + 1);
+        for (k, iso) in background_placements(plant.seed, background)
+            .iter()
+            .enumerate()
+        {
+            let seed = plant
+                .seed
+                .wrapping_mul(0x5851_F42D_4C95_7F2D)
+                .wrapping_add(k as u64 + 1);
             let other = Plant::generate(params, seed).transformed(iso);
             b.push_plant(&other, false);
             let top = other.stem.last().map_or(Point3::origin(), |s| s.b);
@@ -331,7 +342,10 @@ pub fn background_placements(seed: u64, n: usize) -> Vec<Isometry3<f64>> {
             continue;
         }
         placed.push(p);
-        let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random::<f64>() * std::f64::consts::TAU);
+        let rot = UnitQuaternion::from_axis_angle(
+            &Vector3::z_axis(),
+            rng.random::<f64>() * std::f64::consts::TAU,
+        );
         out.push(Isometry3::from_parts(Translation3::from(p), rot));
     }
     out

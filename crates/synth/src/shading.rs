@@ -59,7 +59,11 @@ impl Lighting {
         let amb = 0.5 + 0.3 * rng.random::<f32>();
         let sky = V3::new(0.93, 0.98, 1.08) * amb;
         let ground = V3::new(1.0, 1.0, 0.97) * (amb * (0.55 + 0.3 * rng.random::<f32>()));
-        let white_balance = V3::new(0.94 + 0.12 * rng.random::<f32>(), 1.0, 0.94 + 0.12 * rng.random::<f32>());
+        let white_balance = V3::new(
+            0.94 + 0.12 * rng.random::<f32>(),
+            1.0,
+            0.94 + 0.12 * rng.random::<f32>(),
+        );
         let exposure = 0.8 + 0.4 * rng.random::<f32>();
         let sensor_noise = 1.0 + 2.0 * rng.random::<f32>();
         let seed = rng.random::<u32>();
@@ -87,6 +91,17 @@ impl Lighting {
         let w = 0.5 + 0.5 * n.z;
         self.ground * (1.0 - w) + self.sky * w
     }
+}
+
+/// 32-bit integer hash of a value and a seed.
+#[inline]
+pub fn hash_u32(x: u32, seed: u32) -> u32 {
+    let mut h = x.wrapping_mul(0x8da6_b343) ^ seed.wrapping_mul(0x1656_67b1);
+    h ^= h >> 15;
+    h = h.wrapping_mul(0x2c1b_3c6d);
+    h ^= h >> 12;
+    h = h.wrapping_mul(0x297a_2d39);
+    h ^ (h >> 15)
 }
 
 /// Integer hash -> [0, 1).
@@ -211,11 +226,12 @@ pub fn shade(sp: &ShadePoint, light: &Lighting) -> V3 {
     let amb = light.ambient(&n);
     let diffuse_light = amb + sun;
     let h = (light.sun_dir + sp.to_eye).normalize();
-    let spec = |ks: f32, power: f32| {
+    // Integer exponents: `powi` with a constant compiles to a few multiplications.
+    let spec = |ks: f32, power: i32| {
         if ndl <= 0.0 {
             0.0
         } else {
-            ks * n.dot(&h).max(0.0).powf(power) * sp.sun_visible
+            ks * n.dot(&h).max(0.0).powi(power) * sp.sun_visible
         }
     };
     match sp.material {
@@ -248,14 +264,15 @@ pub fn shade(sp: &ShadePoint, light: &Lighting) -> V3 {
                 let through = V3::new(0.12, 0.24, 0.02) * (-ndl * 0.55 * sp.sun_visible);
                 c += through.component_mul(&light.sun);
             }
-            c + light.sun * spec(if front { 0.05 } else { 0.01 }, 18.0)
+            c + light.sun * spec(if front { 0.05 } else { 0.01 }, 18)
         }
         Material::Stem { age } => {
             let young = V3::new(0.080, 0.175, 0.040);
             let old = V3::new(0.095, 0.135, 0.045);
             let a = age.clamp(0.0, 1.0);
-            let base = (young * (1.0 - a) + old * a) * (0.85 + 0.3 * value_noise(sp.p * 220.0, sp.seed));
-            base.component_mul(&diffuse_light) + light.sun * spec(0.03, 12.0)
+            let base =
+                (young * (1.0 - a) + old * a) * (0.85 + 0.3 * value_noise(sp.p * 220.0, sp.seed));
+            base.component_mul(&diffuse_light) + light.sun * spec(0.03, 12)
         }
         Material::Tomato { ripeness, tint } => {
             let mut base = ripeness_colour(ripeness + 0.06 * tint);
@@ -265,11 +282,13 @@ pub fn shade(sp: &ShadePoint, light: &Lighting) -> V3 {
             base *= 0.93 + 0.14 * value_noise(sp.p * 90.0, sp.seed);
             let c = base.component_mul(&diffuse_light);
             // Wet, waxy skin: a sharp highlight and a broad sheen.
-            let highlight = spec(0.55, 80.0) + spec(0.06, 9.0);
-            c + light.sun * highlight + light.sky * (0.04 * (1.0 - n.dot(&sp.to_eye).max(0.0)).powi(3))
+            let highlight = spec(0.55, 80) + spec(0.06, 9);
+            c + light.sun * highlight
+                + light.sky * (0.04 * (1.0 - n.dot(&sp.to_eye).max(0.0)).powi(3))
         }
         Material::Calyx => {
-            let base = V3::new(0.045, 0.12, 0.025) * (0.85 + 0.3 * value_noise(sp.p * 400.0, sp.seed));
+            let base =
+                V3::new(0.045, 0.12, 0.025) * (0.85 + 0.3 * value_noise(sp.p * 400.0, sp.seed));
             base.component_mul(&diffuse_light)
         }
         Material::Floor => {
@@ -279,7 +298,7 @@ pub fn shade(sp: &ShadePoint, light: &Lighting) -> V3 {
             let soil = V3::new(0.20, 0.17, 0.13);
             let m = ((dirt - 0.55) * 3.0).clamp(0.0, 0.7);
             let base = foil * (1.0 - m) + soil * m;
-            base.component_mul(&diffuse_light) + light.sun * spec(0.08 * (1.0 - m), 30.0)
+            base.component_mul(&diffuse_light) + light.sun * spec(0.08 * (1.0 - m), 30)
         }
         Material::Rockwool => {
             let base = V3::new(0.62, 0.62, 0.60) * (0.9 + 0.1 * value_noise(sp.p * 60.0, sp.seed));
@@ -301,7 +320,11 @@ pub fn environment(origin: &V3, dir: &V3, light: &Lighting) -> V3 {
         let y = origin.y + dir.y * h;
         let glass = V3::new(0.82, 0.86, 0.90) * (0.85 + 0.15 * value_noise2(x * 0.4, y * 0.4, 21));
         let bar = fract01(x / 0.8) < 0.025 || fract01(y / 4.0) < 0.012;
-        let c = if bar { V3::new(0.40, 0.41, 0.42) } else { glass };
+        let c = if bar {
+            V3::new(0.40, 0.41, 0.42)
+        } else {
+            glass
+        };
         // The roof fades into haze towards the horizon.
         let haze = ((0.35 - el) / 0.23).clamp(0.0, 1.0);
         let c = c * (1.0 - haze) + V3::new(0.55, 0.58, 0.58) * haze;
@@ -356,12 +379,15 @@ pub fn to_srgb8(c: V3, light: &Lighting, table: &SrgbTable, pixel: u32) -> [u8; 
     let c = c.component_mul(&light.white_balance) * light.exposure;
     let mut out = [table.encode(c.x), table.encode(c.y), table.encode(c.z)];
     if light.sensor_noise > 0.0 {
+        // Two hashes give six 10-bit uniforms; pairs sum to a triangular distribution
+        // (std = half-width / sqrt(6)).
+        let h = [
+            hash_u32(pixel, light.seed),
+            hash_u32(pixel, light.seed ^ 0x5bd1_e995),
+        ];
         for (k, o) in out.iter_mut().enumerate() {
-            // Sum of two uniforms (two halves of one hash): triangular, std = 1/sqrt(6) of
-            // the half-width.
-            let h = hash01(pixel as i32, k as i32, 7, light.seed) * 4096.0;
-            let (hi, lo) = floor_frac(h);
-            let n = hi as f32 / 4096.0 + lo - 1.0;
+            let bits = |j: usize| ((h[j / 3] >> (10 * (j % 3))) & 1023) as f32 * (1.0 / 1024.0);
+            let n = bits(2 * k) + bits(2 * k + 1) - 1.0;
             let v = *o as f32 + n * light.sensor_noise * 2.449;
             *o = (v.clamp(0.0, 255.0) + 0.5) as u8;
         }

@@ -88,13 +88,27 @@ const GAP: f64 = 0.002;
 
 /// Builds the truss at stem node `node` (stem radius `stem_radius`), facing `azimuth`.
 /// Track ids are left at 0 (the plant numbers them).
-pub fn build_truss(traits: &TrussTraits, node: Point3<f64>, stem_radius: f64, azimuth: f64, obstacles: &Obstacles) -> Truss {
+pub fn build_truss(
+    traits: &TrussTraits,
+    node: Point3<f64>,
+    stem_radius: f64,
+    azimuth: f64,
+    obstacles: &Obstacles,
+) -> Truss {
     let mut last = None;
     for attempt in 0..36u32 {
         let turn = [0.0, 0.45, -0.45, 0.9, -0.9, 1.35][(attempt % 6) as usize];
         let steeper = 0.12 * (attempt / 6) as f64;
         let shrink = 0.93f64.powi((attempt / 12) as i32);
-        let truss = layout(traits, node, stem_radius, azimuth + turn, steeper, shrink, obstacles);
+        let truss = layout(
+            traits,
+            node,
+            stem_radius,
+            azimuth + turn,
+            steeper,
+            shrink,
+            obstacles,
+        );
         let ok = fits(&truss, obstacles);
         if ok {
             return truss;
@@ -118,8 +132,13 @@ fn fits(truss: &Truss, o: &Obstacles) -> bool {
 /// True when a fruit at `c` with bounding radius `r` touches no obstacle and no fruit of
 /// `same_truss`.
 fn clear_of(c: Point3<f64>, r: f64, o: &Obstacles, same_truss: &[Tomato]) -> bool {
-    o.stem.iter().all(|s| s.axis_distance(&c) >= r + s.radius + GAP)
-        && o.tomatoes.iter().chain(same_truss).all(|t| (t.centre - c).norm() >= r + t.radius + GAP)
+    o.stem
+        .iter()
+        .all(|s| s.axis_distance(&c) >= r + s.radius + GAP)
+        && o.tomatoes
+            .iter()
+            .chain(same_truss)
+            .all(|t| (t.centre - c).norm() >= r + t.radius + GAP)
 }
 
 fn layout(
@@ -167,12 +186,17 @@ fn layout(
             tries += 1;
         }
         rachis.push(rp);
-        let ripeness = (traits.ripeness - 0.07 * i as f64 + (rng.random::<f64>() - 0.5) * 0.1).clamp(0.0, 1.0);
+        let ripeness =
+            (traits.ripeness - 0.07 * i as f64 + (rng.random::<f64>() - 0.5) * 0.1).clamp(0.0, 1.0);
         let top = c + Vector3::z() * (r * k);
         // Pedicel with its knuckle (abscission zone) half way.
         let knee = rp + (top - rp) * 0.5 + out * 0.004;
         axes.push(Segment::new(rp, knee, 0.0017));
-        axes.push(Segment::new(knee, top - Vector3::z() * (0.25 * r * k), 0.0015));
+        axes.push(Segment::new(
+            knee,
+            top - Vector3::z() * (0.25 * r * k),
+            0.0015,
+        ));
         calyces.push(calyx(&mut rng, c, r, k));
         tomatoes.push(Tomato {
             track_id: 0,

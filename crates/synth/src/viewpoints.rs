@@ -64,7 +64,8 @@ impl RandomViews {
         let eye = Point3::new(rho * phi.cos(), rho * phi.sin(), z);
         let off = self.target_offset * rng.random::<f64>().sqrt();
         let a = rng.random::<f64>() * std::f64::consts::TAU;
-        let tz = (z + self.target_dz * (2.0 * rng.random::<f64>() - 1.0)).clamp(self.target_height[0], self.target_height[1]);
+        let tz = (z + self.target_dz * (2.0 * rng.random::<f64>() - 1.0))
+            .clamp(self.target_height[0], self.target_height[1]);
         let target = Point3::new(off * a.cos(), off * a.sin(), tz);
         CameraPose::look_at(eye, target, Vector3::z())
     }
@@ -128,14 +129,25 @@ impl RobotPath {
                 continue;
             }
             // Grid shape: cells roughly square over the lateral x height extent.
-            let (wl, wh) = (self.lateral[1] - self.lateral[0], self.height[1] - self.height[0]);
+            let (wl, wh) = (
+                self.lateral[1] - self.lateral[0],
+                self.height[1] - self.height[0],
+            );
             let cols = ((m as f64 * wl / wh).sqrt().round() as usize).clamp(1, m);
             let rows = m.div_ceil(cols);
             for j in 0..m {
                 let (r, c) = (j / cols, j % cols);
                 let c = if r % 2 == 0 { c } else { cols - 1 - c };
-                let fx = if cols > 1 { c as f64 / (cols - 1) as f64 } else { 0.5 };
-                let fz = if rows > 1 { r as f64 / (rows - 1) as f64 } else { 0.5 };
+                let fx = if cols > 1 {
+                    c as f64 / (cols - 1) as f64
+                } else {
+                    0.5
+                };
+                let fz = if rows > 1 {
+                    r as f64 / (rows - 1) as f64
+                } else {
+                    0.5
+                };
                 let lat = self.lateral[0] + wl * fx;
                 let z = self.height[0] + wh * fz;
                 let eye = Point3::new(0.0, 0.0, z) - towards * d + lateral_dir * lat;
@@ -180,7 +192,10 @@ mod tests {
         let path = RobotPath::default();
         let v = path.views(21).unwrap();
         assert_eq!(v.len(), 21);
-        assert_eq!(v.iter().filter(|x| x.path_distance == Some(0.4)).count(), 11);
+        assert_eq!(
+            v.iter().filter(|x| x.path_distance == Some(0.4)).count(),
+            11
+        );
         for x in &v {
             let c = x.pose.centre();
             // Azimuth -90 deg: the plane y = -d, looking along +y.

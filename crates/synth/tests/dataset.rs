@@ -6,12 +6,14 @@ use std::path::Path;
 
 use motdetr_data::{Dataset, MANIFEST_FILE, SeqId};
 use motdetr_geometry::Intrinsics;
-use motdetr_synth::dataset::{CameraMode, GenerateConfig, generate};
 use motdetr_synth::DropRule;
+use motdetr_synth::dataset::{CameraMode, GenerateConfig, generate};
 
 fn small(plants: usize, views: usize, seed: u64) -> GenerateConfig {
     let mut cfg = GenerateConfig::new(plants, views, seed);
-    cfg.intrinsics = Intrinsics::realsense_l515_960x540().scaled(0.125, 0.125).unwrap();
+    cfg.intrinsics = Intrinsics::realsense_l515_960x540()
+        .scaled(0.125, 0.125)
+        .unwrap();
     cfg.drop_rule = DropRule::for_image(cfg.intrinsics.width(), cfg.intrinsics.height());
     cfg.background_plants = 1;
     cfg
@@ -26,7 +28,10 @@ fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
             if p.is_dir() {
                 stack.push(p);
             } else {
-                out.insert(p.strip_prefix(dir).unwrap().display().to_string(), std::fs::read(&p).unwrap());
+                out.insert(
+                    p.strip_prefix(dir).unwrap().display().to_string(),
+                    std::fs::read(&p).unwrap(),
+                );
             }
         }
     }
@@ -38,8 +43,12 @@ fn same_seed_gives_identical_bytes() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let cfg = small(2, 3, 42);
     generate(a.path(), &cfg, &|_, _| {}).unwrap();
-    let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-    two.install(|| generate(b.path(), &cfg, &|_, _| {})).unwrap();
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    two.install(|| generate(b.path(), &cfg, &|_, _| {}))
+        .unwrap();
     let (fa, fb) = (files(a.path()), files(b.path()));
     assert_eq!(fa.keys().collect::<Vec<_>>(), fb.keys().collect::<Vec<_>>());
     for (k, v) in &fa {
@@ -49,7 +58,10 @@ fn same_seed_gives_identical_bytes() {
     // A different seed gives a different dataset.
     let c = tempfile::tempdir().unwrap();
     generate(c.path(), &small(2, 3, 43), &|_, _| {}).unwrap();
-    assert_ne!(files(c.path())["rgb/plant_000_00000.png"], fa["rgb/plant_000_00000.png"]);
+    assert_ne!(
+        files(c.path())["rgb/plant_000_00000.png"],
+        fa["rgb/plant_000_00000.png"]
+    );
 }
 
 #[test]

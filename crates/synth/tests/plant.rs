@@ -15,14 +15,22 @@ fn phytomers_are_three_leaves_then_a_truss() {
         let pattern = d.organ_pattern();
         let p = d.phytomers as usize;
         assert!((6..=8).contains(&p));
-        assert_eq!(&pattern[..4 * p], "LLLT".repeat(p), "seed {seed}: {pattern}");
+        assert_eq!(
+            &pattern[..4 * p],
+            "LLLT".repeat(p),
+            "seed {seed}: {pattern}"
+        );
         assert!(pattern[4 * p..].chars().all(|c| c == 'L'));
         assert_eq!(plant.trusses.len(), p);
         assert_eq!(plant.leaves.len(), pattern.matches('L').count());
         // Each truss of phytomer k sits above the three leaves of phytomer k.
         for (k, t) in plant.trusses.iter().enumerate() {
             assert_eq!(t.traits.phytomer as usize, k);
-            let leaves: Vec<_> = plant.leaves.iter().filter(|l| l.traits.phytomer as usize == k && !l.traits.young).collect();
+            let leaves: Vec<_> = plant
+                .leaves
+                .iter()
+                .filter(|l| l.traits.phytomer as usize == k && !l.traits.young)
+                .collect();
             assert_eq!(leaves.len(), 3);
             assert!(leaves.iter().all(|l| l.anchor.z <= t.anchor.z + 1e-9));
         }
@@ -49,7 +57,11 @@ fn tomato_counts_and_track_ids() {
         let ids: Vec<u32> = plant.tomatoes().map(|t| t.track_id).collect();
         assert_eq!(ids, (1..=expected as u32).collect::<Vec<_>>());
         for t in plant.tomatoes() {
-            assert!(t.radius > 0.005 && t.radius <= params.fruit_radius.hi * 1.08, "radius {}", t.radius);
+            assert!(
+                t.radius > 0.005 && t.radius <= params.fruit_radius.hi * 1.08,
+                "radius {}",
+                t.radius
+            );
             assert!((0.0..=1.0).contains(&t.ripeness));
         }
     }
@@ -63,17 +75,33 @@ fn plants_fit_the_synthetic_limits_and_fruit_do_not_overlap() {
         let plant = Plant::generate(&params, seed);
         let (lo, hi) = plant.bounds();
         for k in 0..3 {
-            assert!(lo[k] >= limits.min[k] && hi[k] <= limits.max[k], "seed {seed}: axis {k}: {lo:?} {hi:?}");
+            assert!(
+                lo[k] >= limits.min[k] && hi[k] <= limits.max[k],
+                "seed {seed}: axis {k}: {lo:?} {hi:?}"
+            );
         }
-        assert!(plant.stem_height() > 1.5 && plant.stem_height() <= 2.1, "{}", plant.stem_height());
+        assert!(
+            plant.stem_height() > 1.5 && plant.stem_height() <= 2.1,
+            "{}",
+            plant.stem_height()
+        );
         let fruit: Vec<_> = plant.tomatoes().collect();
         for (i, a) in fruit.iter().enumerate() {
             for b in &fruit[..i] {
                 let d = (a.centre - b.centre).norm();
-                assert!(d >= a.radius + b.radius, "seed {seed}: tomatoes {} and {} overlap", a.track_id, b.track_id);
+                assert!(
+                    d >= a.radius + b.radius,
+                    "seed {seed}: tomatoes {} and {} overlap",
+                    a.track_id,
+                    b.track_id
+                );
             }
             for s in &plant.stem {
-                assert!(s.axis_distance(&a.centre) >= a.radius + s.radius, "seed {seed}: tomato {} in the stem", a.track_id);
+                assert!(
+                    s.axis_distance(&a.centre) >= a.radius + s.radius,
+                    "seed {seed}: tomato {} in the stem",
+                    a.track_id
+                );
             }
         }
     }
@@ -103,7 +131,12 @@ fn ply_export_reads_back() {
     assert_eq!(back, mesh);
     // Truncated files are errors, not panics.
     std::fs::write(&path, &bytes[..bytes.len() - 7]).unwrap();
-    assert!(TriMesh::read_ply(&path).unwrap_err().to_string().contains("bytes, expected"));
+    assert!(
+        TriMesh::read_ply(&path)
+            .unwrap_err()
+            .to_string()
+            .contains("bytes, expected")
+    );
     std::fs::write(&path, b"plx\n").unwrap();
     assert!(TriMesh::read_ply(&path).is_err());
 }
@@ -121,7 +154,11 @@ fn mesh_surfaces_match_the_analytic_tomato() {
     };
     m.push_shape(&shape, [0, 0, 0], &Tessellation::default());
     for v in &m.vertices {
-        let d = [v[0] as f64 - t.centre.x, v[1] as f64 - t.centre.y, (v[2] as f64 - t.centre.z) / t.flatten];
+        let d = [
+            v[0] as f64 - t.centre.x,
+            v[1] as f64 - t.centre.y,
+            (v[2] as f64 - t.centre.z) / t.flatten,
+        ];
         let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         assert!((r - t.radius).abs() < 1e-5, "{r} vs {}", t.radius);
     }

@@ -53,9 +53,11 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
 /// This is the inner loop of the appearance cost (500 tracks x 40 detections x
 /// 128 entries per frame in the benchmark). On x86-64 CPUs with AVX2 and FMA
 /// (checked at run time, once per call) it runs a build of the same loop with
-/// those instructions enabled, about four times faster than the SSE2 baseline
-/// that a default build targets; results differ from [`dot`] only by rounding.
+/// those instructions enabled (a default build targets SSE2 only); the whole
+/// benchmarked step then takes about 20 % less time. Results differ from [`dot`]
+/// only by rounding.
 pub fn dots_into(a: &[f32], rows: &[f32], out: &mut [f32]) {
+    // A programming error, not bad input: callers size both from one frame.
     assert_eq!(
         rows.len(),
         a.len() * out.len(),

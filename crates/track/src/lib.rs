@@ -22,6 +22,28 @@
 //! ([`ply`]), and the map's localisation and count error against ground truth
 //! ([`evaluate_map`]). [`detections_file`] reads the JSON Lines format of
 //! `cargo xtask track`. No Burn dependency: the crate embeds anywhere.
+//!
+//! ```
+//! use motdetr_geometry::BoxXywh;
+//! use motdetr_track::nalgebra::Vector3;
+//! use motdetr_track::{Detection, MotDetrConfig, MotDetrTracker, Tracker};
+//!
+//! let mut tracker = MotDetrTracker::new(MotDetrConfig::default())?;
+//! let tomato = |x: f64| {
+//!     Detection::boxed(BoxXywh::new(x, 40.0, 30.0, 30.0), 0.9)
+//!         .with_embedding(vec![1.0, 0.2, 0.0])
+//!         .with_position(Vector3::new(0.1, 0.0, 1.2))
+//! };
+//! let mut rows = Vec::new();
+//! for (frame, detections) in [(1, vec![tomato(10.0)]), (2, vec![]), (3, vec![tomato(500.0)])] {
+//!     let result = tracker.step(frame, &detections)?;
+//!     rows.extend(result.mot_rows(&detections));
+//! }
+//! assert_eq!(rows[1].to_line(), "3,1,500,40,30,30,0.9,-1,-1,-1"); // same id after a jump
+//! let map = tracker.map();
+//! assert_eq!((map.objects.len(), map.objects[0].hits), (1, 2));
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod association;
 pub mod box_filter;

@@ -135,7 +135,7 @@ impl Tracker for SortTracker {
             if m.time_since_update > 0 {
                 m.hit_streak = 0;
             }
-            m.time_since_update += 1;
+            m.time_since_update = m.time_since_update.saturating_add(1);
             t.predict(&self.config.filter);
         }
 
@@ -167,7 +167,7 @@ impl Tracker for SortTracker {
             let m = &mut self.motion[t];
             m.filter.update(detections[d].bbox);
             m.time_since_update = 0;
-            m.hit_streak += 1;
+            m.hit_streak = m.hit_streak.saturating_add(1);
             let track = &mut self.tracks[t];
             track.absorb(frame, None, self.prepared.position(d), &self.config.filter);
             assignments[d] = Some(Assignment {

@@ -62,7 +62,7 @@ impl Track {
                 None => self.position = Some(PositionFilter::new(*z, params)),
             }
         }
-        self.hits += 1;
+        self.hits = self.hits.saturating_add(1);
         self.last_frame = frame;
     }
 

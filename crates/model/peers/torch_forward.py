@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
-"""PyTorch peer of benches/forward.rs: the same paper-size networks, random weights, CPU.
+"""PyTorch peer of `cargo xtask bench-model`: the same paper-size networks, random weights, CPU.
 
     python3 -m venv /work/venvs/model && /work/venvs/model/bin/pip install torch safetensors numpy
-    /work/venvs/model/bin/python crates/model/benches/peers/torch_forward.py [--threads 2]
+    /work/venvs/model/bin/python crates/model/peers/torch_forward.py [--threads 2]
 
 Median of 5 runs after 2 warm-ups. The network is tests/data/make_reference.py's, at the
 paper's sizes (ResNet34 x 2, C 128, 8 heads, FFN 2048, 6 + 6 layers, 30 queries).
@@ -16,7 +16,7 @@ import time
 import torch
 import torch.nn as nn
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests", "data"))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests", "data"))
 import make_reference as ref  # noqa: E402
 
 

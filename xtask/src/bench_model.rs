@@ -1,0 +1,84 @@
+//! `cargo xtask bench-model` (build with `--features model`): CPU (flex) time of the
+//! paper-size networks with random weights, median of `--runs` after `--warmup` runs:
+//! forward at batch 1 for MOT-DETR-3D and -2D at 256 x 256 and 960 x 540, and one training
+//! step (forward, loss, backward, AdamW) of MOT-DETR-3D at batch 2, 256 x 256.
+//!
+//! The PyTorch peer on the same machine: `crates/model/peers/torch_forward.py`.
+
+use std::time::Instant;
+
+use motdetr_model::burn::prelude::*;
+use motdetr_model::burn::tensor::Distribution;
+use motdetr_model::train::{Batch, TrainConfig, Trainer};
+use motdetr_model::{Backend, ImageTargets, MotDetrConfig};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Timed runs per case (the median is printed).
+    #[arg(long, default_value_t = 5)]
+    runs: usize,
+    /// Untimed runs before (first-call allocation and thread-pool start).
+    #[arg(long, default_value_t = 2)]
+    warmup: usize,
+    /// Skip the training step.
+    #[arg(long)]
+    no_train: bool,
+}
+
+fn median_ms(runs: usize, warmup: usize, mut f: impl FnMut()) -> f64 {
+    for _ in 0..warmup {
+        f();
+    }
+    let mut t: Vec<f64> = (0..runs.max(1))
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let device = Backend::Flex.device()?;
+    for preset in ["paper-3d", "paper-2d"] {
+        let model = MotDetrConfig::preset(preset)?.init(&device);
+        for (h, w) in [(256, 256), (540, 960)] {
+            let rgb = Tensor::<4>::random([1, 3, h, w], Distribution::Default, &device);
+            let xyz = model.is_3d().then(|| rgb.clone());
+            let ms = median_ms(args.runs, args.warmup, || {
+                // Reading the boxes back waits for the backend to finish.
+                let _ = model.forward(rgb.clone(), xyz.clone()).boxes.into_data();
+            });
+            println!("flex {preset} forward {w}x{h} batch 1: {ms:.1} ms");
+        }
+    }
+    if !args.no_train {
+        let device = Backend::Flex.training_device()?;
+        let mut trainer = Trainer::new(
+            MotDetrConfig::preset("paper-3d")?,
+            TrainConfig::new(),
+            device.clone(),
+        )?;
+        let rgb = Tensor::<4>::random([2, 3, 256, 256], Distribution::Default, &device);
+        let target = ImageTargets {
+            boxes: vec![
+                motdetr_geometry::BoxCxcywh::new(0.4, 0.4, 0.1, 0.1),
+                motdetr_geometry::BoxCxcywh::new(0.7, 0.6, 0.2, 0.1),
+            ],
+            classes: vec![0, 0],
+            ids: vec![Some(3), Some(10)],
+        };
+        let batch = Batch {
+            xyz: Some(rgb.clone()),
+            rgb,
+            targets: vec![target.clone(), target],
+        };
+        let ms = median_ms(args.runs, args.warmup, || {
+            trainer.step(&batch).expect("training step");
+        });
+        println!("flex paper-3d train step batch 2 256x256: {ms:.1} ms");
+    }
+    Ok(())
+}
