@@ -80,7 +80,7 @@ pub fn write_dataset(root: &Path, config: &DatasetConfig) -> Result<Dataset, Met
     let mkdir = |p: &Path| {
         std::fs::create_dir_all(p).map_err(|source| MetricsError::Io {
             path: p.to_path_buf(),
-            source,
+            cause: source,
         })
     };
     mkdir(&tracker_root)?;

@@ -30,11 +30,12 @@ impl std::fmt::Display for Side {
 #[non_exhaustive]
 pub enum MetricsError {
     /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
+    // The cause is in the message, not chained as `source`: callers that print the
+    // whole chain (anyhow's `{:#}`) would otherwise show it twice.
+    #[error("{}: {cause}", path.display())]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 
     /// A MOTChallenge line that cannot be used (too few columns, not a number,

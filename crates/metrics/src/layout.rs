@@ -65,7 +65,10 @@ impl Evaluation {
 pub fn discover(gt_root: &Path, tracker_root: &Path) -> Result<Vec<SequenceFiles>, MetricsError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
-        move |source| MetricsError::Io { path, source }
+        move |source| MetricsError::Io {
+            path,
+            cause: source,
+        }
     };
     let mut names = Vec::new();
     for entry in std::fs::read_dir(gt_root).map_err(io(gt_root))? {

@@ -107,7 +107,7 @@ pub fn read_file(path: impl AsRef<Path>) -> Result<Vec<MotRow>, MetricsError> {
     let path = path.as_ref();
     let text = std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })?;
     parse_str(&text, &path.display().to_string())
 }
@@ -131,7 +131,7 @@ pub fn write_file(path: impl AsRef<Path>, rows: &[MotRow]) -> Result<(), Metrics
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MetricsError> {
     let io = |source| MetricsError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     };
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
@@ -518,7 +518,7 @@ pub fn read_seqinfo(path: impl AsRef<Path>) -> Result<SeqInfo, MetricsError> {
     let path = path.as_ref();
     let text = std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })?;
     parse_seqinfo(&text, path)
 }

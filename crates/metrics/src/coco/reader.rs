@@ -166,7 +166,7 @@ fn show(v: &Value) -> String {
 fn read_text(path: &Path) -> Result<String, MetricsError> {
     std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })
 }
 

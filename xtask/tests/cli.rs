@@ -1,0 +1,200 @@
+//! End-to-end tests of the `xtask` commands that need no model: they run the real
+//! binary on the shipped samples and check outputs, errors and exit codes.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn xtask(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("xtask binary runs")
+}
+
+fn stdout_json(out: &Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "xtask failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("stdout is one JSON object")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("motdetr-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn metrics_on_the_sample_folders() {
+    let out = xtask(&[
+        "metrics",
+        "--gt",
+        "assets/sample-mot/gt",
+        "--tracker",
+        "assets/sample-mot/tracker",
+    ]);
+    let v = stdout_json(&out);
+    let hota = v["combined"]["HOTA"].as_f64().unwrap();
+    assert!(
+        hota > 0.0 && hota < 1.0,
+        "sample tracker is imperfect: HOTA {hota}"
+    );
+    let seqs = v["sequences"].as_object().unwrap();
+    assert_eq!(seqs.len(), 2);
+    for s in seqs.values() {
+        assert!(s["metrics"]["MOTA"].is_number());
+        assert_eq!(s["per_alpha"]["HOTA"].as_array().unwrap().len(), 19);
+    }
+    assert_eq!(v["per_alpha"]["alpha"].as_array().unwrap().len(), 19);
+}
+
+#[test]
+fn metrics_of_ground_truth_against_itself_is_perfect() {
+    let gt = "assets/sample-mot/gt/SYN-000/gt/gt.txt";
+    let v = stdout_json(&xtask(&["metrics", "--gt", gt, "--tracker", gt]));
+    for name in ["HOTA", "DetA", "AssA", "MOTA", "IDF1"] {
+        assert_eq!(v["combined"][name].as_f64().unwrap(), 1.0, "{name}");
+    }
+    assert_eq!(v["combined"]["IDSW"].as_f64().unwrap(), 0.0);
+}
+
+#[test]
+fn metrics_table_and_errors() {
+    let out = xtask(&[
+        "metrics",
+        "--gt",
+        "assets/sample-mot/gt",
+        "--tracker",
+        "assets/sample-mot/tracker",
+        "--table",
+    ]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("HOTA"));
+
+    let out = xtask(&[
+        "metrics",
+        "--gt",
+        "no/such/gt.txt",
+        "--tracker",
+        "no/such/tr.txt",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/gt.txt"));
+
+    let d = tmp("badmot");
+    let bad = d.join("tr.txt");
+    std::fs::write(
+        &bad,
+        "1,1,10,10,5,5,1,-1,-1,-1\n2,1,10,10,NaN,5,1,-1,-1,-1\n",
+    )
+    .unwrap();
+    let gt = "assets/sample-mot/gt/SYN-000/gt/gt.txt";
+    let out = xtask(&["metrics", "--gt", gt, "--tracker", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("tr.txt") && err.contains('2'),
+        "error names file and line: {err}"
+    );
+}
+
+#[test]
+fn cocoeval_on_a_reference_case() {
+    let case = Path::new("tests/data/coco/crowd_multi_category");
+    let out = xtask(&[
+        "cocoeval",
+        "--gt",
+        case.join("gt.json").to_str().unwrap(),
+        "--dets",
+        case.join("detections.json").to_str().unwrap(),
+    ]);
+    let v = stdout_json(&out);
+    let expected: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(root().join(case).join("expected.json")).unwrap(),
+    )
+    .unwrap();
+    for (k, want) in expected["metrics"].as_object().unwrap() {
+        let got = v[k].as_f64().unwrap_or_else(|| panic!("{k} missing"));
+        assert!(
+            (got - want.as_f64().unwrap()).abs() < 1e-9,
+            "{k}: {got} vs {want}"
+        );
+    }
+}
+
+#[test]
+fn track_writes_mot_rows_and_a_map_for_every_tracker() {
+    for tracker in ["motdetr", "hybrid", "sort", "position3d"] {
+        let d = tmp(tracker);
+        let out = xtask(&[
+            "track",
+            "--detections",
+            "assets/sample-detections.jsonl",
+            "--tracker",
+            tracker,
+            "--out",
+            d.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{tracker}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let rows = std::fs::read_to_string(d.join("tracker.txt")).unwrap();
+        assert!(!rows.is_empty(), "{tracker}: no rows");
+        for line in rows.lines() {
+            let cols: Vec<&str> = line.split(',').collect();
+            assert_eq!(cols.len(), 10, "{tracker}: MOTChallenge row {line}");
+            assert!(cols[0].parse::<u32>().unwrap() >= 1);
+        }
+        let map: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("map.json")).unwrap()).unwrap();
+        assert!(
+            map.to_string().contains("position"),
+            "{tracker}: map has positions"
+        );
+        let ply = std::fs::read(d.join("map.ply")).unwrap();
+        assert!(ply.starts_with(b"ply"), "{tracker}: PLY header");
+        // No temporary files left behind.
+        for e in std::fs::read_dir(&d).unwrap() {
+            let name = e.unwrap().file_name().into_string().unwrap();
+            assert!(!name.ends_with(".tmp"), "{tracker}: leftover {name}");
+        }
+    }
+}
+
+#[test]
+fn track_rejects_a_malformed_line_with_its_number() {
+    let d = tmp("badjsonl");
+    let f = d.join("dets.jsonl");
+    std::fs::write(
+        &f,
+        "{\"frame\": 1, \"bbox\": [1, 2, 3, 4], \"score\": 0.9, \"embedding\": [1.0, 0.0]}\n{\"frame\": 2, \"bbox\": [1, 2, 3]}\n",
+    )
+    .unwrap();
+    let out = xtask(&[
+        "track",
+        "--detections",
+        f.to_str().unwrap(),
+        "--out",
+        d.join("o").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("line 2") || err.contains(":2"),
+        "names line 2: {err}"
+    );
+    assert!(!d.join("o/tracker.txt").exists());
+}
