@@ -197,6 +197,7 @@ mod tests {
 
     /// Best cost over all injective maps of the smaller side into the larger one.
     fn brute_force(cost: &[f64], rows: usize, cols: usize, maximize: bool) -> f64 {
+        #[allow(clippy::too_many_arguments)] // a plain recursive search; a struct would hide it
         fn rec(
             cost: &[f64],
             rows: usize,
