@@ -22,51 +22,9 @@ pub(crate) fn linspace(start: f64, stop: f64, num: usize) -> Vec<f64> {
     }
 }
 
-/// numpy's buffer size: a reduction over a long 1-D array is done chunk by chunk,
-/// each chunk summed pairwise and added to the running total.
-const NUMPY_BUFSIZE: usize = 8192;
-
-/// numpy's `pairwise_sum_DOUBLE` (8 accumulators below 128 values, halving above).
-fn pairwise_sum(a: &[f64]) -> f64 {
-    let n = a.len();
-    if n < 8 {
-        let mut res = 0.0;
-        for &v in a {
-            res += v;
-        }
-        res
-    } else if n <= 128 {
-        let mut r = [0.0f64; 8];
-        r.copy_from_slice(&a[..8]);
-        let mut i = 8;
-        while i < n - (n % 8) {
-            for j in 0..8 {
-                r[j] += a[i + j];
-            }
-            i += 8;
-        }
-        let mut res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
-        while i < n {
-            res += a[i];
-            i += 1;
-        }
-        res
-    } else {
-        let mut n2 = n / 2;
-        n2 -= n2 % 8;
-        pairwise_sum(&a[..n2]) + pairwise_sum(&a[n2..])
-    }
-}
-
-/// `np.mean` of a contiguous float64 array: `0.0 + sum of the pairwise sums of
-/// 8192-value chunks`, divided by the count. NaN for an empty slice, as numpy.
-/// (Checked against numpy 1.26 on 3200 random arrays of 1 to 60000 values: all equal.)
+/// `np.mean` of a contiguous float64 array (see [`crate::numeric::mean`]).
 pub(crate) fn mean(a: &[f64]) -> f64 {
-    let mut total = 0.0;
-    for chunk in a.chunks(NUMPY_BUFSIZE) {
-        total += pairwise_sum(chunk);
-    }
-    total / a.len() as f64
+    crate::numeric::mean(a)
 }
 
 #[cfg(test)]
