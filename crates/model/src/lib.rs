@@ -8,6 +8,7 @@
 //! * [`params`]: parameter counts in PyTorch's convention;
 //! * [`import`]: torchvision ImageNet weights; [`checkpoint`]: save / load;
 //! * [`train`]: AdamW step with the backbones at 0.1x lr, step decay, resumable checkpoints;
+//! * [`data_parallel`]: the same step on several devices (Burn's multi-device mechanism);
 //! * [`backend`]: flex (default), ndarray, wgpu (feature `gpu`).
 //!
 //! The backend is chosen at run time through the `Device` (Burn 0.22 has no backend type
@@ -17,6 +18,7 @@ pub mod backbone;
 pub mod backend;
 pub mod checkpoint;
 pub mod config;
+pub mod data_parallel;
 pub mod error;
 pub mod frozen_bn;
 pub mod heads;
