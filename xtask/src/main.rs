@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 mod bench_model;
 mod bench_render;
 mod cocoeval;
+mod eval;
 mod generate;
 mod metrics;
 #[cfg(feature = "model")]
@@ -40,6 +41,8 @@ enum Command {
     Sequences(sequences::Args),
     /// Run a tracker on a JSON Lines detections file.
     Track(track::Args),
+    /// The paper's tracking experiments and pose-noise study from per-view detections.
+    Eval(eval::Args),
     /// Parameter counts of a model preset (CNN / transformer / total).
     #[cfg(feature = "model")]
     Params(params::Args),
@@ -57,6 +60,7 @@ fn main() {
         Command::BenchRender(a) => bench_render::run(a),
         Command::Sequences(a) => sequences::run(a),
         Command::Track(a) => track::run(a),
+        Command::Eval(a) => eval::run(a),
         #[cfg(feature = "model")]
         Command::Params(a) => params::run(a),
         #[cfg(feature = "model")]

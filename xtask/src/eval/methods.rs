@@ -1,0 +1,122 @@
+//! The table's rows: which tracker runs on which detections file.
+//!
+//! * every detections file gives one **MOT-DETR** row, the paper's tracker (cosine
+//!   distance of smoothed embeddings, Hungarian, gate 0.8, tracks kept for ever:
+//!   `MotDetrConfig::default()`), named `MOT-DETR-3D (<model>)` or `MOT-DETR-2D (<model>)`
+//!   after the file's `input`;
+//! * the **first 3D file** also feeds three baselines, so they see exactly the boxes,
+//!   embeddings and positions MOT-DETR-3D saw and the comparison isolates association:
+//!   `Hybrid (<model>)` (the authors' code: 0.5 x normalised Mahalanobis² + 0.5 x cosine,
+//!   `HybridConfig::default()`), `SORT (<model>)` (IoU + box Kalman filter, min IoU 0.3,
+//!   max age 3, `SortConfig::default()`) and `3D position (<model>)` (Mahalanobis on the
+//!   3D Kalman filter, gate 7.82, `Position3dConfig::default()`).
+//!
+//! Without a 3D file there are no baselines (the 2D network predicts no positions).
+
+use super::view_detections::{Input, ViewDetections};
+use motdetr_data::sequences::sanitise_name;
+use motdetr_track::{Tracker, TrackerKind};
+
+/// One row of the tables.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Method {
+    /// Row name, e.g. `MOT-DETR-3D (tiny-3d)`.
+    pub name: String,
+    /// Folder name under `trackers/`, e.g. `motdetr-3d-tiny-3d`.
+    pub slug: String,
+    pub tracker: TrackerKind,
+    /// Index of the detections file it runs on.
+    pub detections: usize,
+}
+
+impl Method {
+    /// A fresh tracker with the track crate's defaults (one per sequence).
+    pub fn build_tracker(&self) -> Box<dyn Tracker> {
+        self.tracker.build_default()
+    }
+}
+
+/// The rows for these detection sets, in table order: the MOT-DETR rows in file order,
+/// then the baselines. Errors when two files share a model label (rows would collide).
+pub fn methods(sets: &[ViewDetections]) -> anyhow::Result<Vec<Method>> {
+    if sets.is_empty() {
+        anyhow::bail!("no detections to evaluate (give --detections FILE[,FILE...])");
+    }
+    let mut out = Vec::new();
+    for (i, s) in sets.iter().enumerate() {
+        if let Some(j) = sets[..i].iter().position(|o| o.model == s.model) {
+            anyhow::bail!(
+                "detection sets {} and {} both have model label `{}`; labels name the table rows \
+                 and must differ",
+                j + 1,
+                i + 1,
+                s.model
+            );
+        }
+        let variant = s.input.label();
+        out.push(Method {
+            name: format!("MOT-DETR-{variant} ({})", s.model),
+            slug: slug(&format!("motdetr-{variant}-{}", s.model)),
+            tracker: TrackerKind::MotDetr,
+            detections: i,
+        });
+    }
+    if let Some(i) = sets.iter().position(|s| s.input == Input::ThreeD) {
+        let model = &sets[i].model;
+        for (tracker, name, prefix) in [
+            (TrackerKind::Hybrid, "Hybrid", "hybrid"),
+            (TrackerKind::Sort, "SORT", "sort"),
+            (TrackerKind::Position3d, "3D position", "position3d"),
+        ] {
+            out.push(Method {
+                name: format!("{name} ({model})"),
+                slug: slug(&format!("{prefix}-{model}")),
+                tracker,
+                detections: i,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Lower-case, path-safe.
+fn slug(s: &str) -> String {
+    sanitise_name(&s.to_lowercase())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeMap;
+
+    fn set(model: &str, input: Input) -> ViewDetections {
+        ViewDetections {
+            model: model.into(),
+            input,
+            dataset: String::new(),
+            views: BTreeMap::new(),
+            source: None,
+        }
+    }
+
+    #[test]
+    fn rows_names_and_baselines_on_the_first_3d_set() {
+        let m = methods(&[set("a 2d", Input::TwoD), set("b", Input::ThreeD)]).unwrap();
+        let names: Vec<&str> = m.iter().map(|m| m.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "MOT-DETR-2D (a 2d)",
+                "MOT-DETR-3D (b)",
+                "Hybrid (b)",
+                "SORT (b)",
+                "3D position (b)"
+            ]
+        );
+        assert_eq!(m[0].slug, "motdetr-2d-a_2d");
+        assert!(m[2..].iter().all(|m| m.detections == 1));
+        assert_eq!(methods(&[set("a", Input::TwoD)]).unwrap().len(), 1);
+        assert!(methods(&[set("a", Input::TwoD), set("a", Input::ThreeD)]).is_err());
+        assert!(methods(&[]).is_err());
+    }
+}

@@ -1,0 +1,449 @@
+//! `cargo xtask eval`: the paper's tracking experiments (Table 3) and pose-noise study
+//! (Table 6) from per-view detections files.
+//!
+//! ```text
+//! cargo xtask eval --detections det3d.json[,det2d.json] --data TEST_DATASET --experiment all \
+//!     --reps 5 --len 100 --seed 0 --out OUT [--pose-noise 0.001,0.01,0.05]
+//! ```
+//! For each experiment and repetition the sequences are drawn by `motdetr_data::sequences`
+//! (same seed, same sequences as `cargo xtask sequences`), every frame's detections are
+//! looked up by view name in each file ([`view_detections`]), and every method
+//! ([`methods`]) tracks every sequence. Outputs (all deterministic given `--seed`):
+//! ```text
+//! OUT/<experiment>-r<k>/gt/<seq>/gt/gt.txt, seqinfo.ini, seqmaps/, sequences.json   (data crate)
+//! OUT/<experiment>-r<k>/trackers/<method-slug>/data/<seq>.txt                       (MOTChallenge)
+//! OUT/<experiment>-r<k>/metrics.json      combined + per-sequence metrics, map scores, per method
+//! OUT/table.md, OUT/table.csv             Table 3 with letter groups
+//! OUT/hota_alpha.json                     HOTA per alpha per method per experiment
+//! OUT/pose-noise-<t>/<experiment>-r<k>/   the same per noise level (with --pose-noise)
+//! OUT/pose_noise.md, OUT/pose_noise.csv   Table 6: deltas against no noise, `*` significant
+//! OUT/eval.json                           the options and the rows
+//! ```
+//! The detections files come from the model (the `--model` path, `detect.rs`) or any other
+//! detector; [`evaluate`] is the entry point both use. See docs/EVALUATION.md.
+
+pub mod columns;
+pub mod frames;
+pub mod hota_alpha;
+pub mod methods;
+pub mod noise;
+pub mod pose_noise_table;
+pub mod repetition;
+pub mod table;
+pub mod view_detections;
+
+use anyhow::{Context, bail};
+use columns::ExperimentResults;
+use indicatif::{ProgressBar, ProgressStyle};
+use methods::Method;
+use motdetr_data::sequences::{SequenceOptions, build_sequences, pools, write_sequences};
+use motdetr_data::{Dataset, Experiment};
+use repetition::{RepContext, run_repetition};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use view_detections::ViewDetections;
+
+/// Which experiments to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ExperimentChoice {
+    RealSort,
+    RealRandom,
+    SyntheticRandom,
+    /// Every experiment the dataset has test views for (the others are skipped with a
+    /// warning: a real and a synthetic test set are usually separate folders).
+    All,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Per-view detections files (JSON, see docs/EVALUATION.md), comma-separated. The first
+    /// 3D file also feeds the baselines.
+    #[arg(long, value_delimiter = ',')]
+    pub detections: Vec<PathBuf>,
+    /// Test dataset folder (with `dataset.json`): views, ground truth, camera poses.
+    #[arg(long)]
+    pub data: PathBuf,
+    #[arg(long, value_enum, default_value = "all")]
+    pub experiment: ExperimentChoice,
+    /// Repetitions (independent draws of the sequences); the paper uses 5. Letter groups
+    /// need at least 2.
+    #[arg(long, default_value_t = 5)]
+    pub reps: usize,
+    /// Views per sequence; the paper uses 100.
+    #[arg(long, default_value_t = 100)]
+    pub len: usize,
+    /// Seed of the sequence draws and the pose noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder (created; existing files in it are replaced).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Camera-pose noise levels T_noise (rad and m), comma-separated, e.g. 0.001,0.01,0.05:
+    /// adds the Table 6 study.
+    #[arg(long, value_delimiter = ',')]
+    pub pose_noise: Vec<f64>,
+    /// Largest distance (m) at which a map object can match a true tomato centre.
+    #[arg(long, default_value_t = 0.05)]
+    pub match_radius: f64,
+}
+
+/// Everything [`evaluate`] needs besides the detections.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EvalOptions {
+    pub data: PathBuf,
+    pub experiment: ExperimentChoice,
+    pub reps: usize,
+    pub len: usize,
+    pub seed: u64,
+    /// Not in `eval.json` (the file lies in it), so two runs into different folders
+    /// write identical files.
+    #[serde(skip)]
+    pub out: PathBuf,
+    pub pose_noise: Vec<f64>,
+    pub match_radius: f64,
+}
+
+impl EvalOptions {
+    pub fn from_args(args: &Args) -> Self {
+        Self {
+            data: args.data.clone(),
+            experiment: args.experiment,
+            reps: args.reps,
+            len: args.len,
+            seed: args.seed,
+            out: args.out.clone(),
+            pose_noise: args.pose_noise.clone(),
+            match_radius: args.match_radius,
+        }
+    }
+}
+
+/// What [`evaluate`] measured and wrote.
+#[derive(Debug, Clone)]
+pub struct EvalReport {
+    pub methods: Vec<Method>,
+    /// One entry per experiment run, in `Experiment::ALL` order.
+    pub clean: Vec<ExperimentResults>,
+    /// `(T_noise, results per experiment)` per `--pose-noise` level.
+    pub noisy: Vec<(f64, Vec<ExperimentResults>)>,
+    /// The table files written (table.md, table.csv, hota_alpha.json, ...).
+    pub files: Vec<PathBuf>,
+}
+
+/// `cargo xtask eval`: reads the detections files, then [`evaluate`].
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.detections.is_empty() {
+        bail!("--detections FILE[,FILE...] is required");
+    }
+    let sets = args
+        .detections
+        .iter()
+        .map(|p| ViewDetections::read(p))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let report = evaluate(&EvalOptions::from_args(&args), &sets)?;
+    print_summary(&report);
+    Ok(())
+}
+
+/// Mean HOTA per experiment and method, then the files written. A closed stdout
+/// (`| head`) must not fail a finished run.
+pub fn print_summary(report: &EvalReport) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let hota = &columns::COLUMNS[0];
+    for r in &report.clean {
+        for (m, method) in report.methods.iter().enumerate() {
+            let (mean, _) = columns::mean_sd(&columns::samples(&r.reps, m, hota));
+            let _ = writeln!(
+                out,
+                "{}: {} HOTA {}",
+                r.experiment,
+                method.name,
+                hota.format(mean)
+            );
+        }
+    }
+    if !report.noisy.is_empty() {
+        let levels: Vec<String> = report.noisy.iter().map(|(t, _)| t.to_string()).collect();
+        let _ = writeln!(out, "pose noise levels: {}", levels.join(", "));
+    }
+    for f in &report.files {
+        let _ = writeln!(out, "wrote {}", f.display());
+    }
+}
+
+/// Runs every selected experiment, repetition and noise level on `detection_sets` (one
+/// table row per set, plus the baselines on the first 3D set) and writes everything under
+/// `options.out` (see the module docs).
+pub fn evaluate(
+    options: &EvalOptions,
+    detection_sets: &[ViewDetections],
+) -> anyhow::Result<EvalReport> {
+    check_options(options)?;
+    let methods = methods::methods(detection_sets)?;
+    let dataset = Dataset::open(&options.data)
+        .with_context(|| format!("opening dataset {}", options.data.display()))?;
+    let experiments = selected_experiments(&dataset, options.experiment)?;
+
+    // Draw every experiment's sequences first, so a view missing from a file fails fast.
+    let mut drawn = Vec::new();
+    for &experiment in &experiments {
+        let seq_options = SequenceOptions {
+            experiment,
+            reps: options.reps,
+            len: options.len,
+            seed: options.seed,
+        };
+        let reps = build_sequences(&dataset, &seq_options)?;
+        check_views(&dataset, &reps, detection_sets)?;
+        drawn.push((seq_options, reps));
+    }
+
+    let conditions: Vec<Option<f64>> = std::iter::once(None)
+        .chain(options.pose_noise.iter().copied().map(Some))
+        .collect();
+    let sequences_per_condition: usize = drawn
+        .iter()
+        .flat_map(|(_, reps)| reps.iter().map(|r| r.sequences.len()))
+        .sum();
+    let progress = ProgressBar::new((sequences_per_condition * conditions.len()) as u64);
+    progress.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} sequences {msg}",
+        )
+        .expect("valid template"),
+    );
+
+    let mut clean = Vec::new();
+    let mut noisy = Vec::new();
+    for t_noise in conditions {
+        let root = match t_noise {
+            None => options.out.clone(),
+            Some(t) => options.out.join(format!("pose-noise-{t}")),
+        };
+        let ctx = RepContext {
+            dataset: &dataset,
+            sets: detection_sets,
+            methods: &methods,
+            seed: options.seed,
+            match_radius: options.match_radius,
+            t_noise,
+        };
+        let mut results = Vec::new();
+        for (seq_options, reps) in &drawn {
+            let experiment = seq_options.experiment;
+            write_sequences(&dataset, reps, seq_options, &root)
+                .with_context(|| format!("writing ground truth under {}", root.display()))?;
+            let mut rep_results = Vec::with_capacity(reps.len());
+            for rep in reps {
+                progress.set_message(format!(
+                    "{experiment} r{}{}",
+                    rep.index,
+                    t_noise.map_or(String::new(), |t| format!(" T_noise {t}"))
+                ));
+                let bench = root.join(rep.bench_name(experiment));
+                rep_results.push(run_repetition(&ctx, experiment, rep, &bench, &progress)?);
+            }
+            results.push(ExperimentResults {
+                experiment,
+                reps: rep_results,
+            });
+        }
+        match t_noise {
+            None => clean = results,
+            Some(t) => noisy.push((t, results)),
+        }
+    }
+    progress.finish_and_clear();
+
+    let files = write_tables(options, &methods, &clean, &noisy)?;
+    Ok(EvalReport {
+        methods,
+        clean,
+        noisy,
+        files,
+    })
+}
+
+fn check_options(options: &EvalOptions) -> anyhow::Result<()> {
+    if options.reps == 0 || options.len == 0 {
+        bail!("--reps and --len must be at least 1");
+    }
+    if !(options.match_radius.is_finite() && options.match_radius > 0.0) {
+        bail!(
+            "--match-radius {} must be finite and > 0",
+            options.match_radius
+        );
+    }
+    for &t in &options.pose_noise {
+        if !(t.is_finite() && t > 0.0) {
+            bail!(
+                "--pose-noise level {t} must be finite and > 0 (0 is the clean run, always done)"
+            );
+        }
+    }
+    for (k, &t) in options.pose_noise.iter().enumerate() {
+        if options.pose_noise[..k].contains(&t) {
+            bail!("--pose-noise level {t} given twice");
+        }
+    }
+    Ok(())
+}
+
+/// The experiments to run: a named one must have test views (the data crate's error says
+/// which); `all` keeps those that do and warns about the rest.
+fn selected_experiments(
+    dataset: &Dataset,
+    choice: ExperimentChoice,
+) -> anyhow::Result<Vec<Experiment>> {
+    let one = match choice {
+        ExperimentChoice::RealSort => Some(Experiment::RealSort),
+        ExperimentChoice::RealRandom => Some(Experiment::RealRandom),
+        ExperimentChoice::SyntheticRandom => Some(Experiment::SyntheticRandom),
+        ExperimentChoice::All => None,
+    };
+    if let Some(e) = one {
+        return Ok(vec![e]);
+    }
+    let mut out = Vec::new();
+    for e in Experiment::ALL {
+        if pools(dataset, e).is_empty() {
+            eprintln!(
+                "warning: {} has no test views for {e} (split test, capture {}); skipped",
+                dataset.dir().display(),
+                match e.capture() {
+                    motdetr_data::CaptureKind::RobotPath => "robot_path",
+                    motdetr_data::CaptureKind::Random5Dof => "random_5dof",
+                }
+            );
+        } else {
+            out.push(e);
+        }
+    }
+    if out.is_empty() {
+        bail!(
+            "{} has no test views for any experiment (needs images with split `test`)",
+            dataset.dir().display()
+        );
+    }
+    Ok(out)
+}
+
+/// Every view a drawn sequence uses must be in every detections file.
+fn check_views(
+    dataset: &Dataset,
+    reps: &[motdetr_data::Repetition],
+    sets: &[ViewDetections],
+) -> anyhow::Result<()> {
+    let mut needed: Vec<usize> = reps
+        .iter()
+        .flat_map(|r| r.sequences.iter().flat_map(|s| s.views.iter().copied()))
+        .collect();
+    needed.sort_unstable();
+    needed.dedup();
+    for set in sets {
+        let missing: Vec<String> = needed
+            .iter()
+            .map(|&i| dataset.name(i))
+            .filter(|n| !set.views.contains_key(n))
+            .collect();
+        if !missing.is_empty() {
+            let shown: Vec<&str> = missing.iter().take(5).map(String::as_str).collect();
+            bail!(
+                "{} lacks {} of the {} views the sequences need (e.g. {}); every view must be \
+                 present, with [] when nothing was detected",
+                set.describe(),
+                missing.len(),
+                needed.len(),
+                shown.join(", ")
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The run's options and rows.
+#[derive(Serialize)]
+struct EvalSummary<'a> {
+    options: &'a EvalOptions,
+    methods: Vec<MethodSummary<'a>>,
+    experiments: Vec<String>,
+}
+
+#[derive(Serialize)]
+struct MethodSummary<'a> {
+    name: &'a str,
+    slug: &'a str,
+    tracker: &'static str,
+    detections: usize,
+}
+
+fn write_tables(
+    options: &EvalOptions,
+    methods: &[Method],
+    clean: &[ExperimentResults],
+    noisy: &[(f64, Vec<ExperimentResults>)],
+) -> anyhow::Result<Vec<PathBuf>> {
+    let out = &options.out;
+    let mut files = Vec::new();
+    let (md, csv) = table::render(clean, methods);
+    for (name, text) in [("table.md", md), ("table.csv", csv)] {
+        write_text(&out.join(name), &text)?;
+        files.push(out.join(name));
+    }
+    let alpha_path = out.join("hota_alpha.json");
+    write_json(&alpha_path, &hota_alpha::to_json(clean, methods))?;
+    files.push(alpha_path);
+    for r in clean {
+        let _curves = hota_alpha::curves(r, methods);
+        // PLOT CALL SITE: `xtask/src/plot.rs` (another engineer's) did not exist when this
+        // was written. Once it does, replace `_curves` above by `curves` and add:
+        // let png = out.join(format!("hota_alpha_{}.png", r.experiment));
+        // crate::plot::hota_alpha_png(&png, &format!("HOTA vs alpha, {}", r.experiment), &curves)?;
+        // files.push(png);
+    }
+    if !noisy.is_empty() {
+        let levels: Vec<f64> = noisy.iter().map(|(t, _)| *t).collect();
+        let runs: Vec<Vec<ExperimentResults>> = noisy.iter().map(|(_, r)| r.clone()).collect();
+        let (md, csv) = pose_noise_table::render(clean, &levels, &runs, methods);
+        for (name, text) in [("pose_noise.md", md), ("pose_noise.csv", csv)] {
+            write_text(&out.join(name), &text)?;
+            files.push(out.join(name));
+        }
+    }
+    let summary = EvalSummary {
+        options,
+        methods: methods
+            .iter()
+            .map(|m| MethodSummary {
+                name: &m.name,
+                slug: &m.slug,
+                tracker: m.tracker.name(),
+                detections: m.detections,
+            })
+            .collect(),
+        experiments: clean.iter().map(|r| r.experiment.to_string()).collect(),
+    };
+    let summary_path = out.join("eval.json");
+    write_json(&summary_path, &summary)?;
+    files.push(summary_path);
+    Ok(files)
+}
+
+/// Writes `text` atomically, creating the parent folders.
+pub(crate) fn write_text(path: &Path, text: &str) -> anyhow::Result<()> {
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
+    motdetr_track::io::write_atomic(path, text.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Pretty JSON (NaN written as null), atomically.
+pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
+    let mut text = serde_json::to_string_pretty(value)?;
+    text.push('\n');
+    write_text(path, &text)
+}

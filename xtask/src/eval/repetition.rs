@@ -1,0 +1,245 @@
+//! One repetition of one experiment (at one pose-noise level): every method on every
+//! sequence, tracker files in TrackEval's layout, metrics combined over the sequences as
+//! TrackEval's COMBINED_SEQ, and the 3D map scored against the true tomato centres.
+
+use super::frames::{NoiseSpec, SequenceFrames, sequence_frames};
+use super::methods::Method;
+use super::view_detections::ViewDetections;
+use anyhow::Context;
+use indicatif::ProgressBar;
+use motdetr_data::sequences::{Repetition, SequenceSpec, sequence_gt_rows};
+use motdetr_data::{Dataset, Experiment, TOMATO_CATEGORY_ID};
+use motdetr_metrics::mot::{MotResult, combine, evaluate_sequence};
+use motdetr_metrics::motchallenge::MotRow as MetricsRow;
+use motdetr_track::nalgebra::Vector3;
+use motdetr_track::{MapEvaluation, MotRow, evaluate_map, to_mot_text};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// What every repetition shares.
+pub struct RepContext<'a> {
+    pub dataset: &'a Dataset,
+    pub sets: &'a [ViewDetections],
+    pub methods: &'a [Method],
+    pub seed: u64,
+    /// Largest distance (m) at which a map object matches a true centre.
+    pub match_radius: f64,
+    /// `T_noise`, `None` for the clean run.
+    pub t_noise: Option<f64>,
+}
+
+/// The map of one method over a repetition's sequences.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MapScore {
+    /// Mean distance (m) of matched map objects to their true centres, pooled over the
+    /// sequences; NaN (JSON null) when nothing matched or the detections had no positions.
+    pub mean_error_m: f64,
+    /// Mean over sequences of |located map objects - true objects|; NaN without positions.
+    pub abs_count_error: f64,
+    pub estimated: usize,
+    pub truth: usize,
+    pub matched: usize,
+    pub spurious: usize,
+    pub missed: usize,
+}
+
+/// One method in one repetition.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MethodResult {
+    pub method: String,
+    pub slug: String,
+    /// TrackEval's names, combined over the sequences (fractions, counts as numbers).
+    pub combined: BTreeMap<String, f64>,
+    /// Combined HOTA at each of the 19 alphas (0.05 ... 0.95).
+    pub hota_per_alpha: Vec<f64>,
+    pub sequences: BTreeMap<String, BTreeMap<String, f64>>,
+    pub map: MapScore,
+}
+
+/// Everything measured in one repetition: `metrics.json` of the bench folder.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RepResult {
+    pub experiment: Experiment,
+    pub repetition: usize,
+    /// 0 for the clean run.
+    pub t_noise: f64,
+    pub methods: Vec<MethodResult>,
+}
+
+/// One method on one sequence.
+struct SequenceScore {
+    mot: MotResult,
+    map: Option<MapEvaluation>,
+}
+
+/// Runs `rep` and writes `bench/trackers/<slug>/data/<seq>.txt` and `bench/metrics.json`
+/// (the GT under `bench/gt` is written by the caller with the data crate's writer).
+pub fn run_repetition(
+    ctx: &RepContext,
+    experiment: Experiment,
+    rep: &Repetition,
+    bench: &Path,
+    progress: &ProgressBar,
+) -> anyhow::Result<RepResult> {
+    // Sequences in parallel; `collect` keeps their order, so results are deterministic.
+    let per_sequence: Vec<Vec<SequenceScore>> = rep
+        .sequences
+        .par_iter()
+        .map(|seq| {
+            let r = run_sequence(ctx, rep.index, seq, bench)
+                .with_context(|| format!("{} repetition {}", experiment, rep.index));
+            progress.inc(1);
+            r
+        })
+        .collect::<anyhow::Result<_>>()?;
+
+    let mut methods = Vec::with_capacity(ctx.methods.len());
+    for (m, method) in ctx.methods.iter().enumerate() {
+        let mots: Vec<MotResult> = per_sequence.iter().map(|s| s[m].mot.clone()).collect();
+        let combined = combine(&mots);
+        let maps: Vec<&MapEvaluation> = per_sequence
+            .iter()
+            .filter_map(|s| s[m].map.as_ref())
+            .collect();
+        methods.push(MethodResult {
+            method: method.name.clone(),
+            slug: method.slug.clone(),
+            combined: combined.metrics(),
+            hota_per_alpha: combined.per_alpha()["HOTA"].clone(),
+            sequences: rep
+                .sequences
+                .iter()
+                .zip(&mots)
+                .map(|(s, r)| (s.name.clone(), r.metrics()))
+                .collect(),
+            map: map_score(&maps),
+        });
+    }
+    let result = RepResult {
+        experiment,
+        repetition: rep.index,
+        t_noise: ctx.t_noise.unwrap_or(0.0),
+        methods,
+    };
+    super::write_json(&bench.join("metrics.json"), &result)?;
+    Ok(result)
+}
+
+fn run_sequence(
+    ctx: &RepContext,
+    rep: usize,
+    seq: &SequenceSpec,
+    bench: &Path,
+) -> anyhow::Result<Vec<SequenceScore>> {
+    let noise = ctx.t_noise.map(|t_noise| NoiseSpec {
+        t_noise,
+        seed: ctx.seed,
+        rep,
+    });
+    let frames = sequence_frames(ctx.dataset, seq, ctx.sets, noise)?;
+    let gt: Vec<MetricsRow> = sequence_gt_rows(ctx.dataset, seq)?
+        .into_iter()
+        .map(|r| {
+            let [x, y, w, h] = r.bbox;
+            MetricsRow::new(r.frame, r.id, x, y, w, h)
+        })
+        .collect();
+    let truth = true_centres(ctx.dataset, seq);
+    let mut scores = Vec::with_capacity(ctx.methods.len());
+    for method in ctx.methods {
+        let (rows, located) = track(method, &frames)
+            .with_context(|| format!("{} on sequence `{}`", method.name, seq.name))?;
+        let path = bench
+            .join("trackers")
+            .join(&method.slug)
+            .join("data")
+            .join(format!("{}.txt", seq.name));
+        super::write_text(&path, &to_mot_text(&rows))?;
+        let tracker_rows: Vec<MetricsRow> = rows
+            .iter()
+            .map(|r| MetricsRow {
+                frame: r.frame,
+                id: r.id as i64,
+                bbox: r.bbox,
+                conf: r.conf,
+            })
+            .collect();
+        let mot = evaluate_sequence(&gt, &tracker_rows, Some(seq.views.len()))
+            .with_context(|| format!("scoring {}", path.display()))?;
+        let has_positions = frames[method.detections]
+            .iter()
+            .flatten()
+            .any(|d| d.position.is_some());
+        let map = match (&truth, has_positions) {
+            (Some(truth), true) => Some(evaluate_map(&located, truth, ctx.match_radius)?),
+            _ => None,
+        };
+        scores.push(SequenceScore { mot, map });
+    }
+    Ok(scores)
+}
+
+/// Steps a fresh tracker through every frame (empty ones included: each is a predict
+/// step); returns its MOTChallenge rows and the located objects of its final map.
+fn track(
+    method: &Method,
+    frames: &SequenceFrames,
+) -> anyhow::Result<(Vec<MotRow>, Vec<Vector3<f64>>)> {
+    let mut tracker = method.build_tracker();
+    let mut rows = Vec::new();
+    for (f, detections) in frames[method.detections].iter().enumerate() {
+        let frame = f as u32 + 1;
+        let result = tracker
+            .step(frame, detections)
+            .with_context(|| format!("frame {frame}"))?;
+        rows.extend(result.mot_rows(detections));
+    }
+    Ok((rows, tracker.map().located(1)))
+}
+
+/// The true centres of the tomatoes annotated in the sequence's views (one per track id),
+/// or `None` when the annotations carry no `center_3d` (real data without 3D truth).
+fn true_centres(dataset: &Dataset, seq: &SequenceSpec) -> Option<Vec<Vector3<f64>>> {
+    let mut centres: BTreeMap<i64, [f64; 3]> = BTreeMap::new();
+    for &v in &seq.views {
+        for a in dataset.annotations(v) {
+            if a.category_id != TOMATO_CATEGORY_ID || a.bbox[2] <= 0.0 || a.bbox[3] <= 0.0 {
+                continue;
+            }
+            if let Some(c) = a.center_3d {
+                centres.entry(a.track_id).or_insert(c);
+            }
+        }
+    }
+    (!centres.is_empty()).then(|| centres.into_values().map(Vector3::from).collect())
+}
+
+/// Pools the sequences' map evaluations (NaN fields when there are none).
+fn map_score(maps: &[&MapEvaluation]) -> MapScore {
+    let sum = |f: fn(&MapEvaluation) -> usize| maps.iter().map(|m| f(m)).sum::<usize>();
+    let matched = sum(|m| m.matched);
+    let error_sum: f64 = maps
+        .iter()
+        .filter(|m| m.matched > 0)
+        .map(|m| m.mean_error * m.matched as f64)
+        .sum();
+    MapScore {
+        mean_error_m: if matched > 0 {
+            error_sum / matched as f64
+        } else {
+            f64::NAN
+        },
+        abs_count_error: if maps.is_empty() {
+            f64::NAN
+        } else {
+            maps.iter().map(|m| m.count_error.abs() as f64).sum::<f64>() / maps.len() as f64
+        },
+        estimated: sum(|m| m.estimated),
+        truth: sum(|m| m.truth),
+        matched,
+        spurious: sum(|m| m.spurious),
+        missed: sum(|m| m.missed),
+    }
+}

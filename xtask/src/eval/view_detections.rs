@@ -1,0 +1,240 @@
+//! The per-view detections file: what a detector (the trained model, or anything else)
+//! saw in every view of a dataset, independent of how views are later strung into
+//! sequences. `cargo xtask eval` builds its sequences from the dataset and looks each
+//! frame's detections up here by view name, so one detector run serves every
+//! experiment, repetition and pose-noise level.
+//!
+//! ```json
+//! {"model": "tiny-3d", "input": "3d", "dataset": "data/test",
+//!  "views": {"plant_003_v0007": [
+//!     {"bbox": [412.0, 96.5, 38.0, 41.0], "score": 0.93,
+//!      "embedding": [0.12, -0.8, ...], "position": [0.05, -0.31, 1.02]},
+//!     ...],
+//!   "plant_003_v0008": []}}
+//! ```
+//! * `model`: a label, used in the table rows (`MOT-DETR-3D (tiny-3d)`); unique among the
+//!   files given to one evaluation.
+//! * `input`: `"3d"` (RGB + point cloud) or `"2d"` (RGB only): which MOT-DETR variant made it.
+//! * `dataset`: the dataset folder the detector ran on (informational: views are matched
+//!   by name, so a moved folder still works).
+//! * `views`: keyed by [`motdetr_data::Dataset::name`] (the image file stem). Every view the
+//!   detector processed is present, with an empty list when nothing was detected; a view
+//!   a sequence needs but the file lacks is an error (absence is not "no detections").
+//! * per detection: `bbox` `[x, y, w, h]` in pixels (top-left corner, finite, `w, h > 0`),
+//!   `score` (finite), `embedding` (finite, non-empty, the same length in the whole file),
+//!   `position` `[x, y, z]` in world metres, or `null` when the box had no valid 3D point.
+//!
+//! Errors name the file, the view and the detection index, so a detector bug is found at
+//! once rather than as a tracker error deep in a sequence.
+
+use anyhow::{Context, bail};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Which network variant produced the detections.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Input {
+    /// RGB + point cloud (MOT-DETR-3D).
+    #[serde(rename = "3d")]
+    ThreeD,
+    /// RGB only (MOT-DETR-2D).
+    #[serde(rename = "2d")]
+    TwoD,
+}
+
+impl Input {
+    /// `3D` / `2D`, as in the paper's model names.
+    pub fn label(self) -> &'static str {
+        match self {
+            Input::ThreeD => "3D",
+            Input::TwoD => "2D",
+        }
+    }
+}
+
+/// One detection in one view.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ViewDetection {
+    /// `[x, y, w, h]`, pixels.
+    pub bbox: [f64; 4],
+    pub score: f64,
+    pub embedding: Vec<f32>,
+    /// World frame, metres; `None` when the detection has no 3D point.
+    pub position: Option<[f64; 3]>,
+}
+
+/// A whole detections file (see the module docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ViewDetections {
+    pub model: String,
+    pub input: Input,
+    pub dataset: String,
+    /// Sorted by view name, so a written file is byte-for-byte reproducible.
+    pub views: BTreeMap<String, Vec<ViewDetection>>,
+    /// The file it was read from (not part of the format), so later errors can name it.
+    #[serde(skip)]
+    pub source: Option<std::path::PathBuf>,
+}
+
+impl ViewDetections {
+    /// Reads and validates `path`; errors name the file.
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading detections file {}", path.display()))?;
+        let mut this: Self = serde_json::from_str(&text)
+            .with_context(|| format!("detections file {}: invalid JSON", path.display()))?;
+        this.source = Some(path.to_path_buf());
+        this.validate()
+            .with_context(|| format!("detections file {}", path.display()))?;
+        Ok(this)
+    }
+
+    /// Validates, then writes `path` atomically (a temporary file renamed into place, parent
+    /// folders created), so a reader never sees half a file and an interrupted run leaves
+    /// the old one.
+    #[allow(dead_code)] // the writer is for `detect.rs` (the --model path) and the tests
+    pub fn write(&self, path: &Path) -> anyhow::Result<()> {
+        self.validate()
+            .with_context(|| format!("refusing to write {}", path.display()))?;
+        let mut text = serde_json::to_string(self)?;
+        text.push('\n');
+        super::write_text(path, &text)
+    }
+
+    /// The checks of the module docs (the error names view, index and field).
+    pub fn validate(&self) -> anyhow::Result<()> {
+        if self.model.trim().is_empty() {
+            bail!("`model` is empty");
+        }
+        let mut dim: Option<(usize, &str)> = None;
+        for (view, detections) in &self.views {
+            for (k, d) in detections.iter().enumerate() {
+                let at = || format!("view `{view}`, detection {k}");
+                let [_, _, w, h] = d.bbox;
+                if !d.bbox.iter().all(|v| v.is_finite()) || w <= 0.0 || h <= 0.0 {
+                    bail!(
+                        "{}: `bbox` {:?} must be finite with width and height > 0",
+                        at(),
+                        d.bbox
+                    );
+                }
+                if !d.score.is_finite() {
+                    bail!("{}: `score` {} is not finite", at(), d.score);
+                }
+                if d.embedding.is_empty() {
+                    bail!("{}: `embedding` is empty", at());
+                }
+                if let Some(i) = d.embedding.iter().position(|v| !v.is_finite()) {
+                    bail!("{}: `embedding[{i}]` is {}", at(), d.embedding[i]);
+                }
+                match dim {
+                    None => dim = Some((d.embedding.len(), view)),
+                    Some((n, first)) if n != d.embedding.len() => bail!(
+                        "{}: `embedding` has length {}, but view `{first}` has length {n}",
+                        at(),
+                        d.embedding.len()
+                    ),
+                    _ => {}
+                }
+                if let Some(p) = d.position
+                    && !p.iter().all(|v| v.is_finite())
+                {
+                    bail!(
+                        "{}: `position` {p:?} is not finite (use null for no 3D point)",
+                        at()
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// `detections file <path> (model `<m>`)`, or without the path when not read from one.
+    pub fn describe(&self) -> String {
+        match &self.source {
+            Some(p) => format!("detections file {} (model `{}`)", p.display(), self.model),
+            None => format!("detections of model `{}`", self.model),
+        }
+    }
+
+    /// The detections of `view`, or an error naming the file, its model and the view.
+    pub fn view(&self, view: &str) -> anyhow::Result<&[ViewDetection]> {
+        self.views.get(view).map(Vec::as_slice).with_context(|| {
+            format!(
+                "{} has no entry for view `{view}` (a view with no detections must be \
+                 present with an empty list)",
+                self.describe()
+            )
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> ViewDetections {
+        let d = ViewDetection {
+            bbox: [1.0, 2.0, 3.0, 4.0],
+            score: 0.5,
+            embedding: vec![1.0, 0.0],
+            position: Some([0.1, 0.2, 0.3]),
+        };
+        ViewDetections {
+            model: "m".into(),
+            input: Input::ThreeD,
+            dataset: "d".into(),
+            views: BTreeMap::from([("a".to_string(), vec![d.clone()]), ("b".into(), vec![])]),
+            source: None,
+        }
+    }
+
+    #[test]
+    fn round_trip_and_format() {
+        let dir = std::env::temp_dir().join(format!("vd-test-{}", std::process::id()));
+        let path = dir.join("detections.json");
+        let s = sample();
+        s.write(&path).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains("\"input\":\"3d\""), "{text}");
+        let back = ViewDetections::read(&path).unwrap();
+        assert_eq!(back.source.as_deref(), Some(path.as_path()));
+        assert_eq!(
+            ViewDetections {
+                source: None,
+                ..back
+            },
+            s
+        );
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn refusals_name_view_and_field() {
+        let mut s = sample();
+        s.views.get_mut("a").unwrap()[0].embedding = vec![1.0];
+        let longer = ViewDetection {
+            embedding: vec![1.0, 2.0],
+            ..s.views["a"][0].clone()
+        };
+        s.views.get_mut("b").unwrap().push(longer);
+        let e = format!("{:#}", s.validate().unwrap_err());
+        assert!(
+            e.contains("view `b`, detection 0") && e.contains("length 2"),
+            "{e}"
+        );
+
+        let mut s = sample();
+        s.views.get_mut("a").unwrap()[0].bbox[2] = 0.0;
+        assert!(format!("{}", s.validate().unwrap_err()).contains("`bbox`"));
+        let mut s = sample();
+        s.views.get_mut("a").unwrap()[0].position = Some([f64::NAN, 0.0, 0.0]);
+        assert!(format!("{}", s.validate().unwrap_err()).contains("`position`"));
+        let mut s = sample();
+        s.views.get_mut("a").unwrap()[0].embedding[1] = f32::INFINITY;
+        assert!(format!("{}", s.validate().unwrap_err()).contains("embedding[1]"));
+        let e = format!("{}", sample().view("zz").unwrap_err());
+        assert!(e.contains("`zz`") && e.contains("`m`"), "{e}");
+    }
+}

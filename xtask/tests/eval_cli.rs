@@ -1,0 +1,476 @@
+//! End-to-end tests of `cargo xtask eval` on tiny generated datasets, with detections
+//! made from the ground truth: perfect boxes, one-hot-ish embeddings per tomato, true 3D
+//! centres. The paper's tracker must then score HOTA ~ 1, and a deliberately confused
+//! 2D detection set must score worse and land in a worse letter group.
+
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn xtask<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("xtask binary runs")
+}
+
+fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "xtask failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn base() -> PathBuf {
+    std::env::temp_dir().join(format!("motdetr-eval-cli-{}", std::process::id()))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = base().join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A one-plant dataset whose plant is the test plant, 16 views of 160 x 90.
+fn generate(camera: &str) -> PathBuf {
+    let dir = base().join(format!("data-{camera}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    ok(&xtask(&[
+        "generate",
+        "--plants",
+        "1",
+        "--test-plants",
+        "1",
+        "--views",
+        "16",
+        "--camera",
+        camera,
+        "--width",
+        "160",
+        "--height",
+        "90",
+        "--background-plants",
+        "0",
+        "--no-pcd",
+        "--seed",
+        "3",
+        "--out",
+        dir.to_str().unwrap(),
+    ]));
+    dir
+}
+
+/// Robot-path views: pools for Real-Sort and Real-Random.
+fn robot_data() -> &'static Path {
+    static D: OnceLock<PathBuf> = OnceLock::new();
+    D.get_or_init(|| generate("robot"))
+}
+
+/// Random 5-DoF views: the pool for Synthetic-Random.
+fn random_data() -> &'static Path {
+    static D: OnceLock<PathBuf> = OnceLock::new();
+    D.get_or_init(|| generate("random"))
+}
+
+/// A small deterministic generator for the embedding noise.
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f32 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((self.0 >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+    }
+}
+
+/// Detections from the ground truth. `classes`: embeddings are one-hot of
+/// `track_id % classes` (all ids distinct when `classes` exceeds them; a small number
+/// makes tomatoes look alike); `positions`: the true centres, or null.
+fn gt_detections(data: &Path, model: &str, input: &str, classes: i64, positions: bool) -> Value {
+    let coco: Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("annotations.json")).unwrap())
+            .unwrap();
+    let mut by_image: BTreeMap<u64, Vec<Value>> = BTreeMap::new();
+    let mut rng = Lcg(7);
+    for a in coco["annotations"].as_array().unwrap() {
+        let bbox: Vec<f64> = serde_json::from_value(a["bbox"].clone()).unwrap();
+        if a["category_id"] != 1 || bbox[2] <= 0.0 || bbox[3] <= 0.0 {
+            continue;
+        }
+        let id = a["track_id"].as_i64().unwrap();
+        let mut embedding: Vec<f32> = (0..classes).map(|_| 0.01 * rng.next()).collect();
+        embedding[(id % classes) as usize] += 1.0;
+        by_image
+            .entry(a["image_id"].as_u64().unwrap())
+            .or_default()
+            .push(json!({
+                "bbox": bbox,
+                "score": 0.9,
+                "embedding": embedding,
+                "position": if positions { a["center_3d"].clone() } else { Value::Null },
+            }));
+    }
+    let mut views = serde_json::Map::new();
+    for im in coco["images"].as_array().unwrap() {
+        let stem = Path::new(im["file_name"].as_str().unwrap())
+            .file_stem()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        let dets = by_image
+            .remove(&im["id"].as_u64().unwrap())
+            .unwrap_or_default();
+        views.insert(stem, Value::Array(dets));
+    }
+    json!({"model": model, "input": input, "dataset": data.display().to_string(), "views": views})
+}
+
+fn write_json(path: &Path, v: &Value) {
+    std::fs::write(path, serde_json::to_string(v).unwrap()).unwrap();
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap())
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn method<'a>(metrics: &'a Value, name: &str) -> &'a Value {
+    metrics["methods"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["method"] == name)
+        .unwrap_or_else(|| panic!("no method {name} in {metrics}"))
+}
+
+/// The CSV as rows of (column name -> cell).
+fn csv_rows(path: &Path) -> Vec<BTreeMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .zip(l.split(','))
+                .map(|(h, c)| (h.to_string(), c.to_string()))
+                .collect()
+        })
+        .collect()
+}
+
+fn eval_args(dets: &str, data: &Path, experiment: &str, out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut v: Vec<String> = [
+        "eval",
+        "--detections",
+        dets,
+        "--data",
+        data.to_str().unwrap(),
+        "--experiment",
+        experiment,
+        "--reps",
+        "3",
+        "--len",
+        "6",
+        "--seed",
+        "11",
+        "--out",
+        out.to_str().unwrap(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    v.extend(extra.iter().map(|s| s.to_string()));
+    v
+}
+
+#[test]
+fn perfect_detections_score_hota_one_and_tables_have_letters() {
+    let data = robot_data();
+    let dir = tmp("perfect");
+    let d3 = dir.join("det3d.json");
+    let d2 = dir.join("det2d.json");
+    write_json(&d3, &gt_detections(data, "gt-3d", "3d", 1000, true));
+    // Two embedding classes: many tomatoes look identical to the 2D tracker.
+    write_json(&d2, &gt_detections(data, "gt-2d", "2d", 2, false));
+    let out = dir.join("out");
+    let dets = format!("{},{}", d3.display(), d2.display());
+    let run = xtask(&eval_args(&dets, data, "all", &out, &[]));
+    ok(&run);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("synthetic-random") && stderr.contains("skipped"),
+        "{stderr}"
+    );
+
+    let (m3, m2) = ("MOT-DETR-3D (gt-3d)", "MOT-DETR-2D (gt-2d)");
+    for experiment in ["real-sort", "real-random"] {
+        for k in 1..=3 {
+            let bench = out.join(format!("{experiment}-r{k}"));
+            let metrics = read_json(&bench.join("metrics.json"));
+            let perfect = method(&metrics, m3);
+            let c = &perfect["combined"];
+            for key in ["HOTA", "DetA", "AssA", "LocA", "MOTA", "IDF1"] {
+                let v = c[key].as_f64().unwrap();
+                assert!(v > 0.999, "{experiment} r{k} {key} = {v}");
+            }
+            assert_eq!(c["IDSW"], 0.0);
+            assert_eq!(perfect["hota_per_alpha"].as_array().unwrap().len(), 19);
+            // Exact positions: the map sits on the true centres and counts right.
+            let map = &perfect["map"];
+            assert!(map["mean_error_m"].as_f64().unwrap() < 1e-6, "{map}");
+            assert_eq!(map["abs_count_error"], 0.0);
+            assert_eq!(map["missed"], 0);
+            // The confused 2D set: worse association, no map.
+            let confused = method(&metrics, m2);
+            assert!(confused["combined"]["AssA"].as_f64().unwrap() < 0.9);
+            assert!(confused["combined"]["DetA"].as_f64().unwrap() > 0.999);
+            assert!(confused["map"]["mean_error_m"].is_null());
+            // Baselines run on the 3D set and wrote TrackEval files.
+            for slug in [
+                "motdetr-3d-gt-3d",
+                "motdetr-2d-gt-2d",
+                "hybrid-gt-3d",
+                "sort-gt-3d",
+                "position3d-gt-3d",
+            ] {
+                let files = std::fs::read_dir(bench.join("trackers").join(slug).join("data"))
+                    .unwrap()
+                    .count();
+                assert_eq!(files, 2, "{slug}: one file per pool");
+            }
+            assert!(bench.join("gt").is_dir() && bench.join("sequences.json").is_file());
+        }
+    }
+
+    // The written folders score the same with `xtask metrics` (TrackEval's layout).
+    let bench = out.join("real-random-r2");
+    let m = xtask(&[
+        "metrics",
+        "--gt",
+        bench.join("gt").to_str().unwrap(),
+        "--tracker",
+        bench
+            .join("trackers/motdetr-2d-gt-2d/data")
+            .to_str()
+            .unwrap(),
+    ]);
+    ok(&m);
+    let from_files: Value = serde_json::from_slice(&m.stdout).unwrap();
+    let metrics = read_json(&bench.join("metrics.json"));
+    for key in ["HOTA", "AssA", "MOTA", "IDSW"] {
+        assert_eq!(
+            from_files["combined"][key].as_f64(),
+            method(&metrics, m2)["combined"][key].as_f64(),
+            "{key}"
+        );
+    }
+
+    // Table 3: the perfect tracker is in group `a` and the confused one is not.
+    let md = std::fs::read_to_string(out.join("table.md")).unwrap();
+    assert!(
+        md.contains("| real-sort | MOT-DETR-3D (gt-3d) | 100.00 (a) |"),
+        "{md}"
+    );
+    let rows = csv_rows(&out.join("table.csv"));
+    assert_eq!(rows.len(), 2 * 5, "2 experiments x 5 methods");
+    for r in rows.iter().filter(|r| r["method"] == m3) {
+        assert_eq!(r["HOTA_group"], "a");
+        assert_eq!(r["reps"], "3");
+        assert!((r["HOTA"].parse::<f64>().unwrap() - 100.0).abs() < 1e-6);
+    }
+    for r in rows.iter().filter(|r| r["method"] == m2) {
+        assert!(!r["AssA_group"].contains('a'), "{r:?}");
+        assert!(r["AssA"].parse::<f64>().unwrap() < 90.0);
+        assert_eq!(r["map_error_m"], "", "no map without positions");
+    }
+    let alpha = read_json(&out.join("hota_alpha.json"));
+    assert_eq!(alpha["alpha"].as_array().unwrap().len(), 19);
+    let curve = alpha["experiments"]["real-sort"][m3].as_array().unwrap();
+    assert!(curve.iter().all(|v| v.as_f64().unwrap() > 0.999));
+    assert!(!out.join("pose_noise.md").exists());
+}
+
+/// Every file under `dir`, relative path -> bytes.
+fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.insert(
+                    p.strip_prefix(dir).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                );
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn same_seed_same_outputs_and_pose_noise_moves_the_map() {
+    let data = random_data();
+    let dir = tmp("noise");
+    let d3 = dir.join("detections.json");
+    write_json(&d3, &gt_detections(data, "gt", "3d", 1000, true));
+    let dets = d3.to_str().unwrap();
+    let noise = ["--pose-noise", "0.01,0.05"];
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    ok(&xtask(&eval_args(
+        dets,
+        data,
+        "synthetic-random",
+        &a,
+        &noise,
+    )));
+    ok(&xtask(&eval_args(
+        dets,
+        data,
+        "synthetic-random",
+        &b,
+        &noise,
+    )));
+    let (ta, tb) = (tree(&a), tree(&b));
+    assert!(ta.len() > 20, "{:?}", ta.keys().collect::<Vec<_>>());
+    assert_eq!(ta.keys().collect::<Vec<_>>(), tb.keys().collect::<Vec<_>>());
+    for (k, v) in &ta {
+        assert!(
+            tb[k] == *v,
+            "{} differs between two runs with one seed",
+            k.display()
+        );
+    }
+    assert!(ta.contains_key(Path::new(
+        "pose-noise-0.05/synthetic-random-r3/metrics.json"
+    )));
+
+    // Another seed draws other sequences.
+    let c = dir.join("c");
+    let mut args = eval_args(dets, data, "synthetic-random", &c, &[]);
+    let s = args.iter().position(|a| a == "--seed").unwrap();
+    args[s + 1] = "12".into();
+    ok(&xtask(&args));
+    let seqs = Path::new("synthetic-random-r1/sequences.json");
+    assert_ne!(ta[seqs], std::fs::read(c.join(seqs)).unwrap());
+
+    // Table 6: the appearance tracker is untouched, the maps move with the noise.
+    let rows = csv_rows(&a.join("pose_noise.csv"));
+    assert_eq!(rows.len(), 4 * 2, "4 methods x 2 levels");
+    let row = |m: &str, t: &str| {
+        rows.iter()
+            .find(|r| r["method"] == m && r["t_noise"] == t)
+            .unwrap_or_else(|| panic!("no row {m} {t}"))
+    };
+    let motdetr = row("MOT-DETR-3D (gt)", "0.05");
+    assert_eq!(motdetr["d_HOTA"].parse::<f64>().unwrap(), 0.0);
+    let small = row("MOT-DETR-3D (gt)", "0.01")["d_map_error_m"]
+        .parse::<f64>()
+        .unwrap();
+    let large = motdetr["d_map_error_m"].parse::<f64>().unwrap();
+    assert!(
+        small > 0.0 && large > small,
+        "map error deltas {small}, {large}"
+    );
+    let md = std::fs::read_to_string(a.join("pose_noise.md")).unwrap();
+    assert!(
+        md.contains("| synthetic-random | 3D position (gt) | 0.05 |"),
+        "{md}"
+    );
+}
+
+#[test]
+fn bad_detection_files_exit_2_naming_the_file() {
+    let data = robot_data();
+    let dir = tmp("bad");
+    let good = gt_detections(data, "gt", "3d", 1000, true);
+
+    // Embedding of the wrong length in one view.
+    let mut wrong = good.clone();
+    let views = wrong["views"].as_object_mut().unwrap();
+    let (view, dets) = views
+        .iter_mut()
+        .find(|(_, d)| !d.as_array().unwrap().is_empty())
+        .unwrap();
+    let view = view.clone();
+    dets[0]["embedding"] = json!([1.0, 2.0]);
+    let path = dir.join("wrong-length.json");
+    write_json(&path, &wrong);
+    let out = xtask(&eval_args(
+        path.to_str().unwrap(),
+        data,
+        "real-sort",
+        &dir.join("o1"),
+        &[],
+    ));
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("wrong-length.json") && e.contains(&view) && e.contains("embedding"),
+        "{e}"
+    );
+
+    // NaN is not JSON.
+    let path = dir.join("nan.json");
+    let text = serde_json::to_string(&good)
+        .unwrap()
+        .replacen("0.9", "NaN", 1);
+    std::fs::write(&path, text).unwrap();
+    let out = xtask(&eval_args(
+        path.to_str().unwrap(),
+        data,
+        "real-sort",
+        &dir.join("o2"),
+        &[],
+    ));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nan.json"));
+
+    // A view the sequences need is missing.
+    let mut missing = good.clone();
+    missing["views"].as_object_mut().unwrap().clear();
+    let path = dir.join("missing.json");
+    write_json(&path, &missing);
+    let out = xtask(&eval_args(
+        path.to_str().unwrap(),
+        data,
+        "real-sort",
+        &dir.join("o3"),
+        &[],
+    ));
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("missing.json") && e.contains("model `gt`") && e.contains("lacks"),
+        "{e}"
+    );
+
+    // An experiment without test views, named explicitly, is an error.
+    let path = dir.join("good.json");
+    write_json(&path, &good);
+    let out = xtask(&eval_args(
+        path.to_str().unwrap(),
+        data,
+        "synthetic-random",
+        &dir.join("o4"),
+        &[],
+    ));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("synthetic-random"));
+}
