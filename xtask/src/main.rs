@@ -12,8 +12,12 @@ mod cocoeval;
 mod eval;
 mod generate;
 mod metrics;
+#[allow(dead_code)] // callers (train, eval, demo) come with later issues
+mod overlay;
 #[cfg(feature = "model")]
 mod params;
+#[allow(dead_code)] // callers (train, eval, demo) come with later issues
+mod plot;
 mod sequences;
 mod track;
 
