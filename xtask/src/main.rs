@@ -9,17 +9,21 @@ use clap::{Parser, Subcommand};
 mod bench_model;
 mod bench_render;
 mod cocoeval;
+#[cfg(feature = "model")]
+mod demo;
 mod eval;
 mod generate;
 mod metrics;
-#[allow(dead_code)] // callers (train, eval, demo) come with later issues
+#[cfg_attr(not(feature = "model"), allow(dead_code))] // the demo draws overlays
 mod overlay;
 #[cfg(feature = "model")]
 mod params;
-#[allow(dead_code)] // callers (train, eval, demo) come with later issues
+#[allow(dead_code)] // loss_curves_png is for library users of the runner's plots
 mod plot;
 mod sequences;
 mod track;
+#[cfg(feature = "model")]
+mod train;
 
 #[derive(Parser)]
 #[command(
@@ -50,6 +54,13 @@ enum Command {
     /// Parameter counts of a model preset (CNN / transformer / total).
     #[cfg(feature = "model")]
     Params(params::Args),
+    /// The whole system on the shipped checkpoint: one synthetic plant, 100 views, tracked
+    /// and scored, with overlays and the 3D map (a few minutes on a CPU).
+    #[cfg(feature = "model")]
+    Demo(demo::Args),
+    /// Train MOT-DETR on datasets in the synthetic/real format (resumable).
+    #[cfg(feature = "model")]
+    Train(train::Args),
     /// CPU time of the paper-size networks: forward and one training step.
     #[cfg(feature = "model")]
     BenchModel(bench_model::Args),
@@ -69,6 +80,10 @@ fn main() {
         Command::Params(a) => params::run(a),
         #[cfg(feature = "model")]
         Command::BenchModel(a) => bench_model::run(a),
+        #[cfg(feature = "model")]
+        Command::Train(a) => train::run(a),
+        #[cfg(feature = "model")]
+        Command::Demo(a) => demo::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -5,6 +5,7 @@
 //! * `ndarray`: the older CPU backend (deprecated upstream), kept as an independent
 //!   cross-check in tests;
 //! * `wgpu`: GPU through wgpu, only with the crate's `gpu` feature (slow to build).
+//!   `tests/wgpu_smoke.rs` checks it against flex (on Mesa's lavapipe in CI).
 
 use burn::prelude::*;
 

@@ -56,6 +56,12 @@ pub enum ModelError {
     },
     #[error("matching: {0}")]
     Assignment(#[from] motdetr_geometry::AssignmentError),
+    #[error(transparent)]
+    Data(#[from] motdetr_data::DataError),
+    #[error("metrics: {0}")]
+    Metrics(#[from] motdetr_metrics::MetricsError),
+    #[error("{what}: {message}")]
+    Input { what: String, message: String },
     #[error("backend `{name}` is not available: {reason}")]
     Backend { name: String, reason: String },
 }

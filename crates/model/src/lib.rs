@@ -7,6 +7,9 @@
 //! * [`inference`]: [`Detector::detect`] for one frame;
 //! * [`params`]: parameter counts in PyTorch's convention;
 //! * [`import`]: torchvision ImageNet weights; [`checkpoint`]: save / load;
+//! * [`input`]: dataset views -> network inputs, augmentation, seeded multi-scale batches;
+//! * [`fit`]: the epoch loop with validation mAP@0.5, best/last checkpoints, logs, resume;
+//! * [`trained`]: [`TrainedModel`], a run's best checkpoint + normalisation for inference;
 //! * [`train`]: AdamW step with the backbones at 0.1x lr, step decay, resumable checkpoints;
 //! * [`data_parallel`]: the same step on several devices (Burn's multi-device mechanism);
 //! * [`backend`]: flex (default), ndarray, wgpu (feature `gpu`).
@@ -20,15 +23,18 @@ pub mod checkpoint;
 pub mod config;
 pub mod data_parallel;
 pub mod error;
+pub mod fit;
 pub mod frozen_bn;
 pub mod heads;
 pub mod import;
 pub mod inference;
+pub mod input;
 pub mod loss;
 pub mod motdetr;
 pub mod params;
 pub mod position;
 pub mod train;
+pub mod trained;
 pub mod transformer;
 
 pub use backend::Backend;
@@ -40,3 +46,4 @@ pub use inference::{Detection, Detector, ImageView};
 pub use loss::{ImageTargets, LossConfig, LossOutput, LossParts};
 pub use motdetr::{MotDetr, MotDetrOutput};
 pub use params::ParamCounts;
+pub use trained::{LocatedDetection, TrainedModel};

@@ -170,6 +170,11 @@ impl MotDetr {
     pub fn backbones(&self) -> impl Iterator<Item = &ResNet> {
         std::iter::once(&self.rgb_backbone).chain(self.xyz_backbone.as_ref())
     }
+
+    /// The backbones, mutable (to load ImageNet weights into each).
+    pub fn backbones_mut(&mut self) -> impl Iterator<Item = &mut ResNet> {
+        std::iter::once(&mut self.rgb_backbone).chain(self.xyz_backbone.as_mut())
+    }
 }
 
 #[cfg(test)]

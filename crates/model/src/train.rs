@@ -170,6 +170,23 @@ impl Trainer {
         &self.device
     }
 
+    /// Optimiser, schedule and loss weights (used by [`crate::data_parallel`]).
+    pub(crate) fn train_config(&self) -> &TrainConfig {
+        &self.train
+    }
+
+    /// The AdamW update of [`Trainer::step`] from gradients already computed (on this
+    /// trainer's device): backbones at `backbone_lr_factor`; advances the iteration.
+    pub(crate) fn apply_gradients(&mut self, backbone: GradientsParams, rest: GradientsParams) {
+        let lr = self.train.lr_at(self.iteration);
+        let model = self.model.clone();
+        let model = self
+            .optim
+            .step(lr * self.train.backbone_lr_factor, model, backbone);
+        self.model = self.optim.step(lr, model, rest);
+        self.iteration += 1;
+    }
+
     /// Forward, loss, backward and one AdamW update; returns the loss before the update.
     pub fn step(&mut self, batch: &Batch) -> Result<LossParts, ModelError> {
         batch.check(self.model.is_3d())?;
@@ -186,18 +203,19 @@ impl Trainer {
         let backbone_ids: Vec<_> = self.model.backbones().flat_map(list_param_ids).collect();
         let backbone = GradientsParams::from_params(&mut grads, &self.model, &backbone_ids);
         let rest = GradientsParams::from_grads(grads, &self.model);
-        let lr = self.train.lr_at(self.iteration);
-        let model = self.model.clone();
-        let model = self
-            .optim
-            .step(lr * self.train.backbone_lr_factor, model, backbone);
-        self.model = self.optim.step(lr, model, rest);
-        self.iteration += 1;
+        self.apply_gradients(backbone, rest);
         Ok(loss.parts)
     }
 
     /// Writes a resumable checkpoint folder (see the module docs).
     pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
+        self.save_with(dir, &[])
+    }
+
+    /// [`Trainer::save`] plus `extra` files (name, bytes) written into the folder before it
+    /// is swapped in, so that they are always consistent with the weights (the training
+    /// loop keeps its epoch position and logs there).
+    pub fn save_with(&self, dir: &Path, extra: &[(&str, &[u8])]) -> Result<(), ModelError> {
         let tmp = with_suffix(dir, ".tmp");
         let old = with_suffix(dir, ".old");
         let io = |path: &Path| {
@@ -226,6 +244,9 @@ impl Trainer {
             source,
         })?;
         write_atomically(&tmp.join(STATE_FILE), json.as_bytes())?;
+        for (name, bytes) in extra {
+            write_atomically(&tmp.join(name), bytes)?;
+        }
         if dir.exists() {
             if old.exists() {
                 std::fs::remove_dir_all(&old).map_err(io(&old))?;
@@ -242,11 +263,7 @@ impl Trainer {
     /// Resumes from a checkpoint folder written by [`Trainer::save`] (or `<dir>.old` when a
     /// save was interrupted between its renames).
     pub fn resume(dir: &Path, device: Device) -> Result<Self, ModelError> {
-        let dir = if !dir.exists() && with_suffix(dir, ".old").exists() {
-            with_suffix(dir, ".old")
-        } else {
-            dir.to_path_buf()
-        };
+        let dir = Self::checkpoint_dir(dir);
         let (model, config) = load_checkpoint(&dir, &device)?;
         let state_path = dir.join(STATE_FILE);
         let text = std::fs::read_to_string(&state_path).map_err(|source| ModelError::Io {
@@ -271,6 +288,18 @@ impl Trainer {
         })?;
         trainer.optim = trainer.optim.load_record(record);
         Ok(trainer)
+    }
+}
+
+impl Trainer {
+    /// The folder [`Trainer::resume`] reads for `dir`: `dir` itself, or `<dir>.old` when a
+    /// save was interrupted between its renames.
+    pub fn checkpoint_dir(dir: &Path) -> PathBuf {
+        if !dir.exists() && with_suffix(dir, ".old").exists() {
+            with_suffix(dir, ".old")
+        } else {
+            dir.to_path_buf()
+        }
     }
 }
 

@@ -23,6 +23,8 @@
 //! detector; [`evaluate`] is the entry point both use. See docs/EVALUATION.md.
 
 pub mod columns;
+#[cfg(feature = "model")]
+pub mod detect;
 pub mod frames;
 pub mod hota_alpha;
 pub mod methods;
@@ -61,6 +63,16 @@ pub struct Args {
     /// 3D file also feeds the baselines.
     #[arg(long, value_delimiter = ',')]
     pub detections: Vec<PathBuf>,
+    /// Trained runs (`cargo xtask train --out RUN`) or checkpoint folders, comma-separated:
+    /// each is run over the test views first (files in OUT/detections/), then evaluated
+    /// like --detections (which may be given too; model files come first).
+    #[cfg(feature = "model")]
+    #[arg(long, value_delimiter = ',')]
+    pub model: Vec<PathBuf>,
+    /// Backend for --model: flex (CPU), ndarray, wgpu (needs --features gpu).
+    #[cfg(feature = "model")]
+    #[arg(long, default_value = "flex")]
+    pub backend: String,
     /// Test dataset folder (with `dataset.json`): views, ground truth, camera poses.
     #[arg(long)]
     pub data: PathBuf,
@@ -133,14 +145,24 @@ pub struct EvalReport {
 
 /// `cargo xtask eval`: reads the detections files, then [`evaluate`].
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if args.detections.is_empty() {
-        bail!("--detections FILE[,FILE...] is required");
+    #[allow(unused_mut)]
+    let mut sets = Vec::new();
+    #[cfg(feature = "model")]
+    {
+        let backend = motdetr_model::Backend::parse(&args.backend)?;
+        sets.extend(detect::detect_all(
+            &args.model,
+            &args.data,
+            &args.out,
+            backend,
+        )?);
     }
-    let sets = args
-        .detections
-        .iter()
-        .map(|p| ViewDetections::read(p))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    if sets.is_empty() && args.detections.is_empty() {
+        bail!("give --model RUN[,RUN...] and/or --detections FILE[,FILE...]");
+    }
+    for p in &args.detections {
+        sets.push(ViewDetections::read(p)?);
+    }
     let report = evaluate(&EvalOptions::from_args(&args), &sets)?;
     print_summary(&report);
     Ok(())
@@ -396,12 +418,11 @@ fn write_tables(
     write_json(&alpha_path, &hota_alpha::to_json(clean, methods))?;
     files.push(alpha_path);
     for r in clean {
-        let _curves = hota_alpha::curves(r, methods);
-        // PLOT CALL SITE: `xtask/src/plot.rs` (another engineer's) did not exist when this
-        // was written. Once it does, replace `_curves` above by `curves` and add:
-        // let png = out.join(format!("hota_alpha_{}.png", r.experiment));
-        // crate::plot::hota_alpha_png(&png, &format!("HOTA vs alpha, {}", r.experiment), &curves)?;
-        // files.push(png);
+        let curves = hota_alpha::curves(r, methods);
+        let name = r.experiment.as_str();
+        let png = out.join(format!("hota_alpha_{name}.png"));
+        crate::plot::hota_alpha_png(&png, &format!("HOTA vs alpha, {name}"), &curves)?;
+        files.push(png);
     }
     if !noisy.is_empty() {
         let levels: Vec<f64> = noisy.iter().map(|(t, _)| *t).collect();

@@ -46,7 +46,7 @@ pub struct LossConfig {
 }
 
 /// Scalar values of the loss terms, for logging (last decoder layer for ce / l1 / giou).
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LossParts {
     pub total: f64,
     pub det: f64,
@@ -316,6 +316,10 @@ mod tests {
     #[test]
     fn gradients_match_finite_differences() {
         let device = Device::flex().autodiff();
+        // The backend RNG is global and other tests draw from it concurrently, so the
+        // initial weights vary between runs; a small step keeps the central difference away
+        // from the kinks of L1 and of the matching for almost every draw.
+        device.seed(7);
         let cfg = MotDetrConfig::preset("tiny-2d")
             .unwrap()
             .with_dropout(0.0)
@@ -342,7 +346,7 @@ mod tests {
             ("heads.reid.layers.1.bias", 5),
             ("transformer.decoder_norm.beta", 3),
         ];
-        let eps = 5e-3f32;
+        let eps = 1e-3f32;
         for (target, index) in checks {
             let mut read = ReadGrad {
                 path: vec![],

@@ -1,0 +1,738 @@
+//! The training loop: epochs over a [`TrainingSet`], validation mAP@0.5 after NMS each
+//! epoch, best and last checkpoints, logs, and bit-identical resumption on CPU.
+//!
+//! A run folder holds:
+//!
+//! | path          | what                                                                    |
+//! |---------------|-------------------------------------------------------------------------|
+//! | `run.json`    | everything the run was started with ([`RunSpec`]), written once          |
+//! | `last/`       | resumable checkpoint ([`Trainer::save`]) + `fit_state.json` (position, logs) |
+//! | `best/`       | weights + config of the epoch with the best validation mAP@0.5, `best.json` |
+//! | `log.csv`     | one row per iteration: losses, learning rate, seconds                    |
+//! | `epochs.csv`  | one row per epoch: mean losses, validation mAP@0.5                       |
+//! | `log.json`    | the same two tables as JSON                                              |
+//!
+//! Every file is written atomically; `last/` and its position are swapped in together, so
+//! a run killed at any moment resumes from its last checkpoint.
+//!
+//! Determinism: batches and augmentation are seeded by `(seed, epoch, batch)` (see
+//! [`crate::input::batcher`]) and the backend RNG (dropout) is reseeded from
+//! `(seed, iteration)` before every step, so on CPU a resumed run produces the same bits
+//! as an uninterrupted one.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::prelude::*;
+use motdetr_metrics::coco::{
+    CocoAnnotation, CocoCategory, CocoDetection, CocoDets, CocoGt, CocoImage,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::{save_checkpoint, write_atomically};
+use crate::config::MotDetrConfig;
+use crate::error::ModelError;
+use crate::inference::{Detector, ImageView};
+use crate::input::batcher::stream_seed;
+use crate::input::{AugmentConfig, InputNormalisation, TrainingSet, TrainingView};
+use crate::loss::LossParts;
+use crate::train::{TrainConfig, Trainer};
+
+/// Loop settings.
+#[derive(Config, Debug)]
+pub struct FitConfig {
+    /// Passes over the training set (reference: 40).
+    #[config(default = 40)]
+    pub epochs: usize,
+    /// Images per batch (reference: 16).
+    #[config(default = 4)]
+    pub batch_size: usize,
+    /// Seed of data order, augmentation and dropout.
+    #[config(default = 0)]
+    pub seed: u64,
+    /// Also save `last/` every this many iterations (0: only at epoch ends).
+    #[config(default = 200)]
+    pub checkpoint_every: usize,
+}
+
+/// One dataset the run reads, as recorded in `run.json`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SourceSpec {
+    pub path: PathBuf,
+    pub repeat: usize,
+    pub views: usize,
+}
+
+/// What a run was started with (`run.json`). Resuming checks the data against it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// Preset name the model config came from (informative).
+    pub preset: String,
+    pub model: MotDetrConfig,
+    pub train: TrainConfig,
+    pub fit: FitConfig,
+    pub augment: AugmentConfig,
+    pub normalisation: InputNormalisation,
+    pub sources: Vec<SourceSpec>,
+    pub validation_views: usize,
+    /// Validation views are the training views (an overfitting check).
+    #[serde(default)]
+    pub validate_on_train: bool,
+    pub identities: usize,
+}
+
+/// One iteration's log row.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct StepRecord {
+    pub iteration: usize,
+    pub epoch: usize,
+    pub lr: f64,
+    /// Wall seconds of this step (data preparation + forward + backward + update).
+    pub seconds: f64,
+    pub loss: LossParts,
+}
+
+/// One epoch's log row.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct EpochRecord {
+    pub epoch: usize,
+    /// Iterations done at the end of the epoch.
+    pub iteration: usize,
+    /// Means of the epoch's step losses.
+    pub loss: LossParts,
+    /// mAP@0.5 (COCO, after NMS) on the validation views; `None` without validation views.
+    pub val_map50: Option<f64>,
+    /// Wall seconds of the whole epoch including validation.
+    pub seconds: f64,
+}
+
+/// Where the run is and what it has logged (`last/fit_state.json`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct FitState {
+    /// Current epoch (0-based).
+    pub epoch: usize,
+    /// Next batch of the current epoch.
+    pub batch: usize,
+    /// Best validation mAP@0.5 so far and its epoch.
+    pub best: Option<(usize, f64)>,
+    pub steps: Vec<StepRecord>,
+    pub epochs: Vec<EpochRecord>,
+}
+
+/// Progress reported to the caller (progress bars, plots).
+pub trait FitObserver {
+    /// After every step; `batches` is the epoch's batch count.
+    fn step(&mut self, _state: &FitState, _batches: usize) {}
+    /// Before validation of `epoch`.
+    fn validating(&mut self, _epoch: usize) {}
+    /// After `last/` and the logs were written.
+    fn saved(&mut self, _run_dir: &Path, _state: &FitState) {}
+}
+
+/// An observer that does nothing.
+pub struct Quiet;
+impl FitObserver for Quiet {}
+
+/// When [`Fit::run`] stops before the last epoch (a checkpoint is written first).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StopAt {
+    /// Stop once this many iterations are done.
+    pub iteration: Option<usize>,
+    /// Stop after the first step that ends beyond this many seconds of this call.
+    pub wall_seconds: Option<f64>,
+}
+
+pub const RUN_FILE: &str = "run.json";
+pub const STATE_FILE: &str = "fit_state.json";
+pub const BEST_FILE: &str = "best.json";
+
+/// A training run in a folder.
+pub struct Fit {
+    dir: PathBuf,
+    spec: RunSpec,
+    trainer: Trainer,
+    state: FitState,
+}
+
+impl Fit {
+    /// Starts a new run in `dir` (which must not hold a run already) with `trainer` fresh
+    /// (or with ImageNet backbones loaded).
+    pub fn start(dir: &Path, spec: RunSpec, trainer: Trainer) -> Result<Self, ModelError> {
+        if dir.join(RUN_FILE).exists() {
+            return Err(ModelError::Input {
+                what: dir.display().to_string(),
+                message: "already holds a training run: resume it or choose another folder".into(),
+            });
+        }
+        std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        write_json(&dir.join(RUN_FILE), &spec)?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            spec,
+            trainer,
+            state: FitState::default(),
+        })
+    }
+
+    /// Reads a run's `run.json` (to rebuild its data before [`Fit::resume`]).
+    pub fn read_spec(dir: &Path) -> Result<RunSpec, ModelError> {
+        read_json(&dir.join(RUN_FILE))
+    }
+
+    /// Resumes the run in `dir` from `last/` on `device` (an autodiff device).
+    pub fn resume(dir: &Path, device: Device) -> Result<Self, ModelError> {
+        let spec = Self::read_spec(dir)?;
+        let last = Trainer::checkpoint_dir(&dir.join("last"));
+        if !last.exists() {
+            return Err(ModelError::Input {
+                what: dir.display().to_string(),
+                message: "no `last/` checkpoint yet: the run never saved; start it again".into(),
+            });
+        }
+        let trainer = Trainer::resume(&last, device)?;
+        let state: FitState = read_json(&last.join(STATE_FILE))?;
+        if state.steps.len() != trainer.iteration() {
+            return Err(ModelError::Input {
+                what: last.join(STATE_FILE).display().to_string(),
+                message: format!(
+                    "{} logged steps but the checkpoint is at iteration {}",
+                    state.steps.len(),
+                    trainer.iteration()
+                ),
+            });
+        }
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            spec,
+            trainer,
+            state,
+        })
+    }
+
+    pub fn spec(&self) -> &RunSpec {
+        &self.spec
+    }
+
+    pub fn state(&self) -> &FitState {
+        &self.state
+    }
+
+    pub fn trainer(&self) -> &Trainer {
+        &self.trainer
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Whether every epoch is done.
+    pub fn finished(&self) -> bool {
+        self.state.epoch >= self.spec.fit.epochs
+    }
+
+    /// Trains until the last epoch or `stop`, validating on `val` after each epoch.
+    /// `set` must be the data `run.json` describes (same views, same order).
+    pub fn run(
+        &mut self,
+        set: &TrainingSet,
+        val: &[TrainingView],
+        stop: StopAt,
+        observer: &mut dyn FitObserver,
+    ) -> Result<(), ModelError> {
+        self.check_data(set, val)?;
+        let fit = self.spec.fit.clone();
+        let started = Instant::now();
+        while self.state.epoch < fit.epochs {
+            let epoch = self.state.epoch;
+            let epoch_start = Instant::now();
+            let batches = set.epoch_batches(fit.seed, epoch, fit.batch_size);
+            while self.state.batch < batches.len() {
+                let t = Instant::now();
+                let device = self.trainer.device().clone();
+                let batch = set.make_batch(
+                    &batches[self.state.batch],
+                    fit.seed,
+                    epoch,
+                    self.state.batch,
+                    &device,
+                )?;
+                let iteration = self.trainer.iteration();
+                device.seed(stream_seed(&[fit.seed, 4, iteration as u64]));
+                let lr = self.spec.train.lr_at(iteration);
+                let loss = self.trainer.step(&batch)?;
+                self.state.steps.push(StepRecord {
+                    iteration,
+                    epoch,
+                    lr,
+                    seconds: t.elapsed().as_secs_f64(),
+                    loss,
+                });
+                self.state.batch += 1;
+                observer.step(&self.state, batches.len());
+                let done = self.trainer.iteration();
+                let stop_now = stop.iteration.is_some_and(|i| done >= i)
+                    || stop
+                        .wall_seconds
+                        .is_some_and(|s| started.elapsed().as_secs_f64() >= s);
+                if stop_now && self.state.batch < batches.len() {
+                    return self.save_last(observer);
+                }
+                if fit.checkpoint_every > 0
+                    && done % fit.checkpoint_every == 0
+                    && self.state.batch < batches.len()
+                {
+                    self.save_last(observer)?;
+                }
+            }
+            observer.validating(epoch);
+            let val_map50 = if val.is_empty() {
+                None
+            } else {
+                validation_map50(&self.trainer, &self.spec.normalisation, set.need_xyz, val)?
+            };
+            let steps: Vec<&StepRecord> = self
+                .state
+                .steps
+                .iter()
+                .filter(|s| s.epoch == epoch)
+                .collect();
+            self.state.epochs.push(EpochRecord {
+                epoch,
+                iteration: self.trainer.iteration(),
+                loss: mean_parts(&steps),
+                val_map50,
+                seconds: epoch_start.elapsed().as_secs_f64(),
+            });
+            // Without validation views the latest epoch counts as the best.
+            let improved = match (val_map50, self.state.best) {
+                (None, _) => true,
+                (Some(m), Some((_, b))) => m > b,
+                (Some(_), None) => true,
+            };
+            if improved {
+                self.state.best = Some((epoch, val_map50.unwrap_or(f64::NAN)));
+                self.save_best(epoch, val_map50)?;
+            }
+            self.state.epoch += 1;
+            self.state.batch = 0;
+            self.save_last(observer)?;
+            let stop_now = stop
+                .iteration
+                .is_some_and(|i| self.trainer.iteration() >= i)
+                || stop
+                    .wall_seconds
+                    .is_some_and(|s| started.elapsed().as_secs_f64() >= s);
+            if stop_now {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    fn check_data(&self, set: &TrainingSet, val: &[TrainingView]) -> Result<(), ModelError> {
+        let got: Vec<(usize, usize)> = set
+            .sources
+            .iter()
+            .map(|s| (s.views.len(), s.repeat))
+            .collect();
+        let want: Vec<(usize, usize)> = self
+            .spec
+            .sources
+            .iter()
+            .map(|s| (s.views, s.repeat))
+            .collect();
+        if got != want || val.len() != self.spec.validation_views {
+            return Err(ModelError::Input {
+                what: self.dir.join(RUN_FILE).display().to_string(),
+                message: format!(
+                    "the data differs from the run's: (views, repeat) {got:?} vs {want:?}, \
+                     validation views {} vs {}",
+                    val.len(),
+                    self.spec.validation_views
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    fn save_last(&mut self, observer: &mut dyn FitObserver) -> Result<(), ModelError> {
+        let state = serde_json::to_vec(&self.state).map_err(|source| ModelError::Json {
+            path: self.dir.join("last").join(STATE_FILE),
+            source,
+        })?;
+        self.trainer
+            .save_with(&self.dir.join("last"), &[(STATE_FILE, &state)])?;
+        self.write_logs()?;
+        observer.saved(&self.dir, &self.state);
+        Ok(())
+    }
+
+    fn save_best(&self, epoch: usize, map: Option<f64>) -> Result<(), ModelError> {
+        let best = self.dir.join("best");
+        let tmp = self.dir.join("best.tmp");
+        let io = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| ModelError::Io { path, source }
+        };
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+        }
+        save_checkpoint(&tmp, self.trainer.model(), self.trainer.config())?;
+        write_json(
+            &tmp.join(BEST_FILE),
+            &serde_json::json!({
+                "epoch": epoch,
+                "iteration": self.trainer.iteration(),
+                "val_map50": map,
+                "normalisation": self.spec.normalisation,
+            }),
+        )?;
+        // Swap: the old best stays readable as `best.old` until the new one is in place.
+        let old = self.dir.join("best.old");
+        if best.exists() {
+            if old.exists() {
+                std::fs::remove_dir_all(&old).map_err(io(&old))?;
+            }
+            std::fs::rename(&best, &old).map_err(io(&best))?;
+        }
+        std::fs::rename(&tmp, &best).map_err(io(&best))?;
+        if old.exists() {
+            std::fs::remove_dir_all(&old).map_err(io(&old))?;
+        }
+        Ok(())
+    }
+
+    fn write_logs(&self) -> Result<(), ModelError> {
+        let mut csv =
+            String::from("iteration,epoch,lr,seconds,total,det,ce,l1,giou,id,s_det,s_id\n");
+        for s in &self.state.steps {
+            let l = &s.loss;
+            csv += &format!(
+                "{},{},{},{:.4},{},{},{},{},{},{},{},{}\n",
+                s.iteration,
+                s.epoch,
+                s.lr,
+                s.seconds,
+                l.total,
+                l.det,
+                l.ce,
+                l.l1,
+                l.giou,
+                l.id,
+                l.s_det,
+                l.s_id
+            );
+        }
+        write_atomically(&self.dir.join("log.csv"), csv.as_bytes())?;
+        let mut csv = String::from("epoch,iteration,seconds,total,det,ce,l1,giou,id,val_map50\n");
+        for e in &self.state.epochs {
+            let l = &e.loss;
+            csv += &format!(
+                "{},{},{:.2},{},{},{},{},{},{},{}\n",
+                e.epoch,
+                e.iteration,
+                e.seconds,
+                l.total,
+                l.det,
+                l.ce,
+                l.l1,
+                l.giou,
+                l.id,
+                e.val_map50.map(|m| m.to_string()).unwrap_or_default()
+            );
+        }
+        write_atomically(&self.dir.join("epochs.csv"), csv.as_bytes())?;
+        write_json(
+            &self.dir.join("log.json"),
+            &serde_json::json!({ "steps": self.state.steps, "epochs": self.state.epochs }),
+        )
+    }
+}
+
+fn mean_parts(steps: &[&StepRecord]) -> LossParts {
+    let n = steps.len().max(1) as f64;
+    let mut m = LossParts::default();
+    for s in steps {
+        let l = s.loss;
+        m.total += l.total / n;
+        m.det += l.det / n;
+        m.ce += l.ce / n;
+        m.l1 += l.l1 / n;
+        m.giou += l.giou / n;
+        m.id += l.id / n;
+        m.s_det += l.s_det / n;
+        m.s_id += l.s_id / n;
+    }
+    m
+}
+
+/// COCO mAP@0.5 of the trainer's current model on `views` (native resolution, NMS as at
+/// inference). `None` when the views hold no ground truth.
+pub fn validation_map50(
+    trainer: &Trainer,
+    normalisation: &InputNormalisation,
+    need_xyz: bool,
+    views: &[TrainingView],
+) -> Result<Option<f64>, ModelError> {
+    let device = trainer.device().clone().inner();
+    let detector = Detector::new(trainer.model().clone(), trainer.config(), device);
+    map50(&detector, normalisation, need_xyz, views)
+}
+
+/// COCO mAP@0.5 of `detector` on `views`.
+pub fn map50(
+    detector: &Detector,
+    normalisation: &InputNormalisation,
+    need_xyz: bool,
+    views: &[TrainingView],
+) -> Result<Option<f64>, ModelError> {
+    let mut images = Vec::new();
+    let mut gts = Vec::new();
+    let mut dets = Vec::new();
+    for (i, v) in views.iter().enumerate() {
+        let image_id = i as i64 + 1;
+        images.push(CocoImage { id: image_id });
+        for b in &v.boxes {
+            // pycocotools ignores a match to annotation id 0, so ids start at 1.
+            gts.push(CocoAnnotation::new(gts.len() as i64 + 1, image_id, 1, *b));
+        }
+        let xyz = match (&v.cloud_camera, need_xyz) {
+            (Some(c), true) => Some(normalisation.limits.normalise_hwc(&c.to_world(&v.pose))),
+            _ => None,
+        };
+        let found = detector.detect(
+            ImageView::new(v.width, v.height, &v.rgb),
+            xyz.as_deref().map(|x| ImageView::new(v.width, v.height, x)),
+        )?;
+        dets.extend(found.iter().map(|d| CocoDetection {
+            image_id,
+            category_id: 1,
+            bbox: d.bbox,
+            score: d.score,
+        }));
+    }
+    if gts.is_empty() {
+        return Ok(None);
+    }
+    let categories = vec![CocoCategory {
+        id: 1,
+        name: "tomato".into(),
+    }];
+    let gt = CocoGt::new(images, categories, gts)?;
+    let dets = CocoDets::new(dets)?;
+    Ok(Some(motdetr_metrics::coco::ap_at_iou(&gt, &dets, 0.5)?))
+}
+
+fn write_json(path: &Path, value: &impl Serialize) -> Result<(), ModelError> {
+    let text = serde_json::to_string_pretty(value).map_err(|source| ModelError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    write_atomically(path, text.as_bytes())
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ModelError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|source| ModelError::Json {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::TrainingSource;
+    use motdetr_geometry::{BoxXywh, CameraPose, OrganisedCloud};
+
+    /// Dark images with bright squares; the cloud is a plane 0.4 m in front of the camera.
+    fn views(n: usize) -> Vec<TrainingView> {
+        let (w, h) = (64, 48);
+        (0..n)
+            .map(|i| {
+                let b = BoxXywh::new(8.0 + 4.0 * i as f64, 10.0, 14.0, 12.0);
+                let mut rgb = vec![0.1f32; w * h * 3];
+                for y in 10..22 {
+                    for x in b.x as usize..(b.x + b.w) as usize {
+                        rgb[(y * w + x) * 3] = 0.9;
+                    }
+                }
+                let points = (0..w * h)
+                    .map(|p| {
+                        [
+                            ((p % w) as f32 - 32.0) * 0.005,
+                            ((p / w) as f32 - 24.0) * 0.005,
+                            0.4,
+                        ]
+                    })
+                    .collect();
+                TrainingView {
+                    name: format!("v{i}"),
+                    width: w,
+                    height: h,
+                    rgb,
+                    cloud_camera: Some(OrganisedCloud::new(w, h, points).unwrap()),
+                    pose: CameraPose::identity(),
+                    boxes: vec![b],
+                    ids: vec![Some(i % 2)],
+                }
+            })
+            .collect()
+    }
+
+    fn setup(dir: &Path) -> (Fit, TrainingSet, Vec<TrainingView>) {
+        let set = TrainingSet {
+            sources: vec![TrainingSource {
+                name: "s".into(),
+                views: views(5),
+                repeat: 1,
+            }],
+            normalisation: InputNormalisation::default(),
+            augment: AugmentConfig::new().with_sizes(vec![[48, 64], [32, 64]]),
+            need_xyz: true,
+        };
+        // No dropout: the backend RNG is global and the other tests of this process draw
+        // from it concurrently (the xtask end-to-end test checks resumption with dropout in
+        // a process of its own).
+        let model = MotDetrConfig::preset("tiny-3d")
+            .unwrap()
+            .with_num_ids(2)
+            .with_dropout(0.0);
+        let train = TrainConfig::new().with_lr(1e-3);
+        let fit = FitConfig::new()
+            .with_epochs(2)
+            .with_batch_size(2)
+            .with_checkpoint_every(2);
+        let spec = RunSpec {
+            preset: "tiny-3d".into(),
+            model: model.clone(),
+            train: train.clone(),
+            fit,
+            augment: set.augment.clone(),
+            normalisation: set.normalisation,
+            sources: vec![SourceSpec {
+                path: "mem".into(),
+                repeat: 1,
+                views: 5,
+            }],
+            validation_views: 2,
+            validate_on_train: false,
+            identities: 2,
+        };
+        let device = Device::flex().autodiff();
+        // Both runs start from the same weights: written once, then loaded.
+        let init = std::env::temp_dir().join(format!("motdetr-fit-init-{}", std::process::id()));
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| {
+            Trainer::new(model, train.clone(), device.clone())
+                .unwrap()
+                .save(&init)
+                .unwrap()
+        });
+        let trainer = Trainer::resume(&init, device).unwrap();
+        let val = views(2);
+        (Fit::start(dir, spec, trainer).unwrap(), set, val)
+    }
+
+    #[test]
+    fn resumed_run_is_bit_identical_and_writes_every_file() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (a_dir, b_dir) = (tmp.path().join("a"), tmp.path().join("b"));
+        let (mut a, set, val) = setup(&a_dir);
+        a.run(&set, &val, StopAt::default(), &mut Quiet).unwrap();
+        assert!(a.finished());
+        assert_eq!(a.state().steps.len(), 6, "2 epochs x 3 batches");
+        assert_eq!(a.state().epochs.len(), 2);
+        assert!(
+            a.state()
+                .epochs
+                .iter()
+                .all(|e| e.val_map50.is_some_and(|m| (0.0..=1.0).contains(&m)))
+        );
+
+        let (mut b, set, val) = setup(&b_dir);
+        // Stop mid-epoch 0 (after 1 step: no checkpoint there yet, so this one is written by
+        // the stop), then again inside epoch 1, resuming from disk each time.
+        b.run(
+            &set,
+            &val,
+            StopAt {
+                iteration: Some(1),
+                wall_seconds: None,
+            },
+            &mut Quiet,
+        )
+        .unwrap();
+        drop(b);
+        let mut b = Fit::resume(&b_dir, Device::flex().autodiff()).unwrap();
+        assert_eq!(b.state().batch, 1);
+        b.run(
+            &set,
+            &val,
+            StopAt {
+                iteration: Some(4),
+                wall_seconds: None,
+            },
+            &mut Quiet,
+        )
+        .unwrap();
+        drop(b);
+        let mut b = Fit::resume(&b_dir, Device::flex().autodiff()).unwrap();
+        b.run(&set, &val, StopAt::default(), &mut Quiet).unwrap();
+        assert!(b.finished());
+
+        let losses = |f: &Fit| f.state().steps.iter().map(|s| s.loss).collect::<Vec<_>>();
+        assert_eq!(
+            losses(&a),
+            losses(&b),
+            "loss history differs after resuming"
+        );
+        for file in ["last/model.bpk", "best/model.bpk"] {
+            let x = std::fs::read(a_dir.join(file)).unwrap();
+            let y = std::fs::read(b_dir.join(file)).unwrap();
+            assert!(
+                x == y,
+                "{file} differs between the uninterrupted and the resumed run"
+            );
+        }
+        for file in [
+            "run.json",
+            "log.csv",
+            "epochs.csv",
+            "log.json",
+            "best/best.json",
+            "best/config.json",
+        ] {
+            assert!(a_dir.join(file).exists(), "{file}");
+        }
+        let csv = std::fs::read_to_string(a_dir.join("log.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 7);
+        // A second start in the same folder is refused.
+        let (_, _, _) = (0, 0, 0);
+        assert!(
+            Fit::start(
+                &a_dir,
+                a.spec().clone(),
+                Trainer::resume(&a_dir.join("last"), Device::flex().autodiff()).unwrap()
+            )
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn data_that_does_not_match_the_run_is_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (mut f, mut set, val) = setup(tmp.path());
+        set.sources[0].views.pop();
+        let err = f
+            .run(&set, &val, StopAt::default(), &mut Quiet)
+            .unwrap_err();
+        assert!(err.to_string().contains("data differs"), "{err}");
+    }
+}

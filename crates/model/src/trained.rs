@@ -1,0 +1,135 @@
+//! A trained model ready for inference: weights, configuration and the input
+//! normalisation it was trained with, loaded from a run folder or a checkpoint folder.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use motdetr_data::ViewRecord;
+use motdetr_geometry::{PoseNoise, PositionReducer, detection_position};
+use rand::Rng;
+
+use crate::checkpoint::load_checkpoint;
+use crate::config::{InputKind, MotDetrConfig};
+use crate::error::ModelError;
+use crate::fit::{BEST_FILE, RUN_FILE, RunSpec};
+use crate::inference::{Detection, Detector, ImageView};
+use crate::input::{InputNormalisation, NetworkInput};
+
+/// A detection with its 3D position (world frame, metres; `None` when the central half of
+/// the box has no valid point, or for a view without depth).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocatedDetection {
+    pub detection: Detection,
+    pub position: Option<[f64; 3]>,
+}
+
+#[derive(Debug)]
+pub struct TrainedModel {
+    pub detector: Detector,
+    pub config: MotDetrConfig,
+    pub normalisation: InputNormalisation,
+    /// The checkpoint folder the weights came from.
+    pub checkpoint: PathBuf,
+}
+
+impl TrainedModel {
+    /// Loads `path`: a run folder (its `best/` checkpoint, else `last/`) or a checkpoint
+    /// folder (`model.bpk` + `config.json`). The normalisation comes from the checkpoint's
+    /// `best.json`, else the run's `run.json`.
+    pub fn load(path: &Path, device: Device) -> Result<Self, ModelError> {
+        let checkpoint = if path.join("best").join("model.bpk").is_file() {
+            path.join("best")
+        } else if path.join("last").join("model.bpk").is_file() {
+            path.join("last")
+        } else {
+            path.to_path_buf()
+        };
+        if !checkpoint.join("model.bpk").is_file() {
+            return Err(ModelError::Weights {
+                path: path.to_path_buf(),
+                message: "neither a run folder (best/ or last/) nor a checkpoint folder \
+                          (model.bpk + config.json)"
+                    .into(),
+            });
+        }
+        let normalisation = read_normalisation(&checkpoint)?;
+        let (model, config) = load_checkpoint(&checkpoint, &device)?;
+        Ok(Self {
+            detector: Detector::new(model, &config, device),
+            config,
+            normalisation,
+            checkpoint,
+        })
+    }
+
+    pub fn is_3d(&self) -> bool {
+        self.config.input == InputKind::RgbXyz
+    }
+
+    /// Detects in one dataset view at its native resolution, with 3D positions from the
+    /// view's cloud (moved by `pose_noise`, as a wrong robot pose would move it).
+    pub fn detect_view<R: Rng + ?Sized>(
+        &self,
+        view: &ViewRecord,
+        pose_noise: &PoseNoise,
+        rng: &mut R,
+    ) -> Result<Vec<LocatedDetection>, ModelError> {
+        let input =
+            NetworkInput::from_view(view, &self.normalisation, self.is_3d(), pose_noise, rng)?;
+        let (w, h) = (input.width, input.height);
+        let found = self.detector.detect(
+            ImageView::new(w, h, &input.rgb),
+            input.xyz.as_deref().map(|x| ImageView::new(w, h, x)),
+        )?;
+        Ok(found
+            .into_iter()
+            .map(|d| LocatedDetection {
+                position: input
+                    .cloud_world
+                    .as_ref()
+                    .and_then(|c| detection_position(c, d.bbox, PositionReducer::Mean)),
+                detection: d,
+            })
+            .collect())
+    }
+}
+
+fn read_normalisation(checkpoint: &Path) -> Result<InputNormalisation, ModelError> {
+    #[derive(serde::Deserialize)]
+    struct Best {
+        normalisation: InputNormalisation,
+    }
+    let best = checkpoint.join(BEST_FILE);
+    if best.is_file() {
+        let text = std::fs::read_to_string(&best).map_err(|source| ModelError::Io {
+            path: best.clone(),
+            source,
+        })?;
+        let b: Best = serde_json::from_str(&text).map_err(|source| ModelError::Json {
+            path: best.clone(),
+            source,
+        })?;
+        return Ok(b.normalisation);
+    }
+    let run = checkpoint.parent().map(|p| p.join(RUN_FILE));
+    match run {
+        Some(run) if run.is_file() => {
+            let text = std::fs::read_to_string(&run).map_err(|source| ModelError::Io {
+                path: run.clone(),
+                source,
+            })?;
+            let spec: RunSpec = serde_json::from_str(&text).map_err(|source| ModelError::Json {
+                path: run.clone(),
+                source,
+            })?;
+            Ok(spec.normalisation)
+        }
+        _ => Err(ModelError::Input {
+            what: checkpoint.display().to_string(),
+            message: format!(
+                "no {BEST_FILE} here and no {RUN_FILE} in the parent folder: \
+                              the XYZ normalisation of this model is unknown"
+            ),
+        }),
+    }
+}

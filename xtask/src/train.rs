@@ -1,0 +1,543 @@
+//! `cargo xtask train`: trains MOT-DETR on datasets in the synthetic crate's format (which is
+//! the real data's format), with optional real-data mixing.
+//!
+//! ```text
+//! cargo xtask train --preset tiny-3d --data DIR [--real DIR --real-repeat K] --out RUN
+//!                   [--epochs N] [--batch-size B] [--seed S] [--size-scale F] ...
+//! cargo xtask train --out RUN --resume          # continues RUN where it stopped
+//! ```
+//!
+//! Training views are the `train` split of each dataset, validation views the `val`
+//! split; test plants are never read. The run folder is described in
+//! `motdetr_model::fit`; this command adds a progress bar and `RUN/loss.png`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use motdetr_data::{Dataset, Split};
+use motdetr_geometry::{PoseNoise, WorkspaceLimits};
+use motdetr_model::fit::{Fit, FitConfig, FitObserver, FitState, RunSpec, SourceSpec, StopAt};
+use motdetr_model::input::{
+    AugmentConfig, Identities, IdentityMode, InputNormalisation, TrainingSet, TrainingSource,
+    TrainingView, load_training_views,
+};
+use motdetr_model::train::{TrainConfig, Trainer};
+use motdetr_model::{Backend, InputKind, LossConfig, MotDetrConfig};
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum LimitsArg {
+    /// Plant frame of the synthetic data.
+    Synthetic,
+    /// Robot-base frame of the real data.
+    Real,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PoseNoiseArg {
+    /// The reference code's world translation U(±0.005 m).
+    Code,
+    /// The paper's 6-DoF Gaussian, std 0.005.
+    Paper,
+    None,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Run folder (created; with --resume, the run to continue).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Continue the run in --out from its last checkpoint (data and settings from run.json).
+    #[arg(long)]
+    pub resume: bool,
+    /// Model preset: paper-3d, paper-2d, tiny-3d, tiny-2d.
+    #[arg(long, default_value = "tiny-3d")]
+    pub preset: String,
+    /// Main (synthetic) dataset folder.
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Small (real) dataset mixed in.
+    #[arg(long)]
+    pub real: Option<PathBuf>,
+    /// Copies of each real view per epoch.
+    #[arg(long, default_value_t = 1)]
+    pub real_repeat: usize,
+    /// Passes over the training data (real-only training, the paper's Table 5 ablation:
+    /// give --real without --data).
+    #[arg(long, default_value_t = 40)]
+    pub epochs: usize,
+    #[arg(long, default_value_t = 4)]
+    pub batch_size: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Learning rate (backbones get a tenth).
+    #[arg(long, default_value_t = 1e-4)]
+    pub lr: f64,
+    /// Backbone learning rate as a fraction of --lr (reference 0.1, for ImageNet-initialised
+    /// backbones; use 1 when training the backbones from scratch).
+    #[arg(long, default_value_t = 0.1)]
+    pub backbone_lr_factor: f64,
+    /// Validate on the training views themselves (the overfitting check) instead of the
+    /// `val` split.
+    #[arg(long)]
+    pub validate_on_train: bool,
+    /// Iterations at which the learning rate halves (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "30000,50000,70000,90000")]
+    pub lr_steps: Vec<usize>,
+    /// Multi-scale sizes: the reference list (for 960 x 540) times this factor.
+    #[arg(long, default_value_t = 1.0)]
+    pub size_scale: f64,
+    /// Explicit multi-scale sizes `HxW,HxW,...` (overrides --size-scale).
+    #[arg(long, value_delimiter = ',')]
+    pub sizes: Vec<String>,
+    /// Switch augmentation off (crop, jitter, pose noise); sizes still apply.
+    #[arg(long)]
+    pub no_augment: bool,
+    #[arg(long, value_enum, default_value = "code")]
+    pub pose_noise: PoseNoiseArg,
+    /// Workspace limits for the XYZ normalisation.
+    #[arg(long, value_enum, default_value = "synthetic")]
+    pub limits: LimitsArg,
+    /// Encoder and decoder layers (overrides the preset; the paper's text says 3).
+    #[arg(long)]
+    pub layers: Option<usize>,
+    /// Object queries N (overrides the preset; must exceed the most tomatoes in a view).
+    #[arg(long)]
+    pub queries: Option<usize>,
+    /// Backbone depth 18, 34 or 50 (overrides the preset; paper Table 4 ablation).
+    #[arg(long)]
+    pub backbone: Option<usize>,
+    /// DETR's auxiliary decoder losses (off in the paper presets).
+    #[arg(long)]
+    pub aux_loss: bool,
+    /// Weight of the background class in the cross-entropy (reference 1).
+    #[arg(long)]
+    pub background_weight: Option<f64>,
+    /// Transformer dropout (overrides the preset's 0.1).
+    #[arg(long)]
+    pub dropout: Option<f64>,
+    /// torchvision ResNet weights (.pth or .safetensors) for the backbone(s).
+    #[arg(long)]
+    pub backbone_weights: Option<PathBuf>,
+    /// Save the resumable checkpoint every N iterations too (0: epoch ends only).
+    #[arg(long, default_value_t = 200)]
+    pub checkpoint_every: usize,
+    /// Validate on at most this many val views (evenly spaced).
+    #[arg(long)]
+    pub val_views: Option<usize>,
+    /// Stop (with a checkpoint) after this many minutes of this invocation.
+    #[arg(long)]
+    pub max_minutes: Option<f64>,
+    /// Stop (with a checkpoint) once this many iterations are done.
+    #[arg(long)]
+    pub stop_after: Option<usize>,
+    /// flex (CPU, default), ndarray (CPU) or wgpu (GPU, needs --features gpu).
+    #[arg(long, default_value = "flex")]
+    pub backend: String,
+}
+
+fn parse_sizes(sizes: &[String]) -> anyhow::Result<Vec<[usize; 2]>> {
+    sizes
+        .iter()
+        .map(|s| {
+            let (h, w) = s
+                .split_once('x')
+                .with_context(|| format!("--sizes entry `{s}`: expected HxW, e.g. 270x480"))?;
+            Ok([
+                h.trim()
+                    .parse()
+                    .with_context(|| format!("--sizes entry `{s}`: height"))?,
+                w.trim()
+                    .parse()
+                    .with_context(|| format!("--sizes entry `{s}`: width"))?,
+            ])
+        })
+        .collect()
+}
+
+/// The loaded data of a run.
+struct RunData {
+    set: TrainingSet,
+    val: Vec<TrainingView>,
+    identities: Identities,
+    sources: Vec<SourceSpec>,
+}
+
+fn evenly(indices: Vec<usize>, max: Option<usize>) -> Vec<usize> {
+    match max {
+        Some(m) if m < indices.len() => (0..m).map(|k| indices[k * indices.len() / m]).collect(),
+        _ => indices,
+    }
+}
+
+fn load_data(
+    datasets: &[(PathBuf, usize)],
+    need_xyz: bool,
+    normalisation: InputNormalisation,
+    augment: AugmentConfig,
+    val_views: Option<usize>,
+    validate_on_train: bool,
+) -> anyhow::Result<RunData> {
+    let mut identities = Identities::default();
+    let mut sources = Vec::new();
+    let mut specs = Vec::new();
+    let mut val_indices = Vec::new();
+    let mut opened = Vec::new();
+    for (k, (path, repeat)) in datasets.iter().enumerate() {
+        let ds =
+            Dataset::open(path).with_context(|| format!("opening dataset {}", path.display()))?;
+        let train: Vec<usize> = (0..ds.len())
+            .filter(|&i| ds.split(i) == Split::Train)
+            .collect();
+        if train.is_empty() {
+            bail!("{}: no views in the `train` split", path.display());
+        }
+        let name = format!("d{k}");
+        let views = load_training_views(
+            &ds,
+            &train,
+            &name,
+            need_xyz,
+            IdentityMode::Allocate(&mut identities),
+        )
+        .with_context(|| format!("loading training views of {}", path.display()))?;
+        specs.push(SourceSpec {
+            path: path.clone(),
+            repeat: *repeat,
+            views: views.len(),
+        });
+        sources.push(TrainingSource {
+            name,
+            views,
+            repeat: *repeat,
+        });
+        let val_split = if validate_on_train {
+            Split::Train
+        } else {
+            Split::Val
+        };
+        let val: Vec<usize> = (0..ds.len())
+            .filter(|&i| ds.split(i) == val_split)
+            .collect();
+        val_indices.push(val);
+        opened.push(ds);
+    }
+    // Validation views: evenly spaced over all datasets' val splits.
+    let all: Vec<(usize, usize)> = val_indices
+        .iter()
+        .enumerate()
+        .flat_map(|(d, v)| v.iter().map(move |&i| (d, i)))
+        .collect();
+    let picked = evenly((0..all.len()).collect(), val_views);
+    let mut val = Vec::new();
+    for p in picked {
+        let (d, i) = all[p];
+        val.extend(
+            load_training_views(&opened[d], &[i], "val", need_xyz, IdentityMode::Ignore)
+                .with_context(|| {
+                    format!("loading validation view {i} of {}", datasets[d].0.display())
+                })?,
+        );
+    }
+    Ok(RunData {
+        set: TrainingSet {
+            sources,
+            normalisation,
+            augment,
+            need_xyz,
+        },
+        val,
+        identities,
+        sources: specs,
+    })
+}
+
+struct Progress {
+    bar: ProgressBar,
+    epochs: usize,
+    epoch_start: Instant,
+}
+
+/// `RUN/loss.png`: loss parts per iteration (a running mean over 20 steps, raw steps are
+/// too noisy to read) and validation mAP@0.5 per epoch.
+fn loss_plot(path: &Path, state: &FitState) -> anyhow::Result<()> {
+    const WINDOW: usize = 20;
+    let parts: [(&str, fn(&motdetr_model::LossParts) -> f64); 5] = [
+        ("total", |l| l.total),
+        ("ce", |l| l.ce),
+        ("l1", |l| l.l1),
+        ("giou", |l| l.giou),
+        ("id", |l| l.id),
+    ];
+    // x in epochs (fractional within an epoch), the axis the mAP panel shares.
+    let mut per_epoch = std::collections::BTreeMap::<usize, (usize, usize)>::new();
+    for s in &state.steps {
+        let e = per_epoch.entry(s.epoch).or_insert((s.iteration, 0));
+        e.1 += 1;
+    }
+    // Every epoch has the same number of batches; an unfinished one is drawn at its place.
+    let full = state.epochs.first().map(|e| e.iteration);
+    let x_of = |s: &motdetr_model::fit::StepRecord| {
+        let (first, done) = per_epoch[&s.epoch];
+        let n = full.unwrap_or(done);
+        s.epoch as f64 + (s.iteration - first + 1) as f64 / n.max(1) as f64
+    };
+    let series: Vec<(String, Vec<(f64, f64)>)> = parts
+        .iter()
+        .map(|(name, get)| {
+            let v: Vec<f64> = state.steps.iter().map(|s| get(&s.loss)).collect();
+            let pts = (0..v.len())
+                .map(|i| {
+                    let lo = i.saturating_sub(WINDOW - 1);
+                    let m = v[lo..=i].iter().sum::<f64>() / (i - lo + 1) as f64;
+                    (x_of(&state.steps[i]), m)
+                })
+                .collect();
+            (name.to_string(), pts)
+        })
+        .collect();
+    let map: Vec<(f64, f64)> = state
+        .epochs
+        .iter()
+        .filter_map(|e| e.val_map50.map(|m| (e.epoch as f64 + 1.0, m)))
+        .collect();
+    crate::plot::training_png(path, &series, &map)
+}
+
+impl FitObserver for Progress {
+    fn step(&mut self, state: &FitState, batches: usize) {
+        if state.batch == 1 {
+            self.bar.set_length(batches as u64);
+            self.epoch_start = Instant::now();
+        }
+        self.bar.set_position(state.batch as u64);
+        if let Some(s) = state.steps.last() {
+            let l = s.loss;
+            self.bar
+                .set_prefix(format!("epoch {}/{}", state.epoch + 1, self.epochs));
+            self.bar.set_message(format!(
+                "loss {:.3} (ce {:.3} l1 {:.3} giou {:.3} id {:.3}) {:.2} s/it",
+                l.total, l.ce, l.l1, l.giou, l.id, s.seconds
+            ));
+        }
+    }
+
+    fn validating(&mut self, epoch: usize) {
+        self.bar
+            .set_message(format!("validating epoch {}", epoch + 1));
+    }
+
+    fn saved(&mut self, run_dir: &Path, state: &FitState) {
+        if let Some(e) = state
+            .epochs
+            .last()
+            .filter(|e| e.epoch + 1 == state.epoch && state.batch == 0)
+        {
+            self.bar.println(format!(
+                "epoch {:>3}: loss {:.4}  val mAP@0.5 {}  ({:.0} s)",
+                e.epoch + 1,
+                e.loss.total,
+                e.val_map50
+                    .map(|m| format!("{m:.4}"))
+                    .unwrap_or_else(|| "-".into()),
+                e.seconds
+            ));
+        }
+        if let Err(err) = loss_plot(&run_dir.join("loss.png"), state) {
+            self.bar
+                .println(format!("warning: loss plot not written: {err:#}"));
+        }
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let backend = Backend::parse(&args.backend)?;
+    let device = backend.training_device()?;
+    let stop = StopAt {
+        iteration: args.stop_after,
+        wall_seconds: args.max_minutes.map(|m| m * 60.0),
+    };
+    let started = Instant::now();
+    let (mut fit, data) = if args.resume {
+        let spec = Fit::read_spec(&args.out)
+            .with_context(|| format!("resuming {}", args.out.display()))?;
+        let datasets: Vec<(PathBuf, usize)> = spec
+            .sources
+            .iter()
+            .map(|s| (s.path.clone(), s.repeat))
+            .collect();
+        let data = load_data(
+            &datasets,
+            spec.model.input == InputKind::RgbXyz,
+            spec.normalisation,
+            spec.augment.clone(),
+            Some(spec.validation_views),
+            spec.validate_on_train,
+        )?;
+        let fit = Fit::resume(&args.out, device.clone())?;
+        println!(
+            "resuming {} at epoch {} batch {} (iteration {})",
+            args.out.display(),
+            fit.state().epoch + 1,
+            fit.state().batch,
+            fit.trainer().iteration()
+        );
+        (fit, data)
+    } else {
+        let mut model = MotDetrConfig::preset(&args.preset)?;
+        if let Some(l) = args.layers {
+            model.layers = l;
+        }
+        if let Some(q) = args.queries {
+            model.num_queries = q;
+        }
+        if let Some(d) = args.dropout {
+            model.dropout = d;
+        }
+        if let Some(depth) = args.backbone {
+            model.backbone = motdetr_model::backbone::ResNetConfig::from_depth(depth)
+                .with_context(|| format!("--backbone {depth}: known depths are 18, 34, 50"))?;
+        }
+        model.aux_loss = args.aux_loss;
+        let sizes = if args.sizes.is_empty() {
+            AugmentConfig::scaled_sizes(args.size_scale)
+        } else {
+            parse_sizes(&args.sizes)?
+        };
+        let mut augment = AugmentConfig::new().with_sizes(sizes.clone());
+        if args.no_augment {
+            augment = AugmentConfig::none(sizes[0]).with_sizes(sizes);
+        } else {
+            augment.pose_noise = match args.pose_noise {
+                PoseNoiseArg::Code => PoseNoise::CODE_TRAINING,
+                PoseNoiseArg::Paper => PoseNoise::PAPER_TRAINING,
+                PoseNoiseArg::None => PoseNoise::None,
+            };
+        }
+        augment.validate()?;
+        let normalisation = InputNormalisation {
+            limits: match args.limits {
+                LimitsArg::Synthetic => WorkspaceLimits::SYNTHETIC_PLANT,
+                LimitsArg::Real => WorkspaceLimits::REAL_ROBOT,
+            },
+        };
+        let mut datasets = Vec::new();
+        if let Some(d) = &args.data {
+            datasets.push((d.clone(), 1));
+        }
+        if let Some(r) = &args.real {
+            if args.real_repeat == 0 {
+                bail!("--real-repeat must be at least 1");
+            }
+            datasets.push((r.clone(), args.real_repeat));
+        }
+        if datasets.is_empty() {
+            bail!("give --data DIR and/or --real DIR (or --resume)");
+        }
+        let data = load_data(
+            &datasets,
+            model.input == InputKind::RgbXyz,
+            normalisation,
+            augment.clone(),
+            args.val_views,
+            args.validate_on_train,
+        )?;
+        model.num_ids = data.identities.len().max(1);
+        let mut loss = LossConfig::new();
+        if let Some(w) = args.background_weight {
+            loss.background_weight = w;
+        }
+        let train = TrainConfig::new()
+            .with_lr(args.lr)
+            .with_backbone_lr_factor(args.backbone_lr_factor)
+            .with_lr_steps(args.lr_steps.clone())
+            .with_loss(loss);
+        let fit_cfg = FitConfig::new()
+            .with_epochs(args.epochs)
+            .with_batch_size(args.batch_size)
+            .with_seed(args.seed)
+            .with_checkpoint_every(args.checkpoint_every);
+        if args.batch_size == 0 || args.epochs == 0 {
+            bail!("--batch-size and --epochs must be at least 1");
+        }
+        // The initial weights come from the seed too.
+        device.seed(args.seed);
+        let mut trainer = Trainer::new(model.clone(), train.clone(), device.clone())?;
+        if let Some(w) = &args.backbone_weights {
+            for (k, net) in trainer.model_mut().backbones_mut().enumerate() {
+                let report = motdetr_model::import::load_torchvision_resnet(net, w)
+                    .with_context(|| format!("loading backbone {k} from {}", w.display()))?;
+                println!(
+                    "backbone {k}: {} tensors from {}",
+                    report.applied,
+                    w.display()
+                );
+            }
+        }
+        let spec = RunSpec {
+            preset: args.preset.clone(),
+            model,
+            train,
+            fit: fit_cfg,
+            augment,
+            normalisation,
+            sources: data.sources.clone(),
+            validation_views: data.val.len(),
+            validate_on_train: args.validate_on_train,
+            identities: data.identities.len(),
+        };
+        (Fit::start(&args.out, spec, trainer)?, data)
+    };
+    let spec = fit.spec().clone();
+    println!(
+        "training {} ({}) on {} view copies per epoch ({} identities), {} validation views, \
+         batch {}, {} epochs, sizes {:?}",
+        spec.preset,
+        spec.model.input.name(),
+        data.set.epoch_len(),
+        spec.identities,
+        data.val.len(),
+        spec.fit.batch_size,
+        spec.fit.epochs,
+        spec.augment.sizes
+    );
+    let bar = ProgressBar::new(1);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+            .expect("valid template"),
+    );
+    let mut progress = Progress {
+        bar,
+        epochs: spec.fit.epochs,
+        epoch_start: Instant::now(),
+    };
+    let result = fit.run(&data.set, &data.val, stop, &mut progress);
+    progress.bar.finish_and_clear();
+    result?;
+    let state = fit.state();
+    let best = state
+        .best
+        .map(|(e, m)| format!("epoch {} (val mAP@0.5 {m:.4})", e + 1))
+        .unwrap_or_else(|| "none yet".into());
+    println!(
+        "{} {}: iteration {}, epoch {}/{}, best {best}; {:.1} min this call",
+        if fit.finished() {
+            "finished"
+        } else {
+            "stopped"
+        },
+        args.out.display(),
+        fit.trainer().iteration(),
+        state.epoch.min(spec.fit.epochs),
+        spec.fit.epochs,
+        started.elapsed().as_secs_f64() / 60.0
+    );
+    if !fit.finished() {
+        println!(
+            "continue with: cargo xtask train --out {} --resume",
+            args.out.display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,201 @@
+//! End-to-end tests of `train`, `eval --model` and `demo` on a tiny generated dataset: a
+//! run stopped and resumed equals an uninterrupted one, its checkpoint feeds `eval`, and
+//! bad input exits with code 2 and a message naming the problem.
+#![cfg(feature = "model")]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn xtask<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(args)
+        .current_dir(root())
+        .env("RAYON_NUM_THREADS", "2")
+        .output()
+        .expect("xtask binary runs")
+}
+
+fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "xtask failed:\nstdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("motdetr-train-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn generate(dir: &Path, test_plants: &str) {
+    let d = dir.to_str().unwrap();
+    ok(&xtask(&[
+        "generate",
+        "--plants",
+        "2",
+        "--views",
+        "4",
+        "--out",
+        d,
+        "--seed",
+        "3",
+        "--width",
+        "96",
+        "--height",
+        "64",
+        "--test-plants",
+        test_plants,
+        "--val-fraction",
+        "0.5",
+        "--no-pcd",
+        "--background-plants",
+        "0",
+    ]));
+}
+
+fn train_args(data: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = [
+        "train",
+        "--preset",
+        "tiny-3d",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--epochs",
+        "2",
+        "--batch-size",
+        "2",
+        "--sizes",
+        "64x96,32x64",
+        "--seed",
+        "5",
+        "--checkpoint-every",
+        "1",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    a.extend(extra.iter().map(|s| s.to_string()));
+    a
+}
+
+#[test]
+fn train_resume_eval_and_demo_errors() {
+    let dir = tmp("all");
+    let data = dir.join("data");
+    generate(&data, "0");
+
+    // Uninterrupted run.
+    let a = dir.join("a");
+    ok(&xtask(&train_args(&data, &a, &[])));
+    // The same run, stopped after one step, then resumed.
+    let b = dir.join("b");
+    let out = xtask(&train_args(&data, &b, &["--stop-after", "1"]));
+    ok(&out);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("--resume"));
+    ok(&xtask(&["train", "--out", b.to_str().unwrap(), "--resume"]));
+    // Every step's loss, to the last bit, equals the uninterrupted run's (log.csv minus its
+    // timing column). The weight files are not compared byte for byte: Burn gives every
+    // parameter a random id per process and stores it in the file (the in-process test in
+    // motdetr_model::fit compares the bytes).
+    let strip = |t: String| -> Vec<String> {
+        t.lines()
+            .map(|l| {
+                let mut c: Vec<&str> = l.split(',').collect();
+                c.remove(3);
+                c.join(",")
+            })
+            .collect()
+    };
+    let log = |d: &Path| strip(std::fs::read_to_string(d.join("log.csv")).unwrap());
+    assert_eq!(log(&a).len(), 1 + 2 * 2, "2 epochs x 2 batches");
+    assert_eq!(log(&a), log(&b), "resumed run's losses differ");
+    for f in ["run.json", "loss.png", "log.json", "best/best.json"] {
+        assert!(a.join(f).is_file(), "{f} missing");
+    }
+    // A second start into the same folder is refused.
+    let again = xtask(&train_args(&data, &a, &[]));
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("already holds a training run"));
+
+    // The checkpoint feeds eval --model on a test set.
+    let test = dir.join("test");
+    generate(&test, "2");
+    let ev = dir.join("eval");
+    let out = xtask(&[
+        "eval",
+        "--model",
+        a.to_str().unwrap(),
+        "--data",
+        test.to_str().unwrap(),
+        "--experiment",
+        "synthetic-random",
+        "--reps",
+        "2",
+        "--len",
+        "4",
+        "--seed",
+        "1",
+        "--out",
+        ev.to_str().unwrap(),
+    ]);
+    ok(&out);
+    let dets: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(ev.join("detections/a.json")).unwrap()).unwrap();
+    assert_eq!(dets["input"], "3d");
+    assert_eq!(
+        dets["views"].as_object().unwrap().len(),
+        8,
+        "every test view detected"
+    );
+    let table = std::fs::read_to_string(ev.join("table.md")).unwrap();
+    assert!(
+        table.contains("MOT-DETR-3D (a)") && table.contains("SORT (a)"),
+        "{table}"
+    );
+    assert!(ev.join("hota_alpha_synthetic-random.png").is_file());
+
+    // Bad input: a missing dataset, a damaged demo checkpoint.
+    let out = xtask(&train_args(&dir.join("nope"), &dir.join("c"), &[]));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nope"));
+    let broken = dir.join("broken");
+    std::fs::create_dir_all(&broken).unwrap();
+    for f in ["config.json", "best.json"] {
+        std::fs::copy(a.join("best").join(f), broken.join(f)).unwrap();
+    }
+    std::fs::write(broken.join("model.bpk"), b"not weights").unwrap();
+    let out = xtask(&[
+        "demo",
+        "--model",
+        broken.to_str().unwrap(),
+        "--out",
+        dir.join("demo").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("damaged") && err.contains("RECIPE"), "{err}");
+    std::fs::remove_file(broken.join("best.json")).unwrap();
+    let out = xtask(&[
+        "demo",
+        "--model",
+        broken.to_str().unwrap(),
+        "--out",
+        dir.join("demo").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("best.json"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
