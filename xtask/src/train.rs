@@ -108,6 +108,13 @@ pub struct Args {
     /// Backbone depth 18, 34 or 50 (overrides the preset; paper Table 4 ablation).
     #[arg(long)]
     pub backbone: Option<usize>,
+    /// DETR's positional placement: sine positions and query positions in every attention
+    /// layer (default: the preset's; the paper presets add them once at the input).
+    #[arg(long)]
+    pub positions_every_layer: Option<bool>,
+    /// Backbone output stride: 32 (torchvision) or 16 (DETR's DC5, last stage dilated).
+    #[arg(long)]
+    pub output_stride: Option<usize>,
     /// DETR's auxiliary decoder losses (off in the paper presets).
     #[arg(long)]
     pub aux_loss: bool,
@@ -397,7 +404,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         if let Some(depth) = args.backbone {
             model.backbone = motdetr_model::backbone::ResNetConfig::from_depth(depth)
-                .with_context(|| format!("--backbone {depth}: known depths are 18, 34, 50"))?;
+                .with_context(|| format!("--backbone {depth}: known depths are 18, 34, 50"))?
+                .with_output_stride(model.backbone.output_stride);
+        }
+        if let Some(p) = args.positions_every_layer {
+            model.positions_every_layer = p;
+        }
+        if let Some(s) = args.output_stride {
+            model.backbone.output_stride = s;
         }
         model.aux_loss = args.aux_loss;
         let sizes = if args.sizes.is_empty() {

@@ -77,6 +77,10 @@ pub struct MotDetrConfig {
     /// Heads on every decoder layer and DETR's auxiliary losses (off in the paper presets).
     #[config(default = false)]
     pub aux_loss: bool,
+    /// DETR's positional placement (every attention layer) instead of the MOT-DETR code's
+    /// (once at the encoder input); see `transformer.rs`. Off in the paper presets.
+    #[config(default = false)]
+    pub positions_every_layer: bool,
     /// Initial `s_det` of the uncertainty weighting (FairMOT: -1.85).
     #[config(default = -1.85)]
     pub s_det_init: f64,
@@ -130,6 +134,7 @@ impl MotDetrConfig {
             self.layers,
         )
         .with_dropout(self.dropout)
+        .with_positions_every_layer(self.positions_every_layer)
     }
 
     /// Checks the sizes that Burn would otherwise reject with a panic.
@@ -160,6 +165,12 @@ impl MotDetrConfig {
         }
         if self.layers == 0 {
             return bad("layers", "must be positive".into());
+        }
+        if !matches!(self.backbone.output_stride, 16 | 32) {
+            return bad(
+                "backbone.output_stride",
+                format!("{} is not 16 or 32", self.backbone.output_stride),
+            );
         }
         if self.backbone.width == 0 || self.backbone.layers.contains(&0) {
             return bad(

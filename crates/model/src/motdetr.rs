@@ -7,8 +7,9 @@
 //!   (2D variant: one branch, 1x1 conv to 2C)
 //! flatten -> [B, h*w, 2C] + sine positions -> encoder -> memory
 //! queries [N, 2C] -> decoder(memory) -> [B, N, 2C] -> class / box / re-ID (/ ID) heads
+//!   (with `positions_every_layer`, DETR's placement: see `transformer.rs`)
 //! ```
-//! `h = ceil(H / 32)`, `w = ceil(W / 32)`.
+//! `h = ceil(H / s)`, `w = ceil(W / s)` for the backbone's output stride `s` (32, or 16 with DC5).
 
 use burn::module::{Module, Param};
 use burn::nn::Initializer;
@@ -144,14 +145,16 @@ impl MotDetr {
     pub fn forward(&self, rgb: Tensor<4>, xyz: Option<Tensor<4>>) -> MotDetrOutput {
         let device = rgb.device();
         let features = self.features(rgb, xyz);
-        let [b, d, h, w] = features.dims();
+        let [_, d, h, w] = features.dims();
         // [B, d, h, w] -> [B, h*w, d], token t = y * w + x.
         let tokens = features.flatten::<3>(2, 3).swap_dims(1, 2);
-        let pos = SinePositionConfig::new(d).tensor(h, w, &device);
-        let src = tokens + pos;
-        let n = self.queries.dims()[0];
-        let queries = self.queries.val().unsqueeze_dim::<3>(0).expand([b, n, d]);
-        let mut layers = self.transformer.forward(src, queries, self.aux_loss);
+        // [1, h*w, d] -> [h*w, d]
+        let pos = SinePositionConfig::new(d)
+            .tensor(h, w, &device)
+            .squeeze_dim::<2>(0);
+        let mut layers = self
+            .transformer
+            .forward(tokens, pos, self.queries.val(), self.aux_loss);
         let hs = layers.pop().expect("at least one decoder layer");
         let aux = layers.into_iter().map(|l| self.heads.detect(l)).collect();
         let HeadOutputs { logits, boxes } = self.heads.detect(hs.clone());

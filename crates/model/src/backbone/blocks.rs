@@ -23,9 +23,22 @@ pub(crate) fn kaiming_fan_out() -> Initializer {
 
 /// A bias-free `k x k` convolution with "same"-style symmetric padding `k / 2`.
 pub(crate) fn conv(in_c: usize, out_c: usize, k: usize, stride: usize, device: &Device) -> Conv2d {
-    let p = k / 2;
+    dilated_conv(in_c, out_c, k, stride, 1, device)
+}
+
+/// [`conv`] with dilation `d` (padding `d * (k / 2)` keeps the "same" size).
+pub(crate) fn dilated_conv(
+    in_c: usize,
+    out_c: usize,
+    k: usize,
+    stride: usize,
+    dilation: usize,
+    device: &Device,
+) -> Conv2d {
+    let p = dilation * (k / 2);
     Conv2dConfig::new([in_c, out_c], [k, k])
         .with_stride([stride, stride])
+        .with_dilation([dilation, dilation])
         .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
         .with_bias(false)
         .with_initializer(kaiming_fan_out())
@@ -73,15 +86,16 @@ impl BasicBlock {
     /// Output channels per unit of block width.
     pub const EXPANSION: usize = 1;
 
-    /// `in_c` -> `width` channels; the stride sits on the first 3x3 convolution.
-    pub fn new(in_c: usize, width: usize, stride: usize, device: &Device) -> Self {
+    /// `in_c` -> `width` channels; the stride sits on the first 3x3 convolution, the
+    /// dilation (1, or 2 in a DC5 last stage) on both 3x3 convolutions.
+    pub fn new(in_c: usize, width: usize, stride: usize, dilation: usize, device: &Device) -> Self {
         let out_c = width * Self::EXPANSION;
         let downsample =
             (stride != 1 || in_c != out_c).then(|| Downsample::new(in_c, out_c, stride, device));
         Self {
-            conv1: conv(in_c, width, 3, stride, device),
+            conv1: dilated_conv(in_c, width, 3, stride, dilation, device),
             bn1: bn(width, device),
-            conv2: conv(width, width, 3, 1, device),
+            conv2: dilated_conv(width, width, 3, 1, dilation, device),
             bn2: bn(width, device),
             downsample,
         }
@@ -116,15 +130,15 @@ impl Bottleneck {
     /// Output channels per unit of block width.
     pub const EXPANSION: usize = 4;
 
-    /// `in_c` -> `4 * width` channels.
-    pub fn new(in_c: usize, width: usize, stride: usize, device: &Device) -> Self {
+    /// `in_c` -> `4 * width` channels; stride and dilation sit on the 3x3 convolution.
+    pub fn new(in_c: usize, width: usize, stride: usize, dilation: usize, device: &Device) -> Self {
         let out_c = width * Self::EXPANSION;
         let downsample =
             (stride != 1 || in_c != out_c).then(|| Downsample::new(in_c, out_c, stride, device));
         Self {
             conv1: conv(in_c, width, 1, 1, device),
             bn1: bn(width, device),
-            conv2: conv(width, width, 3, stride, device),
+            conv2: dilated_conv(width, width, 3, stride, dilation, device),
             bn2: bn(width, device),
             conv3: conv(width, out_c, 1, 1, device),
             bn3: bn(out_c, device),

@@ -4,6 +4,11 @@
 //! residual blocks with widths `w, 2w, 4w, 8w` (torchvision: `w = 64`) and strides
 //! `1, 2, 2, 2`. Output stride 32, `8w * expansion` channels (512 for ResNet18/34, 2048 for
 //! ResNet50).
+//!
+//! Output stride 16 is DETR's "DC5" variant (torchvision's `replace_stride_with_dilation`
+//! on the last stage): the last stage keeps its weights but runs at stride 1, its later
+//! blocks' 3x3 convolutions dilated by 2. Four times the tokens, for objects that are small
+//! against 32 pixels (the tiny presets' half-resolution tomatoes are 10-35 px).
 
 use burn::module::Module;
 use burn::nn::PaddingConfig2d;
@@ -49,6 +54,9 @@ pub struct ResNetConfig {
     /// Input channels (3 for RGB and for the normalised XYZ image).
     #[config(default = 3)]
     pub in_channels: usize,
+    /// 32 (torchvision) or 16 (DC5: last stage dilated instead of strided).
+    #[config(default = 32)]
+    pub output_stride: usize,
 }
 
 impl ResNetConfig {
@@ -74,7 +82,7 @@ impl ResNetConfig {
         }
     }
 
-    /// Channels of the stride-32 output map.
+    /// Channels of the output map.
     pub fn out_channels(&self) -> usize {
         self.width * 8 * self.block.expansion()
     }
@@ -83,19 +91,24 @@ impl ResNetConfig {
     pub fn init(&self, device: &Device) -> ResNet {
         let mut in_c = self.width;
         let mut stages: Vec<Vec<ResidualBlock>> = Vec::with_capacity(4);
+        let dc5 = self.output_stride == 16;
         for (stage, &n_blocks) in self.layers.iter().enumerate() {
             let width = self.width << stage;
-            let first_stride = if stage == 0 { 1 } else { 2 };
+            let dilated = dc5 && stage == 3;
+            let first_stride = if stage == 0 || dilated { 1 } else { 2 };
             let mut blocks = Vec::with_capacity(n_blocks);
             for b in 0..n_blocks {
                 let stride = if b == 0 { first_stride } else { 1 };
+                // torchvision: the first block of a dilated stage keeps the previous
+                // dilation (1); the later ones get 2.
+                let dilation = if dilated && b > 0 { 2 } else { 1 };
                 let block = match self.block {
                     BlockKind::Basic => {
-                        ResidualBlock::Basic(BasicBlock::new(in_c, width, stride, device))
+                        ResidualBlock::Basic(BasicBlock::new(in_c, width, stride, dilation, device))
                     }
-                    BlockKind::Bottleneck => {
-                        ResidualBlock::Bottleneck(Bottleneck::new(in_c, width, stride, device))
-                    }
+                    BlockKind::Bottleneck => ResidualBlock::Bottleneck(Bottleneck::new(
+                        in_c, width, stride, dilation, device,
+                    )),
                 };
                 in_c = width * self.block.expansion();
                 blocks.push(block);
@@ -135,8 +148,8 @@ pub struct ResNet {
 }
 
 impl ResNet {
-    /// `[B, C_in, H, W]` -> `[B, out_channels, ceil(H / 32), ceil(W / 32)]` (exactly as
-    /// PyTorch: each stride-2 step maps `n` to `floor((n - 1) / 2) + 1`).
+    /// `[B, C_in, H, W]` -> `[B, out_channels, ceil(H / s), ceil(W / s)]`, `s` the output
+    /// stride (exactly as PyTorch: each stride-2 step maps `n` to `floor((n - 1) / 2) + 1`).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let x = relu(self.bn1.forward(self.conv1.forward(x)));
         let mut x = self.maxpool.forward(x);
@@ -153,11 +166,17 @@ impl ResNet {
     }
 }
 
-/// Spatial size after the ResNet trunk for an input side of `n` pixels (five stride-2 steps,
-/// each `n -> floor((n - 1) / 2) + 1` for the paddings used here).
+/// Spatial size after a stride-32 ResNet trunk for an input side of `n` pixels (five
+/// stride-2 steps, each `n -> floor((n - 1) / 2) + 1` for the paddings used here).
 pub fn output_side(n: usize) -> usize {
+    output_side_for_stride(n, 32)
+}
+
+/// [`output_side`] for output stride 32 or 16.
+pub fn output_side_for_stride(n: usize, output_stride: usize) -> usize {
+    let steps = if output_stride == 16 { 4 } else { 5 };
     let mut n = n;
-    for _ in 0..5 {
+    for _ in 0..steps {
         n = if n == 0 { 0 } else { (n - 1) / 2 + 1 };
     }
     n
@@ -199,5 +218,36 @@ mod tests {
             .init(&device);
         let y = net.forward(Tensor::zeros([1, 3, 64, 64], &device));
         assert_eq!(y.dims(), [1, 128, 2, 2]);
+    }
+
+    #[test]
+    fn dc5_halves_the_output_stride_and_keeps_the_weights() {
+        let device = Device::flex();
+        for block in [BlockKind::Basic, BlockKind::Bottleneck] {
+            let cfg = ResNetConfig::new(block, [1, 1, 1, 2]).with_width(4);
+            let dc5 = cfg.clone().with_output_stride(16).init(&device);
+            let y = dc5.forward(Tensor::zeros([1, 3, 70, 64], &device));
+            assert_eq!(
+                y.dims(),
+                [
+                    1,
+                    cfg.out_channels(),
+                    output_side_for_stride(70, 16),
+                    output_side_for_stride(64, 16)
+                ]
+            );
+            assert_eq!(
+                (
+                    output_side_for_stride(70, 16),
+                    output_side_for_stride(64, 16)
+                ),
+                (5, 4)
+            );
+            // Same parameter shapes: ImageNet weights load into either.
+            assert_eq!(
+                pytorch_param_count(&dc5),
+                pytorch_param_count(&cfg.init(&device))
+            );
+        }
     }
 }
