@@ -112,7 +112,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let t_generated = started.elapsed().as_secs_f64();
 
     let eval_out = args.out.join("eval");
-    let sets = eval::detect::detect_all(&[model_dir.clone()], &data, &eval_out, Backend::Flex)?;
+    let sets =
+        eval::detect::detect_all(&[model_dir.clone()], &data, &eval_out, Backend::Flex, None)?;
     let t_detected = started.elapsed().as_secs_f64();
     let options = EvalOptions {
         data: data.clone(),

@@ -121,6 +121,9 @@ pub struct Args {
     /// Weight of the background class in the cross-entropy (reference 1).
     #[arg(long)]
     pub background_weight: Option<f64>,
+    /// Weight of the class cross-entropy in the loss and in the matcher's cost (reference 1).
+    #[arg(long)]
+    pub ce_weight: Option<f64>,
     /// Transformer dropout (overrides the preset's 0.1).
     #[arg(long)]
     pub dropout: Option<f64>,
@@ -461,6 +464,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let mut loss = LossConfig::new();
         if let Some(w) = args.background_weight {
             loss.background_weight = w;
+        }
+        if let Some(w) = args.ce_weight {
+            loss.ce_weight = w;
+            loss.matcher.cost_class = w;
         }
         let train = TrainConfig::new()
             .with_lr(args.lr)

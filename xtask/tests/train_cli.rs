@@ -148,18 +148,31 @@ fn train_resume_eval_and_demo_errors() {
         "4",
         "--seed",
         "1",
+        "--pose-noise",
+        "0.05",
         "--out",
         ev.to_str().unwrap(),
     ]);
     ok(&out);
-    let dets: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(ev.join("detections/a.json")).unwrap()).unwrap();
+    let read = |name: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(ev.join("detections").join(name)).unwrap()).unwrap()
+    };
+    let dets = read("a.json");
     assert_eq!(dets["input"], "3d");
     assert_eq!(
         dets["views"].as_object().unwrap().len(),
         8,
         "every test view detected"
     );
+    // Pose noise goes through the network: a second pass on noisy clouds, whose network
+    // outputs (scores, embeddings) and positions differ from the clean pass.
+    let noisy = read("a-pose-noise-0.05-seed-1.json");
+    assert_eq!(noisy["views"].as_object().unwrap().len(), 8);
+    assert_ne!(
+        dets["views"], noisy["views"],
+        "the noisy pass gave the clean detections"
+    );
+    assert!(ev.join("pose_noise.md").is_file());
     let table = std::fs::read_to_string(ev.join("table.md")).unwrap();
     assert!(
         table.contains("MOT-DETR-3D (a)") && table.contains("SORT (a)"),

@@ -4,8 +4,8 @@
 //! |------------|-----------|--------------------|-----|---------|-------|------|--------------------|---------|
 //! | `paper-3d` | RGB + XYZ | 2 x ResNet34       | 128 | 256     | 8     | 2048 | 6 + 6              | 30      |
 //! | `paper-2d` | RGB       | 1 x ResNet34       | -   | 256     | 8     | 2048 | 6 + 6              | 30      |
-//! | `tiny-3d`  | RGB + XYZ | 2 x ResNet-10/16   | 32  | 64      | 4     | 128  | 2 + 2              | 10      |
-//! | `tiny-2d`  | RGB       | 1 x ResNet-10/16   | -   | 64      | 4     | 128  | 2 + 2              | 10      |
+//! | `tiny-3d`  | RGB + XYZ | 2 x ResNet-10/16 DC5 | 32 | 64     | 4     | 128  | 2 + 2              | 10      |
+//! | `tiny-2d`  | RGB       | 1 x ResNet-10/16 DC5 | -  | 64     | 4     | 128  | 2 + 2              | 10      |
 //!
 //! **Layers.** The paper's text says 3 encoder + 3 decoder layers; the authors' training
 //! script defaults to 6 + 6, and the paper's parameter table (transformer 18 M) matches
@@ -14,8 +14,12 @@
 //!
 //! **Tiny.** "ResNet-10/16" is ResNet18's basic-block layout with one block per stage
 //! (`[1, 1, 1, 1]`, i.e. ResNet-10) at a quarter of the width (16 instead of 64), so the
-//! stride-32 map has 128 channels. About 0.3 M parameters per backbone; meant for CPU
-//! training on small images and for tests, not for the paper's numbers.
+//! output map has 128 channels. About 0.3 M parameters per backbone; meant for CPU
+//! training on small images and for tests, not for the paper's numbers. "DC5": output
+//! stride 16 (the last stage dilated, DETR's DC5), because at the half resolution the CPU
+//! recipe uses (480 x 270) a tomato is 10-35 px, about one stride-32 token; measured on the
+//! overfitting check, DC5 roughly doubled mAP@0.5 after the same number of iterations.
+//! (Checkpoints written before this field existed load as stride 32, which they are.)
 //!
 //! Both variants keep the transformer the same size: 3D projects each 512-channel map to
 //! `C` and concatenates (`2C`), 2D projects its one map to `2C` directly.
@@ -99,7 +103,9 @@ impl MotDetrConfig {
         let tiny = |input| {
             Self::new(
                 input,
-                ResNetConfig::new(BlockKind::Basic, [1, 1, 1, 1]).with_width(16),
+                ResNetConfig::new(BlockKind::Basic, [1, 1, 1, 1])
+                    .with_width(16)
+                    .with_output_stride(16),
                 32,
                 4,
                 128,

@@ -3,7 +3,7 @@
 //! As in the reference code: every query whose most probable class is not background is a
 //! detection (no score threshold), its score is that class's probability, then greedy NMS at
 //! IoU 0.4 over all classes. Images run at their native resolution (any size >= 32 x 32; the
-//! backbone maps it to `ceil(H/32) x ceil(W/32)` tokens). The 3D position of a detection is
+//! backbone maps it to `ceil(H/s) x ceil(W/s)` tokens, `s` = 32 or 16). The 3D position of a detection is
 //! the caller's to compute from the point cloud (`motdetr_geometry`).
 
 use burn::module::Module;

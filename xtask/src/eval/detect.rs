@@ -3,15 +3,21 @@
 //! (`OUT/detections/<label>.json`, see [`super::view_detections`]); the tracking and the
 //! tables then read those files like any other detector's.
 //!
-//! Detection is per view, not per sequence, so one pass serves all experiments,
-//! repetitions and pose-noise levels. An existing file for the same model checkpoint and
-//! dataset is reused (delete it to force a new pass).
+//! Detection is per view, not per sequence, so one pass serves all experiments and
+//! repetitions. With `--pose-noise`, each level gets its own pass
+//! (`OUT/detections/<label>-pose-noise-<t>-seed-<s>.json`): every view's camera pose is
+//! perturbed by the paper's 6-DoF Gaussian before the cloud is built, so the network sees the
+//! noisy XYZ image and the 3D positions come from the noisy cloud, as in the paper's Table 6.
+//! The draw for a view depends on the seed and the view's name only, not the level (common
+//! random numbers: the levels differ in scale only). An existing file for the same model
+//! checkpoint and dataset is reused (delete it to force a new pass).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
+use motdetr_data::split::{mix_seed, stable_hash};
 use motdetr_data::{Dataset, Split};
 use motdetr_geometry::PoseNoise;
 use motdetr_model::{Backend, TrainedModel};
@@ -25,16 +31,29 @@ pub fn label(run: &Path) -> String {
         .unwrap_or_else(|| run.display().to_string())
 }
 
+/// Camera-pose noise for a detection pass: the paper's level `t_noise` and the seed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PassNoise {
+    pub t_noise: f64,
+    pub seed: u64,
+}
+
 /// Detects in every test view of `data` with the model in `run`; writes (or reuses)
-/// `out/detections/<label>.json` and returns its contents.
+/// `out/detections/<label>.json` (or the pose-noise file, see the module docs) and returns
+/// its contents.
 pub fn detect_test_views(
     run: &Path,
     data: &Path,
     out: &Path,
     backend: Backend,
+    noise: Option<PassNoise>,
 ) -> anyhow::Result<ViewDetections> {
     let label = label(run);
-    let file = out.join("detections").join(format!("{label}.json"));
+    let file_name = match noise {
+        None => format!("{label}.json"),
+        Some(n) => format!("{label}-pose-noise-{}-seed-{}.json", n.t_noise, n.seed),
+    };
+    let file = out.join("detections").join(file_name);
     let device = backend.device()?;
     let model = TrainedModel::load(run, device)
         .with_context(|| format!("loading the model of {}", run.display()))?;
@@ -65,16 +84,20 @@ pub fn detect_test_views(
         )
         .expect("valid template"),
     );
-    bar.set_prefix(format!("detect {label}"));
+    bar.set_prefix(match noise {
+        None => format!("detect {label}"),
+        Some(n) => format!("detect {label} (T_noise {})", n.t_noise),
+    });
+    let pose_noise = noise.map_or(PoseNoise::None, |n| PoseNoise::paper_experiment(n.t_noise));
     let mut views = BTreeMap::new();
-    // No pose noise here: the pose-noise study moves the detections' positions later.
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
     for &i in &test {
         let view = ds
             .view(i)
             .with_context(|| format!("{}: view {}", data.display(), ds.name(i)))?;
+        let key = mix_seed(noise.map_or(0, |n| n.seed), stable_hash(&ds.name(i)));
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(key);
         let found = model
-            .detect_view(&view, &PoseNoise::None, &mut rng)
+            .detect_view(&view, &pose_noise, &mut rng)
             .with_context(|| format!("{}: detecting in view `{}`", data.display(), view.name))?;
         let dets = found
             .into_iter()
@@ -117,8 +140,9 @@ pub fn detect_all(
     data: &Path,
     out: &Path,
     backend: Backend,
+    noise: Option<PassNoise>,
 ) -> anyhow::Result<Vec<ViewDetections>> {
     runs.iter()
-        .map(|r| detect_test_views(r, data, out, backend))
+        .map(|r| detect_test_views(r, data, out, backend, noise))
         .collect()
 }

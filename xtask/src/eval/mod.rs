@@ -147,6 +147,8 @@ pub struct EvalReport {
 pub fn run(args: Args) -> anyhow::Result<()> {
     #[allow(unused_mut)]
     let mut sets = Vec::new();
+    #[allow(unused_mut)]
+    let mut noisy_sets = Vec::new();
     #[cfg(feature = "model")]
     {
         let backend = motdetr_model::Backend::parse(&args.backend)?;
@@ -155,7 +157,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &args.data,
             &args.out,
             backend,
+            None,
         )?);
+        // Pose noise through the network needs every row's network: only without
+        // --detections files (whose inputs are not known); otherwise the positions-only
+        // fallback of `noise.rs` applies to all rows alike.
+        if !args.model.is_empty() && args.detections.is_empty() {
+            check_options(&EvalOptions::from_args(&args))?;
+            for &t_noise in &args.pose_noise {
+                let noise = detect::PassNoise {
+                    t_noise,
+                    seed: args.seed,
+                };
+                let level =
+                    detect::detect_all(&args.model, &args.data, &args.out, backend, Some(noise))?;
+                noisy_sets.push((t_noise, level));
+            }
+        }
     }
     if sets.is_empty() && args.detections.is_empty() {
         bail!("give --model RUN[,RUN...] and/or --detections FILE[,FILE...]");
@@ -163,7 +181,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for p in &args.detections {
         sets.push(ViewDetections::read(p)?);
     }
-    let report = evaluate(&EvalOptions::from_args(&args), &sets)?;
+    let report = evaluate_with(&EvalOptions::from_args(&args), &sets, &noisy_sets)?;
     print_summary(&report);
     Ok(())
 }
@@ -197,10 +215,22 @@ pub fn print_summary(report: &EvalReport) {
 
 /// Runs every selected experiment, repetition and noise level on `detection_sets` (one
 /// table row per set, plus the baselines on the first 3D set) and writes everything under
-/// `options.out` (see the module docs).
+/// `options.out` (see the module docs). Pose noise moves the detections' 3D positions
+/// (`noise.rs`); [`evaluate_with`] takes detections made from noisy inputs instead.
 pub fn evaluate(
     options: &EvalOptions,
     detection_sets: &[ViewDetections],
+) -> anyhow::Result<EvalReport> {
+    evaluate_with(options, detection_sets, &[])
+}
+
+/// [`evaluate`], where `noisy_sets` holds, for some `--pose-noise` levels, the same rows
+/// detected by the network from noisy camera poses (`detect.rs`); those levels use them as
+/// they are, the others fall back to moving the clean detections' positions.
+pub fn evaluate_with(
+    options: &EvalOptions,
+    detection_sets: &[ViewDetections],
+    noisy_sets: &[(f64, Vec<ViewDetections>)],
 ) -> anyhow::Result<EvalReport> {
     check_options(options)?;
     let methods = methods::methods(detection_sets)?;
@@ -219,6 +249,9 @@ pub fn evaluate(
         };
         let reps = build_sequences(&dataset, &seq_options)?;
         check_views(&dataset, &reps, detection_sets)?;
+        for (_, level) in noisy_sets {
+            check_views(&dataset, &reps, level)?;
+        }
         drawn.push((seq_options, reps));
     }
 
@@ -244,13 +277,20 @@ pub fn evaluate(
             None => options.out.clone(),
             Some(t) => options.out.join(format!("pose-noise-{t}")),
         };
+        let detected_noisy = t_noise.and_then(|t| {
+            noisy_sets
+                .iter()
+                .find(|(level, sets)| *level == t && sets.len() == detection_sets.len())
+                .map(|(_, sets)| sets.as_slice())
+        });
         let ctx = RepContext {
             dataset: &dataset,
-            sets: detection_sets,
+            sets: detected_noisy.unwrap_or(detection_sets),
             methods: &methods,
             seed: options.seed,
             match_radius: options.match_radius,
             t_noise,
+            noise_in_detections: detected_noisy.is_some(),
         };
         let mut results = Vec::new();
         for (seq_options, reps) in &drawn {

@@ -28,6 +28,8 @@ pub struct RepContext<'a> {
     pub match_radius: f64,
     /// `T_noise`, `None` for the clean run.
     pub t_noise: Option<f64>,
+    /// `sets` were detected from noisy poses already: do not move their positions again.
+    pub noise_in_detections: bool,
 }
 
 /// The map of one method over a repetition's sequences.
@@ -133,11 +135,14 @@ fn run_sequence(
     seq: &SequenceSpec,
     bench: &Path,
 ) -> anyhow::Result<Vec<SequenceScore>> {
-    let noise = ctx.t_noise.map(|t_noise| NoiseSpec {
-        t_noise,
-        seed: ctx.seed,
-        rep,
-    });
+    let noise = ctx
+        .t_noise
+        .filter(|_| !ctx.noise_in_detections)
+        .map(|t_noise| NoiseSpec {
+            t_noise,
+            seed: ctx.seed,
+            rep,
+        });
     let frames = sequence_frames(ctx.dataset, seq, ctx.sets, noise)?;
     let gt: Vec<MetricsRow> = sequence_gt_rows(ctx.dataset, seq)?
         .into_iter()
