@@ -212,3 +212,27 @@ fn train_resume_eval_and_demo_errors() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("best.json"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The README's first command on the shipped checkpoint (fewer views to keep CI short): it
+/// must load (older config files included) and produce the table, overlays and map.
+#[test]
+fn demo_runs_on_the_shipped_checkpoint() {
+    let dir = tmp("demo-shipped");
+    let out = xtask(&[
+        "demo",
+        "--out",
+        dir.to_str().unwrap(),
+        "--views",
+        "12",
+        "--overlays",
+        "2",
+    ]);
+    ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("MOT-DETR-3D"), "{stdout}");
+    let overlays: Vec<_> = std::fs::read_dir(dir.join("overlays")).unwrap().collect();
+    assert_eq!(overlays.len(), 2);
+    let ply = std::fs::read(dir.join("motdetr-track/map.ply")).unwrap();
+    assert!(ply.starts_with(b"ply\n"), "not a PLY file");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -199,10 +199,13 @@ impl MotDetrConfig {
             path: path.to_path_buf(),
             source,
         })?;
-        let cfg: Self = serde_json::from_str(&text).map_err(|source| ModelError::Json {
+        let json = |source| ModelError::Json {
             path: path.to_path_buf(),
             source,
-        })?;
+        };
+        let mut value: serde_json::Value = serde_json::from_str(&text).map_err(json)?;
+        fill_added_fields(&mut value);
+        let cfg: Self = serde_json::from_value(value).map_err(json)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -217,9 +220,77 @@ impl MotDetrConfig {
     }
 }
 
+/// Fills the fields added after the first checkpoints were written with the value those
+/// checkpoints were trained with. Burn's `Config` derive makes every field required when
+/// reading JSON (its defaults apply to `new()` only), so without this an older `config.json`
+/// or `run.json` would no longer load.
+///
+/// | field                      | added      | value for older files |
+/// |----------------------------|------------|-----------------------|
+/// | `backbone.output_stride`   | 2026-12-14 | 32                    |
+/// | `positions_every_layer`    | 2026-12-14 | false                 |
+pub fn fill_added_fields(config: &mut serde_json::Value) {
+    if let Some(obj) = config.as_object_mut() {
+        obj.entry("positions_every_layer")
+            .or_insert(serde_json::Value::Bool(false));
+        if let Some(backbone) = obj.get_mut("backbone").and_then(|b| b.as_object_mut()) {
+            backbone.entry("output_stride").or_insert(32.into());
+        }
+    }
+}
+
+/// `#[serde(deserialize_with)]` for a [`MotDetrConfig`] inside another file (`run.json`),
+/// with [`fill_added_fields`] applied.
+pub fn deserialize_filled<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<MotDetrConfig, D::Error> {
+    let mut value = serde_json::Value::deserialize(deserializer)?;
+    fill_added_fields(&mut value);
+    serde_json::from_value(value).map_err(serde::de::Error::custom)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn older_config_files_load_with_the_values_they_were_trained_with() {
+        // The shipped demo checkpoint predates both fields.
+        let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../assets/demo-model/config.json");
+        let text = std::fs::read_to_string(&shipped).unwrap();
+        let cfg = MotDetrConfig::load_json(&shipped).unwrap();
+        if !text.contains("output_stride") {
+            assert_eq!(cfg.backbone.output_stride, 32);
+        }
+        if !text.contains("positions_every_layer") {
+            assert!(!cfg.positions_every_layer);
+        }
+        // A file without the fields, built from today's config.
+        let mut v = serde_json::to_value(MotDetrConfig::preset("tiny-3d").unwrap()).unwrap();
+        v.as_object_mut().unwrap().remove("positions_every_layer");
+        v["backbone"]
+            .as_object_mut()
+            .unwrap()
+            .remove("output_stride");
+        assert!(serde_json::from_value::<MotDetrConfig>(v.clone()).is_err());
+        let dir = std::env::temp_dir().join(format!("motdetr-old-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("config.json");
+        std::fs::write(&path, v.to_string()).unwrap();
+        let old = MotDetrConfig::load_json(&path).unwrap();
+        assert_eq!(old.backbone.output_stride, 32);
+        assert!(!old.positions_every_layer);
+        // Inside another struct (run.json's `model`).
+        #[derive(Deserialize)]
+        struct Outer {
+            #[serde(deserialize_with = "deserialize_filled")]
+            model: MotDetrConfig,
+        }
+        let outer: Outer = serde_json::from_value(serde_json::json!({ "model": v })).unwrap();
+        assert_eq!(outer.model.backbone.output_stride, 32);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn presets_are_valid_and_round_trip_through_json() {

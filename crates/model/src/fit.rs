@@ -68,6 +68,7 @@ pub struct SourceSpec {
 pub struct RunSpec {
     /// Preset name the model config came from (informative).
     pub preset: String,
+    #[serde(deserialize_with = "crate::config::deserialize_filled")]
     pub model: MotDetrConfig,
     pub train: TrainConfig,
     pub fit: FitConfig,
