@@ -393,6 +393,7 @@ fn same_seed_same_outputs_and_pose_noise_moves_the_map() {
         md.contains("| synthetic-random | 3D position (gt) | 0.05 |"),
         "{md}"
     );
+    assert!(md.contains("the network is not re-run"), "{md}");
 }
 
 #[test]

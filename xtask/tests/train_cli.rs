@@ -172,7 +172,8 @@ fn train_resume_eval_and_demo_errors() {
         dets["views"], noisy["views"],
         "the noisy pass gave the clean detections"
     );
-    assert!(ev.join("pose_noise.md").is_file());
+    let table6 = std::fs::read_to_string(ev.join("pose_noise.md")).unwrap();
+    assert!(table6.contains("The network ran again"), "{table6}");
     let table = std::fs::read_to_string(ev.join("table.md")).unwrap();
     assert!(
         table.contains("MOT-DETR-3D (a)") && table.contains("SORT (a)"),

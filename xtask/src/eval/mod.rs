@@ -319,7 +319,13 @@ pub fn evaluate_with(
     }
     progress.finish_and_clear();
 
-    let files = write_tables(options, &methods, &clean, &noisy)?;
+    let network_rerun = !options.pose_noise.is_empty()
+        && options.pose_noise.iter().all(|t| {
+            noisy_sets
+                .iter()
+                .any(|(level, sets)| level == t && sets.len() == detection_sets.len())
+        });
+    let files = write_tables(options, &methods, &clean, &noisy, network_rerun)?;
     Ok(EvalReport {
         methods,
         clean,
@@ -446,6 +452,7 @@ fn write_tables(
     methods: &[Method],
     clean: &[ExperimentResults],
     noisy: &[(f64, Vec<ExperimentResults>)],
+    network_rerun: bool,
 ) -> anyhow::Result<Vec<PathBuf>> {
     let out = &options.out;
     let mut files = Vec::new();
@@ -467,7 +474,7 @@ fn write_tables(
     if !noisy.is_empty() {
         let levels: Vec<f64> = noisy.iter().map(|(t, _)| *t).collect();
         let runs: Vec<Vec<ExperimentResults>> = noisy.iter().map(|(_, r)| r.clone()).collect();
-        let (md, csv) = pose_noise_table::render(clean, &levels, &runs, methods);
+        let (md, csv) = pose_noise_table::render(clean, &levels, &runs, methods, network_rerun);
         for (name, text) in [("pose_noise.md", md), ("pose_noise.csv", csv)] {
             write_text(&out.join(name), &text)?;
             files.push(out.join(name));

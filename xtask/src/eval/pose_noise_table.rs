@@ -14,20 +14,28 @@ use motdetr_metrics::stats::{PAPER_ALPHA, welch_t_test};
 use std::fmt::Write as _;
 
 /// Renders the Markdown and CSV texts; `noisy[k]` holds level `levels[k]`, experiments in
-/// the order of `clean`.
+/// the order of `clean`. `network_rerun`: the noisy levels were detected by the network from
+/// noisy inputs (`eval --model`), rather than made by moving clean detections' positions.
 pub fn render(
     clean: &[ExperimentResults],
     levels: &[f64],
     noisy: &[Vec<ExperimentResults>],
     methods: &[Method],
+    network_rerun: bool,
 ) -> (String, String) {
     let mut md = String::from("# Effect of camera pose noise (the paper's Table 6)\n\n");
     md.push_str(
         "Δ = mean over the repetitions with noise minus without, on the same sequences, in the \
-         units of table.md; `*`: significant (Welch t-test, p = 0.05). Noise moves the \
-         detections' 3D positions as the noisy camera pose would (the network is not re-run), \
-         so only position-using trackers and the maps can change.\n\n",
+         units of table.md; `*`: significant (Welch t-test, p = 0.05). ",
     );
+    md.push_str(if network_rerun {
+        "The network ran again on every view with the noisy camera pose (noisy XYZ input, \
+         positions from the noisy cloud), as in the paper.\n\n"
+    } else {
+        "Noise moves the detections' 3D positions as the noisy camera pose would (the network \
+         is not re-run: detections files), so only position-using trackers and the maps can \
+         change.\n\n"
+    });
     md.push_str("| Experiment | Method | T_noise |");
     for c in &COLUMNS {
         let _ = write!(md, " Δ {} |", c.header);
