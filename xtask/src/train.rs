@@ -115,6 +115,9 @@ pub struct Args {
     /// Backbone output stride: 32 (torchvision) or 16 (DETR's DC5, last stage dilated).
     #[arg(long)]
     pub output_stride: Option<usize>,
+    /// Backbone base width (channels of the stem and the first stage; torchvision: 64).
+    #[arg(long)]
+    pub backbone_width: Option<usize>,
     /// DETR's auxiliary decoder losses (off in the paper presets).
     #[arg(long)]
     pub aux_loss: bool,
@@ -415,6 +418,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         if let Some(s) = args.output_stride {
             model.backbone.output_stride = s;
+        }
+        if let Some(w) = args.backbone_width {
+            model.backbone.width = w;
         }
         model.aux_loss = args.aux_loss;
         let sizes = if args.sizes.is_empty() {

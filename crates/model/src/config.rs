@@ -4,21 +4,29 @@
 //! |------------|-----------|--------------------|-----|---------|-------|------|--------------------|---------|
 //! | `paper-3d` | RGB + XYZ | 2 x ResNet34       | 128 | 256     | 8     | 2048 | 6 + 6              | 30      |
 //! | `paper-2d` | RGB       | 1 x ResNet34       | -   | 256     | 8     | 2048 | 6 + 6              | 30      |
-//! | `tiny-3d`  | RGB + XYZ | 2 x ResNet-10/16 DC5 | 32 | 64     | 4     | 128  | 2 + 2              | 10      |
-//! | `tiny-2d`  | RGB       | 1 x ResNet-10/16 DC5 | -  | 64     | 4     | 128  | 2 + 2              | 10      |
+//! | `tiny-3d`  | RGB + XYZ | 2 x ResNet-10/20 DC5 | 32 | 64     | 4     | 128  | 2 + 2              | 10      |
+//! | `tiny-2d`  | RGB       | 1 x ResNet-10/20 DC5 | -  | 64     | 4     | 128  | 2 + 2              | 10      |
 //!
 //! **Layers.** The paper's text says 3 encoder + 3 decoder layers; the authors' training
 //! script defaults to 6 + 6, and the paper's parameter table (transformer 18 M) matches
 //! 6 + 6 (3 + 3 gives about 9 M). The paper presets follow the code and the table (6 + 6);
 //! set [`MotDetrConfig::layers`] to 3 to follow the text.
 //!
-//! **Tiny.** "ResNet-10/16" is ResNet18's basic-block layout with one block per stage
-//! (`[1, 1, 1, 1]`, i.e. ResNet-10) at a quarter of the width (16 instead of 64), so the
-//! output map has 128 channels. About 0.3 M parameters per backbone; meant for CPU
-//! training on small images and for tests, not for the paper's numbers. "DC5": output
-//! stride 16 (the last stage dilated, DETR's DC5), because at the half resolution the CPU
-//! recipe uses (480 x 270) a tomato is 10-35 px, about one stride-32 token; measured on the
-//! overfitting check, DC5 roughly doubled mAP@0.5 after the same number of iterations.
+//! **Tiny.** "ResNet-10/20" is ResNet18's basic-block layout with one block per stage
+//! (`[1, 1, 1, 1]`, i.e. ResNet-10) at width 20 instead of 64 (stages 20, 40, 80, 160), so
+//! the output map has 160 channels. About 0.5 M parameters per backbone; meant for CPU
+//! training on small images and for tests, not for the paper's numbers. Why 20 and not 16:
+//! burn-flex 0.22 sends a convolution with at most 4 input and 16 output channels to a
+//! direct "small channel" kernel, and Burn computes a weight gradient as a convolution
+//! whose input channels are the *batch* (4 in the recipe) and whose output channels are the
+//! layer's: at width 16 the stem's and the first stage's weight gradients took that path
+//! with the whole feature map as the kernel, 56 % of a training step (perf). Width 20 runs
+//! a step (batch 4, 480 x 270) in 0.84 s against 1.13 s at width 16, despite 1.5x the
+//! convolution work. "DC5": output stride 16 (the last stage dilated, DETR's DC5), because
+//! at the half resolution the CPU recipe uses (480 x 270) a tomato is 10-35 px, about one
+//! stride-32 token; measured on the overfitting check, DC5 roughly doubled mAP@0.5 after
+//! the same number of iterations. Output stride 8 is available too but measured 6x slower
+//! per step (5.3 s), so no preset uses it.
 //! (Checkpoints written before this field existed load as stride 32, which they are.)
 //!
 //! Both variants keep the transformer the same size: 3D projects each 512-channel map to
@@ -104,7 +112,8 @@ impl MotDetrConfig {
             Self::new(
                 input,
                 ResNetConfig::new(BlockKind::Basic, [1, 1, 1, 1])
-                    .with_width(16)
+                    // 20, not 16: see "Tiny" in the module docs (a burn-flex slow path).
+                    .with_width(20)
                     .with_output_stride(16),
                 32,
                 4,
@@ -172,10 +181,10 @@ impl MotDetrConfig {
         if self.layers == 0 {
             return bad("layers", "must be positive".into());
         }
-        if !matches!(self.backbone.output_stride, 16 | 32) {
+        if !matches!(self.backbone.output_stride, 8 | 16 | 32) {
             return bad(
                 "backbone.output_stride",
-                format!("{} is not 16 or 32", self.backbone.output_stride),
+                format!("{} is not 8, 16 or 32", self.backbone.output_stride),
             );
         }
         if self.backbone.width == 0 || self.backbone.layers.contains(&0) {

@@ -8,7 +8,10 @@
 //! Output stride 16 is DETR's "DC5" variant (torchvision's `replace_stride_with_dilation`
 //! on the last stage): the last stage keeps its weights but runs at stride 1, its later
 //! blocks' 3x3 convolutions dilated by 2. Four times the tokens, for objects that are small
-//! against 32 pixels (the tiny presets' half-resolution tomatoes are 10-35 px).
+//! against 32 pixels (the tiny presets' half-resolution tomatoes are 10-35 px). Output
+//! stride 8 dilates the last two stages the same way (torchvision's
+//! `replace_stride_with_dilation=[False, True, True]`, the segmentation setting): sixteen
+//! times the tokens of stride 32.
 
 use burn::module::Module;
 use burn::nn::PaddingConfig2d;
@@ -54,7 +57,8 @@ pub struct ResNetConfig {
     /// Input channels (3 for RGB and for the normalised XYZ image).
     #[config(default = 3)]
     pub in_channels: usize,
-    /// 32 (torchvision) or 16 (DC5: last stage dilated instead of strided).
+    /// 32 (torchvision), 16 (DC5: last stage dilated instead of strided) or 8 (last two
+    /// stages dilated).
     #[config(default = 32)]
     pub output_stride: usize,
 }
@@ -91,17 +95,33 @@ impl ResNetConfig {
     pub fn init(&self, device: &Device) -> ResNet {
         let mut in_c = self.width;
         let mut stages: Vec<Vec<ResidualBlock>> = Vec::with_capacity(4);
-        let dc5 = self.output_stride == 16;
+        // Stages run without their stride and dilated instead, from the last one back:
+        // 16 -> stage 3, 8 -> stages 2 and 3.
+        let dilated_stages = match self.output_stride {
+            16 => 1,
+            8 => 2,
+            _ => 0,
+        };
+        // torchvision's bookkeeping: a dilated stage multiplies the running dilation by the
+        // stride it drops; its first block keeps the previous dilation, the others get the
+        // new one.
+        let mut dilation = 1;
         for (stage, &n_blocks) in self.layers.iter().enumerate() {
             let width = self.width << stage;
-            let dilated = dc5 && stage == 3;
-            let first_stride = if stage == 0 || dilated { 1 } else { 2 };
+            let dilated = stage >= 4 - dilated_stages;
+            let previous_dilation = dilation;
+            let first_stride = if stage == 0 {
+                1
+            } else if dilated {
+                dilation *= 2;
+                1
+            } else {
+                2
+            };
             let mut blocks = Vec::with_capacity(n_blocks);
             for b in 0..n_blocks {
                 let stride = if b == 0 { first_stride } else { 1 };
-                // torchvision: the first block of a dilated stage keeps the previous
-                // dilation (1); the later ones get 2.
-                let dilation = if dilated && b > 0 { 2 } else { 1 };
+                let dilation = if b == 0 { previous_dilation } else { dilation };
                 let block = match self.block {
                     BlockKind::Basic => {
                         ResidualBlock::Basic(BasicBlock::new(in_c, width, stride, dilation, device))
@@ -172,9 +192,13 @@ pub fn output_side(n: usize) -> usize {
     output_side_for_stride(n, 32)
 }
 
-/// [`output_side`] for output stride 32 or 16.
+/// [`output_side`] for output stride 32, 16 or 8.
 pub fn output_side_for_stride(n: usize, output_stride: usize) -> usize {
-    let steps = if output_stride == 16 { 4 } else { 5 };
+    let steps = match output_stride {
+        16 => 4,
+        8 => 3,
+        _ => 5,
+    };
     let mut n = n;
     for _ in 0..steps {
         n = if n == 0 { 0 } else { (n - 1) / 2 + 1 };
@@ -249,5 +273,34 @@ mod tests {
                 pytorch_param_count(&cfg.init(&device))
             );
         }
+    }
+
+    #[test]
+    fn output_stride_8_dilates_the_last_two_stages() {
+        let device = Device::flex();
+        let cfg = ResNetConfig::new(BlockKind::Basic, [1, 1, 2, 2]).with_width(4);
+        let os8 = cfg.clone().with_output_stride(8).init(&device);
+        let y = os8.forward(Tensor::zeros([1, 3, 70, 64], &device));
+        assert_eq!(
+            (output_side_for_stride(70, 8), output_side_for_stride(64, 8)),
+            (9, 8)
+        );
+        assert_eq!(y.dims(), [1, cfg.out_channels(), 9, 8]);
+        // torchvision's dilations for [False, True, True]: layer3 = (1, 2), layer4 = (2, 4).
+        let dilations = |blocks: &[ResidualBlock]| -> Vec<usize> {
+            blocks
+                .iter()
+                .map(|b| match b {
+                    ResidualBlock::Basic(b) => b.conv2.dilation[0],
+                    ResidualBlock::Bottleneck(b) => b.conv2.dilation[0],
+                })
+                .collect()
+        };
+        assert_eq!(dilations(&os8.layer3), vec![1, 2]);
+        assert_eq!(dilations(&os8.layer4), vec![2, 4]);
+        assert_eq!(
+            pytorch_param_count(&os8),
+            pytorch_param_count(&cfg.init(&device))
+        );
     }
 }
