@@ -115,6 +115,10 @@ pub struct Args {
     /// Backbone output stride: 32 (torchvision) or 16 (DETR's DC5, last stage dilated).
     #[arg(long)]
     pub output_stride: Option<usize>,
+    /// A learnable reference point per query, box centres predicted as offsets from it
+    /// (Deformable / Anchor DETR; default: the preset's, off everywhere).
+    #[arg(long)]
+    pub reference_points: Option<bool>,
     /// Backbone base width (channels of the stem and the first stage; torchvision: 64).
     #[arg(long)]
     pub backbone_width: Option<usize>,
@@ -418,6 +422,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         if let Some(s) = args.output_stride {
             model.backbone.output_stride = s;
+        }
+        if let Some(r) = args.reference_points {
+            model.reference_points = r;
         }
         if let Some(w) = args.backbone_width {
             model.backbone.width = w;

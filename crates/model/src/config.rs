@@ -93,6 +93,12 @@ pub struct MotDetrConfig {
     /// (once at the encoder input); see `transformer.rs`. Off in the paper presets.
     #[config(default = false)]
     pub positions_every_layer: bool,
+    /// A learnable reference point per query: box centres are predicted as offsets from it
+    /// (in logit space), as in Deformable / Anchor DETR, so each query owns a region of the
+    /// image from the first iteration and the Hungarian matching stops reshuffling the
+    /// queries. An aid for short CPU training; off in the paper presets.
+    #[config(default = false)]
+    pub reference_points: bool,
     /// Initial `s_det` of the uncertainty weighting (FairMOT: -1.85).
     #[config(default = -1.85)]
     pub s_det_init: f64,
@@ -238,9 +244,12 @@ impl MotDetrConfig {
 /// |----------------------------|------------|-----------------------|
 /// | `backbone.output_stride`   | 2026-12-14 | 32                    |
 /// | `positions_every_layer`    | 2026-12-14 | false                 |
+/// | `reference_points`         | 2026-12-14 | false                 |
 pub fn fill_added_fields(config: &mut serde_json::Value) {
     if let Some(obj) = config.as_object_mut() {
         obj.entry("positions_every_layer")
+            .or_insert(serde_json::Value::Bool(false));
+        obj.entry("reference_points")
             .or_insert(serde_json::Value::Bool(false));
         if let Some(backbone) = obj.get_mut("backbone").and_then(|b| b.as_object_mut()) {
             backbone.entry("output_stride").or_insert(32.into());
@@ -278,6 +287,7 @@ mod tests {
         // A file without the fields, built from today's config.
         let mut v = serde_json::to_value(MotDetrConfig::preset("tiny-3d").unwrap()).unwrap();
         v.as_object_mut().unwrap().remove("positions_every_layer");
+        v.as_object_mut().unwrap().remove("reference_points");
         v["backbone"]
             .as_object_mut()
             .unwrap()
@@ -290,6 +300,7 @@ mod tests {
         let old = MotDetrConfig::load_json(&path).unwrap();
         assert_eq!(old.backbone.output_stride, 32);
         assert!(!old.positions_every_layer);
+        assert!(!old.reference_points);
         // Inside another struct (run.json's `model`).
         #[derive(Deserialize)]
         struct Outer {

@@ -7,7 +7,8 @@
 //!   (2D variant: one branch, 1x1 conv to 2C)
 //! flatten -> [B, h*w, 2C] + sine positions -> encoder -> memory
 //! queries [N, 2C] -> decoder(memory) -> [B, N, 2C] -> class / box / re-ID (/ ID) heads
-//!   (with `positions_every_layer`, DETR's placement: see `transformer.rs`)
+//!   (with `positions_every_layer`, DETR's placement: see `transformer.rs`; with
+//!   `reference_points`, box centres are offsets from a learnable point per query)
 //! ```
 //! `h = ceil(H / s)`, `w = ceil(W / s)` for the backbone's output stride `s` (32, or 16 with DC5).
 
@@ -44,6 +45,8 @@ pub struct MotDetr {
     pub transformer: Transformer,
     /// `[N, 2C]` learnable object queries, the decoder's input.
     pub queries: Param<Tensor<2>>,
+    /// `[N, 2]` reference points `(cx, cy)` as logits, with `reference_points` only.
+    pub reference: Option<Param<Tensor<2>>>,
     pub heads: Heads,
     pub uncertainty: TaskUncertainty,
     /// `2C`.
@@ -95,6 +98,15 @@ impl MotDetrConfig {
                 std: 1.0,
             }
             .init([self.num_queries, d], device),
+            // Uniform in logit space over [-2.5, 2.5]: centres between 0.08 and 0.92 of the
+            // image, denser in the middle where the plant is.
+            reference: self.reference_points.then(|| {
+                Initializer::Uniform {
+                    min: -2.5,
+                    max: 2.5,
+                }
+                .init([self.num_queries, 2], device)
+            }),
             heads: HeadsConfig::new(d, self.num_classes, self.reid_dim, self.num_ids).init(device),
             uncertainty: TaskUncertainty {
                 s_det: Initializer::Constant {
@@ -156,8 +168,12 @@ impl MotDetr {
             .transformer
             .forward(tokens, pos, self.queries.val(), self.aux_loss);
         let hs = layers.pop().expect("at least one decoder layer");
-        let aux = layers.into_iter().map(|l| self.heads.detect(l)).collect();
-        let HeadOutputs { logits, boxes } = self.heads.detect(hs.clone());
+        let reference = self.reference.as_ref().map(|r| r.val());
+        let aux = layers
+            .into_iter()
+            .map(|l| self.heads.detect(l, reference.clone()))
+            .collect();
+        let HeadOutputs { logits, boxes } = self.heads.detect(hs.clone(), reference);
         let embeddings = self.heads.embed(hs);
         let id_logits = self.heads.classify_ids(embeddings.clone());
         MotDetrOutput {
@@ -205,5 +221,61 @@ mod tests {
             let b = out.boxes.into_data().try_to_vec::<f32>().unwrap();
             assert!(b.iter().all(|v| (0.0..=1.0).contains(v)));
         }
+    }
+
+    #[test]
+    fn reference_points_are_the_box_centres_when_the_offsets_are_zero() {
+        let device = Device::flex();
+        let cfg = MotDetrConfig::preset("tiny-2d")
+            .unwrap()
+            .with_num_ids(3)
+            .with_aux_loss(true)
+            .with_reference_points(true);
+        let mut model = cfg.init(&device);
+        // Zero the box MLP's last layer: every raw output is 0 plus the reference offset.
+        let last = model.heads.bbox.layers.last_mut().unwrap();
+        last.weight = Param::from_tensor(last.weight.val().zeros_like());
+        last.bias = last
+            .bias
+            .take()
+            .map(|b| Param::from_tensor(b.val().zeros_like()));
+        let reference: Vec<f32> = model
+            .reference
+            .as_ref()
+            .unwrap()
+            .val()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let distinct = reference
+            .iter()
+            .map(|v| v.to_bits())
+            .collect::<std::collections::HashSet<_>>();
+        assert!(
+            distinct.len() > reference.len() / 2,
+            "references not spread"
+        );
+        let rgb = Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let out = model.forward(rgb, None);
+        let sig = |v: f32| 1.0 / (1.0 + (-v).exp());
+        for boxes in std::iter::once(out.boxes).chain(out.aux.into_iter().map(|a| a.boxes)) {
+            let b = boxes.into_data().try_to_vec::<f32>().unwrap();
+            for img in 0..2 {
+                for q in 0..10 {
+                    let bx = &b[(img * 10 + q) * 4..(img * 10 + q + 1) * 4];
+                    assert!((bx[0] - sig(reference[q * 2])).abs() < 1e-6);
+                    assert!((bx[1] - sig(reference[q * 2 + 1])).abs() < 1e-6);
+                    assert!((bx[2] - 0.5).abs() < 1e-6 && (bx[3] - 0.5).abs() < 1e-6);
+                }
+            }
+        }
+        // Without the switch there is no reference parameter.
+        assert!(
+            MotDetrConfig::preset("tiny-2d")
+                .unwrap()
+                .init(&device)
+                .reference
+                .is_none()
+        );
     }
 }
