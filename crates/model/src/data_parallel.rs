@@ -425,14 +425,24 @@ mod tests {
                 assert_eq!(dp.trainer().iteration(), step + 1);
             }
             let (p, q) = (flat(single.model()), flat(dp.trainer().model()));
-            let worst = p
-                .iter()
-                .zip(&q)
-                .map(|(x, y)| (x - y).abs())
-                .fold(0f32, f32::max);
-            eprintln!("{label}: after 2 steps max |param diff| {worst:.3e}");
-            // AdamW's update is ~lr * sign(g): rounding can only matter where |g| ~ eps.
-            assert!(worst < 1e-5, "{label}: {worst}");
+            let diffs: Vec<f32> = p.iter().zip(&q).map(|(x, y)| (x - y).abs()).collect();
+            let worst = diffs.iter().copied().fold(0f32, f32::max);
+            let off = diffs.iter().filter(|&&d| d > 1e-5).count();
+            eprintln!(
+                "{label}: after 2 steps max |param diff| {worst:.3e}, {off} of {} above 1e-5",
+                diffs.len()
+            );
+            // AdamW moves a parameter by ~lr * m / (sqrt(v) + eps): where |g| is near eps (1e-8)
+            // a gradient that differs by float rounding (measured above, ~1e-6) can change that
+            // step by up to lr, and which elements those are depends on the CPU's SIMD path (CI
+            // saw 8e-5 on one of ~10^4 elements). So: almost every parameter agrees to 1e-5,
+            // and none differs by more than the two steps could move it (2 * lr each). A missed,
+            // doubled or mis-scaled update moves nearly every element by ~lr and fails this.
+            assert!(
+                off * 1000 <= diffs.len(),
+                "{label}: {off} parameters differ"
+            );
+            assert!(worst <= 2.0 * 2.0 * 1e-3, "{label}: {worst}");
         }
     }
 
