@@ -119,6 +119,10 @@ pub struct Args {
     /// (Deformable / Anchor DETR; default: the preset's, off everywhere).
     #[arg(long)]
     pub reference_points: Option<bool>,
+    /// With reference points: add the sine encoding of each query's reference point to its
+    /// positional embedding (a light DAB-DETR; default: the preset's, off everywhere).
+    #[arg(long)]
+    pub reference_positions: Option<bool>,
     /// Backbone base width (channels of the stem and the first stage; torchvision: 64).
     #[arg(long)]
     pub backbone_width: Option<usize>,
@@ -425,6 +429,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         if let Some(r) = args.reference_points {
             model.reference_points = r;
+        }
+        if let Some(r) = args.reference_positions {
+            model.reference_positions = r;
         }
         if let Some(w) = args.backbone_width {
             model.backbone.width = w;

@@ -99,6 +99,11 @@ pub struct MotDetrConfig {
     /// queries. An aid for short CPU training; off in the paper presets.
     #[config(default = false)]
     pub reference_points: bool,
+    /// With `reference_points`: each query's positional embedding also carries the sine
+    /// encoding of its reference point, in the units of the image tokens' encoding, so that
+    /// cross-attention can find the query's region from the start (a light DAB-DETR).
+    #[config(default = false)]
+    pub reference_positions: bool,
     /// Initial `s_det` of the uncertainty weighting (FairMOT: -1.85).
     #[config(default = -1.85)]
     pub s_det_init: f64,
@@ -202,6 +207,12 @@ impl MotDetrConfig {
         if self.num_classes == 0 || self.reid_dim == 0 || self.num_ids == 0 {
             return bad("num_classes/reid_dim/num_ids", "must be positive".into());
         }
+        if self.reference_positions && !self.reference_points {
+            return bad(
+                "reference_positions",
+                "needs reference_points (it encodes the reference points)".into(),
+            );
+        }
         if !(0.0..1.0).contains(&self.dropout) {
             return bad("dropout", format!("{} is not in [0, 1)", self.dropout));
         }
@@ -245,11 +256,14 @@ impl MotDetrConfig {
 /// | `backbone.output_stride`   | 2026-12-14 | 32                    |
 /// | `positions_every_layer`    | 2026-12-14 | false                 |
 /// | `reference_points`         | 2026-12-14 | false                 |
+/// | `reference_positions`      | 2026-12-15 | false                 |
 pub fn fill_added_fields(config: &mut serde_json::Value) {
     if let Some(obj) = config.as_object_mut() {
         obj.entry("positions_every_layer")
             .or_insert(serde_json::Value::Bool(false));
         obj.entry("reference_points")
+            .or_insert(serde_json::Value::Bool(false));
+        obj.entry("reference_positions")
             .or_insert(serde_json::Value::Bool(false));
         if let Some(backbone) = obj.get_mut("backbone").and_then(|b| b.as_object_mut()) {
             backbone.entry("output_stride").or_insert(32.into());
@@ -288,6 +302,7 @@ mod tests {
         let mut v = serde_json::to_value(MotDetrConfig::preset("tiny-3d").unwrap()).unwrap();
         v.as_object_mut().unwrap().remove("positions_every_layer");
         v.as_object_mut().unwrap().remove("reference_points");
+        v.as_object_mut().unwrap().remove("reference_positions");
         v["backbone"]
             .as_object_mut()
             .unwrap()
@@ -301,6 +316,7 @@ mod tests {
         assert_eq!(old.backbone.output_stride, 32);
         assert!(!old.positions_every_layer);
         assert!(!old.reference_points);
+        assert!(!old.reference_positions);
         // Inside another struct (run.json's `model`).
         #[derive(Deserialize)]
         struct Outer {

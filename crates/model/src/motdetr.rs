@@ -53,6 +53,8 @@ pub struct MotDetr {
     pub d_model: usize,
     /// Whether every decoder layer gets heads (auxiliary losses).
     pub aux_loss: bool,
+    /// Whether the queries' positions carry the sine encoding of their reference points.
+    pub reference_positions: bool,
 }
 
 /// Network outputs for a batch.
@@ -120,6 +122,7 @@ impl MotDetrConfig {
             },
             d_model: d,
             aux_loss: self.aux_loss,
+            reference_positions: self.reference_positions,
         }
     }
 }
@@ -161,14 +164,27 @@ impl MotDetr {
         // [B, d, h, w] -> [B, h*w, d], token t = y * w + x.
         let tokens = features.flatten::<3>(2, 3).swap_dims(1, 2);
         // [1, h*w, d] -> [h*w, d]
-        let pos = SinePositionConfig::new(d)
-            .tensor(h, w, &device)
-            .squeeze_dim::<2>(0);
+        let sine = SinePositionConfig::new(d);
+        let pos = sine.tensor(h, w, &device).squeeze_dim::<2>(0);
+        let reference = self.reference.as_ref().map(|r| r.val());
+        let queries = match reference.as_ref().filter(|_| self.reference_positions) {
+            // Each query also carries the sine encoding of its reference point, in the units
+            // of the image tokens' encoding, so the decoder knows where its box starts.
+            Some(r) => {
+                let scale = Tensor::<2>::from_data(
+                    TensorData::new(vec![w as f32, h as f32], [1, 2]),
+                    &device,
+                );
+                // Normalised centre -> 1-based token units: x * w + 0.5.
+                let points = burn::tensor::activation::sigmoid(r.clone()) * scale + 0.5;
+                self.queries.val() + sine.encode(points)
+            }
+            None => self.queries.val(),
+        };
         let mut layers = self
             .transformer
-            .forward(tokens, pos, self.queries.val(), self.aux_loss);
+            .forward(tokens, pos, queries, self.aux_loss);
         let hs = layers.pop().expect("at least one decoder layer");
-        let reference = self.reference.as_ref().map(|r| r.val());
         let aux = layers
             .into_iter()
             .map(|l| self.heads.detect(l, reference.clone()))
@@ -277,5 +293,42 @@ mod tests {
                 .reference
                 .is_none()
         );
+    }
+
+    #[test]
+    fn reference_positions_feed_the_reference_points_to_the_decoder() {
+        let device = Device::flex();
+        let cfg = MotDetrConfig::preset("tiny-2d")
+            .unwrap()
+            .with_num_ids(3)
+            .with_dropout(0.0)
+            .with_reference_points(true)
+            .with_reference_positions(true);
+        let mut model = cfg.init(&device);
+        let rgb = Tensor::<4>::random([1, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let logits = |m: &MotDetr| {
+            m.forward(rgb.clone(), None)
+                .logits
+                .into_data()
+                .try_to_vec::<f32>()
+                .unwrap()
+        };
+        let with = logits(&model);
+        // Only the reference points move: with positions the class logits follow them.
+        let r = model.reference.take().unwrap();
+        model.reference = Some(Param::from_tensor(r.val() + 1.0));
+        let moved = logits(&model);
+        assert!(with.iter().zip(&moved).any(|(a, b)| (a - b).abs() > 1e-4));
+        model.reference_positions = false;
+        let off = logits(&model);
+        model.reference = Some(Param::from_tensor(r.val()));
+        assert_eq!(
+            off,
+            logits(&model),
+            "without positions the logits ignore the points"
+        );
+        // The switch without reference points is a configuration error naming the field.
+        let err = cfg.with_reference_points(false).validate().unwrap_err();
+        assert!(err.to_string().contains("reference_positions"), "{err}");
     }
 }

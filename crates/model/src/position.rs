@@ -48,6 +48,30 @@ impl SinePositionConfig {
         out
     }
 
+    /// The same encoding at fractional positions, differentiable: `points: [N, 2]` as
+    /// `(x, y)` in the table's 1-based token units (token column `x` is at `x + 1`), ->
+    /// `[N, d_model]`. A point at a token's centre gets exactly that token's row of
+    /// [`Self::table`].
+    pub fn encode(&self, points: Tensor<2>) -> Tensor<2> {
+        let f = self.d_model / 2;
+        let device = points.device();
+        let [n, _] = points.dims();
+        let inv: Vec<f32> = (0..f)
+            .map(|i| (1.0 / self.temperature.powf(2.0 * (i / 2) as f64 / f as f64)) as f32)
+            .collect();
+        let even: Vec<f32> = (0..f).map(|i| ((i + 1) % 2) as f32).collect();
+        let inv = Tensor::<2>::from_data(TensorData::new(inv, [1, f]), &device);
+        let even = Tensor::<2>::from_data(TensorData::new(even, [1, f]), &device);
+        let axis = |v: Tensor<2>| {
+            // [N, 1] * [1, F] -> [N, F]; sin on even features, cos on odd ones.
+            let a = v * inv.clone();
+            a.clone().sin() * even.clone() + a.cos() * (even.clone().neg() + 1.0)
+        };
+        let x = points.clone().slice([0..n, 0..1]);
+        let y = points.slice([0..n, 1..2]);
+        Tensor::cat(vec![axis(y), axis(x)], 1)
+    }
+
     /// `[1, H * W, d_model]` tensor on `device`, broadcastable over the batch.
     pub fn tensor(&self, height: usize, width: usize, device: &Device) -> Tensor<3> {
         let data = TensorData::new(self.table(height, width), [1, height * width, self.d_model]);
@@ -76,5 +100,25 @@ mod tests {
         assert!((tok[0] as f64 - 2f64.sin()).abs() < 1e-7);
         assert!((tok[4] as f64 - 3f64.sin()).abs() < 1e-7);
         assert!((tok[7] as f64 - 0.03f64.cos()).abs() < 1e-7);
+    }
+
+    #[test]
+    fn encode_at_token_centres_matches_the_table() {
+        let device = Device::flex();
+        let cfg = SinePositionConfig::new(16);
+        let (h, w) = (3, 5);
+        let table = cfg.table(h, w);
+        // (x, y) 1-based: token (row 2, column 4) and (row 0, column 1).
+        let pts =
+            Tensor::<2>::from_data(TensorData::new(vec![5f32, 3.0, 2.0, 1.0], [2, 2]), &device);
+        let enc = cfg.encode(pts).into_data().try_to_vec::<f32>().unwrap();
+        for (k, tok) in [2 * w + 4, 1].into_iter().enumerate() {
+            for i in 0..16 {
+                assert!(
+                    (enc[k * 16 + i] - table[tok * 16 + i]).abs() < 1e-5,
+                    "{k} {i}"
+                );
+            }
+        }
     }
 }
