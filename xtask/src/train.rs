@@ -123,6 +123,13 @@ pub struct Args {
     /// positional embedding (a light DAB-DETR; default: the preset's, off everywhere).
     #[arg(long)]
     pub reference_positions: Option<bool>,
+    /// Two-stage query selection: an objectness head on the encoder tokens picks each image's
+    /// reference points (default: the preset's, off everywhere).
+    #[arg(long)]
+    pub query_selection: Option<bool>,
+    /// Weight of the dense objectness focal loss in L_det (with --query-selection).
+    #[arg(long)]
+    pub objectness_weight: Option<f64>,
     /// Backbone base width (channels of the stem and the first stage; torchvision: 64).
     #[arg(long)]
     pub backbone_width: Option<usize>,
@@ -433,6 +440,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if let Some(r) = args.reference_positions {
             model.reference_positions = r;
         }
+        if let Some(q) = args.query_selection {
+            model.query_selection = q;
+        }
         if let Some(w) = args.backbone_width {
             model.backbone.width = w;
         }
@@ -484,6 +494,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let mut loss = LossConfig::new();
         if let Some(w) = args.background_weight {
             loss.background_weight = w;
+        }
+        if let Some(w) = args.objectness_weight {
+            loss.objectness_weight = w;
         }
         if let Some(w) = args.ce_weight {
             loss.ce_weight = w;

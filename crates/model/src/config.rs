@@ -104,6 +104,11 @@ pub struct MotDetrConfig {
     /// cross-attention can find the query's region from the start (a light DAB-DETR).
     #[config(default = false)]
     pub reference_positions: bool,
+    /// Two-stage query selection (`query_selection.rs`): an objectness head on the encoder
+    /// tokens, trained densely, picks each image's reference points and query positions.
+    /// Replaces `reference_points`; an aid for short CPU training, off in the paper presets.
+    #[config(default = false)]
+    pub query_selection: bool,
     /// Initial `s_det` of the uncertainty weighting (FairMOT: -1.85).
     #[config(default = -1.85)]
     pub s_det_init: f64,
@@ -213,6 +218,12 @@ impl MotDetrConfig {
                 "needs reference_points (it encodes the reference points)".into(),
             );
         }
+        if self.query_selection && self.reference_points {
+            return bad(
+                "query_selection",
+                "replaces reference_points: switch one of them off".into(),
+            );
+        }
         if !(0.0..1.0).contains(&self.dropout) {
             return bad("dropout", format!("{} is not in [0, 1)", self.dropout));
         }
@@ -257,6 +268,7 @@ impl MotDetrConfig {
 /// | `positions_every_layer`    | 2026-12-14 | false                 |
 /// | `reference_points`         | 2026-12-14 | false                 |
 /// | `reference_positions`      | 2026-12-15 | false                 |
+/// | `query_selection`          | 2026-12-15 | false                 |
 pub fn fill_added_fields(config: &mut serde_json::Value) {
     if let Some(obj) = config.as_object_mut() {
         obj.entry("positions_every_layer")
@@ -264,6 +276,8 @@ pub fn fill_added_fields(config: &mut serde_json::Value) {
         obj.entry("reference_points")
             .or_insert(serde_json::Value::Bool(false));
         obj.entry("reference_positions")
+            .or_insert(serde_json::Value::Bool(false));
+        obj.entry("query_selection")
             .or_insert(serde_json::Value::Bool(false));
         if let Some(backbone) = obj.get_mut("backbone").and_then(|b| b.as_object_mut()) {
             backbone.entry("output_stride").or_insert(32.into());
@@ -303,6 +317,7 @@ mod tests {
         v.as_object_mut().unwrap().remove("positions_every_layer");
         v.as_object_mut().unwrap().remove("reference_points");
         v.as_object_mut().unwrap().remove("reference_positions");
+        v.as_object_mut().unwrap().remove("query_selection");
         v["backbone"]
             .as_object_mut()
             .unwrap()
@@ -317,6 +332,7 @@ mod tests {
         assert!(!old.positions_every_layer);
         assert!(!old.reference_points);
         assert!(!old.reference_positions);
+        assert!(!old.query_selection);
         // Inside another struct (run.json's `model`).
         #[derive(Deserialize)]
         struct Outer {

@@ -246,6 +246,7 @@ fn weighted_parts(parts: &[(f64, LossParts)]) -> LossParts {
         sum.l1 += w * p.l1;
         sum.giou += w * p.giou;
         sum.id += w * p.id;
+        sum.objectness += w * p.objectness;
         sum.s_det += w * p.s_det;
         sum.s_id += w * p.s_id;
     }

@@ -70,6 +70,7 @@ pub struct RunSpec {
     pub preset: String,
     #[serde(deserialize_with = "crate::config::deserialize_filled")]
     pub model: MotDetrConfig,
+    #[serde(deserialize_with = "crate::train::deserialize_train_filled")]
     pub train: TrainConfig,
     pub fit: FitConfig,
     pub augment: AugmentConfig,
@@ -407,12 +408,13 @@ impl Fit {
     }
 
     fn write_logs(&self) -> Result<(), ModelError> {
-        let mut csv =
-            String::from("iteration,epoch,lr,seconds,total,det,ce,l1,giou,id,s_det,s_id\n");
+        let mut csv = String::from(
+            "iteration,epoch,lr,seconds,total,det,ce,l1,giou,id,s_det,s_id,objectness\n",
+        );
         for s in &self.state.steps {
             let l = &s.loss;
             csv += &format!(
-                "{},{},{},{:.4},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{:.4},{},{},{},{},{},{},{},{},{}\n",
                 s.iteration,
                 s.epoch,
                 s.lr,
@@ -424,15 +426,17 @@ impl Fit {
                 l.giou,
                 l.id,
                 l.s_det,
-                l.s_id
+                l.s_id,
+                l.objectness
             );
         }
         write_atomically(&self.dir.join("log.csv"), csv.as_bytes())?;
-        let mut csv = String::from("epoch,iteration,seconds,total,det,ce,l1,giou,id,val_map50\n");
+        let mut csv =
+            String::from("epoch,iteration,seconds,total,det,ce,l1,giou,id,val_map50,objectness\n");
         for e in &self.state.epochs {
             let l = &e.loss;
             csv += &format!(
-                "{},{},{:.2},{},{},{},{},{},{},{}\n",
+                "{},{},{:.2},{},{},{},{},{},{},{},{}\n",
                 e.epoch,
                 e.iteration,
                 e.seconds,
@@ -442,7 +446,8 @@ impl Fit {
                 l.l1,
                 l.giou,
                 l.id,
-                e.val_map50.map(|m| m.to_string()).unwrap_or_default()
+                e.val_map50.map(|m| m.to_string()).unwrap_or_default(),
+                l.objectness
             );
         }
         write_atomically(&self.dir.join("epochs.csv"), csv.as_bytes())?;
@@ -464,6 +469,7 @@ fn mean_parts(steps: &[&StepRecord]) -> LossParts {
         m.l1 += l.l1 / n;
         m.giou += l.giou / n;
         m.id += l.id / n;
+        m.objectness += l.objectness / n;
         m.s_det += l.s_det / n;
         m.s_id += l.s_id / n;
     }

@@ -91,18 +91,15 @@ pub struct HeadOutputs {
 impl Heads {
     /// Class and box predictions for decoder output `hs: [B, N, d]`.
     ///
-    /// With `reference: [N, 2]` (per-query reference points as logits of `(cx, cy)`), the
-    /// box MLP predicts the centre as an offset from the reference before the sigmoid
-    /// (Deformable DETR's `inverse_sigmoid(reference) + delta`); width and height as without.
-    pub fn detect(&self, hs: Tensor<3>, reference: Option<Tensor<2>>) -> HeadOutputs {
+    /// With `reference: [1 or B, N, 2]` (reference points as logits of `(cx, cy)`, shared by
+    /// the batch or per image), the box MLP predicts the centre as an offset from the
+    /// reference before the sigmoid (Deformable DETR's `inverse_sigmoid(reference) + delta`);
+    /// width and height as without.
+    pub fn detect(&self, hs: Tensor<3>, reference: Option<Tensor<3>>) -> HeadOutputs {
         let raw = self.bbox.forward(hs.clone());
         let raw = match reference {
-            Some(r) => {
-                let [n, _] = r.dims();
-                // [N, 2] -> [1, N, 4] with zero offsets for (w, h).
-                let offset = Tensor::cat(vec![r.clone(), r.zeros_like()], 1).reshape([1, n, 4]);
-                raw + offset
-            }
+            // [_, N, 2] -> [_, N, 4] with zero offsets for (w, h).
+            Some(r) => raw + Tensor::cat(vec![r.clone(), r.zeros_like()], 2),
             None => raw,
         };
         HeadOutputs {

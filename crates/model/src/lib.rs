@@ -33,6 +33,7 @@ pub mod loss;
 pub mod motdetr;
 pub mod params;
 pub mod position;
+pub mod query_selection;
 pub mod train;
 pub mod trained;
 pub mod transformer;

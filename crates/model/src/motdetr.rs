@@ -13,14 +13,15 @@
 //! `h = ceil(H / s)`, `w = ceil(W / s)` for the backbone's output stride `s` (32, or 16 with DC5).
 
 use burn::module::{Module, Param};
-use burn::nn::Initializer;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 
 use crate::backbone::ResNet;
 use crate::config::{InputKind, MotDetrConfig};
 use crate::heads::{HeadOutputs, Heads, HeadsConfig};
 use crate::position::SinePositionConfig;
+use crate::query_selection::select_references;
 use crate::transformer::Transformer;
 
 /// FairMOT's learnable task weights `s_det`, `s_id` (log-variances).
@@ -55,6 +56,8 @@ pub struct MotDetr {
     pub aux_loss: bool,
     /// Whether the queries' positions carry the sine encoding of their reference points.
     pub reference_positions: bool,
+    /// `d -> 1` objectness of every encoder token, with `query_selection` only.
+    pub objectness: Option<Linear>,
 }
 
 /// Network outputs for a batch.
@@ -70,6 +73,10 @@ pub struct MotDetrOutput {
     pub id_logits: Tensor<3>,
     /// Class and box predictions of the earlier decoder layers (empty without `aux_loss`).
     pub aux: Vec<HeadOutputs>,
+    /// `[B, h * w]` objectness logits of the encoder tokens (with `query_selection`).
+    pub objectness: Option<Tensor<2>>,
+    /// `[h, w]`, the token grid.
+    pub token_grid: [usize; 2],
 }
 
 impl MotDetrConfig {
@@ -123,6 +130,9 @@ impl MotDetrConfig {
             d_model: d,
             aux_loss: self.aux_loss,
             reference_positions: self.reference_positions,
+            objectness: self
+                .query_selection
+                .then(|| LinearConfig::new(d, 1).init(device)),
         }
     }
 }
@@ -166,24 +176,47 @@ impl MotDetr {
         // [1, h*w, d] -> [h*w, d]
         let sine = SinePositionConfig::new(d);
         let pos = sine.tensor(h, w, &device).squeeze_dim::<2>(0);
-        let reference = self.reference.as_ref().map(|r| r.val());
-        let queries = match reference.as_ref().filter(|_| self.reference_positions) {
-            // Each query also carries the sine encoding of its reference point, in the units
-            // of the image tokens' encoding, so the decoder knows where its box starts.
-            Some(r) => {
-                let scale = Tensor::<2>::from_data(
-                    TensorData::new(vec![w as f32, h as f32], [1, 2]),
-                    &device,
-                );
-                // Normalised centre -> 1-based token units: x * w + 0.5.
-                let points = burn::tensor::activation::sigmoid(r.clone()) * scale + 0.5;
-                self.queries.val() + sine.encode(points)
-            }
-            None => self.queries.val(),
+        let b = tokens.dims()[0];
+        let n = self.queries.dims()[0];
+        let memory = self.transformer.encode(tokens, pos.clone());
+        // Normalised centre -> 1-based token units of the sine table: x * w + 0.5.
+        let scale = Tensor::<3>::from_data(
+            TensorData::new(vec![w as f32, h as f32], [1, 1, 2]),
+            &device,
+        );
+        let encode = |r: Tensor<3>| {
+            let [rb, rn, _] = r.dims();
+            let points = burn::tensor::activation::sigmoid(r) * scale.clone() + 0.5;
+            sine.encode(points.reshape([rb * rn, 2]))
+                .reshape([rb, rn, d])
         };
-        let mut layers = self
-            .transformer
-            .forward(tokens, pos, queries, self.aux_loss);
+        let content = self.queries.val().unsqueeze_dim::<3>(0);
+        // reference: [1 or B, N, 2] logits of box centres; queries: [1 or B, N, d].
+        let (reference, queries, objectness) = match &self.objectness {
+            Some(head) => {
+                // [B, S, d] -> [B, S]
+                let scores = head.forward(memory.clone()).squeeze_dim::<2>(2);
+                let reference = select_references(scores.clone(), h, w, n);
+                let queries = content + encode(reference.clone());
+                (Some(reference), queries, Some(scores))
+            }
+            None => {
+                let reference = self
+                    .reference
+                    .as_ref()
+                    .map(|r| r.val().unsqueeze_dim::<3>(0));
+                // Each query also carries the sine encoding of its reference point, in the
+                // units of the image tokens' encoding, so the decoder knows where its box
+                // starts.
+                let queries = match reference.as_ref().filter(|_| self.reference_positions) {
+                    Some(r) => content + encode(r.clone()),
+                    None => content,
+                };
+                (reference, queries, None)
+            }
+        };
+        let queries = queries.expand([b, n, d]);
+        let mut layers = self.transformer.decode(memory, pos, queries, self.aux_loss);
         let hs = layers.pop().expect("at least one decoder layer");
         let aux = layers
             .into_iter()
@@ -198,6 +231,8 @@ impl MotDetr {
             embeddings,
             id_logits,
             aux,
+            objectness,
+            token_grid: [h, w],
         }
     }
 
@@ -330,5 +365,66 @@ mod tests {
         // The switch without reference points is a configuration error naming the field.
         let err = cfg.with_reference_points(false).validate().unwrap_err();
         assert!(err.to_string().contains("reference_positions"), "{err}");
+    }
+
+    #[test]
+    fn query_selection_starts_boxes_at_the_best_tokens_and_trains_the_objectness_head() {
+        let device = Device::flex();
+        let cfg = MotDetrConfig::preset("tiny-2d")
+            .unwrap()
+            .with_num_ids(3)
+            .with_dropout(0.0)
+            .with_query_selection(true);
+        let mut model = cfg.init(&device);
+        let last = model.heads.bbox.layers.last_mut().unwrap();
+        last.weight = Param::from_tensor(last.weight.val().zeros_like());
+        last.bias = last
+            .bias
+            .take()
+            .map(|b| Param::from_tensor(b.val().zeros_like()));
+        let rgb = Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let out = model.forward(rgb, None);
+        let [h, w] = out.token_grid;
+        assert_eq!([h, w], [4, 6], "stride 16");
+        let scores = out.objectness.clone().unwrap();
+        assert_eq!(scores.dims(), [2, h * w]);
+        let scores = crate::loss::matcher::to_f32(scores);
+        let boxes = crate::loss::matcher::to_f32(out.boxes.clone());
+        for img in 0..2 {
+            let s = &scores[img * h * w..(img + 1) * h * w];
+            let mut order: Vec<usize> = (0..h * w).collect();
+            order.sort_by(|&i, &j| s[j].total_cmp(&s[i]).then(i.cmp(&j)));
+            for q in 0..10 {
+                let t = order[q];
+                let bx = &boxes[(img * 10 + q) * 4..][..4];
+                let (cx, cy) = ((t % w) as f32 + 0.5, (t / w) as f32 + 0.5);
+                assert!((bx[0] - cx / w as f32).abs() < 1e-5, "{img} {q}");
+                assert!((bx[1] - cy / h as f32).abs() < 1e-5, "{img} {q}");
+            }
+        }
+        // The dense loss is part of the total and reaches the objectness head.
+        let model = cfg.init(&device.clone().autodiff());
+        let rgb = Tensor::<4>::random(
+            [1, 3, 64, 96],
+            burn::tensor::Distribution::Default,
+            &device.autodiff(),
+        );
+        let out = model.forward(rgb, None);
+        let targets = vec![crate::loss::ImageTargets {
+            boxes: vec![motdetr_geometry::BoxCxcywh::new(0.3, 0.6, 0.1, 0.1)],
+            classes: vec![0],
+            ids: vec![Some(1)],
+        }];
+        let loss = crate::loss::LossConfig::new()
+            .compute(&model, &out, &targets)
+            .unwrap();
+        assert!(loss.parts.objectness > 0.0);
+        let grads = loss.total.backward();
+        let head = model.objectness.as_ref().unwrap();
+        let g = head
+            .weight
+            .grad(&grads)
+            .expect("objectness head gets a gradient");
+        assert!(crate::loss::matcher::to_f32(g).iter().any(|v| *v != 0.0));
     }
 }

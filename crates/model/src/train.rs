@@ -49,6 +49,29 @@ pub struct TrainConfig {
     pub loss: LossConfig,
 }
 
+/// Fills the fields added to [`TrainConfig`] after the first runs were written (see
+/// `config::fill_added_fields` for why), so that older `run.json` files still resume.
+///
+/// | field                      | added      | value for older files |
+/// |----------------------------|------------|-----------------------|
+/// | `loss.objectness_weight`   | 2026-12-15 | 1.0 (unused by them)  |
+pub fn fill_added_train_fields(config: &mut serde_json::Value) {
+    if let Some(loss) = config.get_mut("loss").and_then(|l| l.as_object_mut()) {
+        loss.entry("objectness_weight").or_insert(1.0.into());
+    }
+}
+
+/// `#[serde(deserialize_with)]` for a [`TrainConfig`] inside `run.json`, with
+/// [`fill_added_train_fields`] applied.
+pub fn deserialize_train_filled<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<TrainConfig, D::Error> {
+    use serde::Deserialize;
+    let mut value = serde_json::Value::deserialize(deserializer)?;
+    fill_added_train_fields(&mut value);
+    serde_json::from_value(value).map_err(serde::de::Error::custom)
+}
+
 impl TrainConfig {
     /// Learning rate (non-backbone) at `iteration` (0-based).
     pub fn lr_at(&self, iteration: usize) -> f64 {

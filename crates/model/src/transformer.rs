@@ -112,23 +112,51 @@ impl Transformer {
         queries: Tensor<2>,
         all_layers: bool,
     ) -> Vec<Tensor<3>> {
+        let b = tokens.dims()[0];
+        let [n, d] = queries.dims();
+        let memory = self.encode(tokens, pos.clone());
+        self.decode(
+            memory,
+            pos,
+            queries.unsqueeze_dim::<3>(0).expand([b, n, d]),
+            all_layers,
+        )
+    }
+
+    /// The encoder: `tokens: [B, S, d]`, `pos: [S, d]` -> memory `[B, S, d]` (after the
+    /// final norm).
+    pub fn encode(&self, tokens: Tensor<3>, pos: Tensor<2>) -> Tensor<3> {
         let [b, s, d] = tokens.dims();
-        let n = queries.dims()[0];
         let pos = pos.unsqueeze_dim::<3>(0).expand([b, s, d]);
-        let queries = queries.unsqueeze_dim::<3>(0).expand([b, n, d]);
-        let (memory, mut x, query_pos, pos) = if self.positions_every_layer {
+        if self.positions_every_layer {
             let mut x = tokens;
             for layer in &self.encoder.layers {
                 x = encoder_layer_with_positions(layer, x, pos.clone());
             }
-            let memory = self.encoder_norm.forward(x);
-            (memory, queries.zeros_like(), Some(queries), Some(pos))
+            self.encoder_norm.forward(x)
         } else {
-            let memory = self.encoder_norm.forward(
+            self.encoder_norm.forward(
                 self.encoder
                     .forward(TransformerEncoderInput::new(tokens + pos)),
-            );
-            (memory, queries, None, None)
+            )
+        }
+    }
+
+    /// The decoder: `memory: [B, S, d]`, `pos: [S, d]`, `queries: [B, N, d]` (per image, so
+    /// that they can carry per-image positions) -> the outputs of [`Self::forward`].
+    pub fn decode(
+        &self,
+        memory: Tensor<3>,
+        pos: Tensor<2>,
+        queries: Tensor<3>,
+        all_layers: bool,
+    ) -> Vec<Tensor<3>> {
+        let [b, s, d] = memory.dims();
+        let (mut x, query_pos, pos) = if self.positions_every_layer {
+            let pos = pos.unsqueeze_dim::<3>(0).expand([b, s, d]);
+            (queries.zeros_like(), Some(queries), Some(pos))
+        } else {
+            (queries, None, None)
         };
         let mut outputs = Vec::new();
         let last = self.decoder.len().saturating_sub(1);

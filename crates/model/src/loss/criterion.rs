@@ -11,6 +11,9 @@
 //! L_total = 0.5 * (exp(-s_det) * L_det + exp(-s_id) * L_id + s_det + s_id)
 //! ```
 //!
+//! With query selection, `L_det` also holds `w_obj * L_obj`, the dense objectness loss of
+//! the encoder tokens (`objectness.rs`).
+//!
 //! `num_boxes` is the batch's ground-truth count, at least 1. Weights default to the
 //! reference code's: CE 1, L1 5, GIoU 2, matcher costs 1/1/1. The uncertainty form is
 //! FairMOT's (the paper prints `exp(+w)`, a typo per the reference code).
@@ -43,6 +46,9 @@ pub struct LossConfig {
     /// none; DETR uses 0.1).
     #[config(default = 1.0)]
     pub background_weight: f64,
+    /// Weight of the dense objectness loss in `L_det` (query selection only).
+    #[config(default = 1.0)]
+    pub objectness_weight: f64,
 }
 
 /// Scalar values of the loss terms, for logging (last decoder layer for ce / l1 / giou).
@@ -54,6 +60,9 @@ pub struct LossParts {
     pub l1: f64,
     pub giou: f64,
     pub id: f64,
+    /// Dense objectness loss (0 without query selection; absent in older logs).
+    #[serde(default)]
+    pub objectness: f64,
     pub s_det: f64,
     pub s_id: f64,
 }
@@ -112,6 +121,17 @@ impl LossConfig {
             det =
                 det + weigh(&self.detection_terms(&aux.logits, &aux.boxes, targets, num_boxes)?);
         }
+        let objectness = out.objectness.as_ref().map(|logits| {
+            let [h, w] = out.token_grid;
+            super::objectness::focal_loss(
+                logits.clone(),
+                super::objectness::centre_targets(targets, h, w),
+                num_boxes,
+            )
+        });
+        if let Some(o) = &objectness {
+            det = det + o.clone() * self.objectness_weight;
+        }
         let id = self.id_loss(out, targets, &last.matches);
 
         let s_det = model.uncertainty.s_det.val();
@@ -128,6 +148,7 @@ impl LossConfig {
             l1: scalar(&last.l1),
             giou: scalar(&last.giou),
             id: scalar(&id),
+            objectness: objectness.as_ref().map_or(0.0, scalar),
             s_det: scalar(&s_det),
             s_id: scalar(&s_id),
         };

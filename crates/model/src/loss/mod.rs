@@ -4,6 +4,7 @@
 pub mod box_ops;
 pub mod criterion;
 pub mod matcher;
+pub mod objectness;
 pub mod targets;
 
 pub use criterion::{LossConfig, LossOutput, LossParts};
