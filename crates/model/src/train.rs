@@ -359,6 +359,24 @@ mod tests {
     }
 
     #[test]
+    fn older_train_configs_load_with_the_added_fields_filled() {
+        let mut v = serde_json::to_value(TrainConfig::new().with_lr(3e-4)).unwrap();
+        v["loss"]
+            .as_object_mut()
+            .unwrap()
+            .remove("objectness_weight");
+        assert!(serde_json::from_value::<TrainConfig>(v.clone()).is_err());
+        #[derive(serde::Deserialize)]
+        struct Outer {
+            #[serde(deserialize_with = "deserialize_train_filled")]
+            train: TrainConfig,
+        }
+        let outer: Outer = serde_json::from_value(serde_json::json!({ "train": v })).unwrap();
+        assert_eq!(outer.train.lr, 3e-4);
+        assert_eq!(outer.train.loss.objectness_weight, 1.0);
+    }
+
+    #[test]
     fn schedule_steps_down() {
         let t = TrainConfig::new();
         assert_eq!(t.lr_at(0), 1e-4);
