@@ -83,7 +83,25 @@ impl MotDetrConfig {
     /// Builds the network with Kaiming-initialised backbones (no pre-trained weights; see
     /// [`crate::import`] for ImageNet weights). Call [`MotDetrConfig::validate`] first for a
     /// readable error instead of a Burn panic on inconsistent sizes.
+    ///
+    /// The weights are drawn here, from the device's RNG in the module's field order. Burn's
+    /// initialisers are lazy (a parameter is drawn at its first use), which would make the
+    /// weights depend on the order in which a forward pass first touches them and on
+    /// whatever reseeded the RNG before it (the training loop reseeds before every step), so
+    /// an unrelated change to `forward` would change a seed's initial network.
     pub fn init(&self, device: &Device) -> MotDetr {
+        let model = self.init_lazy(device);
+        struct Draw;
+        impl burn::module::ModuleVisitor for Draw {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                let _ = param.val();
+            }
+        }
+        model.visit(&mut Draw);
+        model
+    }
+
+    fn init_lazy(&self, device: &Device) -> MotDetr {
         let c = self.fusion_channels;
         let feat = self.backbone.out_channels();
         let proj = |out: usize| {
@@ -426,5 +444,33 @@ mod tests {
             .grad(&grads)
             .expect("objectness head gets a gradient");
         assert!(crate::loss::matcher::to_f32(g).iter().any(|v| *v != 0.0));
+    }
+
+    #[test]
+    fn initial_weights_follow_the_seed_not_the_first_forward() {
+        let device = Device::flex();
+        let cfg = MotDetrConfig::preset("tiny-2d").unwrap().with_num_ids(3);
+        let flat = |m: &MotDetr| {
+            struct Flat(Vec<f32>);
+            impl burn::module::ModuleVisitor for Flat {
+                fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+                    self.0.extend(crate::loss::matcher::to_f32(p.val()));
+                }
+            }
+            let mut f = Flat(Vec::new());
+            m.visit(&mut f);
+            f.0
+        };
+        device.seed(7);
+        let a = cfg.init(&device);
+        // Reseeding and a forward pass after init must not change the weights.
+        device.seed(8);
+        let _ = a.forward(Tensor::<4>::zeros([1, 3, 32, 32], &device), None);
+        let a = flat(&a);
+        device.seed(7);
+        let b = flat(&cfg.init(&device));
+        assert_eq!(a, b);
+        device.seed(9);
+        assert_ne!(a, flat(&cfg.init(&device)), "the seed changes the weights");
     }
 }
