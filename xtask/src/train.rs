@@ -291,13 +291,17 @@ struct Progress {
 /// too noisy to read) and validation mAP@0.5 per epoch.
 fn loss_plot(path: &Path, state: &FitState) -> anyhow::Result<()> {
     const WINDOW: usize = 20;
-    let parts: [(&str, fn(&motdetr_model::LossParts) -> f64); 5] = [
+    let mut parts: Vec<(&str, fn(&motdetr_model::LossParts) -> f64)> = vec![
         ("total", |l| l.total),
         ("ce", |l| l.ce),
         ("l1", |l| l.l1),
         ("giou", |l| l.giou),
         ("id", |l| l.id),
     ];
+    // Only runs with query selection have the dense objectness loss.
+    if state.steps.iter().any(|s| s.loss.objectness > 0.0) {
+        parts.push(("objectness", |l| l.objectness));
+    }
     // x in epochs (fractional within an epoch), the axis the mAP panel shares.
     let mut per_epoch = std::collections::BTreeMap::<usize, (usize, usize)>::new();
     for s in &state.steps {
