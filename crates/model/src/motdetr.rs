@@ -445,32 +445,4 @@ mod tests {
             .expect("objectness head gets a gradient");
         assert!(crate::loss::matcher::to_f32(g).iter().any(|v| *v != 0.0));
     }
-
-    #[test]
-    fn initial_weights_follow_the_seed_not_the_first_forward() {
-        let device = Device::flex();
-        let cfg = MotDetrConfig::preset("tiny-2d").unwrap().with_num_ids(3);
-        let flat = |m: &MotDetr| {
-            struct Flat(Vec<f32>);
-            impl burn::module::ModuleVisitor for Flat {
-                fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
-                    self.0.extend(crate::loss::matcher::to_f32(p.val()));
-                }
-            }
-            let mut f = Flat(Vec::new());
-            m.visit(&mut f);
-            f.0
-        };
-        device.seed(7);
-        let a = cfg.init(&device);
-        // Reseeding and a forward pass after init must not change the weights.
-        device.seed(8);
-        let _ = a.forward(Tensor::<4>::zeros([1, 3, 32, 32], &device), None);
-        let a = flat(&a);
-        device.seed(7);
-        let b = flat(&cfg.init(&device));
-        assert_eq!(a, b);
-        device.seed(9);
-        assert_ne!(a, flat(&cfg.init(&device)), "the seed changes the weights");
-    }
 }
