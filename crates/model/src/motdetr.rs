@@ -292,6 +292,16 @@ mod tests {
         }
     }
 
+    /// Zeroes the box MLP's last layer: every raw box output is 0 plus the reference offset.
+    fn zero_box_offsets(model: &mut MotDetr) {
+        let last = model.heads.bbox.layers.last_mut().unwrap();
+        last.weight = Param::from_tensor(last.weight.val().zeros_like());
+        last.bias = last
+            .bias
+            .take()
+            .map(|b| Param::from_tensor(b.val().zeros_like()));
+    }
+
     #[test]
     fn reference_points_are_the_box_centres_when_the_offsets_are_zero() {
         let device = Device::flex();
@@ -301,13 +311,7 @@ mod tests {
             .with_aux_loss(true)
             .with_reference_points(true);
         let mut model = cfg.init(&device);
-        // Zero the box MLP's last layer: every raw output is 0 plus the reference offset.
-        let last = model.heads.bbox.layers.last_mut().unwrap();
-        last.weight = Param::from_tensor(last.weight.val().zeros_like());
-        last.bias = last
-            .bias
-            .take()
-            .map(|b| Param::from_tensor(b.val().zeros_like()));
+        zero_box_offsets(&mut model);
         let reference: Vec<f32> = model
             .reference
             .as_ref()
@@ -394,12 +398,7 @@ mod tests {
             .with_dropout(0.0)
             .with_query_selection(true);
         let mut model = cfg.init(&device);
-        let last = model.heads.bbox.layers.last_mut().unwrap();
-        last.weight = Param::from_tensor(last.weight.val().zeros_like());
-        last.bias = last
-            .bias
-            .take()
-            .map(|b| Param::from_tensor(b.val().zeros_like()));
+        zero_box_offsets(&mut model);
         let rgb = Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
         let out = model.forward(rgb, None);
         let [h, w] = out.token_grid;
