@@ -43,6 +43,9 @@ pub struct Args {
     /// Overlay PNGs written (the first frames of the sequence).
     #[arg(long, default_value_t = 12)]
     pub overlays: usize,
+    /// Detections scoring below this are dropped before tracking (as `eval --min-score`).
+    #[arg(long, default_value_t = 0.0)]
+    pub min_score: f64,
 }
 
 fn workspace_root() -> PathBuf {
@@ -124,6 +127,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out: eval_out.clone(),
         pose_noise: vec![],
         match_radius: 0.05,
+        min_score: args.min_score,
     };
     let report = eval::evaluate(&options, &sets)?;
     eval::print_summary(&report);
@@ -146,7 +150,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .first()
         .and_then(|r| r.sequences.first())
         .context("no sequence was drawn")?;
-    let frames = eval::frames::sequence_frames(&dataset, seq, &sets, None)?;
+    let kept: Vec<_> = sets
+        .iter()
+        .map(|s| s.with_min_score(args.min_score))
+        .collect();
+    let frames = eval::frames::sequence_frames(&dataset, seq, &kept, None)?;
     let mut tracker = TrackerKind::MotDetr.build_default();
     let mut rows = Vec::new();
     for (f, dets) in frames[0].iter().enumerate() {

@@ -475,3 +475,65 @@ fn bad_detection_files_exit_2_naming_the_file() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("synthetic-random"));
 }
+
+/// `--min-score` drops low-scoring detections before every method tracks: the perfect set
+/// plus one low-scoring false positive per view has false positives (DetA below 1) without
+/// it and none with it; a score outside [0, 1) is refused.
+#[test]
+fn min_score_drops_low_scoring_detections_for_every_method() {
+    let data = robot_data();
+    let dir = tmp("min-score");
+    let mut noisy = gt_detections(data, "gt", "3d", 1000, true);
+    for dets in noisy["views"].as_object_mut().unwrap().values_mut() {
+        // Far from every tomato (top-left corner), with a fresh embedding and no position
+        // near the plant: a false positive for every method.
+        let mut junk = vec![0.0f32; 1000];
+        junk[999] = 1.0;
+        dets.as_array_mut().unwrap().push(json!({
+            "bbox": [0.0, 0.0, 6.0, 6.0],
+            "score": 0.2,
+            "embedding": junk,
+            "position": [5.0, 5.0, 5.0],
+        }));
+    }
+    let path = dir.join("noisy.json");
+    write_json(&path, &noisy);
+    let dets = path.to_str().unwrap();
+    let combined = |out: &Path, name: &str| -> Value {
+        method(&read_json(&out.join("real-sort-r1/metrics.json")), name)["combined"].clone()
+    };
+    let kept_all = dir.join("all");
+    ok(&xtask(&eval_args(dets, data, "real-sort", &kept_all, &[])));
+    let filtered = dir.join("filtered");
+    ok(&xtask(&eval_args(
+        dets,
+        data,
+        "real-sort",
+        &filtered,
+        &["--min-score", "0.5"],
+    )));
+    for name in ["MOT-DETR-3D (gt)", "SORT (gt)", "3D position (gt)"] {
+        let (all, kept) = (combined(&kept_all, name), combined(&filtered, name));
+        assert!(all["DetA"].as_f64().unwrap() < 0.99, "{name}: {all}");
+        assert!(all["CLR_FP"].as_f64().unwrap() > 0.0, "{name}: {all}");
+        assert!(kept["DetA"].as_f64().unwrap() > 0.999, "{name}: {kept}");
+        assert_eq!(kept["CLR_FP"].as_f64(), Some(0.0), "{name}: {kept}");
+    }
+    let eval_json = read_json(&filtered.join("eval.json"));
+    assert_eq!(eval_json["options"]["min_score"], 0.5, "{eval_json}");
+
+    for bad in ["1.5", "-0.1", "NaN"] {
+        let out = xtask(&eval_args(
+            dets,
+            data,
+            "real-sort",
+            &dir.join("bad"),
+            &[&format!("--min-score={bad}")],
+        ));
+        assert_eq!(out.status.code(), Some(2), "{bad}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("--min-score"),
+            "{bad}"
+        );
+    }
+}

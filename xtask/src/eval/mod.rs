@@ -98,6 +98,11 @@ pub struct Args {
     /// Largest distance (m) at which a map object can match a true tomato centre.
     #[arg(long, default_value_t = 0.05)]
     pub match_radius: f64,
+    /// Drop detections scoring below this before tracking, for every method alike. 0 (the
+    /// default) keeps every query whose top class is not background, the paper's rule; a
+    /// half-trained detector needs more (choose it on views that are not the test plants).
+    #[arg(long, default_value_t = 0.0)]
+    pub min_score: f64,
 }
 
 /// Everything [`evaluate`] needs besides the detections.
@@ -114,6 +119,8 @@ pub struct EvalOptions {
     pub out: PathBuf,
     pub pose_noise: Vec<f64>,
     pub match_radius: f64,
+    /// Detections scoring below this are dropped before tracking (`--min-score`).
+    pub min_score: f64,
 }
 
 impl EvalOptions {
@@ -127,6 +134,7 @@ impl EvalOptions {
             out: args.out.clone(),
             pose_noise: args.pose_noise.clone(),
             match_radius: args.match_radius,
+            min_score: args.min_score,
         }
     }
 }
@@ -233,6 +241,23 @@ pub fn evaluate_with(
     noisy_sets: &[(f64, Vec<ViewDetections>)],
 ) -> anyhow::Result<EvalReport> {
     check_options(options)?;
+    let (kept, kept_noisy);
+    let (detection_sets, noisy_sets) = if options.min_score > 0.0 {
+        kept = detection_sets
+            .iter()
+            .map(|s| s.with_min_score(options.min_score))
+            .collect::<Vec<_>>();
+        kept_noisy = noisy_sets
+            .iter()
+            .map(|(t, sets)| {
+                let sets = sets.iter().map(|s| s.with_min_score(options.min_score));
+                (*t, sets.collect::<Vec<_>>())
+            })
+            .collect::<Vec<_>>();
+        (kept.as_slice(), kept_noisy.as_slice())
+    } else {
+        (detection_sets, noisy_sets)
+    };
     let methods = methods::methods(detection_sets)?;
     let dataset = Dataset::open(&options.data)
         .with_context(|| format!("opening dataset {}", options.data.display()))?;
@@ -342,6 +367,12 @@ fn check_options(options: &EvalOptions) -> anyhow::Result<()> {
         bail!(
             "--match-radius {} must be finite and > 0",
             options.match_radius
+        );
+    }
+    if !(options.min_score.is_finite() && (0.0..1.0).contains(&options.min_score)) {
+        bail!(
+            "--min-score {} must be in [0, 1) (scores are class probabilities)",
+            options.min_score
         );
     }
     for &t in &options.pose_noise {

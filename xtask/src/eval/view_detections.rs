@@ -78,6 +78,16 @@ pub struct ViewDetections {
 }
 
 impl ViewDetections {
+    /// The same file without the detections scoring below `min_score` (the eval's
+    /// `--min-score`); 0 keeps every detection.
+    pub fn with_min_score(&self, min_score: f64) -> Self {
+        let mut out = self.clone();
+        for dets in out.views.values_mut() {
+            dets.retain(|d| d.score >= min_score);
+        }
+        out
+    }
+
     /// Reads and validates `path`; errors name the file.
     pub fn read(path: &Path) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(path)
