@@ -13,6 +13,7 @@ mod cocoeval;
 mod demo;
 mod eval;
 mod generate;
+mod gt_detections;
 mod metrics;
 #[cfg_attr(not(feature = "model"), allow(dead_code))] // the demo draws overlays
 mod overlay;
@@ -51,6 +52,8 @@ enum Command {
     Track(track::Args),
     /// The paper's tracking experiments and pose-noise study from per-view detections.
     Eval(eval::Args),
+    /// A detections file made from a dataset's ground truth (the oracle detector).
+    GtDetections(gt_detections::Args),
     /// Parameter counts of a model preset (CNN / transformer / total).
     #[cfg(feature = "model")]
     Params(params::Args),
@@ -76,6 +79,7 @@ fn main() {
         Command::Sequences(a) => sequences::run(a),
         Command::Track(a) => track::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::GtDetections(a) => gt_detections::run(a),
         #[cfg(feature = "model")]
         Command::Params(a) => params::run(a),
         #[cfg(feature = "model")]

@@ -537,3 +537,51 @@ fn min_score_drops_low_scoring_detections_for_every_method() {
         );
     }
 }
+
+/// `gt-detections` writes the oracle detector's file: evaluated, MOT-DETR's row (perfect
+/// boxes and one-hot identities) scores 1 and its map sits on the true centres; the
+/// baselines' rows are perfect in detection. A missing dataset exits 2 naming it.
+#[test]
+fn gt_detections_are_the_perfect_detector() {
+    let data = robot_data();
+    let dir = tmp("gt-detections");
+    let file = dir.join("gt.json");
+    ok(&xtask(&[
+        "gt-detections",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        file.to_str().unwrap(),
+        "--label",
+        "oracle",
+    ]));
+    let out = dir.join("out");
+    ok(&xtask(&eval_args(
+        file.to_str().unwrap(),
+        data,
+        "real-random",
+        &out,
+        &[],
+    )));
+    let metrics = read_json(&out.join("real-random-r1/metrics.json"));
+    let m = method(&metrics, "MOT-DETR-3D (oracle)");
+    for key in ["HOTA", "DetA", "AssA", "MOTA"] {
+        assert!(m["combined"][key].as_f64().unwrap() > 0.999, "{key}: {m}");
+    }
+    assert!(m["map"]["mean_error_m"].as_f64().unwrap() < 1e-6);
+    for name in ["SORT (oracle)", "3D position (oracle)", "Hybrid (oracle)"] {
+        let c = &method(&metrics, name)["combined"];
+        assert!(c["DetA"].as_f64().unwrap() > 0.99, "{name}: {c}");
+    }
+
+    let missing = dir.join("no-such-dataset");
+    let run = xtask(&[
+        "gt-detections",
+        "--data",
+        missing.to_str().unwrap(),
+        "--out",
+        dir.join("x.json").to_str().unwrap(),
+    ]);
+    assert_eq!(run.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("no-such-dataset"));
+}

@@ -103,7 +103,6 @@ impl ViewDetections {
     /// Validates, then writes `path` atomically (a temporary file renamed into place, parent
     /// folders created), so a reader never sees half a file and an interrupted run leaves
     /// the old one.
-    #[allow(dead_code)] // the writer is for `detect.rs` (the --model path) and the tests
     pub fn write(&self, path: &Path) -> anyhow::Result<()> {
         self.validate()
             .with_context(|| format!("refusing to write {}", path.display()))?;
