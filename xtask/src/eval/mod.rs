@@ -225,6 +225,7 @@ pub fn print_summary(report: &EvalReport) {
 /// table row per set, plus the baselines on the first 3D set) and writes everything under
 /// `options.out` (see the module docs). Pose noise moves the detections' 3D positions
 /// (`noise.rs`); [`evaluate_with`] takes detections made from noisy inputs instead.
+#[cfg_attr(not(feature = "model"), allow(dead_code))] // the demo's entry point
 pub fn evaluate(
     options: &EvalOptions,
     detection_sets: &[ViewDetections],
