@@ -18,7 +18,7 @@ use motdetr_data::Dataset;
 use motdetr_data::sequences::{Experiment, SequenceOptions, build_sequences};
 use motdetr_geometry::BoxXywh;
 use motdetr_model::{Backend, TrainedModel};
-use motdetr_track::{ColouredPoint, PlyOptions, TrackerKind, write_outputs};
+use motdetr_track::{ColouredPoint, PlyOptions, Tracker, write_outputs};
 
 use crate::eval::{self, EvalOptions, ExperimentChoice};
 use crate::overlay::{OverlayBox, write_overlay_png};
@@ -46,6 +46,9 @@ pub struct Args {
     /// Detections scoring below this are dropped before tracking (as `eval --min-score`).
     #[arg(long, default_value_t = 0.0)]
     pub min_score: f64,
+    /// Cosine gate of MOT-DETR's and the Hybrid tracker's association (as `eval --cosine-gate`).
+    #[arg(long, default_value_t = motdetr_track::COSINE_GATE)]
+    pub cosine_gate: f64,
 }
 
 fn workspace_root() -> PathBuf {
@@ -128,6 +131,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         pose_noise: vec![],
         match_radius: 0.05,
         min_score: args.min_score,
+        cosine_gate: args.cosine_gate,
     };
     let report = eval::evaluate(&options, &sets)?;
     eval::print_summary(&report);
@@ -155,7 +159,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .map(|s| s.with_min_score(args.min_score))
         .collect();
     let frames = eval::frames::sequence_frames(&dataset, seq, &kept, None)?;
-    let mut tracker = TrackerKind::MotDetr.build_default();
+    let mut tracker = motdetr_track::MotDetrTracker::new(motdetr_track::MotDetrConfig {
+        cosine_gate: args.cosine_gate,
+        ..Default::default()
+    })?;
     let mut rows = Vec::new();
     for (f, dets) in frames[0].iter().enumerate() {
         let frame = f as u32 + 1;

@@ -585,3 +585,55 @@ fn gt_detections_are_the_perfect_detector() {
     assert_eq!(run.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&run.stderr).contains("no-such-dataset"));
 }
+
+/// `--cosine-gate`: embeddings whose identities lie at cosine distance 0.5 from each other
+/// pass the paper's 0.8 gate, so new tomatoes take over the tracks of unseen ones (AssA
+/// below 1); a gate of 0.3 separates them (AssA 1). The position-only rows do not change.
+/// A gate that is not > 0 is refused.
+#[test]
+fn cosine_gate_decides_whether_similar_identities_merge() {
+    let data = robot_data();
+    let dir = tmp("cosine-gate");
+    let mut set = gt_detections(data, "gt", "3d", 1000, true);
+    for dets in set["views"].as_object_mut().unwrap().values_mut() {
+        for d in dets.as_array_mut().unwrap() {
+            // [1, one-hot]: cosine 1/2 between two identities, distance 0.5.
+            let mut e = vec![json!(1.0)];
+            e.extend(d["embedding"].as_array().unwrap().iter().cloned());
+            d["embedding"] = Value::Array(e);
+        }
+    }
+    let path = dir.join("similar.json");
+    write_json(&path, &set);
+    let dets = path.to_str().unwrap();
+    let run = |gate: &str| -> Value {
+        let out = dir.join(format!("gate-{gate}"));
+        ok(&xtask(&eval_args(
+            dets,
+            data,
+            "real-random",
+            &out,
+            &["--cosine-gate", gate],
+        )));
+        read_json(&out.join("real-random-r1/metrics.json"))
+    };
+    let (wide, tight) = (run("0.8"), run("0.3"));
+    let assa = |m: &Value, name: &str| method(m, name)["combined"]["AssA"].as_f64().unwrap();
+    assert!(assa(&wide, "MOT-DETR-3D (gt)") < 0.99, "{wide}");
+    assert!(assa(&tight, "MOT-DETR-3D (gt)") > 0.999, "{tight}");
+    assert_eq!(assa(&wide, "SORT (gt)"), assa(&tight, "SORT (gt)"));
+    assert_eq!(
+        assa(&wide, "3D position (gt)"),
+        assa(&tight, "3D position (gt)")
+    );
+
+    let out = xtask(&eval_args(
+        dets,
+        data,
+        "real-random",
+        &dir.join("bad"),
+        &["--cosine-gate", "0"],
+    ));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--cosine-gate"));
+}

@@ -65,7 +65,9 @@ pub mod sort;
 pub mod track;
 pub mod tracker;
 
-pub use association::{AppearanceCost, HybridCost, PositionCost, PositionNormalisation};
+pub use association::{
+    AppearanceCost, CHI2_3D_95, COSINE_GATE, HybridCost, PositionCost, PositionNormalisation,
+};
 pub use detection::Detection;
 pub use detections_file::{DetectionSequence, DetectionsFileError, FrameDetections};
 pub use error::{ConfigError, TrackError};

@@ -15,10 +15,12 @@
 
 use super::view_detections::{Input, ViewDetections};
 use motdetr_data::sequences::sanitise_name;
-use motdetr_track::{Tracker, TrackerKind};
+use motdetr_track::{
+    COSINE_GATE, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Tracker, TrackerKind,
+};
 
 /// One row of the tables.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Method {
     /// Row name, e.g. `MOT-DETR-3D (tiny-3d)`.
     pub name: String,
@@ -27,12 +29,27 @@ pub struct Method {
     pub tracker: TrackerKind,
     /// Index of the detections file it runs on.
     pub detections: usize,
+    /// Largest admissible cosine distance of the trackers that use appearance (MOT-DETR,
+    /// Hybrid); the paper's 0.8 unless `eval --cosine-gate` says otherwise.
+    pub cosine_gate: f64,
 }
 
 impl Method {
-    /// A fresh tracker with the track crate's defaults (one per sequence).
-    pub fn build_tracker(&self) -> Box<dyn Tracker> {
-        self.tracker.build_default()
+    /// A fresh tracker (one per sequence): the track crate's defaults, with this row's
+    /// cosine gate. Errors on an invalid gate.
+    pub fn build_tracker(&self) -> anyhow::Result<Box<dyn Tracker>> {
+        let cosine_gate = self.cosine_gate;
+        Ok(match self.tracker {
+            TrackerKind::MotDetr => Box::new(MotDetrTracker::new(MotDetrConfig {
+                cosine_gate,
+                ..MotDetrConfig::default()
+            })?),
+            TrackerKind::Hybrid => Box::new(HybridTracker::new(HybridConfig {
+                cosine_gate,
+                ..HybridConfig::default()
+            })?),
+            TrackerKind::Sort | TrackerKind::Position3d => self.tracker.build_default(),
+        })
     }
 }
 
@@ -59,6 +76,7 @@ pub fn methods(sets: &[ViewDetections]) -> anyhow::Result<Vec<Method>> {
             slug: slug(&format!("motdetr-{variant}-{}", s.model)),
             tracker: TrackerKind::MotDetr,
             detections: i,
+            cosine_gate: COSINE_GATE,
         });
     }
     if let Some(i) = sets.iter().position(|s| s.input == Input::ThreeD) {
@@ -73,6 +91,7 @@ pub fn methods(sets: &[ViewDetections]) -> anyhow::Result<Vec<Method>> {
                 slug: slug(&format!("{prefix}-{model}")),
                 tracker,
                 detections: i,
+                cosine_gate: COSINE_GATE,
             });
         }
     }

@@ -103,6 +103,12 @@ pub struct Args {
     /// half-trained detector needs more (choose it on views that are not the test plants).
     #[arg(long, default_value_t = 0.0)]
     pub min_score: f64,
+    /// Largest cosine distance at which MOT-DETR's and the Hybrid tracker's association
+    /// admits a pair (the paper's 0.8 by default). Embeddings that separate identities
+    /// less well than the paper's need a tighter gate, or new tomatoes take over the
+    /// tracks of unseen ones (choose it on views that are not the test plants).
+    #[arg(long, default_value_t = motdetr_track::COSINE_GATE)]
+    pub cosine_gate: f64,
 }
 
 /// Everything [`evaluate`] needs besides the detections.
@@ -121,6 +127,8 @@ pub struct EvalOptions {
     pub match_radius: f64,
     /// Detections scoring below this are dropped before tracking (`--min-score`).
     pub min_score: f64,
+    /// Cosine gate of the appearance trackers (`--cosine-gate`).
+    pub cosine_gate: f64,
 }
 
 impl EvalOptions {
@@ -135,6 +143,7 @@ impl EvalOptions {
             pose_noise: args.pose_noise.clone(),
             match_radius: args.match_radius,
             min_score: args.min_score,
+            cosine_gate: args.cosine_gate,
         }
     }
 }
@@ -259,7 +268,10 @@ pub fn evaluate_with(
     } else {
         (detection_sets, noisy_sets)
     };
-    let methods = methods::methods(detection_sets)?;
+    let mut methods = methods::methods(detection_sets)?;
+    for m in &mut methods {
+        m.cosine_gate = options.cosine_gate;
+    }
     let dataset = Dataset::open(&options.data)
         .with_context(|| format!("opening dataset {}", options.data.display()))?;
     let experiments = selected_experiments(&dataset, options.experiment)?;
@@ -374,6 +386,12 @@ fn check_options(options: &EvalOptions) -> anyhow::Result<()> {
         bail!(
             "--min-score {} must be in [0, 1) (scores are class probabilities)",
             options.min_score
+        );
+    }
+    if !(options.cosine_gate.is_finite() && options.cosine_gate > 0.0) {
+        bail!(
+            "--cosine-gate {} must be finite and > 0 (cosine distances lie in [0, 2])",
+            options.cosine_gate
         );
     }
     for &t in &options.pose_noise {

@@ -192,7 +192,7 @@ fn track(
     method: &Method,
     frames: &SequenceFrames,
 ) -> anyhow::Result<(Vec<MotRow>, Vec<Vector3<f64>>)> {
-    let mut tracker = method.build_tracker();
+    let mut tracker = method.build_tracker()?;
     let mut rows = Vec::new();
     for (f, detections) in frames[method.detections].iter().enumerate() {
         let frame = f as u32 + 1;
