@@ -11,6 +11,7 @@ mod bench_render;
 mod cocoeval;
 #[cfg(feature = "model")]
 mod demo;
+mod embedding_check;
 mod eval;
 mod generate;
 mod gt_detections;
@@ -54,6 +55,8 @@ enum Command {
     Eval(eval::Args),
     /// A detections file made from a dataset's ground truth (the oracle detector).
     GtDetections(gt_detections::Args),
+    /// How well a detections file's embeddings separate identities, per cosine gate.
+    EmbeddingCheck(embedding_check::Args),
     /// Parameter counts of a model preset (CNN / transformer / total).
     #[cfg(feature = "model")]
     Params(params::Args),
@@ -80,6 +83,7 @@ fn main() {
         Command::Track(a) => track::run(a),
         Command::Eval(a) => eval::run(a),
         Command::GtDetections(a) => gt_detections::run(a),
+        Command::EmbeddingCheck(a) => embedding_check::run(a),
         #[cfg(feature = "model")]
         Command::Params(a) => params::run(a),
         #[cfg(feature = "model")]

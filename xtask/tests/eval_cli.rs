@@ -637,3 +637,70 @@ fn cosine_gate_decides_whether_similar_identities_merge() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--cosine-gate"));
 }
+
+/// `embedding-check` on ground-truth detections: one-hot identities are at distance ~0
+/// (same) and 1 (different); with a shared component the different pairs move to 0.5, so
+/// the 0.8 gate admits them all and 0.3 none. A view the dataset lacks exits 2.
+#[test]
+fn embedding_check_measures_same_and_different_pairs_per_gate() {
+    let data = robot_data();
+    let dir = tmp("embedding-check");
+    let check = |set: &Value, name: &str| -> Value {
+        let path = dir.join(name);
+        write_json(&path, set);
+        let out = xtask(&[
+            "embedding-check",
+            "--detections",
+            path.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--gates",
+            "0.3,0.8",
+            "--json",
+        ]);
+        ok(&out);
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let distinct = gt_detections(data, "gt", "3d", 1000, true);
+    let r = check(&distinct, "distinct.json");
+    assert!(r["same_pairs"].as_u64().unwrap() > 0 && r["different_pairs"].as_u64().unwrap() > 0);
+    assert_eq!(r["matched"], r["detections"], "{r}");
+    assert!(r["same_quartiles"][2].as_f64().unwrap() < 0.01, "{r}");
+    assert!(
+        (r["different_quartiles"][1].as_f64().unwrap() - 1.0).abs() < 0.01,
+        "{r}"
+    );
+    assert_eq!(r["gates"][1], json!([0.8, 1.0, 0.0]), "{r}");
+
+    let mut similar = distinct.clone();
+    for dets in similar["views"].as_object_mut().unwrap().values_mut() {
+        for d in dets.as_array_mut().unwrap() {
+            let mut e = vec![json!(1.0)];
+            e.extend(d["embedding"].as_array().unwrap().iter().cloned());
+            d["embedding"] = Value::Array(e);
+        }
+    }
+    let r = check(&similar, "similar.json");
+    assert!(
+        (r["different_quartiles"][1].as_f64().unwrap() - 0.5).abs() < 0.01,
+        "{r}"
+    );
+    assert_eq!(r["gates"], json!([[0.3, 1.0, 0.0], [0.8, 1.0, 1.0]]), "{r}");
+
+    let mut foreign = distinct.clone();
+    foreign["views"]
+        .as_object_mut()
+        .unwrap()
+        .insert("no_such_view".into(), json!([]));
+    let path = dir.join("foreign.json");
+    write_json(&path, &foreign);
+    let out = xtask(&[
+        "embedding-check",
+        "--detections",
+        path.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no_such_view"));
+}
