@@ -43,11 +43,14 @@ pub struct Args {
     /// Overlay PNGs written (the first frames of the sequence).
     #[arg(long, default_value_t = 12)]
     pub overlays: usize,
-    /// Detections scoring below this are dropped before tracking (as `eval --min-score`).
-    #[arg(long, default_value_t = 0.0)]
+    /// Detections scoring below this are dropped before tracking (as `eval --min-score`;
+    /// 0 is the paper's rule). The default is the recipe's choice on its tuning plants for
+    /// the half-trained shipped checkpoint (docs/RESULTS.md, session 6).
+    #[arg(long, default_value_t = 0.9)]
     pub min_score: f64,
-    /// Cosine gate of MOT-DETR's and the Hybrid tracker's association (as `eval --cosine-gate`).
-    #[arg(long, default_value_t = motdetr_track::COSINE_GATE)]
+    /// Cosine gate of MOT-DETR's and the Hybrid tracker's association (as `eval
+    /// --cosine-gate`; the paper's is 0.8). Default: chosen like --min-score.
+    #[arg(long, default_value_t = 0.1)]
     pub cosine_gate: f64,
 }
 
@@ -92,6 +95,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if model.is_3d() { "RGB + XYZ" } else { "RGB" },
         model_dir.display(),
         args.views
+    );
+    println!(
+        "demo: tracking detections scoring >= {} with cosine gate {} (the paper: 0 and 0.8; \
+         --min-score / --cosine-gate)",
+        args.min_score, args.cosine_gate
     );
 
     if args.out.exists() {
