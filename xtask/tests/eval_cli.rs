@@ -586,6 +586,20 @@ fn gt_detections_are_the_perfect_detector() {
     assert!(String::from_utf8_lossy(&run.stderr).contains("no-such-dataset"));
 }
 
+/// The same detections with a 1 prepended to every (one-hot) embedding: two identities are
+/// then at cosine 1/2, distance 0.5, instead of 1.
+fn with_shared_component(set: &Value) -> Value {
+    let mut out = set.clone();
+    for dets in out["views"].as_object_mut().unwrap().values_mut() {
+        for d in dets.as_array_mut().unwrap() {
+            let mut e = vec![json!(1.0)];
+            e.extend(d["embedding"].as_array().unwrap().iter().cloned());
+            d["embedding"] = Value::Array(e);
+        }
+    }
+    out
+}
+
 /// `--cosine-gate`: embeddings whose identities lie at cosine distance 0.5 from each other
 /// pass the paper's 0.8 gate, so new tomatoes take over the tracks of unseen ones (AssA
 /// below 1); a gate of 0.3 separates them (AssA 1). The position-only rows do not change.
@@ -594,15 +608,7 @@ fn gt_detections_are_the_perfect_detector() {
 fn cosine_gate_decides_whether_similar_identities_merge() {
     let data = robot_data();
     let dir = tmp("cosine-gate");
-    let mut set = gt_detections(data, "gt", "3d", 1000, true);
-    for dets in set["views"].as_object_mut().unwrap().values_mut() {
-        for d in dets.as_array_mut().unwrap() {
-            // [1, one-hot]: cosine 1/2 between two identities, distance 0.5.
-            let mut e = vec![json!(1.0)];
-            e.extend(d["embedding"].as_array().unwrap().iter().cloned());
-            d["embedding"] = Value::Array(e);
-        }
-    }
+    let set = with_shared_component(&gt_detections(data, "gt", "3d", 1000, true));
     let path = dir.join("similar.json");
     write_json(&path, &set);
     let dets = path.to_str().unwrap();
@@ -672,14 +678,7 @@ fn embedding_check_measures_same_and_different_pairs_per_gate() {
     );
     assert_eq!(r["gates"][1], json!([0.8, 1.0, 0.0]), "{r}");
 
-    let mut similar = distinct.clone();
-    for dets in similar["views"].as_object_mut().unwrap().values_mut() {
-        for d in dets.as_array_mut().unwrap() {
-            let mut e = vec![json!(1.0)];
-            e.extend(d["embedding"].as_array().unwrap().iter().cloned());
-            d["embedding"] = Value::Array(e);
-        }
-    }
+    let similar = with_shared_component(&distinct);
     let r = check(&similar, "similar.json");
     assert!(
         (r["different_quartiles"][1].as_f64().unwrap() - 0.5).abs() < 0.01,
