@@ -16,6 +16,8 @@ mod eval;
 mod generate;
 mod gt_detections;
 mod metrics;
+#[cfg(feature = "model")]
+mod overfit_check;
 #[cfg_attr(not(feature = "model"), allow(dead_code))] // the demo draws overlays
 mod overlay;
 #[cfg(feature = "model")]
@@ -70,6 +72,10 @@ enum Command {
     /// CPU time of the paper-size networks: forward and one training step.
     #[cfg(feature = "model")]
     BenchModel(bench_model::Args),
+    /// The overfitting check: tiny-3d memorises 8 synthetic views; when mAP@0.5 reached the
+    /// target.
+    #[cfg(feature = "model")]
+    OverfitCheck(overfit_check::Args),
 }
 
 fn main() {
@@ -92,6 +98,8 @@ fn main() {
         Command::Train(a) => train::run(a),
         #[cfg(feature = "model")]
         Command::Demo(a) => demo::run(a),
+        #[cfg(feature = "model")]
+        Command::OverfitCheck(a) => overfit_check::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -127,6 +127,14 @@ pub struct Args {
     /// reference points (default: the preset's, off everywhere).
     #[arg(long)]
     pub query_selection: Option<bool>,
+    /// With --query-selection: each query's content also carries its selected token's encoder
+    /// feature (Deformable DETR's two-stage; default: the preset's, off everywhere).
+    #[arg(long)]
+    pub token_queries: Option<bool>,
+    /// Initial box width and height as a fraction of the image (the box head's size bias
+    /// starts at logit(P); default: the standard initialisation, boxes near half the image).
+    #[arg(long)]
+    pub box_size_init: Option<f64>,
     /// Weight of the dense objectness focal loss in L_det (with --query-selection).
     #[arg(long)]
     pub objectness_weight: Option<f64>,
@@ -446,6 +454,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         if let Some(q) = args.query_selection {
             model.query_selection = q;
+        }
+        if let Some(t) = args.token_queries {
+            model.token_queries = t;
+        }
+        if let Some(p) = args.box_size_init {
+            model.box_size_init = Some(p);
         }
         if let Some(w) = args.backbone_width {
             model.backbone.width = w;

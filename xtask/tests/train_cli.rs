@@ -237,3 +237,72 @@ fn demo_runs_on_the_shipped_checkpoint() {
     assert!(ply.starts_with(b"ply\n"), "not a PLY file");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `overfit-check` runs the documented command end to end (one epoch, 10 iterations and a
+/// validation, here, so the target is missed and said to be), reuses its data on a second call and refuses to overwrite a run.
+#[test]
+fn overfit_check_runs_reports_and_refuses_an_existing_run() {
+    let dir = tmp("overfit");
+    let d = dir.to_str().unwrap();
+    let out = xtask(&["overfit-check", "--out", d, "--stop-after", "10", "--json"]);
+    ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let json: serde_json::Value =
+        serde_json::from_str(&stdout[stdout.find('{').expect("a JSON object")..]).unwrap();
+    assert_eq!(json["met"], false, "{json}");
+    assert_eq!(json["last"]["iteration"], 10, "{json}");
+    let map = json["last"]["map50"].as_f64().unwrap();
+    assert!((0.0..0.9).contains(&map), "{json}");
+    assert!(dir.join("data/dataset.json").exists());
+    // The run folder exists now: a second check must not overwrite it.
+    let again = xtask(&["overfit-check", "--out", d, "--stop-after", "10"]);
+    assert_eq!(again.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(err.contains("run") && err.contains("--resume"), "{err}");
+    // With the run removed, the data is reused (not regenerated).
+    let stamp = std::fs::metadata(dir.join("data/dataset.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    std::fs::remove_dir_all(dir.join("run")).unwrap();
+    let out = xtask(&[
+        "overfit-check",
+        "--out",
+        d,
+        "--stop-after",
+        "10",
+        "--target",
+        "0",
+    ]);
+    ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("target mAP@0.5 >= 0 met at iteration 10"),
+        "{stdout}"
+    );
+    let stamp2 = std::fs::metadata(dir.join("data/dataset.json"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert_eq!(stamp, stamp2, "data regenerated");
+    let bad = xtask(&["overfit-check", "--out", d, "--minutes", "0"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--minutes"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The overfitting check: `tiny-3d` memorises 8 views to mAP@0.5 >= 0.9 within
+/// 10 minutes. Long and timing-dependent (10 min on 2 cores), hence ignored:
+/// `cargo test --release -p xtask --test train_cli -- --ignored overfit`.
+#[test]
+#[ignore]
+fn overfit_check_reaches_the_target_in_ten_minutes() {
+    let dir = tmp("overfit-full");
+    let out = xtask(&["overfit-check", "--out", dir.to_str().unwrap(), "--json"]);
+    ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let json: serde_json::Value =
+        serde_json::from_str(&stdout[stdout.find('{').expect("a JSON object")..]).unwrap();
+    assert_eq!(json["met"], true, "{json}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

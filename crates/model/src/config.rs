@@ -109,6 +109,17 @@ pub struct MotDetrConfig {
     /// Replaces `reference_points`; an aid for short CPU training, off in the paper presets.
     #[config(default = false)]
     pub query_selection: bool,
+    /// With `query_selection`: each query's content also carries its selected token's encoder
+    /// feature (LayerNorm + linear, added to the learnable content), as in Deformable DETR's
+    /// two-stage variant, so the decoder starts from what is at the place, not only where it
+    /// is. Off in the paper presets.
+    #[config(default = false)]
+    pub token_queries: bool,
+    /// Initial box width and height as a fraction of the image: the bias of the box head's
+    /// `(w, h)` outputs starts at `logit(p)` (Deformable DETR starts it at -2, p = 0.12).
+    /// `None`: the default initialisation, boxes start near half the image (the reference).
+    #[config(default = "None")]
+    pub box_size_init: Option<f64>,
     /// Initial `s_det` of the uncertainty weighting (FairMOT: -1.85).
     #[config(default = -1.85)]
     pub s_det_init: f64,
@@ -224,6 +235,17 @@ impl MotDetrConfig {
                 "replaces reference_points: switch one of them off".into(),
             );
         }
+        if self.token_queries && !self.query_selection {
+            return bad(
+                "token_queries",
+                "needs query_selection (it reads the selected tokens)".into(),
+            );
+        }
+        if let Some(p) = self.box_size_init
+            && !(p > 0.0 && p < 1.0)
+        {
+            return bad("box_size_init", format!("{p} is not in (0, 1)"));
+        }
         if !(0.0..1.0).contains(&self.dropout) {
             return bad("dropout", format!("{} is not in [0, 1)", self.dropout));
         }
@@ -269,6 +291,8 @@ impl MotDetrConfig {
 /// | `reference_points`         | 2026-12-14 | false                 |
 /// | `reference_positions`      | 2026-12-15 | false                 |
 /// | `query_selection`          | 2026-12-15 | false                 |
+/// | `token_queries`            | session 7  | false                 |
+/// | `box_size_init`            | session 7  | null (default init)   |
 pub fn fill_added_fields(config: &mut serde_json::Value) {
     if let Some(obj) = config.as_object_mut() {
         obj.entry("positions_every_layer")
@@ -279,6 +303,10 @@ pub fn fill_added_fields(config: &mut serde_json::Value) {
             .or_insert(serde_json::Value::Bool(false));
         obj.entry("query_selection")
             .or_insert(serde_json::Value::Bool(false));
+        obj.entry("token_queries")
+            .or_insert(serde_json::Value::Bool(false));
+        obj.entry("box_size_init")
+            .or_insert(serde_json::Value::Null);
         if let Some(backbone) = obj.get_mut("backbone").and_then(|b| b.as_object_mut()) {
             backbone.entry("output_stride").or_insert(32.into());
         }

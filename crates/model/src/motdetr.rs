@@ -21,7 +21,7 @@ use crate::backbone::ResNet;
 use crate::config::{InputKind, MotDetrConfig};
 use crate::heads::{HeadOutputs, Heads, HeadsConfig};
 use crate::position::SinePositionConfig;
-use crate::query_selection::select_references;
+use crate::query_selection::{TokenContent, best_tokens, gather_tokens, token_references};
 use crate::transformer::Transformer;
 
 /// FairMOT's learnable task weights `s_det`, `s_id` (log-variances).
@@ -58,6 +58,8 @@ pub struct MotDetr {
     pub reference_positions: bool,
     /// `d -> 1` objectness of every encoder token, with `query_selection` only.
     pub objectness: Option<Linear>,
+    /// The selected tokens' share of the query content, with `token_queries` only.
+    pub token_content: Option<TokenContent>,
 }
 
 /// Network outputs for a batch.
@@ -90,7 +92,7 @@ impl MotDetrConfig {
     /// whatever reseeded the RNG before it (the training loop reseeds before every step), so
     /// an unrelated change to `forward` would change a seed's initial network.
     pub fn init(&self, device: &Device) -> MotDetr {
-        let model = self.init_lazy(device);
+        let mut model = self.init_lazy(device);
         struct Draw;
         impl burn::module::ModuleVisitor for Draw {
             fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
@@ -98,6 +100,19 @@ impl MotDetrConfig {
             }
         }
         model.visit(&mut Draw);
+        if let Some(p) = self.box_size_init {
+            // After the draw, so the other weights are the same with and without it.
+            let last = model.heads.bbox.layers.last_mut().expect("box MLP layers");
+            if let Some(bias) = last.bias.take() {
+                // Rebuilt from data, so the bias stays a leaf parameter on autodiff devices.
+                let mut values = crate::loss::matcher::to_f32(bias.val());
+                let logit = (p / (1.0 - p)).ln() as f32;
+                values[2] = logit;
+                values[3] = logit;
+                let bias = Tensor::<1>::from_data(TensorData::new(values, [4]), device);
+                last.bias = Some(Param::from_tensor(bias));
+            }
+        }
         model
     }
 
@@ -151,6 +166,7 @@ impl MotDetrConfig {
             objectness: self
                 .query_selection
                 .then(|| LinearConfig::new(d, 1).init(device)),
+            token_content: self.token_queries.then(|| TokenContent::new(d, device)),
         }
     }
 }
@@ -214,7 +230,13 @@ impl MotDetr {
             Some(head) => {
                 // [B, S, d] -> [B, S]
                 let scores = head.forward(memory.clone()).squeeze_dim::<2>(2);
-                let reference = select_references(scores.clone(), h, w, n);
+                let tokens = best_tokens(scores.clone(), n);
+                let reference = token_references(&tokens, h, w, &device);
+                let content = match &self.token_content {
+                    // [1, N, d] + [B, N, d]
+                    Some(tc) => content + tc.forward(gather_tokens(memory.clone(), &tokens)),
+                    None => content,
+                };
                 let queries = content + encode(reference.clone());
                 (Some(reference), queries, Some(scores))
             }
@@ -443,5 +465,93 @@ mod tests {
             .grad(&grads)
             .expect("objectness head gets a gradient");
         assert!(crate::loss::matcher::to_f32(g).iter().any(|v| *v != 0.0));
+    }
+
+    #[test]
+    fn token_queries_carry_the_selected_tokens_features_and_learn() {
+        let device = Device::flex();
+        let cfg = MotDetrConfig::preset("tiny-2d")
+            .unwrap()
+            .with_num_ids(3)
+            .with_dropout(0.0)
+            .with_query_selection(true);
+        let with = cfg.clone().with_token_queries(true);
+        // (That the other weights of a seed stay the same: tests/init_seed.rs.)
+        let plain = cfg.init(&device);
+        let model = with.init(&device);
+        assert!(plain.token_content.is_none() && model.token_content.is_some());
+        // The logits depend on the gathered token features: zeroing the projection (the
+        // token share of the content) changes them.
+        let rgb = Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let a = crate::loss::matcher::to_f32(model.forward(rgb.clone(), None).logits);
+        let mut zeroed = model.clone();
+        let tc = zeroed.token_content.as_mut().unwrap();
+        tc.proj.weight = Param::from_tensor(tc.proj.weight.val().zeros_like());
+        tc.proj.bias = tc
+            .proj
+            .bias
+            .take()
+            .map(|b| Param::from_tensor(b.val().zeros_like()));
+        let b = crate::loss::matcher::to_f32(zeroed.forward(rgb, None).logits);
+        assert!(a.iter().zip(&b).any(|(x, y)| (x - y).abs() > 1e-4));
+        // Gradients reach the token projection through the matched queries' losses.
+        let ad = device.clone().autodiff();
+        let model = with.init(&ad);
+        let rgb = Tensor::<4>::random([1, 3, 64, 96], burn::tensor::Distribution::Default, &ad);
+        let out = model.forward(rgb, None);
+        let targets = vec![crate::loss::ImageTargets {
+            boxes: vec![motdetr_geometry::BoxCxcywh::new(0.3, 0.6, 0.1, 0.1)],
+            classes: vec![0],
+            ids: vec![Some(1)],
+        }];
+        let loss = crate::loss::LossConfig::new()
+            .compute(&model, &out, &targets)
+            .unwrap();
+        let grads = loss.total.backward();
+        let g = model
+            .token_content
+            .as_ref()
+            .unwrap()
+            .proj
+            .weight
+            .grad(&grads)
+            .expect("token projection gets a gradient");
+        assert!(crate::loss::matcher::to_f32(g).iter().any(|v| *v != 0.0));
+        // Without query selection the switch is a configuration error naming the field.
+        let err = MotDetrConfig::preset("tiny-2d")
+            .unwrap()
+            .with_token_queries(true)
+            .validate()
+            .unwrap_err();
+        assert!(err.to_string().contains("token_queries"), "{err}");
+    }
+
+    #[test]
+    fn box_size_init_sets_the_initial_box_size() {
+        let device = Device::flex();
+        let cfg = MotDetrConfig::preset("tiny-2d")
+            .unwrap()
+            .with_num_ids(3)
+            .with_box_size_init(Some(0.05));
+        let mut model = cfg.init(&device);
+        // Zero the last layer's weights only: the raw output is its bias.
+        let last = model.heads.bbox.layers.last_mut().unwrap();
+        last.weight = Param::from_tensor(last.weight.val().zeros_like());
+        let rgb = Tensor::<4>::random([1, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let b = crate::loss::matcher::to_f32(model.forward(rgb, None).boxes);
+        for q in b.chunks(4) {
+            assert!(
+                (q[2] - 0.05).abs() < 1e-6 && (q[3] - 0.05).abs() < 1e-6,
+                "{q:?}"
+            );
+        }
+        for bad in [0.0, 1.0, f64::NAN] {
+            let err = cfg
+                .clone()
+                .with_box_size_init(Some(bad))
+                .validate()
+                .unwrap_err();
+            assert!(err.to_string().contains("box_size_init"), "{err}");
+        }
     }
 }
