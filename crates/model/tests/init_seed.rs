@@ -40,25 +40,26 @@ fn initial_weights_follow_the_seed_not_the_first_forward() {
     assert_eq!(a, b);
     device.seed(9);
     assert_ne!(a, flat(&cfg.init(&device)), "the seed changes the weights");
+    // In the same test, not a second one: tests of one binary run in parallel threads and
+    // would draw from the global RNG between each other's seed and init.
+    the_init_only_switches_leave_the_other_weights_of_a_seed_alone(&device);
 }
 
-#[test]
-fn the_init_only_switches_leave_the_other_weights_of_a_seed_alone() {
+fn the_init_only_switches_leave_the_other_weights_of_a_seed_alone(device: &Device) {
     // token_queries adds a module at the end of the field order and box_size_init changes
     // one bias after the draw: every weight drawn before stays what it was without them.
-    let device = Device::flex();
     let cfg = MotDetrConfig::preset("tiny-2d")
         .unwrap()
         .with_num_ids(3)
         .with_query_selection(true);
     device.seed(7);
-    let a = flat(&cfg.init(&device));
+    let a = flat(&cfg.init(device));
     device.seed(7);
     let with = cfg
         .clone()
         .with_token_queries(true)
         .with_box_size_init(Some(0.05));
-    let b = flat(&with.init(&device));
+    let b = flat(&with.init(device));
     assert!(b.len() > a.len());
     let differing = a.iter().zip(&b).filter(|(x, y)| x != y).count();
     // Only the box head's (w, h) bias entries differ.
