@@ -411,6 +411,24 @@ mod tests {
         assert!(err.to_string().contains("reference_positions"), "{err}");
     }
 
+    /// A forward of `model` (on an autodiff device) on a random 1 x 3 x 64 x 96 image, its
+    /// loss against one box, and that loss's gradients.
+    fn loss_on_one_box(model: &MotDetr) -> (crate::loss::LossOutput, burn::tensor::Gradients) {
+        let device = model.queries.val().device();
+        let rgb = Tensor::<4>::random([1, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let out = model.forward(rgb, None);
+        let targets = vec![crate::loss::ImageTargets {
+            boxes: vec![motdetr_geometry::BoxCxcywh::new(0.3, 0.6, 0.1, 0.1)],
+            classes: vec![0],
+            ids: vec![Some(1)],
+        }];
+        let loss = crate::loss::LossConfig::new()
+            .compute(model, &out, &targets)
+            .unwrap();
+        let grads = loss.total.backward();
+        (loss, grads)
+    }
+
     #[test]
     fn query_selection_starts_boxes_at_the_best_tokens_and_trains_the_objectness_head() {
         let device = Device::flex();
@@ -443,22 +461,8 @@ mod tests {
         }
         // The dense loss is part of the total and reaches the objectness head.
         let model = cfg.init(&device.clone().autodiff());
-        let rgb = Tensor::<4>::random(
-            [1, 3, 64, 96],
-            burn::tensor::Distribution::Default,
-            &device.autodiff(),
-        );
-        let out = model.forward(rgb, None);
-        let targets = vec![crate::loss::ImageTargets {
-            boxes: vec![motdetr_geometry::BoxCxcywh::new(0.3, 0.6, 0.1, 0.1)],
-            classes: vec![0],
-            ids: vec![Some(1)],
-        }];
-        let loss = crate::loss::LossConfig::new()
-            .compute(&model, &out, &targets)
-            .unwrap();
+        let (loss, grads) = loss_on_one_box(&model);
         assert!(loss.parts.objectness > 0.0);
-        let grads = loss.total.backward();
         let head = model.objectness.as_ref().unwrap();
         let g = head
             .weight
@@ -495,19 +499,8 @@ mod tests {
         let b = crate::loss::matcher::to_f32(zeroed.forward(rgb, None).logits);
         assert!(a.iter().zip(&b).any(|(x, y)| (x - y).abs() > 1e-4));
         // Gradients reach the token projection through the matched queries' losses.
-        let ad = device.clone().autodiff();
-        let model = with.init(&ad);
-        let rgb = Tensor::<4>::random([1, 3, 64, 96], burn::tensor::Distribution::Default, &ad);
-        let out = model.forward(rgb, None);
-        let targets = vec![crate::loss::ImageTargets {
-            boxes: vec![motdetr_geometry::BoxCxcywh::new(0.3, 0.6, 0.1, 0.1)],
-            classes: vec![0],
-            ids: vec![Some(1)],
-        }];
-        let loss = crate::loss::LossConfig::new()
-            .compute(&model, &out, &targets)
-            .unwrap();
-        let grads = loss.total.backward();
+        let model = with.init(&device.clone().autodiff());
+        let (_, grads) = loss_on_one_box(&model);
         let g = model
             .token_content
             .as_ref()
