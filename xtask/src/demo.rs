@@ -45,12 +45,12 @@ pub struct Args {
     pub overlays: usize,
     /// Detections scoring below this are dropped before tracking (as `eval --min-score`;
     /// 0 is the paper's rule). The default is the recipe's choice on its tuning plants for
-    /// the half-trained shipped checkpoint (docs/RESULTS.md, session 6).
+    /// the half-trained shipped checkpoint (docs/RESULTS.md, session 7).
     #[arg(long, default_value_t = 0.9)]
     pub min_score: f64,
     /// Cosine gate of MOT-DETR's and the Hybrid tracker's association (as `eval
     /// --cosine-gate`; the paper's is 0.8). Default: chosen like --min-score.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.2)]
     pub cosine_gate: f64,
 }
 
