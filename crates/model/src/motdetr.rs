@@ -429,14 +429,19 @@ mod tests {
         (loss, grads)
     }
 
-    #[test]
-    fn query_selection_starts_boxes_at_the_best_tokens_and_trains_the_objectness_head() {
-        let device = Device::flex();
-        let cfg = MotDetrConfig::preset("tiny-2d")
+    /// tiny-2d with query selection, 3 identities, no dropout.
+    fn query_selection_config() -> MotDetrConfig {
+        MotDetrConfig::preset("tiny-2d")
             .unwrap()
             .with_num_ids(3)
             .with_dropout(0.0)
-            .with_query_selection(true);
+            .with_query_selection(true)
+    }
+
+    #[test]
+    fn query_selection_starts_boxes_at_the_best_tokens_and_trains_the_objectness_head() {
+        let device = Device::flex();
+        let cfg = query_selection_config();
         let mut model = cfg.init(&device);
         zero_box_offsets(&mut model);
         let rgb = Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
@@ -474,11 +479,7 @@ mod tests {
     #[test]
     fn token_queries_carry_the_selected_tokens_features_and_learn() {
         let device = Device::flex();
-        let cfg = MotDetrConfig::preset("tiny-2d")
-            .unwrap()
-            .with_num_ids(3)
-            .with_dropout(0.0)
-            .with_query_selection(true);
+        let cfg = query_selection_config();
         let with = cfg.clone().with_token_queries(true);
         // (That the other weights of a seed stay the same: tests/init_seed.rs.)
         let plain = cfg.init(&device);
