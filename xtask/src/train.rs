@@ -135,6 +135,11 @@ pub struct Args {
     /// starts at logit(P); default: the standard initialisation, boxes near half the image).
     #[arg(long)]
     pub box_size_init: Option<f64>,
+    /// The ID classifier sees S times the L2-normalised embedding (FairMOT's head; FairMOT
+    /// takes S = sqrt(2) ln(identities - 1), 10.6 for 1,873 identities; default: the raw
+    /// embedding, as the MOT-DETR code).
+    #[arg(long)]
+    pub id_embedding_scale: Option<f64>,
     /// Weight of the dense objectness focal loss in L_det (with --query-selection).
     #[arg(long)]
     pub objectness_weight: Option<f64>,
@@ -460,6 +465,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         if let Some(p) = args.box_size_init {
             model.box_size_init = Some(p);
+        }
+        if let Some(s) = args.id_embedding_scale {
+            model.id_embedding_scale = Some(s);
         }
         if let Some(w) = args.backbone_width {
             model.backbone.width = w;

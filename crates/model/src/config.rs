@@ -120,6 +120,12 @@ pub struct MotDetrConfig {
     /// `None`: the default initialisation, boxes start near half the image (the reference).
     #[config(default = "None")]
     pub box_size_init: Option<f64>,
+    /// `s`: the ID classifier sees `s * e / |e|`, the L2-normalised embedding scaled, as in
+    /// FairMOT (`s = sqrt(2) ln(num_ids - 1)` there), so the ID loss trains the embedding's
+    /// direction, the only thing the tracker's cosine distance reads. `None`: the raw
+    /// embedding, as the MOT-DETR code (and the paper presets).
+    #[config(default = "None")]
+    pub id_embedding_scale: Option<f64>,
     /// Initial `s_det` of the uncertainty weighting (FairMOT: -1.85).
     #[config(default = -1.85)]
     pub s_det_init: f64,
@@ -246,6 +252,11 @@ impl MotDetrConfig {
         {
             return bad("box_size_init", format!("{p} is not in (0, 1)"));
         }
+        if let Some(s) = self.id_embedding_scale
+            && !(s.is_finite() && s > 0.0)
+        {
+            return bad("id_embedding_scale", format!("{s} is not finite and > 0"));
+        }
         if !(0.0..1.0).contains(&self.dropout) {
             return bad("dropout", format!("{} is not in [0, 1)", self.dropout));
         }
@@ -293,6 +304,7 @@ impl MotDetrConfig {
 /// | `query_selection`          | 2026-12-15 | false                 |
 /// | `token_queries`            | session 7  | false                 |
 /// | `box_size_init`            | session 7  | null (default init)   |
+/// | `id_embedding_scale`       | session 8  | null (raw embedding)  |
 pub fn fill_added_fields(config: &mut serde_json::Value) {
     if let Some(obj) = config.as_object_mut() {
         obj.entry("positions_every_layer")
@@ -306,6 +318,8 @@ pub fn fill_added_fields(config: &mut serde_json::Value) {
         obj.entry("token_queries")
             .or_insert(serde_json::Value::Bool(false));
         obj.entry("box_size_init")
+            .or_insert(serde_json::Value::Null);
+        obj.entry("id_embedding_scale")
             .or_insert(serde_json::Value::Null);
         if let Some(backbone) = obj.get_mut("backbone").and_then(|b| b.as_object_mut()) {
             backbone.entry("output_stride").or_insert(32.into());
@@ -346,6 +360,9 @@ mod tests {
         v.as_object_mut().unwrap().remove("reference_points");
         v.as_object_mut().unwrap().remove("reference_positions");
         v.as_object_mut().unwrap().remove("query_selection");
+        v.as_object_mut().unwrap().remove("token_queries");
+        v.as_object_mut().unwrap().remove("box_size_init");
+        v.as_object_mut().unwrap().remove("id_embedding_scale");
         v["backbone"]
             .as_object_mut()
             .unwrap()
@@ -361,6 +378,9 @@ mod tests {
         assert!(!old.reference_points);
         assert!(!old.reference_positions);
         assert!(!old.query_selection);
+        assert!(!old.token_queries);
+        assert_eq!(old.box_size_init, None);
+        assert_eq!(old.id_embedding_scale, None);
         // Inside another struct (run.json's `model`).
         #[derive(Deserialize)]
         struct Outer {

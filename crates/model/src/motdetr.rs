@@ -149,7 +149,9 @@ impl MotDetrConfig {
                 }
                 .init([self.num_queries, 2], device)
             }),
-            heads: HeadsConfig::new(d, self.num_classes, self.reid_dim, self.num_ids).init(device),
+            heads: HeadsConfig::new(d, self.num_classes, self.reid_dim, self.num_ids)
+                .with_id_embedding_scale(self.id_embedding_scale)
+                .init(device),
             uncertainty: TaskUncertainty {
                 s_det: Initializer::Constant {
                     value: self.s_det_init,
@@ -546,6 +548,58 @@ mod tests {
                 .validate()
                 .unwrap_err();
             assert!(err.to_string().contains("box_size_init"), "{err}");
+        }
+    }
+
+    #[test]
+    fn id_embedding_scale_gives_the_classifier_the_scaled_unit_embedding() {
+        let device = Device::flex();
+        let s = 8.0;
+        let cfg = MotDetrConfig::preset("tiny-2d")
+            .unwrap()
+            .with_num_ids(4)
+            .with_dropout(0.0)
+            .with_id_embedding_scale(Some(s));
+        let model = cfg.init(&device);
+        let rgb = Tensor::<4>::random([1, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let out = model.forward(rgb, None);
+        // By hand: Linear(s * e / |e|), from the embeddings the network returned.
+        let e = out.embeddings.clone();
+        let unit = e.clone() / e.clone().powi_scalar(2).sum_dim(2).sqrt();
+        let want = crate::loss::matcher::to_f32(model.heads.id_classifier.forward(unit * s));
+        let got = crate::loss::matcher::to_f32(out.id_logits.clone());
+        assert_eq!(got.len(), 10 * 4);
+        for (g, w) in got.iter().zip(&want) {
+            assert!((g - w).abs() < 1e-4 * w.abs().max(1.0), "{g} vs {w}");
+        }
+        // Only the direction counts: a 3x longer embedding gives the same logits, where the
+        // raw classifier's (minus its bias) would triple.
+        let again = crate::loss::matcher::to_f32(model.heads.classify_ids(e.clone() * 3.0));
+        for (a, g) in again.iter().zip(&got) {
+            assert!((a - g).abs() < 1e-4 * g.abs().max(1.0), "{a} vs {g}");
+        }
+        let mut raw = model.clone();
+        raw.heads.id_embedding_scale = None;
+        let raw1 = crate::loss::matcher::to_f32(raw.heads.classify_ids(e.clone()));
+        let raw3 = crate::loss::matcher::to_f32(raw.heads.classify_ids(e * 3.0));
+        assert!(raw1.iter().zip(&raw3).any(|(a, b)| (a - b).abs() > 1e-3));
+        // The ID loss trains the re-ID head through the normalisation.
+        let model = cfg.init(&device.clone().autodiff());
+        let (loss, grads) = loss_on_one_box(&model);
+        assert!(loss.parts.id.is_finite() && loss.parts.id > 0.0);
+        let g = model.heads.reid.layers[0]
+            .weight
+            .grad(&grads)
+            .expect("re-ID head gets a gradient");
+        let g = crate::loss::matcher::to_f32(g);
+        assert!(g.iter().all(|v| v.is_finite()) && g.iter().any(|v| *v != 0.0));
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let err = cfg
+                .clone()
+                .with_id_embedding_scale(Some(bad))
+                .validate()
+                .unwrap_err();
+            assert!(err.to_string().contains("id_embedding_scale"), "{err}");
         }
     }
 }

@@ -46,8 +46,9 @@ fn initial_weights_follow_the_seed_not_the_first_forward() {
 }
 
 fn the_init_only_switches_leave_the_other_weights_of_a_seed_alone(device: &Device) {
-    // token_queries adds a module at the end of the field order and box_size_init changes
-    // one bias after the draw: every weight drawn before stays what it was without them.
+    // token_queries adds a module at the end of the field order, box_size_init changes one
+    // bias after the draw and id_embedding_scale adds no weight: every weight drawn before
+    // stays what it was without them.
     let cfg = MotDetrConfig::preset("tiny-2d")
         .unwrap()
         .with_num_ids(3)
@@ -58,7 +59,8 @@ fn the_init_only_switches_leave_the_other_weights_of_a_seed_alone(device: &Devic
     let with = cfg
         .clone()
         .with_token_queries(true)
-        .with_box_size_init(Some(0.05));
+        .with_box_size_init(Some(0.05))
+        .with_id_embedding_scale(Some(10.0));
     let b = flat(&with.init(device));
     assert!(b.len() > a.len());
     let differing = a.iter().zip(&b).filter(|(x, y)| x != y).count();
