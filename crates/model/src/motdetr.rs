@@ -184,14 +184,27 @@ impl MotDetr {
     /// `xyz` is required for the 3D variant and ignored by the 2D one. Shapes are the
     /// caller's responsibility here (the [`crate::Detector`] checks them).
     pub fn features(&self, rgb: Tensor<4>, xyz: Option<Tensor<4>>) -> Tensor<4> {
-        let rgb = self.rgb_proj.forward(self.rgb_backbone.forward(rgb));
+        let rgb_branch = |rgb| self.rgb_proj.forward(self.rgb_backbone.forward(rgb));
         match (&self.xyz_backbone, &self.xyz_proj, xyz) {
             (Some(bb), Some(proj), Some(xyz)) => {
-                let xyz = proj.forward(bb.forward(xyz));
+                let xyz_branch = |xyz| proj.forward(bb.forward(xyz));
+                let device = rgb.device();
+                // burn-flex runs part of every convolution on one thread (the NHWC copy of
+                // the input, the weight reordering), so on a CPU the two independent
+                // backbones run side by side and fill the other cores meanwhile; results are
+                // the same, each branch computes exactly what it would alone. Not under
+                // autodiff: the order of the recorded graph would then depend on thread
+                // timing, and training must stay bit-reproducible. Not on a GPU, which
+                // queues the kernels anyway.
+                let (rgb, xyz) = if device == Device::flex() && !device.is_autodiff() {
+                    rayon::join(|| rgb_branch(rgb), || xyz_branch(xyz))
+                } else {
+                    (rgb_branch(rgb), xyz_branch(xyz))
+                };
                 Tensor::cat(vec![rgb, xyz], 1)
             }
             (Some(_), _, None) => panic!("MotDetr::features: the 3D variant needs an XYZ image"),
-            _ => rgb,
+            _ => rgb_branch(rgb),
         }
     }
 
@@ -601,5 +614,31 @@ mod tests {
                 .unwrap_err();
             assert!(err.to_string().contains("id_embedding_scale"), "{err}");
         }
+    }
+
+    #[test]
+    fn features_side_by_side_equal_each_branch_alone() {
+        // On flex (no autodiff) the two backbones of the 3D variant run concurrently; every
+        // value must be what each branch computes by itself, bit for bit.
+        let device = Device::flex();
+        let cfg = MotDetrConfig::preset("tiny-3d").unwrap().with_num_ids(3);
+        let model = cfg.init(&device);
+        let input =
+            || Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let (rgb, xyz) = (input(), input());
+        let got = crate::loss::matcher::to_f32(model.features(rgb.clone(), Some(xyz.clone())));
+        let alone_rgb = model.rgb_proj.forward(model.rgb_backbone.forward(rgb));
+        let alone_xyz = model
+            .xyz_proj
+            .as_ref()
+            .unwrap()
+            .forward(model.xyz_backbone.as_ref().unwrap().forward(xyz));
+        let want = crate::loss::matcher::to_f32(Tensor::cat(vec![alone_rgb, alone_xyz], 1));
+        assert_eq!(got.len(), want.len());
+        assert!(
+            got.iter()
+                .zip(&want)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        );
     }
 }
