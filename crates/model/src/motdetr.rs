@@ -444,6 +444,14 @@ mod tests {
         (loss, grads)
     }
 
+    /// Every value in `bad`, set by `with`, fails validation with an error naming `field`.
+    fn rejects_values(bad: &[f64], field: &str, with: impl Fn(f64) -> MotDetrConfig) {
+        for &v in bad {
+            let err = with(v).validate().unwrap_err();
+            assert!(err.to_string().contains(field), "{v}: {err}");
+        }
+    }
+
     /// tiny-2d with query selection, 3 identities, no dropout.
     fn query_selection_config() -> MotDetrConfig {
         MotDetrConfig::preset("tiny-2d")
@@ -554,14 +562,9 @@ mod tests {
                 "{q:?}"
             );
         }
-        for bad in [0.0, 1.0, f64::NAN] {
-            let err = cfg
-                .clone()
-                .with_box_size_init(Some(bad))
-                .validate()
-                .unwrap_err();
-            assert!(err.to_string().contains("box_size_init"), "{err}");
-        }
+        rejects_values(&[0.0, 1.0, f64::NAN], "box_size_init", |v| {
+            cfg.clone().with_box_size_init(Some(v))
+        });
     }
 
     #[test]
@@ -606,14 +609,11 @@ mod tests {
             .expect("re-ID head gets a gradient");
         let g = crate::loss::matcher::to_f32(g);
         assert!(g.iter().all(|v| v.is_finite()) && g.iter().any(|v| *v != 0.0));
-        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-            let err = cfg
-                .clone()
-                .with_id_embedding_scale(Some(bad))
-                .validate()
-                .unwrap_err();
-            assert!(err.to_string().contains("id_embedding_scale"), "{err}");
-        }
+        rejects_values(
+            &[0.0, -1.0, f64::NAN, f64::INFINITY],
+            "id_embedding_scale",
+            |v| cfg.clone().with_id_embedding_scale(Some(v)),
+        );
     }
 
     #[test]
