@@ -193,9 +193,9 @@ impl MotDetr {
                 // the input, the weight reordering), so on a CPU the two independent
                 // backbones run side by side and fill the other cores meanwhile; results are
                 // the same, each branch computes exactly what it would alone. Not under
-                // autodiff: the order of the recorded graph would then depend on thread
-                // timing, and training must stay bit-reproducible. Not on a GPU, which
-                // queues the kernels anyway.
+                // autodiff: the recorded graph's node numbering would then depend on thread
+                // timing, and that training stays bit-reproducible with it is not shown
+                // (`--resume` promises it). Not on a GPU, which queues the kernels anyway.
                 let (rgb, xyz) = if device == Device::flex() && !device.is_autodiff() {
                     rayon::join(|| rgb_branch(rgb), || xyz_branch(xyz))
                 } else {
