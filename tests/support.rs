@@ -3,8 +3,14 @@
 use std::path::PathBuf;
 
 /// The workspace root (the folder holding the top-level `Cargo.toml`).
+///
+/// Read from `cargo test`'s run-time `CARGO_MANIFEST_DIR` first: a test binary reused from a
+/// shared target directory may have been compiled in another checkout, whose path the
+/// compile-time value would still name.
 pub fn workspace_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
         .parent()
         .expect("tests/ has a parent")
         .to_path_buf()

@@ -9,8 +9,8 @@ use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Initializer, PaddingConfig2d};
 use burn::prelude::*;
-use burn::tensor::activation::relu;
 
+use super::conv_bn::conv_bn;
 use crate::frozen_bn::{FrozenBatchNorm, FrozenBatchNormConfig};
 
 /// torchvision's ResNet init: `kaiming_normal_(mode="fan_out", nonlinearity="relu")`.
@@ -68,7 +68,7 @@ impl Downsample {
 
     /// `[B, C_in, H, W]` -> `[B, C_out, H / stride, W / stride]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        self.bn.forward(self.conv.forward(x))
+        conv_bn(&self.conv, Some(&self.bn), x, None, false)
     }
 }
 
@@ -107,9 +107,8 @@ impl BasicBlock {
             Some(d) => d.forward(x.clone()),
             None => x.clone(),
         };
-        let out = relu(self.bn1.forward(self.conv1.forward(x)));
-        let out = self.bn2.forward(self.conv2.forward(out));
-        relu(out + identity)
+        let out = conv_bn(&self.conv1, Some(&self.bn1), x, None, true);
+        conv_bn(&self.conv2, Some(&self.bn2), out, Some(identity), true)
     }
 }
 
@@ -152,10 +151,9 @@ impl Bottleneck {
             Some(d) => d.forward(x.clone()),
             None => x.clone(),
         };
-        let out = relu(self.bn1.forward(self.conv1.forward(x)));
-        let out = relu(self.bn2.forward(self.conv2.forward(out)));
-        let out = self.bn3.forward(self.conv3.forward(out));
-        relu(out + identity)
+        let out = conv_bn(&self.conv1, Some(&self.bn1), x, None, true);
+        let out = conv_bn(&self.conv2, Some(&self.bn2), out, None, true);
+        conv_bn(&self.conv3, Some(&self.bn3), out, Some(identity), true)
     }
 }
 

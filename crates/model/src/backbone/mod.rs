@@ -1,6 +1,7 @@
 //! ResNet backbones without the classifier: image -> stride-32 feature map.
 
 pub mod blocks;
+pub mod conv_bn;
 pub mod resnet;
 
 pub use blocks::{BasicBlock, Bottleneck, Downsample, ResidualBlock};

@@ -18,10 +18,10 @@ use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::prelude::*;
-use burn::tensor::activation::relu;
 use serde::{Deserialize, Serialize};
 
 use super::blocks::{BasicBlock, Bottleneck, ResidualBlock, conv};
+use super::conv_bn::conv_bn;
 use crate::frozen_bn::{FrozenBatchNorm, FrozenBatchNormConfig};
 
 /// Which residual block a ResNet stacks.
@@ -171,7 +171,7 @@ impl ResNet {
     /// `[B, C_in, H, W]` -> `[B, out_channels, ceil(H / s), ceil(W / s)]`, `s` the output
     /// stride (exactly as PyTorch: each stride-2 step maps `n` to `floor((n - 1) / 2) + 1`).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = relu(self.bn1.forward(self.conv1.forward(x)));
+        let x = conv_bn(&self.conv1, Some(&self.bn1), x, None, true);
         let mut x = self.maxpool.forward(x);
         for block in self
             .layer1

@@ -1,0 +1,775 @@
+//! Convolution + frozen batch norm (+ residual) (+ ReLU): the ResNet unit, with a fast
+//! inference path on flex.
+//!
+//! [`conv_bn`] computes `act(bn(conv(x)) + residual)`. Everywhere except flex inference it is
+//! exactly that composition of Burn ops (so training under autodiff, ndarray and wgpu run
+//! Burn's own kernels). On flex without autodiff (inference, validation, the demo) it runs its
+//! own convolution. Written here because burn-flex 0.22's `conv2d` spends much of a ResNet
+//! forward outside its matrix kernels (`perf` on `xtask bench-model`): it converts every input
+//! to NHWC on one thread, reorders the weights on every call, zero-fills a fresh im2col buffer
+//! per 512-pixel tile and scatters each tile's result into NCHW one strided element at a time;
+//! the batch norm, residual add and ReLU then make three more passes over memory. This path
+//! stays in NCHW:
+//!
+//! * im2col straight from NCHW into `[C_in * kh * kw, pixels]` bands of output rows, so the
+//!   weight tensor `[C_out, C_in, kh, kw]` already is the GEMM's left matrix;
+//! * one GEMM per band (the `gemm` crate, whose kernels burn-flex uses too) writing straight
+//!   into the NCHW output; bands run in parallel, or, when a layer has too few pixels for
+//!   that, one GEMM uses all threads; 1x1 stride-1 convolutions skip im2col;
+//! * batch norm, residual and ReLU in one pass per output channel, in the same float order as
+//!   the composition.
+//!
+//! Results equal the composition up to float rounding in the convolution's sums (another
+//! summation order; the tests compare both paths on every shape the backbones use). No GEMM
+//! splits its inner dimension across threads, so every run sums in the same order: inference
+//! stays deterministic.
+
+use burn::nn::PaddingConfig2d;
+use burn::nn::conv::Conv2d;
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+use burn::tensor::{DType, TensorData};
+use burn_flex::{Flex, FlexTensor};
+use gemm::Parallelism;
+use rayon::prelude::*;
+
+use crate::frozen_bn::FrozenBatchNorm;
+
+/// Output pixels per im2col band: enough columns for the GEMM kernels to run at speed, few
+/// enough that a band's im2col (`C_in * kh * kw` rows) stays near the caches and large layers
+/// split into several bands to run in parallel.
+const BAND_COLUMNS: usize = 1024;
+
+/// `act(bn(conv(x)) + residual)`: `[B, C_in, H, W]` -> `[B, C_out, H_out, W_out]`;
+/// `residual`, when given, is `[B, C_out, H_out, W_out]`.
+pub fn conv_bn(
+    conv: &Conv2d,
+    bn: Option<&FrozenBatchNorm>,
+    x: Tensor<4>,
+    residual: Option<Tensor<4>>,
+    apply_relu: bool,
+) -> Tensor<4> {
+    match flex_geometry(conv, bn, &x, residual.as_ref()) {
+        Some(geometry) => flex_conv_bn(&geometry, conv, bn, x, residual, apply_relu),
+        None => composed(conv, bn, x, residual, apply_relu),
+    }
+}
+
+/// The same computation as a composition of Burn ops (any device, autodiff included).
+pub fn composed(
+    conv: &Conv2d,
+    bn: Option<&FrozenBatchNorm>,
+    x: Tensor<4>,
+    residual: Option<Tensor<4>>,
+    apply_relu: bool,
+) -> Tensor<4> {
+    let mut y = conv.forward(x);
+    if let Some(bn) = bn {
+        y = bn.forward(y);
+    }
+    if let Some(r) = residual {
+        y = y + r;
+    }
+    if apply_relu { relu(y) } else { y }
+}
+
+/// Shapes of one convolution (NCHW input, OIHW weight).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct ConvGeometry {
+    batch: usize,
+    c_in: usize,
+    h: usize,
+    w: usize,
+    c_out: usize,
+    kh: usize,
+    kw: usize,
+    stride: [usize; 2],
+    dilation: [usize; 2],
+    /// Top and left padding (bottom and right only enter `out_h`, `out_w`).
+    pad: [usize; 2],
+    out_h: usize,
+    out_w: usize,
+}
+
+impl ConvGeometry {
+    /// `C_in * kh * kw`: the GEMM's inner dimension.
+    fn patch_len(&self) -> usize {
+        self.c_in * self.kh * self.kw
+    }
+
+    /// A 1x1 stride-1 unpadded convolution is a plain matrix product with the input.
+    fn is_pointwise(&self) -> bool {
+        self.kh == 1 && self.kw == 1 && self.stride == [1, 1] && self.pad == [0, 0]
+    }
+}
+
+/// The geometry when the call can take the flex path (flex without autodiff, f32 throughout,
+/// ungrouped, explicit or no padding, a residual of the output's shape); `None` otherwise.
+fn flex_geometry(
+    conv: &Conv2d,
+    bn: Option<&FrozenBatchNorm>,
+    x: &Tensor<4>,
+    residual: Option<&Tensor<4>>,
+) -> Option<ConvGeometry> {
+    let device = x.device();
+    if device != Device::flex() || device.is_autodiff() || x.dtype() != DType::F32 {
+        return None;
+    }
+    let weight = conv.weight.val();
+    if conv.groups != 1 || weight.dtype() != DType::F32 || weight.device() != device {
+        return None;
+    }
+    let f32_on_device = |t: Tensor<1>| t.dtype() == DType::F32 && t.device() == device;
+    if let Some(bias) = &conv.bias
+        && !f32_on_device(bias.val())
+    {
+        return None;
+    }
+    if let Some(bn) = bn {
+        let tensors = [&bn.weight, &bn.bias, &bn.running_mean, &bn.running_var];
+        if !tensors.iter().all(|p| f32_on_device(p.val())) {
+            return None;
+        }
+    }
+    let (pad_top, pad_left, pad_bottom, pad_right) = match conv.padding {
+        PaddingConfig2d::Valid => (0, 0, 0, 0),
+        PaddingConfig2d::Explicit(t, l, b, r) => (t, l, b, r),
+        PaddingConfig2d::Same => return None,
+    };
+    let [batch, c_in, h, w] = x.dims();
+    let [c_out, weight_c_in, kh, kw] = weight.dims();
+    let [sh, sw] = conv.stride;
+    let [dh, dw] = conv.dilation;
+    if weight_c_in != c_in || kh == 0 || kw == 0 || sh == 0 || sw == 0 || dh == 0 || dw == 0 {
+        return None;
+    }
+    let span_h = dh * (kh - 1) + 1;
+    let span_w = dw * (kw - 1) + 1;
+    if h + pad_top + pad_bottom < span_h || w + pad_left + pad_right < span_w {
+        return None;
+    }
+    let geometry = ConvGeometry {
+        batch,
+        c_in,
+        h,
+        w,
+        c_out,
+        kh,
+        kw,
+        stride: [sh, sw],
+        dilation: [dh, dw],
+        pad: [pad_top, pad_left],
+        out_h: (h + pad_top + pad_bottom - span_h) / sh + 1,
+        out_w: (w + pad_left + pad_right - span_w) / sw + 1,
+    };
+    if let Some(r) = residual {
+        let out_dims = [batch, c_out, geometry.out_h, geometry.out_w];
+        if r.dims() != out_dims || r.device() != device || r.dtype() != DType::F32 {
+            return None;
+        }
+    }
+    Some(geometry)
+}
+
+/// A flex f32 tensor's primitive, contiguous. Only called after [`flex_geometry`] checked the
+/// device and dtype, so the conversion cannot fail.
+fn flex_contiguous<const D: usize>(t: Tensor<D>) -> FlexTensor {
+    let t = t
+        .try_into_primitive::<Flex>()
+        .expect("conv_bn: flex_geometry checked that the tensor lives on flex");
+    if t.as_slice::<f32>().is_some() {
+        t
+    } else {
+        t.to_contiguous()
+    }
+}
+
+fn f32_slice(t: &FlexTensor) -> &[f32] {
+    t.as_slice::<f32>()
+        .expect("conv_bn: flex_contiguous returned a contiguous f32 tensor")
+}
+
+/// The per-channel affine map after the convolution: `y = (conv + bias) * scale + shift`.
+struct ChannelAffine {
+    bias: Vec<f32>,
+    scale: Vec<f32>,
+    shift: Vec<f32>,
+}
+
+impl ChannelAffine {
+    /// The conv's bias (or 0) and the frozen batch norm's `scale`, `shift` (or 1, 0), computed
+    /// in the same f32 operations as [`FrozenBatchNorm::forward`].
+    fn new(conv: &Conv2d, bn: Option<&FrozenBatchNorm>, c_out: usize) -> Self {
+        let values = |t: Tensor<1>| f32_slice(&flex_contiguous(t)).to_vec();
+        let bias = match &conv.bias {
+            Some(b) => values(b.val()),
+            None => vec![0.0; c_out],
+        };
+        let (scale, shift) = match bn {
+            Some(bn) => {
+                let (weight, beta) = (values(bn.weight.val()), values(bn.bias.val()));
+                let (mean, var) = (values(bn.running_mean.val()), values(bn.running_var.val()));
+                let eps = bn.epsilon as f32;
+                let scale: Vec<f32> = (0..c_out)
+                    .map(|c| weight[c] * (var[c] + eps).sqrt().recip())
+                    .collect();
+                let shift = (0..c_out).map(|c| beta[c] - mean[c] * scale[c]).collect();
+                (scale, shift)
+            }
+            None => (vec![1.0; c_out], vec![0.0; c_out]),
+        };
+        Self { bias, scale, shift }
+    }
+}
+
+fn flex_conv_bn(
+    g: &ConvGeometry,
+    conv: &Conv2d,
+    bn: Option<&FrozenBatchNorm>,
+    x: Tensor<4>,
+    residual: Option<Tensor<4>>,
+    apply_relu: bool,
+) -> Tensor<4> {
+    let x = flex_contiguous(x);
+    let weight = flex_contiguous(conv.weight.val());
+    let mut out = vec![0.0f32; g.batch * g.c_out * g.out_h * g.out_w];
+    convolve(g, f32_slice(&x), f32_slice(&weight), &mut out);
+    drop(x);
+    let affine = ChannelAffine::new(conv, bn, g.c_out);
+    let residual = residual.map(flex_contiguous);
+    epilogue(
+        &mut out,
+        g.c_out,
+        g.out_h * g.out_w,
+        &affine,
+        residual.as_ref().map(f32_slice),
+        apply_relu,
+    );
+    let data = TensorData::new(out, [g.batch, g.c_out, g.out_h, g.out_w]);
+    Tensor::from_primitive::<Flex>(FlexTensor::from_data(data))
+}
+
+/// A raw output pointer shared by the bands, each of which writes its own columns.
+#[derive(Clone, Copy)]
+struct OutPtr(*mut f32);
+// SAFETY: the bands write disjoint column ranges of the output (see `convolve`).
+unsafe impl Send for OutPtr {}
+unsafe impl Sync for OutPtr {}
+
+/// `out[b, co, oy, ox] = sum over (ci, i, j) of w[co, ci, i, j] * x[b, ci, iy, ix]` with
+/// `iy = oy * sh + i * dh - pad_top`, `ix = ox * sw + j * dw - pad_left` (zero outside).
+/// `x`: `[B, C_in, H, W]`, `w`: `[C_out, C_in, kh, kw]`, `out`: `[B, C_out, H_out, W_out]`.
+fn convolve(g: &ConvGeometry, x: &[f32], w: &[f32], out: &mut [f32]) {
+    let pixels = g.out_h * g.out_w;
+    let k = g.patch_len();
+    let threads = rayon::current_num_threads();
+    let all_threads = if threads > 1 {
+        Parallelism::Rayon(threads)
+    } else {
+        Parallelism::None
+    };
+    for b in 0..g.batch {
+        let xb = &x[b * g.c_in * g.h * g.w..][..g.c_in * g.h * g.w];
+        let ob = &mut out[b * g.c_out * pixels..][..g.c_out * pixels];
+        if g.is_pointwise() {
+            // SAFETY: all three matrices lie inside their slices with the strides given.
+            unsafe {
+                matmul(
+                    g.c_out,
+                    pixels,
+                    k,
+                    ob.as_mut_ptr(),
+                    pixels,
+                    w,
+                    xb,
+                    pixels,
+                    all_threads,
+                )
+            };
+            continue;
+        }
+        let rows_per_band = (BAND_COLUMNS / g.out_w).clamp(1, g.out_h);
+        let bands = g.out_h.div_ceil(rows_per_band);
+        let band_rows = |band: usize| {
+            let y0 = band * rows_per_band;
+            (y0, (y0 + rows_per_band).min(g.out_h))
+        };
+        let dst = OutPtr(ob.as_mut_ptr());
+        // One band: im2col, then its GEMM into the band's output columns.
+        let run_band = |col: &mut Vec<f32>, band: usize, parallelism: Parallelism| {
+            let (y0, y1) = band_rows(band);
+            let n = (y1 - y0) * g.out_w;
+            col.resize(k * n, 0.0);
+            im2col(
+                g,
+                xb,
+                y0,
+                y1,
+                col,
+                matches!(parallelism, Parallelism::Rayon(_)),
+            );
+            let dst = dst;
+            // SAFETY: band `band` writes columns `y0 * W_out .. y1 * W_out` of every output
+            // row: inside `ob`, and disjoint from every other band's columns.
+            unsafe {
+                matmul(
+                    g.c_out,
+                    n,
+                    k,
+                    dst.0.add(y0 * g.out_w),
+                    pixels,
+                    w,
+                    col,
+                    n,
+                    parallelism,
+                )
+            };
+        };
+        if threads > 1 && bands >= 2 * threads {
+            (0..bands)
+                .into_par_iter()
+                .for_each_init(Vec::new, |col, band| run_band(col, band, Parallelism::None));
+        } else {
+            let mut col = Vec::new();
+            for band in 0..bands {
+                run_band(&mut col, band, all_threads);
+            }
+        }
+    }
+}
+
+/// `dst[m, n] = lhs[m, k] * rhs[k, n]` (row-major; `lhs` dense with row stride `k`; `dst` and
+/// `rhs` with row strides `dst_rs`, `rhs_rs` and unit column stride).
+///
+/// # Safety
+/// `dst` must be valid for writes of `(m - 1) * dst_rs + n` elements and no other thread may
+/// access those written; `lhs.len() >= m * k`; `rhs.len() >= (k - 1) * rhs_rs + n`.
+#[allow(clippy::too_many_arguments)]
+unsafe fn matmul(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: *mut f32,
+    dst_rs: usize,
+    lhs: &[f32],
+    rhs: &[f32],
+    rhs_rs: usize,
+    parallelism: Parallelism,
+) {
+    debug_assert!(lhs.len() >= m * k);
+    debug_assert!(k == 0 || rhs.len() >= (k - 1) * rhs_rs + n);
+    // SAFETY: the caller guarantees the extents; `read_dst = false` with alpha 0, beta 1 writes
+    // `dst = lhs * rhs` without reading it.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst,
+            1,
+            dst_rs as isize,
+            false,
+            lhs.as_ptr(),
+            1,
+            k as isize,
+            rhs.as_ptr(),
+            1,
+            rhs_rs as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism,
+        )
+    }
+}
+
+/// Fills `col` (`[C_in * kh * kw, (y1 - y0) * W_out]`, row-major) with the patches of output
+/// rows `y0..y1`; row `(ci * kh + i) * kw + j` holds `x[ci, iy, ix]` for every output pixel.
+fn im2col(g: &ConvGeometry, x: &[f32], y0: usize, y1: usize, col: &mut [f32], parallel: bool) {
+    let n = (y1 - y0) * g.out_w;
+    let fill_row = |(row, dst): (usize, &mut [f32])| {
+        let (ci, ij) = (row / (g.kh * g.kw), row % (g.kh * g.kw));
+        let (i, j) = (ij / g.kw, ij % g.kw);
+        let plane = &x[ci * g.h * g.w..][..g.h * g.w];
+        let [sh, sw] = g.stride;
+        // Input column of output column `ox`: `ox * sw + j * dw - pad_left`; the output
+        // columns whose input column lies inside the image are `ox_lo..ox_hi`.
+        let dx = (j * g.dilation[1]) as isize - g.pad[1] as isize;
+        let ox_lo = if dx >= 0 {
+            0
+        } else {
+            (-dx as usize).div_ceil(sw)
+        };
+        let ox_hi = if g.w as isize - dx <= 0 {
+            0
+        } else {
+            (g.w as isize - dx) as usize
+        }
+        .div_ceil(sw)
+        .min(g.out_w);
+        let ox_lo = ox_lo.min(ox_hi);
+        for (r, oy) in (y0..y1).enumerate() {
+            let dst = &mut dst[r * g.out_w..][..g.out_w];
+            let iy = (oy * sh + i * g.dilation[0]) as isize - g.pad[0] as isize;
+            if iy < 0 || iy >= g.h as isize {
+                dst.fill(0.0);
+                continue;
+            }
+            let src = &plane[iy as usize * g.w..][..g.w];
+            dst[..ox_lo].fill(0.0);
+            dst[ox_hi..].fill(0.0);
+            let first = (ox_lo as isize * sw as isize + dx) as usize;
+            if sw == 1 {
+                dst[ox_lo..ox_hi].copy_from_slice(&src[first..first + (ox_hi - ox_lo)]);
+            } else {
+                for (d, s) in dst[ox_lo..ox_hi]
+                    .iter_mut()
+                    .zip(src[first..].iter().step_by(sw))
+                {
+                    *d = *s;
+                }
+            }
+        }
+    };
+    if parallel {
+        col.par_chunks_mut(n).enumerate().for_each(fill_row);
+    } else {
+        col.chunks_mut(n).enumerate().for_each(fill_row);
+    }
+}
+
+/// `out = act((out + bias) * scale + shift + residual)` per channel plane, in the float order
+/// of the composed ops (adding 0 and multiplying by 1 where a part is absent are exact).
+fn epilogue(
+    out: &mut [f32],
+    channels: usize,
+    plane: usize,
+    affine: &ChannelAffine,
+    residual: Option<&[f32]>,
+    apply_relu: bool,
+) {
+    out.par_chunks_mut(plane.max(1))
+        .enumerate()
+        .for_each(|(index, o)| {
+            let c = index % channels;
+            let (bias, scale, shift) = (affine.bias[c], affine.scale[c], affine.shift[c]);
+            let act = |v: f32| if apply_relu { v.max(0.0) } else { v };
+            match residual {
+                Some(r) => {
+                    let r = &r[index * plane..][..plane];
+                    for (o, r) in o.iter_mut().zip(r) {
+                        *o = act((*o + bias) * scale + shift + r);
+                    }
+                }
+                None => {
+                    for o in o.iter_mut() {
+                        *o = act((*o + bias) * scale + shift);
+                    }
+                }
+            }
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::module::Param;
+    use burn::nn::conv::Conv2dConfig;
+
+    use super::*;
+    use crate::frozen_bn::FrozenBatchNormConfig;
+
+    /// Deterministic values in [-1, 1) (a fixed LCG: the tests need no RNG state).
+    fn values(n: usize, seed: u64) -> Vec<f32> {
+        let mut s = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (0..n)
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    fn tensor<const D: usize>(dims: [usize; D], seed: u64, device: &Device) -> Tensor<D> {
+        let n = dims.iter().product();
+        Tensor::from_data(TensorData::new(values(n, seed), dims), device)
+    }
+
+    /// One convolution case: channels, kernel, stride, dilation, padding, input size.
+    #[derive(Debug, Clone, Copy)]
+    struct Case {
+        c_in: usize,
+        c_out: usize,
+        k: usize,
+        stride: usize,
+        dilation: usize,
+        pad: usize,
+        batch: usize,
+        h: usize,
+        w: usize,
+        bias: bool,
+    }
+
+    fn layers(case: Case, device: &Device) -> (Conv2d, FrozenBatchNorm) {
+        let p = case.pad;
+        let mut conv = Conv2dConfig::new([case.c_in, case.c_out], [case.k, case.k])
+            .with_stride([case.stride, case.stride])
+            .with_dilation([case.dilation, case.dilation])
+            .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
+            .with_bias(case.bias)
+            .init(device);
+        conv.weight = Param::from_tensor(tensor(conv.weight.dims(), 1, device) * 0.3);
+        if case.bias {
+            conv.bias = Some(Param::from_tensor(tensor([case.c_out], 2, device)));
+        }
+        let mut bn = FrozenBatchNormConfig::new(case.c_out).init(device);
+        let c = case.c_out;
+        bn.weight = Param::from_tensor(tensor([c], 3, device) + 1.5);
+        bn.bias = Param::from_tensor(tensor([c], 4, device));
+        bn.running_mean = Param::from_tensor(tensor([c], 5, device));
+        bn.running_var = Param::from_tensor(tensor([c], 6, device) + 1.2);
+        (conv, bn)
+    }
+
+    fn max_abs_diff(a: Tensor<4>, b: Tensor<4>) -> (f32, f32) {
+        let a = a.into_data().try_to_vec::<f32>().unwrap();
+        let b = b.into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let diff = a
+            .iter()
+            .zip(&b)
+            .fold(0f32, |m, (x, y)| m.max((x - y).abs()));
+        (diff, scale)
+    }
+
+    /// Every shape class the backbones use (stem 7x7/2 on 3 channels, 3x3/1, 3x3/2, 1x1/1,
+    /// 1x1/2 downsample, dilated 3x3 of a DC5 stage), odd sizes, several parallel bands, batch 2,
+    /// with and without bias, batch norm, residual and ReLU.
+    #[test]
+    fn flex_path_matches_the_composed_ops() {
+        let device = Device::flex();
+        let base = Case {
+            c_in: 8,
+            c_out: 12,
+            k: 3,
+            stride: 1,
+            dilation: 1,
+            pad: 1,
+            batch: 1,
+            h: 13,
+            w: 7,
+            bias: false,
+        };
+        let cases = [
+            Case {
+                c_in: 3,
+                c_out: 16,
+                k: 7,
+                stride: 2,
+                pad: 3,
+                h: 37,
+                w: 50,
+                ..base
+            },
+            base,
+            Case {
+                stride: 2,
+                h: 16,
+                w: 9,
+                ..base
+            },
+            Case {
+                k: 1,
+                pad: 0,
+                ..base
+            },
+            Case {
+                k: 1,
+                pad: 0,
+                stride: 2,
+                ..base
+            },
+            Case {
+                dilation: 2,
+                pad: 2,
+                ..base
+            },
+            Case {
+                h: 130,
+                w: 41,
+                batch: 2,
+                ..base
+            },
+            Case {
+                k: 1,
+                pad: 0,
+                h: 2,
+                w: 3,
+                bias: true,
+                ..base
+            },
+            Case {
+                pad: 0,
+                h: 3,
+                w: 3,
+                bias: true,
+                ..base
+            },
+            Case {
+                k: 5,
+                stride: 3,
+                pad: 1,
+                h: 11,
+                w: 12,
+                ..base
+            },
+        ];
+        for case in cases {
+            let (conv, bn) = layers(case, &device);
+            let x = tensor([case.batch, case.c_in, case.h, case.w], 7, &device);
+            let probe = conv.forward(x.clone());
+            let out_dims = probe.dims();
+            let residual = tensor(out_dims, 8, &device);
+            assert!(
+                flex_geometry(&conv, Some(&bn), &x, Some(&residual)).is_some(),
+                "{case:?} must take the flex path"
+            );
+            for (with_bn, with_residual, apply_relu) in [
+                (true, true, true),
+                (true, false, true),
+                (false, false, false),
+                (true, false, false),
+            ] {
+                let bn = with_bn.then_some(&bn);
+                let r = with_residual.then(|| residual.clone());
+                let fast = conv_bn(&conv, bn, x.clone(), r.clone(), apply_relu);
+                let slow = composed(&conv, bn, x.clone(), r, apply_relu);
+                assert_eq!(fast.dims(), slow.dims(), "{case:?}");
+                let (diff, scale) = max_abs_diff(fast, slow);
+                assert!(
+                    diff <= 1e-5 * scale.max(1.0),
+                    "{case:?} bn {with_bn} residual {with_residual} relu {apply_relu}: \
+                     max |fast - composed| {diff} (values up to {scale})"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn strided_input_views_are_read_correctly() {
+        let device = Device::flex();
+        let case = Case {
+            c_in: 4,
+            c_out: 5,
+            k: 3,
+            stride: 1,
+            dilation: 1,
+            pad: 1,
+            batch: 1,
+            h: 9,
+            w: 6,
+            bias: false,
+        };
+        let (conv, bn) = layers(case, &device);
+        // [1, C, W, H] with the last two axes swapped: not contiguous.
+        let x = tensor([1, case.c_in, case.w, case.h], 9, &device).swap_dims(2, 3);
+        let fast = conv_bn(&conv, Some(&bn), x.clone(), None, true);
+        let slow = composed(&conv, Some(&bn), x, None, true);
+        let (diff, scale) = max_abs_diff(fast, slow);
+        assert!(diff <= 1e-5 * scale.max(1.0), "max diff {diff}");
+    }
+
+    #[test]
+    fn flex_path_is_deterministic() {
+        let device = Device::flex();
+        let case = Case {
+            c_in: 16,
+            c_out: 24,
+            k: 3,
+            stride: 1,
+            dilation: 1,
+            pad: 1,
+            batch: 1,
+            h: 120,
+            w: 50,
+            bias: false,
+        };
+        let (conv, bn) = layers(case, &device);
+        let x = tensor([1, case.c_in, case.h, case.w], 10, &device);
+        let run = || {
+            conv_bn(&conv, Some(&bn), x.clone(), None, true)
+                .into_data()
+                .try_to_vec::<f32>()
+                .unwrap()
+        };
+        let first = run();
+        for _ in 0..3 {
+            assert_eq!(run(), first);
+        }
+    }
+
+    #[test]
+    fn other_devices_and_configurations_take_the_composed_ops() {
+        let case = Case {
+            c_in: 4,
+            c_out: 4,
+            k: 3,
+            stride: 1,
+            dilation: 1,
+            pad: 1,
+            batch: 1,
+            h: 5,
+            w: 5,
+            bias: false,
+        };
+        let autodiff = Device::flex().autodiff();
+        let (conv, bn) = layers(case, &autodiff);
+        let x = tensor([1, 4, 5, 5], 11, &autodiff);
+        assert!(flex_geometry(&conv, Some(&bn), &x, None).is_none());
+        #[allow(deprecated)] // burn-ndarray is deprecated upstream; kept as a cross-check
+        let ndarray = Device::ndarray();
+        let (conv, bn) = layers(case, &ndarray);
+        let x = tensor([1, 4, 5, 5], 11, &ndarray);
+        assert!(flex_geometry(&conv, Some(&bn), &x, None).is_none());
+
+        let flex = Device::flex();
+        let (mut conv, bn) = layers(case, &flex);
+        let x = tensor([1, 4, 5, 5], 11, &flex);
+        let wrong_residual = tensor([1, 4, 4, 5], 12, &flex);
+        assert!(flex_geometry(&conv, Some(&bn), &x, Some(&wrong_residual)).is_none());
+        conv.padding = PaddingConfig2d::Same;
+        assert!(flex_geometry(&conv, Some(&bn), &x, None).is_none());
+    }
+
+    /// Autodiff (training) goes through Burn's ops, so gradients reach the input and the
+    /// convolution's weight as before.
+    #[test]
+    fn gradients_flow_under_autodiff() {
+        let device = Device::flex().autodiff();
+        let case = Case {
+            c_in: 3,
+            c_out: 4,
+            k: 3,
+            stride: 2,
+            dilation: 1,
+            pad: 1,
+            batch: 1,
+            h: 8,
+            w: 8,
+            bias: false,
+        };
+        let (conv, bn) = layers(case, &device);
+        let x = tensor([1, 3, 8, 8], 13, &device).require_grad();
+        let grads = conv_bn(&conv, Some(&bn), x.clone(), None, true)
+            .sum()
+            .backward();
+        assert!(x.grad(&grads).is_some());
+        assert!(conv.weight.val().grad(&grads).is_some());
+    }
+}
