@@ -33,6 +33,7 @@ use burn_flex::{Flex, FlexTensor};
 use gemm::Parallelism;
 use rayon::prelude::*;
 
+use super::winograd;
 use crate::frozen_bn::FrozenBatchNorm;
 
 /// Output pixels per im2col band: enough columns for the GEMM kernels to run at speed, few
@@ -100,6 +101,21 @@ impl ConvGeometry {
     /// A 1x1 stride-1 unpadded convolution is a plain matrix product with the input.
     fn is_pointwise(&self) -> bool {
         self.kh == 1 && self.kw == 1 && self.stride == [1, 1] && self.pad == [0, 0]
+    }
+
+    /// 3x3 stride-1 undilated convolutions run as Winograd F(2x2, 3x3) ([`winograd`]).
+    fn winograd(&self) -> Option<winograd::Conv3x3> {
+        (self.kh == 3 && self.kw == 3 && self.stride == [1, 1] && self.dilation == [1, 1]).then(
+            || winograd::Conv3x3 {
+                c_in: self.c_in,
+                h: self.h,
+                w: self.w,
+                c_out: self.c_out,
+                pad: self.pad,
+                out_h: self.out_h,
+                out_w: self.out_w,
+            },
+        )
     }
 }
 
@@ -268,9 +284,15 @@ fn convolve(g: &ConvGeometry, x: &[f32], w: &[f32], out: &mut [f32]) {
     } else {
         Parallelism::None
     };
+    let winograd = g.winograd();
+    let winograd_weights = winograd.map(|_| winograd::transform_weights(w, g.c_out, g.c_in));
     for b in 0..g.batch {
         let xb = &x[b * g.c_in * g.h * g.w..][..g.c_in * g.h * g.w];
         let ob = &mut out[b * g.c_out * pixels..][..g.c_out * pixels];
+        if let (Some(shape), Some(u)) = (&winograd, &winograd_weights) {
+            winograd::convolve(shape, xb, u, ob);
+            continue;
+        }
         if g.is_pointwise() {
             // SAFETY: all three matrices lie inside their slices with the strides given.
             unsafe {
@@ -627,6 +649,28 @@ mod tests {
                 pad: 1,
                 h: 11,
                 w: 12,
+                ..base
+            },
+            // Winograd: odd and even output sizes, wider padding, one input channel, many
+            // bands in parallel.
+            Case {
+                pad: 2,
+                h: 6,
+                w: 5,
+                ..base
+            },
+            Case {
+                pad: 0,
+                h: 10,
+                w: 11,
+                c_in: 1,
+                ..base
+            },
+            Case {
+                h: 80,
+                w: 64,
+                c_in: 5,
+                c_out: 3,
                 ..base
             },
         ];

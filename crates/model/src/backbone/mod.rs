@@ -3,6 +3,7 @@
 pub mod blocks;
 pub mod conv_bn;
 pub mod resnet;
+mod winograd;
 
 pub use blocks::{BasicBlock, Bottleneck, Downsample, ResidualBlock};
 pub use resnet::{BlockKind, ResNet, ResNetConfig};

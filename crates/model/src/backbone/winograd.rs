@@ -1,0 +1,306 @@
+//! Winograd F(2x2, 3x3) for 3x3 stride-1 convolutions on flex inference (Lavin & Gray 2016,
+//! "Fast Algorithms for Convolutional Neural Networks").
+//!
+//! Each 2x2 output tile is `A^T [ (G g G^T) . (B^T d B) ] A` over the 4x4 input tile `d`, so
+//! the channel sums become 16 matrix products `M[xi] = U[xi] V[xi]` with `U[xi]`
+//! `[C_out, C_in]` (transformed weights) and `V[xi]` `[C_in, tiles]` (transformed input):
+//! 16 multiplies per 4 outputs and input channel instead of 36, 2.25x fewer. These are most
+//! of a ResNet's convolutions (every 3x3 except the first of a stride-2 stage). The transforms
+//! only add, subtract and halve, so the result differs from the direct sum by a few float
+//! roundings (tested against Burn's convolution in `conv_bn`'s tests).
+//!
+//! Work runs in bands of tile rows: in parallel over bands when there are enough of them,
+//! otherwise band by band with each step parallel inside (over channels for the transforms,
+//! over the 16 products). No product splits its inner dimension, so the sums are the same on
+//! every run.
+
+use gemm::Parallelism;
+use rayon::prelude::*;
+
+/// Tiles per band: 1,024 output pixels, the same band width as the im2col path.
+const BAND_TILES: usize = 256;
+
+/// Shapes of one 3x3 stride-1 undilated convolution of a single image.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Conv3x3 {
+    pub c_in: usize,
+    pub h: usize,
+    pub w: usize,
+    pub c_out: usize,
+    /// Top and left padding.
+    pub pad: [usize; 2],
+    pub out_h: usize,
+    pub out_w: usize,
+}
+
+/// A raw pointer for parallel writers of disjoint elements.
+#[derive(Clone, Copy)]
+struct SharedMut(*mut f32);
+// SAFETY: every use below writes element ranges that no other task touches.
+unsafe impl Send for SharedMut {}
+unsafe impl Sync for SharedMut {}
+
+/// `U = G g G^T` for every `(c_out, c_in)`, laid out `[C_out][16][C_in]` (each output
+/// channel's block contiguous, so channels transform in parallel). `w`: `[C_out, C_in, 3, 3]`.
+pub(super) fn transform_weights(w: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
+    let mut u = vec![0.0f32; c_out * 16 * c_in];
+    u.par_chunks_mut(16 * c_in)
+        .zip(w.par_chunks(9 * c_in))
+        .for_each(|(u_oc, w_oc)| {
+            for (ic, g) in w_oc.chunks_exact(9).enumerate() {
+                // G g: 4x3.
+                let mut t = [[0.0f32; 3]; 4];
+                for j in 0..3 {
+                    let (g0, g1, g2) = (g[j], g[3 + j], g[6 + j]);
+                    t[0][j] = g0;
+                    t[1][j] = 0.5 * (g0 + g1 + g2);
+                    t[2][j] = 0.5 * (g0 - g1 + g2);
+                    t[3][j] = g2;
+                }
+                // (G g) G^T: 4x4.
+                for (i, row) in t.iter().enumerate() {
+                    let (a, b, c) = (row[0], row[1], row[2]);
+                    let values = [a, 0.5 * (a + b + c), 0.5 * (a - b + c), c];
+                    for (j, v) in values.into_iter().enumerate() {
+                        u_oc[(i * 4 + j) * c_in + ic] = v;
+                    }
+                }
+            }
+        });
+    u
+}
+
+/// `out = conv3x3(x)` for one image. `x`: `[C_in, H, W]`, `u`: [`transform_weights`],
+/// `out`: `[C_out, H_out, W_out]`.
+pub(super) fn convolve(g: &Conv3x3, x: &[f32], u: &[f32], out: &mut [f32]) {
+    let tiles_w = g.out_w.div_ceil(2);
+    let tiles_h = g.out_h.div_ceil(2);
+    let rows_per_band = (BAND_TILES / tiles_w).clamp(1, tiles_h);
+    let bands = tiles_h.div_ceil(rows_per_band);
+    let threads = rayon::current_num_threads();
+    let dst = SharedMut(out.as_mut_ptr());
+    let band_rows = |band: usize| {
+        let ty0 = band * rows_per_band;
+        (ty0, (ty0 + rows_per_band).min(tiles_h))
+    };
+    if threads > 1 && bands >= 2 * threads {
+        (0..bands).into_par_iter().for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(v, m), band| run_band(g, x, u, band_rows(band), v, m, dst, false),
+        );
+    } else {
+        let (mut v, mut m) = (Vec::new(), Vec::new());
+        for band in 0..bands {
+            run_band(g, x, u, band_rows(band), &mut v, &mut m, dst, threads > 1);
+        }
+    }
+}
+
+/// Tile rows `ty0..ty1`: input transform into `v` (`[C_in][16][T]`), the 16 products into
+/// `m` (`[C_out][16][T]`), output transform into the output rows `2 ty0 .. 2 ty1`.
+#[allow(clippy::too_many_arguments)]
+fn run_band(
+    g: &Conv3x3,
+    x: &[f32],
+    u: &[f32],
+    (ty0, ty1): (usize, usize),
+    v: &mut Vec<f32>,
+    m: &mut Vec<f32>,
+    out: SharedMut,
+    parallel: bool,
+) {
+    let tiles_w = g.out_w.div_ceil(2);
+    let tiles = (ty1 - ty0) * tiles_w;
+    v.resize(g.c_in * 16 * tiles, 0.0);
+    m.resize(g.c_out * 16 * tiles, 0.0);
+
+    let input_channel = |(c, vc): (usize, &mut [f32])| {
+        transform_input_channel(g, &x[c * g.h * g.w..][..g.h * g.w], ty0, ty1, vc)
+    };
+    if parallel {
+        v.par_chunks_mut(16 * tiles)
+            .enumerate()
+            .for_each(input_channel);
+    } else {
+        v.chunks_mut(16 * tiles).enumerate().for_each(input_channel);
+    }
+
+    let m_ptr = SharedMut(m.as_mut_ptr());
+    let product = |xi: usize| {
+        let m_ptr = m_ptr; // the whole wrapper (Sync), not its raw-pointer field
+        // SAFETY: product `xi` writes `m[co][xi][0..tiles]` for every `co` (row stride
+        // `16 * tiles`, inside `m`), which no other product writes; it reads `u[co][xi][..]`
+        // (row stride `16 * C_in`) and `v[c][xi][..]` (row stride `16 * tiles`), inside both.
+        unsafe {
+            gemm::gemm(
+                g.c_out,
+                tiles,
+                g.c_in,
+                m_ptr.0.add(xi * tiles),
+                1,
+                (16 * tiles) as isize,
+                false,
+                u[xi * g.c_in..].as_ptr(),
+                1,
+                (16 * g.c_in) as isize,
+                v[xi * tiles..].as_ptr(),
+                1,
+                (16 * tiles) as isize,
+                0.0,
+                1.0,
+                false,
+                false,
+                false,
+                Parallelism::None,
+            )
+        }
+    };
+    if parallel {
+        (0..16).into_par_iter().for_each(product);
+    } else {
+        (0..16).for_each(product);
+    }
+
+    let output_channel = |(co, mc): (usize, &[f32])| {
+        let out = out; // the whole wrapper (Sync), not its raw-pointer field
+        // SAFETY: channel `co` of this band writes rows `2 ty0 .. min(2 ty1, H_out)` of output
+        // plane `co` only: no other channel task, and no other band (other tile rows), writes
+        // them.
+        let plane = unsafe { out.0.add(co * g.out_h * g.out_w) };
+        transform_output_channel(g, mc, ty0, ty1, plane);
+    };
+    if parallel {
+        m.par_chunks(16 * tiles)
+            .enumerate()
+            .for_each(output_channel);
+    } else {
+        m.chunks(16 * tiles).enumerate().for_each(output_channel);
+    }
+}
+
+/// `V = B^T d B` for every tile of tile rows `ty0..ty1` of one input channel `plane`
+/// (`[H, W]`), into `vc` (`[16][T]`).
+///
+/// Computed a whole tile row at a time, as element-wise operations on rows (the 4x4 tiles
+/// overlap by two columns, so each row is split into its even and odd columns first): the
+/// compiler vectorises every loop, where tile by tile it would not.
+fn transform_input_channel(g: &Conv3x3, plane: &[f32], ty0: usize, ty1: usize, vc: &mut [f32]) {
+    let tiles_w = g.out_w.div_ceil(2);
+    let tiles = (ty1 - ty0) * tiles_w;
+    let half = tiles_w + 1;
+    // The tile row's 4 input rows, padded: columns `0 .. 2 * half` are image columns
+    // `-pad_left .. 2 * half - pad_left`, zero outside the image.
+    let mut padded = vec![0.0f32; 2 * half];
+    let first = g.pad[1].min(2 * half);
+    let len = g.w.min(2 * half - first);
+    // even[r][k] = row r, column 2k; odd[r][k] = row r, column 2k + 1.
+    let mut even = vec![vec![0.0f32; half]; 4];
+    let mut odd = even.clone();
+    // B^T applied down the columns: t_even[i] / t_odd[i], the same split.
+    let mut t_even = even.clone();
+    let mut t_odd = even.clone();
+    let mut rows: Vec<&mut [f32]> = vc.chunks_exact_mut(tiles).collect();
+    for ty in ty0..ty1 {
+        for r in 0..4 {
+            let iy = (2 * ty + r) as isize - g.pad[0] as isize;
+            padded.fill(0.0);
+            if iy >= 0 && iy < g.h as isize {
+                padded[first..first + len].copy_from_slice(&plane[iy as usize * g.w..][..len]);
+            }
+            for ((e, o), pair) in even[r]
+                .iter_mut()
+                .zip(&mut odd[r])
+                .zip(padded.chunks_exact(2))
+            {
+                *e = pair[0];
+                *o = pair[1];
+            }
+        }
+        for (split, t) in [(&even, &mut t_even), (&odd, &mut t_odd)] {
+            rows_combine(&mut t[0], &split[0], &split[2], |a, b| a - b);
+            rows_combine(&mut t[1], &split[1], &split[2], |a, b| a + b);
+            rows_combine(&mut t[2], &split[2], &split[1], |a, b| a - b);
+            rows_combine(&mut t[3], &split[1], &split[3], |a, b| a - b);
+        }
+        // ... B along the rows: tile tx reads columns 2 tx .. 2 tx + 3, i.e. even[tx],
+        // odd[tx], even[tx + 1], odd[tx + 1].
+        let base = (ty - ty0) * tiles_w;
+        for i in 0..4 {
+            let (e0, e1) = (&t_even[i][..tiles_w], &t_even[i][1..]);
+            let o0 = &t_odd[i][..tiles_w];
+            let o1 = &t_odd[i][1..];
+            let [r0, r1, r2, r3] = &mut rows[4 * i..4 * i + 4] else {
+                unreachable!("4 rows per i")
+            };
+            rows_combine(&mut r0[base..base + tiles_w], e0, e1, |a, b| a - b);
+            rows_combine(&mut r1[base..base + tiles_w], o0, e1, |a, b| a + b);
+            rows_combine(&mut r2[base..base + tiles_w], e1, o0, |a, b| a - b);
+            rows_combine(&mut r3[base..base + tiles_w], o0, o1, |a, b| a - b);
+        }
+    }
+}
+
+/// `dst[k] = op(a[k], b[k])` over the shortest of the three.
+#[inline(always)]
+fn rows_combine(dst: &mut [f32], a: &[f32], b: &[f32], op: impl Fn(f32, f32) -> f32) {
+    for ((d, a), b) in dst.iter_mut().zip(a).zip(b) {
+        *d = op(*a, *b);
+    }
+}
+
+/// `Y = A^T m A` for every tile of tile rows `ty0..ty1` of one output channel (`mc`:
+/// `[16][T]`), written into the output plane at `plane` (`[H_out, W_out]`), clipped at its
+/// bottom and right edges. A tile row at a time, as the input transform.
+fn transform_output_channel(g: &Conv3x3, mc: &[f32], ty0: usize, ty1: usize, plane: *mut f32) {
+    let tiles_w = g.out_w.div_ceil(2);
+    let tiles = (ty1 - ty0) * tiles_w;
+    let rows: Vec<&[f32]> = mc.chunks_exact(tiles).collect();
+    // s[dy][j]: A^T applied down the columns; y[dy][dx]: then along the rows, the outputs at
+    // columns 2 tx + dx.
+    let mut s = vec![vec![vec![0.0f32; tiles_w]; 4]; 2];
+    let mut y = vec![vec![vec![0.0f32; tiles_w]; 2]; 2];
+    for ty in ty0..ty1 {
+        let base = (ty - ty0) * tiles_w;
+        let m = |i: usize, j: usize| &rows[i * 4 + j][base..base + tiles_w];
+        for j in 0..4 {
+            for (((d, a), b), c) in s[0][j].iter_mut().zip(m(0, j)).zip(m(1, j)).zip(m(2, j)) {
+                *d = a + b + c;
+            }
+            for (((d, a), b), c) in s[1][j].iter_mut().zip(m(1, j)).zip(m(2, j)).zip(m(3, j)) {
+                *d = a - b - c;
+            }
+        }
+        for dy in 0..2 {
+            let [s0, s1, s2, s3] = &s[dy][..] else {
+                unreachable!("4 columns")
+            };
+            let [y0, y1] = &mut y[dy][..] else {
+                unreachable!("2 columns")
+            };
+            for (((d, a), b), c) in y0.iter_mut().zip(s0).zip(s1).zip(s2) {
+                *d = a + b + c;
+            }
+            for (((d, a), b), c) in y1.iter_mut().zip(s1).zip(s2).zip(s3) {
+                *d = a - b - c;
+            }
+        }
+        for (dy, pair) in y.iter().enumerate() {
+            let oy = 2 * ty + dy;
+            if oy >= g.out_h {
+                break;
+            }
+            // SAFETY: row `oy < H_out` of this plane lies in the rows the caller reserved for
+            // this task, and nothing else reads or writes it meanwhile.
+            let out_row =
+                unsafe { std::slice::from_raw_parts_mut(plane.add(oy * g.out_w), g.out_w) };
+            let mut pairs = out_row.chunks_exact_mut(2);
+            for ((d, a), b) in (&mut pairs).zip(&pair[0]).zip(&pair[1]) {
+                d[0] = *a;
+                d[1] = *b;
+            }
+            if let [last] = pairs.into_remainder() {
+                *last = pair[0][tiles_w - 1];
+            }
+        }
+    }
+}
