@@ -52,6 +52,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 let _ = model.forward(rgb.clone(), xyz.clone()).boxes.into_data();
             });
             println!("flex {preset} forward {w}x{h} batch 1: {ms:.1} ms");
+            // The CNN part alone (backbones + input projections), to see where time goes.
+            let ms = median_ms(args.runs, args.warmup, || {
+                let _ = model.features(rgb.clone(), xyz.clone()).into_data();
+            });
+            println!("flex {preset} backbones {w}x{h} batch 1: {ms:.1} ms");
         }
     }
     if !args.no_train {

@@ -74,6 +74,16 @@ def main():
                 ms = median_ms(lambda: m(x, x))
             print(f"torch {name} {w}x{h}: {ms:.1f} ms")
 
+            def backbones(m=m, x=x, three_d=three_d):
+                f = m.rgb_proj(m.rgb_backbone(x))
+                if three_d:
+                    f = torch.cat([f, m.xyz_proj(m.xyz_backbone(x))], 1)
+                return f
+
+            with torch.no_grad():
+                ms = median_ms(backbones)
+            print(f"torch {name} backbones {w}x{h}: {ms:.1f} ms")
+
 
 if __name__ == "__main__":
     main()

@@ -248,15 +248,14 @@ fn flex_conv_bn(
 ) -> Tensor<4> {
     let x = flex_contiguous(x);
     let weight = flex_contiguous(conv.weight.val());
-    let mut out = vec![0.0f32; g.batch * g.c_out * g.out_h * g.out_w];
-    convolve(g, f32_slice(&x), f32_slice(&weight), &mut out);
-    drop(x);
     let affine = ChannelAffine::new(conv, bn, g.c_out);
     let residual = residual.map(flex_contiguous);
-    epilogue(
+    let mut out = vec![0.0f32; g.batch * g.c_out * g.out_h * g.out_w];
+    convolve(
+        g,
+        f32_slice(&x),
+        f32_slice(&weight),
         &mut out,
-        g.c_out,
-        g.out_h * g.out_w,
         &affine,
         residual.as_ref().map(f32_slice),
         apply_relu,
@@ -275,7 +274,16 @@ unsafe impl Sync for OutPtr {}
 /// `out[b, co, oy, ox] = sum over (ci, i, j) of w[co, ci, i, j] * x[b, ci, iy, ix]` with
 /// `iy = oy * sh + i * dh - pad_top`, `ix = ox * sw + j * dw - pad_left` (zero outside).
 /// `x`: `[B, C_in, H, W]`, `w`: `[C_out, C_in, kh, kw]`, `out`: `[B, C_out, H_out, W_out]`.
-fn convolve(g: &ConvGeometry, x: &[f32], w: &[f32], out: &mut [f32]) {
+/// Then `out = act((out + bias) * scale + shift + residual)` ([`Epilogue`]).
+fn convolve(
+    g: &ConvGeometry,
+    x: &[f32],
+    w: &[f32],
+    out: &mut [f32],
+    affine: &ChannelAffine,
+    residual: Option<&[f32]>,
+    relu: bool,
+) {
     let pixels = g.out_h * g.out_w;
     let k = g.patch_len();
     let threads = rayon::current_num_threads();
@@ -289,8 +297,14 @@ fn convolve(g: &ConvGeometry, x: &[f32], w: &[f32], out: &mut [f32]) {
     for b in 0..g.batch {
         let xb = &x[b * g.c_in * g.h * g.w..][..g.c_in * g.h * g.w];
         let ob = &mut out[b * g.c_out * pixels..][..g.c_out * pixels];
+        let epilogue = Epilogue {
+            affine,
+            residual: residual.map(|r| &r[b * g.c_out * pixels..][..g.c_out * pixels]),
+            plane: pixels,
+            relu,
+        };
         if let (Some(shape), Some(u)) = (&winograd, &winograd_weights) {
-            winograd::convolve(shape, xb, u, ob);
+            winograd::convolve(shape, xb, u, ob, &epilogue);
             continue;
         }
         if g.is_pointwise() {
@@ -308,6 +322,9 @@ fn convolve(g: &ConvGeometry, x: &[f32], w: &[f32], out: &mut [f32]) {
                     all_threads,
                 )
             };
+            ob.par_chunks_mut(pixels.max(1))
+                .enumerate()
+                .for_each(|(c, o)| epilogue.apply(c, 0, o));
             continue;
         }
         let rows_per_band = (BAND_COLUMNS / g.out_w).clamp(1, g.out_h);
@@ -346,6 +363,13 @@ fn convolve(g: &ConvGeometry, x: &[f32], w: &[f32], out: &mut [f32]) {
                     parallelism,
                 )
             };
+            for c in 0..g.c_out {
+                // SAFETY: the same columns of row `c` that the GEMM just wrote for this band.
+                let values = unsafe {
+                    std::slice::from_raw_parts_mut(dst.0.add(c * pixels + y0 * g.out_w), n)
+                };
+                epilogue.apply(c, y0 * g.out_w, values);
+            }
         };
         if threads > 1 && bands >= 2 * threads {
             (0..bands)
@@ -462,36 +486,43 @@ fn im2col(g: &ConvGeometry, x: &[f32], y0: usize, y1: usize, col: &mut [f32], pa
     }
 }
 
-/// `out = act((out + bias) * scale + shift + residual)` per channel plane, in the float order
-/// of the composed ops (adding 0 and multiplying by 1 where a part is absent are exact).
-fn epilogue(
-    out: &mut [f32],
-    channels: usize,
+/// What follows the convolution, for one image: `act((y + bias) * scale + shift + residual)`,
+/// in the float order of the composed ops (adding 0 and multiplying by 1 where a part is
+/// absent are exact). Applied to each piece of output right after it is computed, while it is
+/// still in cache, instead of in extra passes over the whole tensor.
+pub(super) struct Epilogue<'a> {
+    affine: &'a ChannelAffine,
+    /// This image's residual, `[C_out, H_out, W_out]`.
+    residual: Option<&'a [f32]>,
+    /// `H_out * W_out`.
     plane: usize,
-    affine: &ChannelAffine,
-    residual: Option<&[f32]>,
-    apply_relu: bool,
-) {
-    out.par_chunks_mut(plane.max(1))
-        .enumerate()
-        .for_each(|(index, o)| {
-            let c = index % channels;
-            let (bias, scale, shift) = (affine.bias[c], affine.scale[c], affine.shift[c]);
-            let act = |v: f32| if apply_relu { v.max(0.0) } else { v };
-            match residual {
-                Some(r) => {
-                    let r = &r[index * plane..][..plane];
-                    for (o, r) in o.iter_mut().zip(r) {
-                        *o = act((*o + bias) * scale + shift + r);
-                    }
-                }
-                None => {
-                    for o in o.iter_mut() {
-                        *o = act((*o + bias) * scale + shift);
-                    }
+    relu: bool,
+}
+
+impl Epilogue<'_> {
+    /// `values`: channel `c`'s output at plane offsets `offset .. offset + values.len()`.
+    pub(super) fn apply(&self, c: usize, offset: usize, values: &mut [f32]) {
+        let (bias, scale, shift) = (
+            self.affine.bias[c],
+            self.affine.scale[c],
+            self.affine.shift[c],
+        );
+        let relu = self.relu;
+        let act = |v: f32| if relu { v.max(0.0) } else { v };
+        match self.residual {
+            Some(r) => {
+                let r = &r[c * self.plane + offset..][..values.len()];
+                for (o, r) in values.iter_mut().zip(r) {
+                    *o = act((*o + bias) * scale + shift + r);
                 }
             }
-        });
+            None => {
+                for o in values.iter_mut() {
+                    *o = act((*o + bias) * scale + shift);
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]

@@ -15,6 +15,8 @@
 //! every run.
 
 use gemm::Parallelism;
+
+use super::conv_bn::Epilogue;
 use rayon::prelude::*;
 
 /// Tiles per band: 1,024 output pixels, the same band width as the im2col path.
@@ -72,7 +74,8 @@ pub(super) fn transform_weights(w: &[f32], c_out: usize, c_in: usize) -> Vec<f32
 
 /// `out = conv3x3(x)` for one image. `x`: `[C_in, H, W]`, `u`: [`transform_weights`],
 /// `out`: `[C_out, H_out, W_out]`.
-pub(super) fn convolve(g: &Conv3x3, x: &[f32], u: &[f32], out: &mut [f32]) {
+/// Then applies `epilogue` to each output row as it is written.
+pub(super) fn convolve(g: &Conv3x3, x: &[f32], u: &[f32], out: &mut [f32], epilogue: &Epilogue) {
     let tiles_w = g.out_w.div_ceil(2);
     let tiles_h = g.out_h.div_ceil(2);
     let rows_per_band = (BAND_TILES / tiles_w).clamp(1, tiles_h);
@@ -86,12 +89,22 @@ pub(super) fn convolve(g: &Conv3x3, x: &[f32], u: &[f32], out: &mut [f32]) {
     if threads > 1 && bands >= 2 * threads {
         (0..bands).into_par_iter().for_each_init(
             || (Vec::new(), Vec::new()),
-            |(v, m), band| run_band(g, x, u, band_rows(band), v, m, dst, false),
+            |(v, m), band| run_band(g, x, u, band_rows(band), v, m, dst, epilogue, false),
         );
     } else {
         let (mut v, mut m) = (Vec::new(), Vec::new());
         for band in 0..bands {
-            run_band(g, x, u, band_rows(band), &mut v, &mut m, dst, threads > 1);
+            run_band(
+                g,
+                x,
+                u,
+                band_rows(band),
+                &mut v,
+                &mut m,
+                dst,
+                epilogue,
+                threads > 1,
+            );
         }
     }
 }
@@ -107,6 +120,7 @@ fn run_band(
     v: &mut Vec<f32>,
     m: &mut Vec<f32>,
     out: SharedMut,
+    epilogue: &Epilogue,
     parallel: bool,
 ) {
     let tiles_w = g.out_w.div_ceil(2);
@@ -167,7 +181,9 @@ fn run_band(
         // plane `co` only: no other channel task, and no other band (other tile rows), writes
         // them.
         let plane = unsafe { out.0.add(co * g.out_h * g.out_w) };
-        transform_output_channel(g, mc, ty0, ty1, plane);
+        transform_output_channel(g, mc, ty0, ty1, plane, |oy, row| {
+            epilogue.apply(co, oy * g.out_w, row)
+        });
     };
     if parallel {
         m.par_chunks(16 * tiles)
@@ -250,8 +266,16 @@ fn rows_combine(dst: &mut [f32], a: &[f32], b: &[f32], op: impl Fn(f32, f32) -> 
 
 /// `Y = A^T m A` for every tile of tile rows `ty0..ty1` of one output channel (`mc`:
 /// `[16][T]`), written into the output plane at `plane` (`[H_out, W_out]`), clipped at its
-/// bottom and right edges. A tile row at a time, as the input transform.
-fn transform_output_channel(g: &Conv3x3, mc: &[f32], ty0: usize, ty1: usize, plane: *mut f32) {
+/// bottom and right edges; `finish_row(oy, row)` then sees each finished row. A tile row at
+/// a time, as the input transform.
+fn transform_output_channel(
+    g: &Conv3x3,
+    mc: &[f32],
+    ty0: usize,
+    ty1: usize,
+    plane: *mut f32,
+    mut finish_row: impl FnMut(usize, &mut [f32]),
+) {
     let tiles_w = g.out_w.div_ceil(2);
     let tiles = (ty1 - ty0) * tiles_w;
     let rows: Vec<&[f32]> = mc.chunks_exact(tiles).collect();
@@ -301,6 +325,7 @@ fn transform_output_channel(g: &Conv3x3, mc: &[f32], ty0: usize, ty1: usize, pla
             if let [last] = pairs.into_remainder() {
                 *last = pair[0][tiles_w - 1];
             }
+            finish_row(oy, out_row);
         }
     }
 }
