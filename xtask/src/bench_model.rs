@@ -23,9 +23,12 @@ pub struct Args {
     /// Skip the training step.
     #[arg(long)]
     no_train: bool,
+    /// Presets to time (repeat the flag); default both paper presets
+    #[arg(long = "preset", default_values_t = ["paper-3d".to_string(), "paper-2d".to_string()])]
+    presets: Vec<String>,
 }
 
-fn median_ms(runs: usize, warmup: usize, mut f: impl FnMut()) -> f64 {
+fn time_runs(runs: usize, warmup: usize, mut f: impl FnMut()) -> Timing {
     for _ in 0..warmup {
         f();
     }
@@ -37,26 +40,42 @@ fn median_ms(runs: usize, warmup: usize, mut f: impl FnMut()) -> f64 {
         })
         .collect();
     t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+    Timing {
+        median: t[t.len() / 2],
+        min: t[0],
+    }
+}
+
+/// Median and fastest of the timed runs. The fastest is the one least disturbed by other
+/// work on a shared machine, so it is the steadier figure for comparing two programs.
+struct Timing {
+    median: f64,
+    min: f64,
+}
+
+impl std::fmt::Display for Timing {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:.1} ms (min {:.1} ms)", self.median, self.min)
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let device = Backend::Flex.device()?;
-    for preset in ["paper-3d", "paper-2d"] {
+    for preset in &args.presets {
         let model = MotDetrConfig::preset(preset)?.init(&device);
         for (h, w) in [(256, 256), (540, 960)] {
             let rgb = Tensor::<4>::random([1, 3, h, w], Distribution::Default, &device);
             let xyz = model.is_3d().then(|| rgb.clone());
-            let ms = median_ms(args.runs, args.warmup, || {
+            let ms = time_runs(args.runs, args.warmup, || {
                 // Reading the boxes back waits for the backend to finish.
                 let _ = model.forward(rgb.clone(), xyz.clone()).boxes.into_data();
             });
-            println!("flex {preset} forward {w}x{h} batch 1: {ms:.1} ms");
+            println!("flex {preset} forward {w}x{h} batch 1: {ms}");
             // The CNN part alone (backbones + input projections), to see where time goes.
-            let ms = median_ms(args.runs, args.warmup, || {
+            let ms = time_runs(args.runs, args.warmup, || {
                 let _ = model.features(rgb.clone(), xyz.clone()).into_data();
             });
-            println!("flex {preset} backbones {w}x{h} batch 1: {ms:.1} ms");
+            println!("flex {preset} backbones {w}x{h} batch 1: {ms}");
         }
     }
     if !args.no_train {
@@ -80,10 +99,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             rgb,
             targets: vec![target.clone(), target],
         };
-        let ms = median_ms(args.runs, args.warmup, || {
+        let ms = time_runs(args.runs, args.warmup, || {
             trainer.step(&batch).expect("training step");
         });
-        println!("flex paper-3d train step batch 2 256x256: {ms:.1} ms");
+        println!("flex paper-3d train step batch 2 256x256: {ms}");
     }
     Ok(())
 }

@@ -4,7 +4,7 @@
     python3 -m venv /work/venvs/model && /work/venvs/model/bin/pip install torch safetensors numpy
     /work/venvs/model/bin/python crates/model/peers/torch_forward.py [--threads 2]
 
-Median of 5 runs after 2 warm-ups. The network is tests/data/make_reference.py's, at the
+Median and fastest of `--runs` runs (5) after `--warmup` warm-ups (2). The network is tests/data/make_reference.py's, at the
 paper's sizes (ResNet34 x 2, C 128, 8 heads, FFN 2048, 6 + 6 layers, 30 queries).
 """
 import argparse
@@ -50,7 +50,8 @@ def paper(three_d):
     return m.eval()
 
 
-def median_ms(fn, warm=2, runs=5):
+def time_runs(fn, warm=2, runs=5):
+    """Median and fastest of `runs` timed calls, as text."""
     for _ in range(warm):
         fn()
     t = []
@@ -58,12 +59,14 @@ def median_ms(fn, warm=2, runs=5):
         s = time.perf_counter()
         fn()
         t.append((time.perf_counter() - s) * 1e3)
-    return statistics.median(t)
+    return f"{statistics.median(t):.1f} ms (min {min(t):.1f} ms)"
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--warmup", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     for name, three_d in [("paper-3d", True), ("paper-2d", False)]:
@@ -71,8 +74,8 @@ def main():
         for h, w in [(256, 256), (540, 960)]:
             x = torch.rand(1, 3, h, w)
             with torch.no_grad():
-                ms = median_ms(lambda: m(x, x))
-            print(f"torch {name} {w}x{h}: {ms:.1f} ms")
+                ms = time_runs(lambda: m(x, x), args.warmup, args.runs)
+            print(f"torch {name} {w}x{h}: {ms}")
 
             def backbones(m=m, x=x, three_d=three_d):
                 f = m.rgb_proj(m.rgb_backbone(x))
@@ -81,8 +84,8 @@ def main():
                 return f
 
             with torch.no_grad():
-                ms = median_ms(backbones)
-            print(f"torch {name} backbones {w}x{h}: {ms:.1f} ms")
+                ms = time_runs(backbones, args.warmup, args.runs)
+            print(f"torch {name} backbones {w}x{h}: {ms}")
 
 
 if __name__ == "__main__":

@@ -11,18 +11,20 @@
 //! the batch norm, residual add and ReLU then make three more passes over memory. This path
 //! stays in NCHW:
 //!
-//! * im2col straight from NCHW into `[C_in * kh * kw, pixels]` bands of output rows, so the
-//!   weight tensor `[C_out, C_in, kh, kw]` already is the GEMM's left matrix;
-//! * one GEMM per band (the `gemm` crate, whose kernels burn-flex uses too) writing straight
-//!   into the NCHW output; bands run in parallel, or, when a layer has too few pixels for
-//!   that, one GEMM uses all threads; 1x1 stride-1 convolutions skip im2col;
-//! * batch norm, residual and ReLU in one pass per output channel, in the same float order as
-//!   the composition.
+//! * 3x3 stride-1 convolutions (most of a ResNet's work) run as Winograd F(2x2, 3x3), 2.25x
+//!   fewer multiplications ([`super::winograd`]);
+//! * the others: im2col straight from NCHW into `[C_in * kh * kw, pixels]` bands of output
+//!   rows, so the weight tensor `[C_out, C_in, kh, kw]` already is the GEMM's left matrix, and
+//!   one GEMM per band (the `gemm` crate, whose kernels burn-flex uses too) writing straight
+//!   into the NCHW output; 1x1 stride-1 convolutions skip im2col;
+//! * bands run in parallel, or, when a layer has too few pixels for that, band by band with
+//!   all threads inside;
+//! * batch norm, residual and ReLU ([`Epilogue`]) on each band's output right after it is
+//!   computed, in the same float order as the composition.
 //!
-//! Results equal the composition up to float rounding in the convolution's sums (another
-//! summation order; the tests compare both paths on every shape the backbones use). No GEMM
-//! splits its inner dimension across threads, so every run sums in the same order: inference
-//! stays deterministic.
+//! Results equal the composition up to float rounding (other summation orders; the tests
+//! compare both paths on every shape the backbones use). No GEMM splits its inner dimension
+//! across threads, so every run sums in the same order: inference stays deterministic.
 
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
