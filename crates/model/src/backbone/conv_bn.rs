@@ -266,6 +266,27 @@ fn flex_conv_bn(
     Tensor::from_primitive::<Flex>(FlexTensor::from_data(data))
 }
 
+thread_local! {
+    /// Each thread's scratch buffers (im2col bands; Winograd's transformed input and products),
+    /// kept from call to call: a forward runs hundreds of bands, and fresh buffers would be
+    /// zero-filled (and page-faulted) every time.
+    static SCRATCH: std::cell::RefCell<(Vec<f32>, Vec<f32>)> =
+        const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// Runs `f` with this thread's two scratch buffers (any length, any contents), or with fresh
+/// ones when they are in use: a thread waiting inside a parallel step may be handed another
+/// band by rayon's work stealing.
+pub(super) fn with_scratch<R>(f: impl FnOnce(&mut Vec<f32>, &mut Vec<f32>) -> R) -> R {
+    SCRATCH.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut buffers) => {
+            let (a, b) = &mut *buffers;
+            f(a, b)
+        }
+        Err(_) => f(&mut Vec::new(), &mut Vec::new()),
+    })
+}
+
 /// A raw output pointer shared by the bands, each of which writes its own columns.
 #[derive(Clone, Copy)]
 struct OutPtr(*mut f32);
@@ -376,12 +397,13 @@ fn convolve(
         if threads > 1 && bands >= 2 * threads {
             (0..bands)
                 .into_par_iter()
-                .for_each_init(Vec::new, |col, band| run_band(col, band, Parallelism::None));
+                .for_each(|band| with_scratch(|col, _| run_band(col, band, Parallelism::None)));
         } else {
-            let mut col = Vec::new();
-            for band in 0..bands {
-                run_band(&mut col, band, all_threads);
-            }
+            with_scratch(|col, _| {
+                for band in 0..bands {
+                    run_band(col, band, all_threads);
+                }
+            });
         }
     }
 }

@@ -16,7 +16,7 @@
 
 use gemm::Parallelism;
 
-use super::conv_bn::Epilogue;
+use super::conv_bn::{Epilogue, with_scratch};
 use rayon::prelude::*;
 
 /// Tiles per band: 1,024 output pixels, the same band width as the im2col path.
@@ -87,25 +87,15 @@ pub(super) fn convolve(g: &Conv3x3, x: &[f32], u: &[f32], out: &mut [f32], epilo
         (ty0, (ty0 + rows_per_band).min(tiles_h))
     };
     if threads > 1 && bands >= 2 * threads {
-        (0..bands).into_par_iter().for_each_init(
-            || (Vec::new(), Vec::new()),
-            |(v, m), band| run_band(g, x, u, band_rows(band), v, m, dst, epilogue, false),
-        );
+        (0..bands).into_par_iter().for_each(|band| {
+            with_scratch(|v, m| run_band(g, x, u, band_rows(band), v, m, dst, epilogue, false))
+        });
     } else {
-        let (mut v, mut m) = (Vec::new(), Vec::new());
-        for band in 0..bands {
-            run_band(
-                g,
-                x,
-                u,
-                band_rows(band),
-                &mut v,
-                &mut m,
-                dst,
-                epilogue,
-                threads > 1,
-            );
-        }
+        with_scratch(|v, m| {
+            for band in 0..bands {
+                run_band(g, x, u, band_rows(band), v, m, dst, epilogue, threads > 1);
+            }
+        });
     }
 }
 
@@ -128,15 +118,18 @@ fn run_band(
     v.resize(g.c_in * 16 * tiles, 0.0);
     m.resize(g.c_out * 16 * tiles, 0.0);
 
-    let input_channel = |(c, vc): (usize, &mut [f32])| {
-        transform_input_channel(g, &x[c * g.h * g.w..][..g.h * g.w], ty0, ty1, vc)
+    let input_channel = |rows: &mut InputRows, (c, vc): (usize, &mut [f32])| {
+        transform_input_channel(g, &x[c * g.h * g.w..][..g.h * g.w], ty0, ty1, vc, rows)
     };
     if parallel {
         v.par_chunks_mut(16 * tiles)
             .enumerate()
-            .for_each(input_channel);
+            .for_each_init(|| InputRows::new(tiles_w), input_channel);
     } else {
-        v.chunks_mut(16 * tiles).enumerate().for_each(input_channel);
+        let mut rows = InputRows::new(tiles_w);
+        v.chunks_mut(16 * tiles)
+            .enumerate()
+            .for_each(|item| input_channel(&mut rows, item));
     }
 
     let m_ptr = SharedMut(m.as_mut_ptr());
@@ -175,22 +168,68 @@ fn run_band(
         (0..16).for_each(product);
     }
 
-    let output_channel = |(co, mc): (usize, &[f32])| {
+    let output_channel = |rows: &mut OutputRows, (co, mc): (usize, &[f32])| {
         let out = out; // the whole wrapper (Sync), not its raw-pointer field
         // SAFETY: channel `co` of this band writes rows `2 ty0 .. min(2 ty1, H_out)` of output
         // plane `co` only: no other channel task, and no other band (other tile rows), writes
         // them.
         let plane = unsafe { out.0.add(co * g.out_h * g.out_w) };
-        transform_output_channel(g, mc, ty0, ty1, plane, |oy, row| {
+        transform_output_channel(g, mc, ty0, ty1, plane, rows, |oy, row| {
             epilogue.apply(co, oy * g.out_w, row)
         });
     };
     if parallel {
         m.par_chunks(16 * tiles)
             .enumerate()
-            .for_each(output_channel);
+            .for_each_init(|| OutputRows::new(tiles_w), output_channel);
     } else {
-        m.chunks(16 * tiles).enumerate().for_each(output_channel);
+        let mut rows = OutputRows::new(tiles_w);
+        m.chunks(16 * tiles)
+            .enumerate()
+            .for_each(|item| output_channel(&mut rows, item));
+    }
+}
+
+/// Scratch rows of the input transform for one tile row (`tiles_w` tiles).
+struct InputRows {
+    /// One padded input row, `2 * (tiles_w + 1)` columns.
+    padded: Vec<f32>,
+    /// `even[r][k]` = input row r, column 2k; `odd[r][k]` = column 2k + 1 (`tiles_w + 1`).
+    even: [Vec<f32>; 4],
+    odd: [Vec<f32>; 4],
+    /// `B^T` applied down the columns, the same split.
+    t_even: [Vec<f32>; 4],
+    t_odd: [Vec<f32>; 4],
+}
+
+impl InputRows {
+    fn new(tiles_w: usize) -> Self {
+        let half = |_| vec![0.0f32; tiles_w + 1];
+        Self {
+            padded: vec![0.0; 2 * (tiles_w + 1)],
+            even: std::array::from_fn(half),
+            odd: std::array::from_fn(half),
+            t_even: std::array::from_fn(half),
+            t_odd: std::array::from_fn(half),
+        }
+    }
+}
+
+/// Scratch rows of the output transform for one tile row (`tiles_w` tiles).
+struct OutputRows {
+    /// `s[dy][j]`: `A^T` applied down the columns.
+    s: [[Vec<f32>; 4]; 2],
+    /// `y[dy][dx]`: then along the rows, the outputs at columns `2 tx + dx`.
+    y: [[Vec<f32>; 2]; 2],
+}
+
+impl OutputRows {
+    fn new(tiles_w: usize) -> Self {
+        let row = |_| vec![0.0f32; tiles_w];
+        Self {
+            s: std::array::from_fn(|_| std::array::from_fn(row)),
+            y: std::array::from_fn(|_| std::array::from_fn(row)),
+        }
     }
 }
 
@@ -200,22 +239,30 @@ fn run_band(
 /// Computed a whole tile row at a time, as element-wise operations on rows (the 4x4 tiles
 /// overlap by two columns, so each row is split into its even and odd columns first): the
 /// compiler vectorises every loop, where tile by tile it would not.
-fn transform_input_channel(g: &Conv3x3, plane: &[f32], ty0: usize, ty1: usize, vc: &mut [f32]) {
+fn transform_input_channel(
+    g: &Conv3x3,
+    plane: &[f32],
+    ty0: usize,
+    ty1: usize,
+    vc: &mut [f32],
+    scratch: &mut InputRows,
+) {
     let tiles_w = g.out_w.div_ceil(2);
     let tiles = (ty1 - ty0) * tiles_w;
     let half = tiles_w + 1;
-    // The tile row's 4 input rows, padded: columns `0 .. 2 * half` are image columns
-    // `-pad_left .. 2 * half - pad_left`, zero outside the image.
-    let mut padded = vec![0.0f32; 2 * half];
+    let InputRows {
+        padded,
+        even,
+        odd,
+        t_even,
+        t_odd,
+    } = scratch;
+    // The padded row's columns `0 .. 2 * half` are image columns
+    // `-pad_left .. 2 * half - pad_left`, zero outside the image; the part inside:
     let first = g.pad[1].min(2 * half);
     let len = g.w.min(2 * half - first);
-    // even[r][k] = row r, column 2k; odd[r][k] = row r, column 2k + 1.
-    let mut even = vec![vec![0.0f32; half]; 4];
-    let mut odd = even.clone();
-    // B^T applied down the columns: t_even[i] / t_odd[i], the same split.
-    let mut t_even = even.clone();
-    let mut t_odd = even.clone();
-    let mut rows: Vec<&mut [f32]> = vc.chunks_exact_mut(tiles).collect();
+    let mut chunks = vc.chunks_exact_mut(tiles);
+    let mut rows: [&mut [f32]; 16] = std::array::from_fn(|_| chunks.next().expect("16 rows"));
     for ty in ty0..ty1 {
         for r in 0..4 {
             let iy = (2 * ty + r) as isize - g.pad[0] as isize;
@@ -232,7 +279,7 @@ fn transform_input_channel(g: &Conv3x3, plane: &[f32], ty0: usize, ty1: usize, v
                 *o = pair[1];
             }
         }
-        for (split, t) in [(&even, &mut t_even), (&odd, &mut t_odd)] {
+        for (split, t) in [(&*even, &mut *t_even), (&*odd, &mut *t_odd)] {
             rows_combine(&mut t[0], &split[0], &split[2], |a, b| a - b);
             rows_combine(&mut t[1], &split[1], &split[2], |a, b| a + b);
             rows_combine(&mut t[2], &split[2], &split[1], |a, b| a - b);
@@ -243,8 +290,7 @@ fn transform_input_channel(g: &Conv3x3, plane: &[f32], ty0: usize, ty1: usize, v
         let base = (ty - ty0) * tiles_w;
         for i in 0..4 {
             let (e0, e1) = (&t_even[i][..tiles_w], &t_even[i][1..]);
-            let o0 = &t_odd[i][..tiles_w];
-            let o1 = &t_odd[i][1..];
+            let (o0, o1) = (&t_odd[i][..tiles_w], &t_odd[i][1..]);
             let [r0, r1, r2, r3] = &mut rows[4 * i..4 * i + 4] else {
                 unreachable!("4 rows per i")
             };
@@ -274,15 +320,14 @@ fn transform_output_channel(
     ty0: usize,
     ty1: usize,
     plane: *mut f32,
+    scratch: &mut OutputRows,
     mut finish_row: impl FnMut(usize, &mut [f32]),
 ) {
     let tiles_w = g.out_w.div_ceil(2);
     let tiles = (ty1 - ty0) * tiles_w;
-    let rows: Vec<&[f32]> = mc.chunks_exact(tiles).collect();
-    // s[dy][j]: A^T applied down the columns; y[dy][dx]: then along the rows, the outputs at
-    // columns 2 tx + dx.
-    let mut s = vec![vec![vec![0.0f32; tiles_w]; 4]; 2];
-    let mut y = vec![vec![vec![0.0f32; tiles_w]; 2]; 2];
+    let mut chunks = mc.chunks_exact(tiles);
+    let rows: [&[f32]; 16] = std::array::from_fn(|_| chunks.next().expect("16 rows"));
+    let OutputRows { s, y } = scratch;
     for ty in ty0..ty1 {
         let base = (ty - ty0) * tiles_w;
         let m = |i: usize, j: usize| &rows[i * 4 + j][base..base + tiles_w];
@@ -294,17 +339,13 @@ fn transform_output_channel(
                 *d = a - b - c;
             }
         }
-        for dy in 0..2 {
-            let [s0, s1, s2, s3] = &s[dy][..] else {
-                unreachable!("4 columns")
-            };
-            let [y0, y1] = &mut y[dy][..] else {
-                unreachable!("2 columns")
-            };
-            for (((d, a), b), c) in y0.iter_mut().zip(s0).zip(s1).zip(s2) {
+        for (s_dy, y_dy) in s.iter().zip(y.iter_mut()) {
+            let [s0, s1, s2, s3] = s_dy;
+            let [y0, y1] = y_dy;
+            for (((d, a), b), c) in y0.iter_mut().zip(&*s0).zip(&*s1).zip(&*s2) {
                 *d = a + b + c;
             }
-            for (((d, a), b), c) in y1.iter_mut().zip(s1).zip(s2).zip(s3) {
+            for (((d, a), b), c) in y1.iter_mut().zip(&*s1).zip(&*s2).zip(&*s3) {
                 *d = a - b - c;
             }
         }
