@@ -17,6 +17,7 @@
 //! The backend is chosen at run time through the `Device` (Burn 0.22 has no backend type
 //! parameter); model code is backend-agnostic.
 
+mod attention;
 pub mod backbone;
 pub mod backend;
 pub mod checkpoint;
@@ -24,6 +25,7 @@ pub mod config;
 pub mod data_parallel;
 pub mod error;
 pub mod fit;
+mod flex_kernels;
 pub mod frozen_bn;
 pub mod heads;
 pub mod import;

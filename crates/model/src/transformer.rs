@@ -22,16 +22,25 @@
 //!   carry positions. Same modules and parameters (Burn's layers, run by [`Transformer`]'s own
 //!   forward), so it is a switch, not another network. It lets queries bind to places from
 //!   the first iterations, which the small CPU presets need (see `config.rs`).
+//!
+//! Without autodiff (inference, validation) both placements run through this module's own
+//! layer functions, whose attention is one fused kernel (scores, softmax, weighted sum):
+//! [`crate::attention`] on flex, Burn's `attention` op on other devices. Training keeps Burn's
+//! `MultiHeadAttention`, whose dropout on the attention weights a fused kernel does not have.
 
 use burn::module::Module;
 use burn::nn::activation::ActivationConfig;
-use burn::nn::attention::MhaInput;
+use burn::nn::attention::{MhaInput, MultiHeadAttention};
 use burn::nn::transformer::{
     TransformerDecoder, TransformerDecoderConfig, TransformerDecoderInput, TransformerDecoderLayer,
     TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput, TransformerEncoderLayer,
 };
 use burn::nn::{LayerNorm, LayerNormConfig};
 use burn::prelude::*;
+use burn::tensor::module::attention;
+use burn::tensor::ops::AttentionModuleOptions;
+
+use crate::flex_kernels::is_flex_f32;
 
 /// Transformer hyper-parameters.
 #[derive(Config, Debug)]
@@ -128,10 +137,14 @@ impl Transformer {
     pub fn encode(&self, tokens: Tensor<3>, pos: Tensor<2>) -> Tensor<3> {
         let [b, s, d] = tokens.dims();
         let pos = pos.unsqueeze_dim::<3>(0).expand([b, s, d]);
-        if self.positions_every_layer {
-            let mut x = tokens;
+        if self.positions_every_layer || !tokens.device().is_autodiff() {
+            let (mut x, layer_pos) = if self.positions_every_layer {
+                (tokens, Some(pos))
+            } else {
+                (tokens + pos, None)
+            };
             for layer in &self.encoder.layers {
-                x = encoder_layer_with_positions(layer, x, pos.clone());
+                x = encoder_layer(layer, x, layer_pos.clone());
             }
             self.encoder_norm.forward(x)
         } else {
@@ -160,16 +173,18 @@ impl Transformer {
         };
         let mut outputs = Vec::new();
         let last = self.decoder.len().saturating_sub(1);
+        let own_layers = self.positions_every_layer || !memory.device().is_autodiff();
         for (i, layer) in self.decoder.iter().enumerate() {
-            x = match (&query_pos, &pos) {
-                (Some(qp), Some(p)) => decoder_layer_with_positions(
+            x = if own_layers {
+                decoder_layer(
                     &layer.layers[0],
                     x,
                     memory.clone(),
-                    qp.clone(),
-                    p.clone(),
-                ),
-                _ => layer.forward(TransformerDecoderInput::new(x, memory.clone())),
+                    query_pos.clone(),
+                    pos.clone(),
+                )
+            } else {
+                layer.forward(TransformerDecoderInput::new(x, memory.clone()))
             };
             if all_layers || i == last {
                 outputs.push(self.decoder_norm.forward(x.clone()));
@@ -182,43 +197,84 @@ impl Transformer {
     }
 }
 
-/// DETR's pre-norm encoder layer (`forward_pre`): positions on queries and keys only.
-/// Burn's layer names its norms `norm_2` (before attention) and `norm_1` (before the FFN).
-fn encoder_layer_with_positions(
+/// Multi-head attention `[B, Sq, d]`, `[B, Sk, d]`, `[B, Sk, d]` -> `[B, Sq, d]`: Burn's
+/// `MultiHeadAttention` under autodiff (dropout on the weights while training), otherwise the
+/// same projections around one fused attention: this crate's on flex ([`crate::attention`]),
+/// Burn's `attention` op elsewhere (no masks here; scale `1 / sqrt(d_k)`, as the module's).
+fn attend(mha: &MultiHeadAttention, q: Tensor<3>, k: Tensor<3>, v: Tensor<3>) -> Tensor<3> {
+    if q.device().is_autodiff() || mha.quiet_softmax {
+        return mha.forward(MhaInput::new(q, k, v)).context;
+    }
+    let [b, sq, d] = q.dims();
+    let sk = k.dims()[1];
+    let (q, k, v) = (
+        mha.query.forward(q),
+        mha.key.forward(k),
+        mha.value.forward(v),
+    );
+    let context = if is_flex_f32(&q) && is_flex_f32(&k) && is_flex_f32(&v) {
+        crate::attention::multi_head_attention(q, k, v, mha.n_heads)
+    } else {
+        let heads =
+            |x: Tensor<3>, s: usize| x.reshape([b, s, mha.n_heads, mha.d_k]).swap_dims(1, 2);
+        attention(
+            heads(q, sq),
+            heads(k, sk),
+            heads(v, sk),
+            None,
+            None,
+            AttentionModuleOptions::default(),
+        )
+        .swap_dims(1, 2)
+        .reshape([b, sq, d])
+    };
+    mha.output.forward(context)
+}
+
+/// A pre-norm encoder layer (Burn's / PyTorch's `norm_first` layer), with DETR's positions
+/// (`forward_pre`: on queries and keys only) when `pos` is given. Burn's layer names its
+/// norms `norm_2` (before attention) and `norm_1` (before the FFN).
+fn encoder_layer(
     layer: &TransformerEncoderLayer,
     x: Tensor<3>,
-    pos: Tensor<3>,
+    pos: Option<Tensor<3>>,
 ) -> Tensor<3> {
     let r = layer.norm_2.forward(x.clone());
-    let qk = r.clone() + pos;
-    let attn = layer.mha.forward(MhaInput::new(qk.clone(), qk, r)).context;
+    let qk = match pos {
+        Some(pos) => r.clone() + pos,
+        None => r.clone(),
+    };
+    let attn = attend(&layer.mha, qk.clone(), qk, r);
     let x = x + layer.dropout.forward(attn);
     let r = layer.norm_1.forward(x.clone());
     x + layer.dropout.forward(layer.pwff.forward(r))
 }
 
-/// DETR's pre-norm decoder layer: `[B, N, d]` target, `[B, S, d]` memory, `[B, N, d]` query
-/// positions, `[B, S, d]` memory positions. Burn's norms: `norm_3` before self-attention,
-/// `norm_1` before cross-attention, `norm_2` before the FFN.
-fn decoder_layer_with_positions(
+/// A pre-norm decoder layer: `[B, N, d]` target, `[B, S, d]` memory, and, in DETR's
+/// placement, `[B, N, d]` query positions and `[B, S, d]` memory positions. Burn's norms:
+/// `norm_3` before self-attention, `norm_1` before cross-attention, `norm_2` before the FFN.
+fn decoder_layer(
     layer: &TransformerDecoderLayer,
     tgt: Tensor<3>,
     memory: Tensor<3>,
-    query_pos: Tensor<3>,
-    pos: Tensor<3>,
+    query_pos: Option<Tensor<3>>,
+    pos: Option<Tensor<3>>,
 ) -> Tensor<3> {
+    let with = |x: Tensor<3>, p: &Option<Tensor<3>>| match p {
+        Some(p) => x + p.clone(),
+        None => x,
+    };
     let r = layer.norm_3.forward(tgt.clone());
-    let qk = r.clone() + query_pos.clone();
-    let attn = layer
-        .self_attn
-        .forward(MhaInput::new(qk.clone(), qk, r))
-        .context;
+    let qk = with(r.clone(), &query_pos);
+    let attn = attend(&layer.self_attn, qk.clone(), qk, r);
     let tgt = tgt + layer.dropout.forward(attn);
     let r = layer.norm_1.forward(tgt.clone());
-    let attn = layer
-        .cross_attn
-        .forward(MhaInput::new(r + query_pos, memory.clone() + pos, memory))
-        .context;
+    let attn = attend(
+        &layer.cross_attn,
+        with(r, &query_pos),
+        with(memory.clone(), &pos),
+        memory,
+    );
     let tgt = tgt + layer.dropout.forward(attn);
     let r = layer.norm_2.forward(tgt.clone());
     tgt + layer.dropout.forward(layer.pwff.forward(r))
@@ -229,31 +285,70 @@ mod tests {
     use super::*;
     use burn::tensor::{Distribution, Tolerance};
 
-    /// With zero positions the DETR-style layers must be Burn's layers exactly: this pins
-    /// which of Burn's norms sits where.
+    /// With zero or no positions this module's layers must be Burn's layers: this pins which
+    /// of Burn's norms sits where, and (on flex, without autodiff) that the fused attention
+    /// equals Burn's `MultiHeadAttention`.
     #[test]
-    fn every_layer_positions_reduce_to_burns_layers_at_zero_position() {
+    fn own_layers_equal_burns_layers_without_positions() {
         let device = Device::flex();
         let cfg = TransformerConfig::new(16, 4, 32, 1, 1).with_dropout(0.0);
         let t = cfg.init(&device);
         let x = Tensor::<3>::random([2, 6, 16], Distribution::Default, &device);
         let tgt = Tensor::<3>::random([2, 3, 16], Distribution::Default, &device);
         let enc = &t.encoder.layers[0];
-        let ours = encoder_layer_with_positions(enc, x.clone(), x.zeros_like());
-        let burn = enc.forward(x.clone(), None, None);
-        ours.into_data()
-            .assert_approx_eq::<f32>(&burn.into_data(), Tolerance::absolute(1e-5));
+        let burn = enc.forward(x.clone(), None, None).into_data();
+        for pos in [Some(x.zeros_like()), None] {
+            let ours = encoder_layer(enc, x.clone(), pos);
+            ours.into_data()
+                .assert_approx_eq::<f32>(&burn, Tolerance::absolute(1e-5));
+        }
         let dec = &t.decoder[0].layers[0];
-        let ours = decoder_layer_with_positions(
-            dec,
-            tgt.clone(),
-            x.clone(),
-            tgt.zeros_like(),
-            x.zeros_like(),
-        );
-        let burn = t.decoder[0].forward(TransformerDecoderInput::new(tgt, x));
-        ours.into_data()
-            .assert_approx_eq::<f32>(&burn.into_data(), Tolerance::absolute(1e-5));
+        let burn = t.decoder[0]
+            .forward(TransformerDecoderInput::new(tgt.clone(), x.clone()))
+            .into_data();
+        for zero in [true, false] {
+            let ours = decoder_layer(
+                dec,
+                tgt.clone(),
+                x.clone(),
+                zero.then(|| tgt.zeros_like()),
+                zero.then(|| x.zeros_like()),
+            );
+            ours.into_data()
+                .assert_approx_eq::<f32>(&burn, Tolerance::absolute(1e-5));
+        }
+    }
+
+    /// Inference (own layers, fused attention) and training devices (Burn's layers and
+    /// `MultiHeadAttention`) compute the same transformer, in both placements.
+    #[test]
+    fn inference_and_autodiff_paths_agree() {
+        for every_layer in [false, true] {
+            let cfg = TransformerConfig::new(16, 4, 32, 2, 2)
+                .with_dropout(0.0)
+                .with_positions_every_layer(every_layer);
+            let device = Device::flex();
+            let t = cfg.init(&device);
+            let tokens = Tensor::<3>::random([2, 7, 16], Distribution::Default, &device);
+            let pos = Tensor::<2>::random([7, 16], Distribution::Default, &device);
+            let queries = Tensor::<2>::random([3, 16], Distribution::Default, &device);
+            let inference = t.forward(tokens.clone(), pos.clone(), queries.clone(), true);
+            let ad = Device::flex().autodiff();
+            let t_ad = t.clone().fork(&ad);
+            let training = t_ad.forward(
+                tokens.to_device(&ad),
+                pos.to_device(&ad),
+                queries.to_device(&ad),
+                true,
+            );
+            assert_eq!(inference.len(), training.len());
+            for (a, b) in inference.into_iter().zip(training) {
+                a.into_data().assert_approx_eq::<f32>(
+                    &b.to_device(&device).into_data(),
+                    Tolerance::absolute(1e-5),
+                );
+            }
+        }
     }
 
     /// The two placements differ, and in the DETR one the queries are positions only: with

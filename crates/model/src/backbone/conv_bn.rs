@@ -29,13 +29,15 @@
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
+use burn::tensor::DType;
 use burn::tensor::activation::relu;
-use burn::tensor::{DType, TensorData};
-use burn_flex::{Flex, FlexTensor};
 use gemm::Parallelism;
 use rayon::prelude::*;
 
 use super::winograd;
+use crate::flex_kernels::{
+    SharedMut, f32_slice, flex_contiguous, flex_tensor, is_flex_inference, with_scratch,
+};
 use crate::frozen_bn::FrozenBatchNorm;
 
 /// Output pixels per im2col band: enough columns for the GEMM kernels to run at speed, few
@@ -130,7 +132,7 @@ fn flex_geometry(
     residual: Option<&Tensor<4>>,
 ) -> Option<ConvGeometry> {
     let device = x.device();
-    if device != Device::flex() || device.is_autodiff() || x.dtype() != DType::F32 {
+    if !is_flex_inference(&device) || x.dtype() != DType::F32 {
         return None;
     }
     let weight = conv.weight.val();
@@ -189,24 +191,6 @@ fn flex_geometry(
     Some(geometry)
 }
 
-/// A flex f32 tensor's primitive, contiguous. Only called after [`flex_geometry`] checked the
-/// device and dtype, so the conversion cannot fail.
-fn flex_contiguous<const D: usize>(t: Tensor<D>) -> FlexTensor {
-    let t = t
-        .try_into_primitive::<Flex>()
-        .expect("conv_bn: flex_geometry checked that the tensor lives on flex");
-    if t.as_slice::<f32>().is_some() {
-        t
-    } else {
-        t.to_contiguous()
-    }
-}
-
-fn f32_slice(t: &FlexTensor) -> &[f32] {
-    t.as_slice::<f32>()
-        .expect("conv_bn: flex_contiguous returned a contiguous f32 tensor")
-}
-
 /// The per-channel affine map after the convolution: `y = (conv + bias) * scale + shift`.
 struct ChannelAffine {
     bias: Vec<f32>,
@@ -262,37 +246,8 @@ fn flex_conv_bn(
         residual.as_ref().map(f32_slice),
         apply_relu,
     );
-    let data = TensorData::new(out, [g.batch, g.c_out, g.out_h, g.out_w]);
-    Tensor::from_primitive::<Flex>(FlexTensor::from_data(data))
+    flex_tensor(out, [g.batch, g.c_out, g.out_h, g.out_w])
 }
-
-thread_local! {
-    /// Each thread's scratch buffers (im2col bands; Winograd's transformed input and products),
-    /// kept from call to call: a forward runs hundreds of bands, and fresh buffers would be
-    /// zero-filled (and page-faulted) every time.
-    static SCRATCH: std::cell::RefCell<(Vec<f32>, Vec<f32>)> =
-        const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
-}
-
-/// Runs `f` with this thread's two scratch buffers (any length, any contents), or with fresh
-/// ones when they are in use: a thread waiting inside a parallel step may be handed another
-/// band by rayon's work stealing.
-pub(super) fn with_scratch<R>(f: impl FnOnce(&mut Vec<f32>, &mut Vec<f32>) -> R) -> R {
-    SCRATCH.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut buffers) => {
-            let (a, b) = &mut *buffers;
-            f(a, b)
-        }
-        Err(_) => f(&mut Vec::new(), &mut Vec::new()),
-    })
-}
-
-/// A raw output pointer shared by the bands, each of which writes its own columns.
-#[derive(Clone, Copy)]
-struct OutPtr(*mut f32);
-// SAFETY: the bands write disjoint column ranges of the output (see `convolve`).
-unsafe impl Send for OutPtr {}
-unsafe impl Sync for OutPtr {}
 
 /// `out[b, co, oy, ox] = sum over (ci, i, j) of w[co, ci, i, j] * x[b, ci, iy, ix]` with
 /// `iy = oy * sh + i * dh - pad_top`, `ix = ox * sw + j * dw - pad_left` (zero outside).
@@ -356,7 +311,7 @@ fn convolve(
             let y0 = band * rows_per_band;
             (y0, (y0 + rows_per_band).min(g.out_h))
         };
-        let dst = OutPtr(ob.as_mut_ptr());
+        let dst = SharedMut(ob.as_mut_ptr());
         // One band: im2col, then its GEMM into the band's output columns.
         let run_band = |col: &mut Vec<f32>, band: usize, parallelism: Parallelism| {
             let (y0, y1) = band_rows(band);
@@ -531,19 +486,35 @@ impl Epilogue<'_> {
             self.affine.scale[c],
             self.affine.shift[c],
         );
-        let relu = self.relu;
-        let act = |v: f32| if relu { v.max(0.0) } else { v };
-        match self.residual {
-            Some(r) => {
-                let r = &r[c * self.plane + offset..][..values.len()];
-                for (o, r) in values.iter_mut().zip(r) {
-                    *o = act((*o + bias) * scale + shift + r);
-                }
+        let residual = self
+            .residual
+            .map(|r| &r[c * self.plane + offset..][..values.len()]);
+        affine_act(values, bias, scale, shift, residual, self.relu);
+    }
+}
+
+/// `values = act((values + bias) * scale + shift + residual)`. Compiled also for AVX-512 and
+/// AVX2 and picked at run time (`multiversion`; the plain x86-64 build has only SSE2); no
+/// fused multiply-adds are formed, so every version computes the same floats.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn affine_act(
+    values: &mut [f32],
+    bias: f32,
+    scale: f32,
+    shift: f32,
+    residual: Option<&[f32]>,
+    relu: bool,
+) {
+    let act = |v: f32| if relu { v.max(0.0) } else { v };
+    match residual {
+        Some(r) => {
+            for (o, r) in values.iter_mut().zip(r) {
+                *o = act((*o + bias) * scale + shift + r);
             }
-            None => {
-                for o in values.iter_mut() {
-                    *o = act((*o + bias) * scale + shift);
-                }
+        }
+        None => {
+            for o in values.iter_mut() {
+                *o = act((*o + bias) * scale + shift);
             }
         }
     }

@@ -9,6 +9,10 @@
 //! only add, subtract and halve, so the result differs from the direct sum by a few float
 //! roundings (tested against Burn's convolution in `conv_bn`'s tests).
 //!
+//! The transforms are compiled also for AVX-512 and AVX2 and picked at run time
+//! (`multiversion`; the plain x86-64 build has only SSE2); they form no fused multiply-adds,
+//! so every version computes the same floats.
+//!
 //! Work runs in bands of tile rows: in parallel over bands when there are enough of them,
 //! otherwise band by band with each step parallel inside (over channels for the transforms,
 //! over the 16 products). No product splits its inner dimension, so the sums are the same on
@@ -16,7 +20,8 @@
 
 use gemm::Parallelism;
 
-use super::conv_bn::{Epilogue, with_scratch};
+use super::conv_bn::Epilogue;
+use crate::flex_kernels::{SharedMut, with_scratch};
 use rayon::prelude::*;
 
 /// Tiles per band: 1,024 output pixels, the same band width as the im2col path.
@@ -34,13 +39,6 @@ pub(super) struct Conv3x3 {
     pub out_h: usize,
     pub out_w: usize,
 }
-
-/// A raw pointer for parallel writers of disjoint elements.
-#[derive(Clone, Copy)]
-struct SharedMut(*mut f32);
-// SAFETY: every use below writes element ranges that no other task touches.
-unsafe impl Send for SharedMut {}
-unsafe impl Sync for SharedMut {}
 
 /// `U = G g G^T` for every `(c_out, c_in)`, laid out `[C_out][16][C_in]` (each output
 /// channel's block contiguous, so channels transform in parallel). `w`: `[C_out, C_in, 3, 3]`.
@@ -239,6 +237,7 @@ impl OutputRows {
 /// Computed a whole tile row at a time, as element-wise operations on rows (the 4x4 tiles
 /// overlap by two columns, so each row is split into its even and odd columns first): the
 /// compiler vectorises every loop, where tile by tile it would not.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn transform_input_channel(
     g: &Conv3x3,
     plane: &[f32],
@@ -314,6 +313,7 @@ fn rows_combine(dst: &mut [f32], a: &[f32], b: &[f32], op: impl Fn(f32, f32) -> 
 /// `[16][T]`), written into the output plane at `plane` (`[H_out, W_out]`), clipped at its
 /// bottom and right edges; `finish_row(oy, row)` then sees each finished row. A tile row at
 /// a time, as the input transform.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
 fn transform_output_channel(
     g: &Conv3x3,
     mc: &[f32],
