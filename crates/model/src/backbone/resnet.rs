@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use super::blocks::{BasicBlock, Bottleneck, ResidualBlock, conv};
 use super::conv_bn::conv_bn;
+use super::max_pool::max_pool;
 use crate::frozen_bn::{FrozenBatchNorm, FrozenBatchNormConfig};
 
 /// Which residual block a ResNet stacks.
@@ -172,7 +173,7 @@ impl ResNet {
     /// stride (exactly as PyTorch: each stride-2 step maps `n` to `floor((n - 1) / 2) + 1`).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let x = conv_bn(&self.conv1, Some(&self.bn1), x, None, true);
-        let mut x = self.maxpool.forward(x);
+        let mut x = max_pool(&self.maxpool, x);
         for block in self
             .layer1
             .iter()

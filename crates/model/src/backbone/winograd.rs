@@ -42,32 +42,58 @@ pub(super) struct Conv3x3 {
 
 /// `U = G g G^T` for every `(c_out, c_in)`, laid out `[C_out][16][C_in]` (each output
 /// channel's block contiguous, so channels transform in parallel). `w`: `[C_out, C_in, 3, 3]`.
+///
+/// This runs on every forward (the weights are not cached: a cache keyed on the tensor could
+/// go stale if a caller updates the weights in place), so it is written as element-wise
+/// operations on rows of `C_in` values, which the compiler vectorises.
 pub(super) fn transform_weights(w: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
     let mut u = vec![0.0f32; c_out * 16 * c_in];
     u.par_chunks_mut(16 * c_in)
         .zip(w.par_chunks(9 * c_in))
-        .for_each(|(u_oc, w_oc)| {
-            for (ic, g) in w_oc.chunks_exact(9).enumerate() {
-                // G g: 4x3.
-                let mut t = [[0.0f32; 3]; 4];
-                for j in 0..3 {
-                    let (g0, g1, g2) = (g[j], g[3 + j], g[6 + j]);
-                    t[0][j] = g0;
-                    t[1][j] = 0.5 * (g0 + g1 + g2);
-                    t[2][j] = 0.5 * (g0 - g1 + g2);
-                    t[3][j] = g2;
-                }
-                // (G g) G^T: 4x4.
-                for (i, row) in t.iter().enumerate() {
-                    let (a, b, c) = (row[0], row[1], row[2]);
-                    let values = [a, 0.5 * (a + b + c), 0.5 * (a - b + c), c];
-                    for (j, v) in values.into_iter().enumerate() {
-                        u_oc[(i * 4 + j) * c_in + ic] = v;
-                    }
-                }
-            }
-        });
+        .for_each_init(
+            || vec![0.0f32; 21 * c_in],
+            |scratch, (u_oc, w_oc)| transform_channel_weights(w_oc, u_oc, c_in, scratch),
+        );
     u
+}
+
+/// One output channel of [`transform_weights`]: `w_oc` `[C_in][3][3]` -> `u_oc`
+/// `[16][C_in]`; `scratch` holds `21 C_in` values.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+fn transform_channel_weights(w_oc: &[f32], u_oc: &mut [f32], c_in: usize, scratch: &mut [f32]) {
+    // taps[3 r + c][ic] = g_ic[r][c]: the 9 taps as rows over the input channels.
+    let (taps, t) = scratch.split_at_mut(9 * c_in);
+    for (ic, g) in w_oc.chunks_exact(9).enumerate() {
+        for (tap, value) in g.iter().enumerate() {
+            taps[tap * c_in + ic] = *value;
+        }
+    }
+    let tap = |r: usize, c: usize| &taps[(3 * r + c) * c_in..][..c_in];
+    // t[i][c] = (G g)[i][c], rows 4 x 3 over the input channels.
+    for c in 0..3 {
+        let (g0, g1, g2) = (tap(0, c), tap(1, c), tap(2, c));
+        let row = |i: usize| (3 * i + c) * c_in;
+        for k in 0..c_in {
+            t[row(0) + k] = g0[k];
+            t[row(1) + k] = 0.5 * (g0[k] + g1[k] + g2[k]);
+            t[row(2) + k] = 0.5 * (g0[k] - g1[k] + g2[k]);
+            t[row(3) + k] = g2[k];
+        }
+    }
+    // u[i][j] = ((G g) G^T)[i][j].
+    for i in 0..4 {
+        let t_row = |c: usize| &t[(3 * i + c) * c_in..][..c_in];
+        let (a, b, c) = (t_row(0), t_row(1), t_row(2));
+        let (u01, u23) = u_oc[i * 4 * c_in..(i + 1) * 4 * c_in].split_at_mut(2 * c_in);
+        let (u0, u1) = u01.split_at_mut(c_in);
+        let (u2, u3) = u23.split_at_mut(c_in);
+        for k in 0..c_in {
+            u0[k] = a[k];
+            u1[k] = 0.5 * (a[k] + b[k] + c[k]);
+            u2[k] = 0.5 * (a[k] - b[k] + c[k]);
+            u3[k] = c[k];
+        }
+    }
 }
 
 /// `out = conv3x3(x)` for one image. `x`: `[C_in, H, W]`, `u`: [`transform_weights`],
