@@ -18,6 +18,8 @@
 //! over the 16 products). No product splits its inner dimension, so the sums are the same on
 //! every run.
 
+use std::mem::MaybeUninit;
+
 use gemm::Parallelism;
 
 use super::conv_bn::Epilogue;
@@ -47,20 +49,32 @@ pub(super) struct Conv3x3 {
 /// go stale if a caller updates the weights in place), so it is written as element-wise
 /// operations on rows of `C_in` values, which the compiler vectorises.
 pub(super) fn transform_weights(w: &[f32], c_out: usize, c_in: usize) -> Vec<f32> {
-    let mut u = vec![0.0f32; c_out * 16 * c_in];
-    u.par_chunks_mut(16 * c_in)
+    let len = c_out * 16 * c_in;
+    // Not zero-filled first (that alone was a sizeable part of this pass): every element is
+    // written exactly once below.
+    let mut u = Vec::with_capacity(len);
+    u.spare_capacity_mut()[..len]
+        .par_chunks_mut(16 * c_in)
         .zip(w.par_chunks(9 * c_in))
         .for_each_init(
             || vec![0.0f32; 21 * c_in],
             |scratch, (u_oc, w_oc)| transform_channel_weights(w_oc, u_oc, c_in, scratch),
         );
+    // SAFETY: the `c_out` chunks of `16 * C_in` cover `0..len`, and
+    // `transform_channel_weights` writes all `16 * C_in` elements of its chunk.
+    unsafe { u.set_len(len) };
     u
 }
 
 /// One output channel of [`transform_weights`]: `w_oc` `[C_in][3][3]` -> `u_oc`
-/// `[16][C_in]`; `scratch` holds `21 C_in` values.
+/// `[16][C_in]` (every element written); `scratch` holds `21 C_in` values.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn transform_channel_weights(w_oc: &[f32], u_oc: &mut [f32], c_in: usize, scratch: &mut [f32]) {
+fn transform_channel_weights(
+    w_oc: &[f32],
+    u_oc: &mut [MaybeUninit<f32>],
+    c_in: usize,
+    scratch: &mut [f32],
+) {
     // taps[3 r + c][ic] = g_ic[r][c]: the 9 taps as rows over the input channels.
     let (taps, t) = scratch.split_at_mut(9 * c_in);
     for (ic, g) in w_oc.chunks_exact(9).enumerate() {
@@ -88,10 +102,10 @@ fn transform_channel_weights(w_oc: &[f32], u_oc: &mut [f32], c_in: usize, scratc
         let (u0, u1) = u01.split_at_mut(c_in);
         let (u2, u3) = u23.split_at_mut(c_in);
         for k in 0..c_in {
-            u0[k] = a[k];
-            u1[k] = 0.5 * (a[k] + b[k] + c[k]);
-            u2[k] = 0.5 * (a[k] - b[k] + c[k]);
-            u3[k] = c[k];
+            u0[k].write(a[k]);
+            u1[k].write(0.5 * (a[k] + b[k] + c[k]));
+            u2[k].write(0.5 * (a[k] - b[k] + c[k]));
+            u3[k].write(c[k]);
         }
     }
 }
