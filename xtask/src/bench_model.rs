@@ -1,7 +1,10 @@
-//! `cargo xtask bench-model` (build with `--features model`): CPU (flex) time of the
-//! paper-size networks with random weights, median of `--runs` after `--warmup` runs:
-//! forward at batch 1 for MOT-DETR-3D and -2D at 256 x 256 and 960 x 540, and one training
-//! step (forward, loss, backward, AdamW) of MOT-DETR-3D at batch 2, 256 x 256.
+//! `cargo xtask bench-model` (build with `--features model`): time of the paper-size networks
+//! with random weights on `--backend` (flex, the default; ndarray; wgpu with `--features
+//! gpu`), median and fastest of `--runs` after `--warmup` runs, and frames per second from
+//! the median: forward at batch 1 for MOT-DETR-3D and -2D at 256 x 256 and 960 x 540, their
+//! backbones alone, and one training step (forward, loss, backward, AdamW) of MOT-DETR-3D at
+//! batch 2, 256 x 256. Each timed forward ends by reading the boxes back, so a GPU's queue
+//! is drained inside the timing.
 //!
 //! The PyTorch peer on the same machine: `crates/model/peers/torch_forward.py`.
 
@@ -23,6 +26,9 @@ pub struct Args {
     /// Skip the training step.
     #[arg(long)]
     no_train: bool,
+    /// Backend: flex (CPU, default), ndarray (CPU), wgpu (GPU; needs `--features gpu`).
+    #[arg(long, default_value = "flex")]
+    backend: String,
     /// Presets to time (repeat the flag); default both paper presets
     #[arg(long = "preset", default_values_t = ["paper-3d".to_string(), "paper-2d".to_string()])]
     presets: Vec<String>,
@@ -55,12 +61,20 @@ struct Timing {
 
 impl std::fmt::Display for Timing {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{:.1} ms (min {:.1} ms)", self.median, self.min)
+        write!(
+            f,
+            "{:.1} ms (min {:.1} ms), {:.2} FPS",
+            self.median,
+            self.min,
+            1e3 / self.median
+        )
     }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let device = Backend::Flex.device()?;
+    let backend = Backend::parse(&args.backend)?;
+    let device = backend.device()?;
+    let name = args.backend.as_str();
     for preset in &args.presets {
         let model = MotDetrConfig::preset(preset)?.init(&device);
         for (h, w) in [(256, 256), (540, 960)] {
@@ -70,16 +84,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 // Reading the boxes back waits for the backend to finish.
                 let _ = model.forward(rgb.clone(), xyz.clone()).boxes.into_data();
             });
-            println!("flex {preset} forward {w}x{h} batch 1: {ms}");
+            println!("{name} {preset} forward {w}x{h} batch 1: {ms}");
             // The CNN part alone (backbones + input projections), to see where time goes.
             let ms = time_runs(args.runs, args.warmup, || {
                 let _ = model.features(rgb.clone(), xyz.clone()).into_data();
             });
-            println!("flex {preset} backbones {w}x{h} batch 1: {ms}");
+            println!("{name} {preset} backbones {w}x{h} batch 1: {ms}");
         }
     }
     if !args.no_train {
-        let device = Backend::Flex.training_device()?;
+        let device = backend.training_device()?;
         let mut trainer = Trainer::new(
             MotDetrConfig::preset("paper-3d")?,
             TrainConfig::new(),
@@ -102,7 +116,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let ms = time_runs(args.runs, args.warmup, || {
             trainer.step(&batch).expect("training step");
         });
-        println!("flex paper-3d train step batch 2 256x256: {ms}");
+        println!("{name} paper-3d train step batch 2 256x256: {ms}");
     }
     Ok(())
 }

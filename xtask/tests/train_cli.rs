@@ -306,3 +306,37 @@ fn overfit_check_reaches_the_target_in_ten_minutes() {
     assert_eq!(json["met"], true, "{json}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `bench-model --backend` names the backend it cannot use instead of timing another one.
+#[test]
+fn bench_model_rejects_unknown_or_unbuilt_backends() {
+    let out = xtask(&[
+        "bench-model",
+        "--backend",
+        "cuda",
+        "--runs",
+        "1",
+        "--warmup",
+        "0",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("cuda") && err.contains("flex, ndarray, wgpu"),
+        "{err}"
+    );
+    if !cfg!(feature = "gpu") {
+        let out = xtask(&[
+            "bench-model",
+            "--backend",
+            "wgpu",
+            "--runs",
+            "1",
+            "--warmup",
+            "0",
+        ]);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("gpu"), "{err}");
+    }
+}
