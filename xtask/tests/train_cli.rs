@@ -310,33 +310,26 @@ fn overfit_check_reaches_the_target_in_ten_minutes() {
 /// `bench-model --backend` names the backend it cannot use instead of timing another one.
 #[test]
 fn bench_model_rejects_unknown_or_unbuilt_backends() {
-    let out = xtask(&[
-        "bench-model",
-        "--backend",
-        "cuda",
-        "--runs",
-        "1",
-        "--warmup",
-        "0",
-    ]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("cuda") && err.contains("flex, ndarray, wgpu"),
-        "{err}"
-    );
-    if !cfg!(feature = "gpu") {
+    let rejected = |backend: &str| {
         let out = xtask(&[
             "bench-model",
             "--backend",
-            "wgpu",
+            backend,
             "--runs",
             "1",
             "--warmup",
             "0",
         ]);
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "--backend {backend} was accepted");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let err = rejected("cuda");
+    assert!(
+        err.contains("cuda") && err.contains("flex, ndarray, wgpu"),
+        "{err}"
+    );
+    if !cfg!(feature = "gpu") {
+        let err = rejected("wgpu");
         assert!(err.contains("gpu"), "{err}");
     }
 }

@@ -563,6 +563,30 @@ mod tests {
         bias: bool,
     }
 
+    /// A `k x k` convolution, `c_in` -> `c_out`, of one `h x w` image, undilated, no bias.
+    fn case(
+        c_in: usize,
+        c_out: usize,
+        k: usize,
+        stride: usize,
+        pad: usize,
+        h: usize,
+        w: usize,
+    ) -> Case {
+        Case {
+            c_in,
+            c_out,
+            k,
+            stride,
+            dilation: 1,
+            pad,
+            batch: 1,
+            h,
+            w,
+            bias: false,
+        }
+    }
+
     fn layers(case: Case, device: &Device) -> (Conv2d, FrozenBatchNorm) {
         let p = case.pad;
         let mut conv = Conv2dConfig::new([case.c_in, case.c_out], [case.k, case.k])
@@ -602,18 +626,7 @@ mod tests {
     #[test]
     fn flex_path_matches_the_composed_ops() {
         let device = Device::flex();
-        let base = Case {
-            c_in: 8,
-            c_out: 12,
-            k: 3,
-            stride: 1,
-            dilation: 1,
-            pad: 1,
-            batch: 1,
-            h: 13,
-            w: 7,
-            bias: false,
-        };
+        let base = case(8, 12, 3, 1, 1, 13, 7);
         let cases = [
             Case {
                 c_in: 3,
@@ -734,18 +747,7 @@ mod tests {
     #[test]
     fn strided_input_views_are_read_correctly() {
         let device = Device::flex();
-        let case = Case {
-            c_in: 4,
-            c_out: 5,
-            k: 3,
-            stride: 1,
-            dilation: 1,
-            pad: 1,
-            batch: 1,
-            h: 9,
-            w: 6,
-            bias: false,
-        };
+        let case = case(4, 5, 3, 1, 1, 9, 6);
         let (conv, bn) = layers(case, &device);
         // [1, C, W, H] with the last two axes swapped: not contiguous.
         let x = tensor([1, case.c_in, case.w, case.h], 9, &device).swap_dims(2, 3);
@@ -758,18 +760,7 @@ mod tests {
     #[test]
     fn flex_path_is_deterministic() {
         let device = Device::flex();
-        let case = Case {
-            c_in: 16,
-            c_out: 24,
-            k: 3,
-            stride: 1,
-            dilation: 1,
-            pad: 1,
-            batch: 1,
-            h: 120,
-            w: 50,
-            bias: false,
-        };
+        let case = case(16, 24, 3, 1, 1, 120, 50);
         let (conv, bn) = layers(case, &device);
         let x = tensor([1, case.c_in, case.h, case.w], 10, &device);
         let run = || {
@@ -786,18 +777,7 @@ mod tests {
 
     #[test]
     fn other_devices_and_configurations_take_the_composed_ops() {
-        let case = Case {
-            c_in: 4,
-            c_out: 4,
-            k: 3,
-            stride: 1,
-            dilation: 1,
-            pad: 1,
-            batch: 1,
-            h: 5,
-            w: 5,
-            bias: false,
-        };
+        let case = case(4, 4, 3, 1, 1, 5, 5);
         let autodiff = Device::flex().autodiff();
         let (conv, bn) = layers(case, &autodiff);
         let x = tensor([1, 4, 5, 5], 11, &autodiff);
@@ -822,18 +802,7 @@ mod tests {
     #[test]
     fn gradients_flow_under_autodiff() {
         let device = Device::flex().autodiff();
-        let case = Case {
-            c_in: 3,
-            c_out: 4,
-            k: 3,
-            stride: 2,
-            dilation: 1,
-            pad: 1,
-            batch: 1,
-            h: 8,
-            w: 8,
-            bias: false,
-        };
+        let case = case(3, 4, 3, 2, 1, 8, 8);
         let (conv, bn) = layers(case, &device);
         let x = tensor([1, 3, 8, 8], 13, &device).require_grad();
         let grads = conv_bn(&conv, Some(&bn), x.clone(), None, true)
