@@ -63,6 +63,31 @@ pub(crate) fn with_scratch<R>(f: impl FnOnce(&mut Vec<f32>, &mut Vec<f32>) -> R)
     })
 }
 
+/// Runs `run(band, inner_parallel, scratch_a, scratch_b)` for bands `0..bands` of one
+/// kernel call: in parallel across the bands when there are at least two per thread (each band
+/// then single-threaded, `inner_parallel = false`), otherwise band by band with
+/// `inner_parallel` true when there are several threads, for each band's own steps to use
+/// them all (a late ResNet stage has too few pixels for more than one or two bands). Each
+/// band gets its thread's [`with_scratch`] buffers.
+pub(crate) fn for_each_band(
+    bands: usize,
+    run: impl Fn(usize, bool, &mut Vec<f32>, &mut Vec<f32>) + Sync,
+) {
+    use rayon::prelude::*;
+    let threads = rayon::current_num_threads();
+    if threads > 1 && bands >= 2 * threads {
+        (0..bands)
+            .into_par_iter()
+            .for_each(|band| with_scratch(|a, b| run(band, false, a, b)));
+    } else {
+        with_scratch(|a, b| {
+            for band in 0..bands {
+                run(band, threads > 1, a, b);
+            }
+        });
+    }
+}
+
 /// A raw pointer for parallel writers of disjoint elements.
 #[derive(Clone, Copy)]
 pub(crate) struct SharedMut(pub(crate) *mut f32);

@@ -36,7 +36,7 @@ use rayon::prelude::*;
 
 use super::winograd;
 use crate::flex_kernels::{
-    SharedMut, f32_slice, flex_contiguous, flex_tensor, is_flex_inference, with_scratch,
+    SharedMut, f32_slice, flex_contiguous, flex_tensor, for_each_band, is_flex_inference,
 };
 use crate::frozen_bn::FrozenBatchNorm;
 
@@ -349,17 +349,14 @@ fn convolve(
                 epilogue.apply(c, y0 * g.out_w, values);
             }
         };
-        if threads > 1 && bands >= 2 * threads {
-            (0..bands)
-                .into_par_iter()
-                .for_each(|band| with_scratch(|col, _| run_band(col, band, Parallelism::None)));
-        } else {
-            with_scratch(|col, _| {
-                for band in 0..bands {
-                    run_band(col, band, all_threads);
-                }
-            });
-        }
+        for_each_band(bands, |band, parallel, col, _| {
+            let parallelism = if parallel {
+                all_threads
+            } else {
+                Parallelism::None
+            };
+            run_band(col, band, parallelism)
+        });
     }
 }
 

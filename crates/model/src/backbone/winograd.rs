@@ -23,7 +23,7 @@ use std::mem::MaybeUninit;
 use gemm::Parallelism;
 
 use super::conv_bn::Epilogue;
-use crate::flex_kernels::{SharedMut, with_scratch};
+use crate::flex_kernels::{SharedMut, for_each_band};
 use rayon::prelude::*;
 
 /// Tiles per band: 1,024 output pixels, the same band width as the im2col path.
@@ -118,23 +118,12 @@ pub(super) fn convolve(g: &Conv3x3, x: &[f32], u: &[f32], out: &mut [f32], epilo
     let tiles_h = g.out_h.div_ceil(2);
     let rows_per_band = (BAND_TILES / tiles_w).clamp(1, tiles_h);
     let bands = tiles_h.div_ceil(rows_per_band);
-    let threads = rayon::current_num_threads();
     let dst = SharedMut(out.as_mut_ptr());
-    let band_rows = |band: usize| {
+    for_each_band(bands, |band, parallel, v, m| {
         let ty0 = band * rows_per_band;
-        (ty0, (ty0 + rows_per_band).min(tiles_h))
-    };
-    if threads > 1 && bands >= 2 * threads {
-        (0..bands).into_par_iter().for_each(|band| {
-            with_scratch(|v, m| run_band(g, x, u, band_rows(band), v, m, dst, epilogue, false))
-        });
-    } else {
-        with_scratch(|v, m| {
-            for band in 0..bands {
-                run_band(g, x, u, band_rows(band), v, m, dst, epilogue, threads > 1);
-            }
-        });
-    }
+        let rows = (ty0, (ty0 + rows_per_band).min(tiles_h));
+        run_band(g, x, u, rows, v, m, dst, epilogue, parallel)
+    });
 }
 
 /// Tile rows `ty0..ty1`: input transform into `v` (`[C_in][16][T]`), the 16 products into
