@@ -12,7 +12,10 @@
 //! * [`trained`]: [`TrainedModel`], a run's best checkpoint + normalisation for inference;
 //! * [`train`]: AdamW step with the backbones at 0.1x lr, step decay, resumable checkpoints;
 //! * [`data_parallel`]: the same step on several devices (Burn's multi-device mechanism);
-//! * [`backend`]: flex (default), ndarray, wgpu (feature `gpu`).
+//! * [`backend`]: flex (default), ndarray, wgpu (feature `gpu`);
+//! * flex-only inference kernels (`backbone::conv_bn`, `backbone::max_pool`, `attention`,
+//!   sharing `flex_kernels`): the same results as Burn's ops, faster on a CPU (README,
+//!   "Backends").
 //!
 //! The backend is chosen at run time through the `Device` (Burn 0.22 has no backend type
 //! parameter); model code is backend-agnostic.
