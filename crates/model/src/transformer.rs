@@ -25,7 +25,7 @@
 //!
 //! Without autodiff (inference, validation) both placements run through this module's own
 //! layer functions, whose attention is one fused kernel (scores, softmax, weighted sum):
-//! [`crate::attention`] on flex, Burn's `attention` op on other devices. Training keeps Burn's
+//! `crate::attention` on flex, Burn's `attention` op on other devices. Training keeps Burn's
 //! `MultiHeadAttention`, whose dropout on the attention weights a fused kernel does not have.
 
 use burn::module::Module;
@@ -199,7 +199,7 @@ impl Transformer {
 
 /// Multi-head attention `[B, Sq, d]`, `[B, Sk, d]`, `[B, Sk, d]` -> `[B, Sq, d]`: Burn's
 /// `MultiHeadAttention` under autodiff (dropout on the weights while training), otherwise the
-/// same projections around one fused attention: this crate's on flex ([`crate::attention`]),
+/// same projections around one fused attention: this crate's on flex (`crate::attention`),
 /// Burn's `attention` op elsewhere (no masks here; scale `1 / sqrt(d_k)`, as the module's).
 fn attend(mha: &MultiHeadAttention, q: Tensor<3>, k: Tensor<3>, v: Tensor<3>) -> Tensor<3> {
     if q.device().is_autodiff() || mha.quiet_softmax {

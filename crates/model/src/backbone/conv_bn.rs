@@ -12,14 +12,14 @@
 //! stays in NCHW:
 //!
 //! * 3x3 stride-1 convolutions (most of a ResNet's work) run as Winograd F(2x2, 3x3), 2.25x
-//!   fewer multiplications ([`super::winograd`]);
+//!   fewer multiplications (`backbone/winograd.rs`);
 //! * the others: im2col straight from NCHW into `[C_in * kh * kw, pixels]` bands of output
 //!   rows, so the weight tensor `[C_out, C_in, kh, kw]` already is the GEMM's left matrix, and
 //!   one GEMM per band (the `gemm` crate, whose kernels burn-flex uses too) writing straight
 //!   into the NCHW output; 1x1 stride-1 convolutions skip im2col;
 //! * bands run in parallel, or, when a layer has too few pixels for that, band by band with
 //!   all threads inside;
-//! * batch norm, residual and ReLU ([`Epilogue`]) on each band's output right after it is
+//! * batch norm, residual and ReLU (`Epilogue`) on each band's output right after it is
 //!   computed, in the same float order as the composition.
 //!
 //! Results equal the composition up to float rounding (other summation orders; the tests
@@ -252,7 +252,7 @@ fn flex_conv_bn(
 /// `out[b, co, oy, ox] = sum over (ci, i, j) of w[co, ci, i, j] * x[b, ci, iy, ix]` with
 /// `iy = oy * sh + i * dh - pad_top`, `ix = ox * sw + j * dw - pad_left` (zero outside).
 /// `x`: `[B, C_in, H, W]`, `w`: `[C_out, C_in, kh, kw]`, `out`: `[B, C_out, H_out, W_out]`.
-/// Then `out = act((out + bias) * scale + shift + residual)` ([`Epilogue`]).
+/// Then `out = act((out + bias) * scale + shift + residual)` (`Epilogue`).
 fn convolve(
     g: &ConvGeometry,
     x: &[f32],
