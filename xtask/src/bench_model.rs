@@ -107,6 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ],
             classes: vec![0, 0],
             ids: vec![Some(3), Some(10)],
+            id_classes: None,
         };
         let batch = Batch {
             xyz: Some(rgb.clone()),

@@ -43,6 +43,14 @@ pub enum PoseNoiseArg {
     None,
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum IdClasses {
+    /// Every training identity.
+    All,
+    /// The identities of the box's own sequence.
+    Sequence,
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// Run folder (created; with --resume, the run to continue).
@@ -143,6 +151,10 @@ pub struct Args {
     /// Weight of the dense objectness focal loss in L_det (with --query-selection).
     #[arg(long)]
     pub objectness_weight: Option<f64>,
+    /// Classes of the ID loss's softmax: every training identity (the reference's) or only
+    /// those of the box's own sequence (plant), the ones the tracker has to tell apart.
+    #[arg(long, value_enum, default_value_t = IdClasses::All)]
+    pub id_classes: IdClasses,
     /// Backbone base width (channels of the stem and the first stage; torchvision: 64).
     #[arg(long)]
     pub backbone_width: Option<usize>,
@@ -219,6 +231,7 @@ fn load_data(
     augment: AugmentConfig,
     val_views: Option<usize>,
     validate_on_train: bool,
+    id_within_sequence: bool,
 ) -> anyhow::Result<RunData> {
     let mut identities = Identities::default();
     let mut sources = Vec::new();
@@ -287,6 +300,7 @@ fn load_data(
             normalisation,
             augment,
             need_xyz,
+            id_groups: id_within_sequence.then(|| identities.groups()),
         },
         val,
         identities,
@@ -419,6 +433,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             spec.augment.clone(),
             Some(spec.validation_views),
             spec.validate_on_train,
+            spec.train.loss.id_within_sequence,
         )?;
         let fit = Fit::resume(&args.out, device.clone())?;
         println!(
@@ -515,6 +530,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             augment.clone(),
             args.val_views,
             args.validate_on_train,
+            args.id_classes == IdClasses::Sequence,
         )?;
         model.num_ids = data.identities.len().max(1);
         let mut loss = LossConfig::new();
@@ -524,6 +540,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if let Some(w) = args.objectness_weight {
             loss.objectness_weight = w;
         }
+        loss.id_within_sequence = args.id_classes == IdClasses::Sequence;
         if let Some(w) = args.ce_weight {
             loss.ce_weight = w;
             loss.matcher.cost_class = w;
@@ -571,12 +588,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let spec = fit.spec().clone();
     println!(
-        "training {} ({}) on {} view copies per epoch ({} identities), {} validation views, \
+        "training {} ({}) on {} view copies per epoch ({} identities{}), {} validation views, \
          batch {}, {} epochs, sizes {:?}",
         spec.preset,
         spec.model.input.name(),
         data.set.epoch_len(),
         spec.identities,
+        data.set
+            .id_groups
+            .as_ref()
+            .map_or(String::new(), |g| format!(
+                "; ID loss within each of {} sequences",
+                g.members.len()
+            )),
         data.val.len(),
         spec.fit.batch_size,
         spec.fit.epochs,

@@ -646,7 +646,8 @@ fn cosine_gate_decides_whether_similar_identities_merge() {
 
 /// `embedding-check` on ground-truth detections: one-hot identities are at distance ~0
 /// (same) and 1 (different); with a shared component the different pairs move to 0.5, so
-/// the 0.8 gate admits them all and 0.3 none. A view the dataset lacks exits 2.
+/// the 0.8 gate admits them all and 0.3 none; the nearest identity is always the own one.
+/// A view the dataset lacks exits 2.
 #[test]
 fn embedding_check_measures_same_and_different_pairs_per_gate() {
     let data = robot_data();
@@ -677,6 +678,12 @@ fn embedding_check_measures_same_and_different_pairs_per_gate() {
         "{r}"
     );
     assert_eq!(r["gates"][1], json!([0.8, 1.0, 0.0]), "{r}");
+    // Distinct embeddings and the true centres: every detection's nearest identity is its own.
+    let nearest = &r["nearest"];
+    assert!(nearest["queries"].as_u64().unwrap() > 0, "{r}");
+    assert_eq!(nearest["appearance_top1"], json!(1.0), "{r}");
+    assert_eq!(nearest["position_queries"], nearest["queries"], "{r}");
+    assert_eq!(nearest["position_top1"], json!(1.0), "{r}");
 
     let similar = with_shared_component(&distinct);
     let r = check(&similar, "similar.json");
@@ -685,6 +692,13 @@ fn embedding_check_measures_same_and_different_pairs_per_gate() {
         "{r}"
     );
     assert_eq!(r["gates"], json!([[0.3, 1.0, 0.0], [0.8, 1.0, 1.0]]), "{r}");
+    // A shared component moves every pair but not the ranking.
+    assert_eq!(r["nearest"]["appearance_top1"], json!(1.0), "{r}");
+    // Without positions only appearance is ranked.
+    let blind = gt_detections(data, "gt", "3d", 1000, false);
+    let r = check(&blind, "blind.json");
+    assert_eq!(r["nearest"]["position_queries"], json!(0), "{r}");
+    assert_eq!(r["nearest"]["position_top1"], json!(0.0), "{r}");
 
     let mut foreign = distinct.clone();
     foreign["views"]

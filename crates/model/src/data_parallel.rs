@@ -312,6 +312,7 @@ mod tests {
                     boxes: vec![BoxCxcywh::new(cx, cy, w, h)],
                     classes: vec![0],
                     ids: vec![Some(i % 2)],
+                    id_classes: None,
                 })
                 .collect(),
         }

@@ -603,6 +603,7 @@ mod tests {
             normalisation: InputNormalisation::default(),
             augment: AugmentConfig::new().with_sizes(vec![[48, 64], [32, 64]]),
             need_xyz: true,
+            id_groups: None,
         };
         // No dropout: the backend RNG is global and the other tests of this process draw
         // from it concurrently (the xtask end-to-end test checks resumption with dropout in

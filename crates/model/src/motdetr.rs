@@ -436,6 +436,7 @@ mod tests {
             boxes: vec![motdetr_geometry::BoxCxcywh::new(0.3, 0.6, 0.1, 0.1)],
             classes: vec![0],
             ids: vec![Some(1)],
+            id_classes: None,
         }];
         let loss = crate::loss::LossConfig::new()
             .compute(model, &out, &targets)

@@ -348,11 +348,13 @@ mod tests {
                     boxes: vec![BoxCxcywh::new(0.3, 0.4, 0.2, 0.3)],
                     classes: vec![0],
                     ids: vec![Some(0)],
+                    id_classes: None,
                 },
                 ImageTargets {
                     boxes: vec![BoxCxcywh::new(0.6, 0.5, 0.3, 0.3)],
                     classes: vec![0],
                     ids: vec![Some(1)],
+                    id_classes: None,
                 },
             ],
         }

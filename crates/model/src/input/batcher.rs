@@ -13,7 +13,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::augment::{AugmentConfig, Sample, resize};
-use super::view::{InputNormalisation, TrainingView};
+use super::view::{IdGroups, InputNormalisation, TrainingView};
 use crate::error::ModelError;
 use crate::loss::ImageTargets;
 use crate::train::Batch;
@@ -35,6 +35,10 @@ pub struct TrainingSet {
     pub normalisation: InputNormalisation,
     pub augment: AugmentConfig,
     pub need_xyz: bool,
+    /// With the ID loss restricted to each box's own sequence: the identities' groups, from
+    /// which every batch image gets its [`ImageTargets::id_classes`]. `None`: all
+    /// identities (the reference's).
+    pub id_groups: Option<IdGroups>,
 }
 
 /// A view reference: `(source, view)`.
@@ -110,7 +114,25 @@ impl TrainingSet {
                 Ok(resize(&sample, w, h))
             })
             .collect::<Result<_, ModelError>>()?;
-        Ok(stack(&samples, device))
+        let mut batch = stack(&samples, device);
+        if let Some(groups) = &self.id_groups {
+            for (t, &(s, v)) in batch.targets.iter_mut().zip(refs) {
+                // every box of a view belongs to the view's sequence: the first known one
+                // names it
+                let Some(&id) = t.ids.iter().flatten().next() else {
+                    continue;
+                };
+                let classes = groups.classes_of(id).ok_or_else(|| ModelError::Input {
+                    what: format!("view `{}`", self.sources[s].views[v].name),
+                    message: format!(
+                        "identity {id} is not in the training set's {} identities",
+                        groups.group_of.len()
+                    ),
+                })?;
+                t.id_classes = Some(classes.clone());
+            }
+        }
+        Ok(batch)
     }
 }
 
@@ -194,6 +216,7 @@ mod tests {
             normalisation: InputNormalisation::default(),
             augment: AugmentConfig::new().with_sizes(vec![[32, 48], [48, 64]]),
             need_xyz: false,
+            id_groups: None,
         }
     }
 
@@ -210,6 +233,45 @@ mod tests {
         );
         assert_eq!(b, s.epoch_batches(7, 0, 2));
         assert_ne!(b, s.epoch_batches(7, 1, 2));
+    }
+
+    /// With identity groups every image gets its sequence's classes; an identity the
+    /// table lacks is an error naming the view.
+    #[test]
+    fn batches_carry_the_sequence_classes_of_their_images() {
+        let mut s = set(4, 1);
+        s.augment.crop_probability = 0.0;
+        let mut table = crate::input::Identities::default();
+        // views 0 / 1 are one plant, 2 / 3 another; the real view (id 99 below) a third
+        for (i, view) in s.sources[0].views.iter_mut().enumerate() {
+            view.ids = vec![Some(table.intern(
+                "synthetic",
+                &format!("p{}", i / 2),
+                i as i64,
+            ))];
+        }
+        s.sources[1].views[0].ids = vec![Some(table.intern("real", "p0", 0))];
+        s.id_groups = Some(table.groups());
+        let device = Device::flex();
+        let b = s
+            .make_batch(&[(0, 0), (0, 3), (1, 0)], 1, 0, 0, &device)
+            .unwrap();
+        let classes: Vec<Vec<usize>> = b
+            .targets
+            .iter()
+            .map(|t| t.id_classes.as_deref().cloned().unwrap())
+            .collect();
+        assert_eq!(classes, vec![vec![0, 1], vec![2, 3], vec![4]]);
+        s.sources[0].views[0].ids = vec![Some(9)];
+        let e = s.make_batch(&[(0, 0)], 1, 0, 0, &device).unwrap_err();
+        assert!(
+            e.to_string().contains("v0") && e.to_string().contains("identity 9"),
+            "{e}"
+        );
+        // without groups nothing is attached
+        s.id_groups = None;
+        let b = s.make_batch(&[(0, 1)], 1, 0, 0, &device).unwrap();
+        assert!(b.targets[0].id_classes.is_none());
     }
 
     #[test]

@@ -12,6 +12,6 @@ pub mod view;
 pub use augment::{AugmentConfig, Sample};
 pub use batcher::{TrainingSet, TrainingSource};
 pub use view::{
-    Identities, IdentityMode, InputNormalisation, NetworkInput, TrainingView, load_training_views,
-    rgb_to_f32,
+    IdGroups, Identities, IdentityMode, InputNormalisation, NetworkInput, TrainingView,
+    load_training_views, rgb_to_f32,
 };

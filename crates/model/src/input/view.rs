@@ -2,6 +2,7 @@
 //! XYZ image, both `HWC` f32, plus the boxes and training identities of its tomatoes.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use motdetr_data::{Dataset, RgbImage, ViewRecord};
 use motdetr_geometry::{BoxXywh, CameraPose, OrganisedCloud, PoseNoise, WorkspaceLimits};
@@ -143,6 +144,51 @@ impl Identities {
     pub fn is_empty(&self) -> bool {
         self.index.is_empty()
     }
+
+    /// The identities of each `(source, seq)`, for the ID loss restricted to a box's own
+    /// sequence ([`crate::loss::LossConfig::id_within_sequence`]).
+    pub fn groups(&self) -> IdGroups {
+        let mut group_index: BTreeMap<&str, usize> = BTreeMap::new();
+        let mut group_of = vec![0; self.index.len()];
+        let mut members: Vec<Vec<usize>> = Vec::new();
+        for (key, &id) in &self.index {
+            // keys are `source/seq/track_id` and a track id has no '/'
+            let seq = key.rsplit_once('/').map_or(key.as_str(), |(s, _)| s);
+            let next = group_index.len();
+            let g = *group_index.entry(seq).or_insert(next);
+            if g == members.len() {
+                members.push(Vec::new());
+            }
+            group_of[id] = g;
+            members[g].push(id);
+        }
+        IdGroups {
+            group_of,
+            members: members
+                .into_iter()
+                .map(|mut m| {
+                    m.sort_unstable();
+                    Arc::new(m)
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Identities grouped by sequence (see [`Identities::groups`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct IdGroups {
+    /// Group of each identity index.
+    pub group_of: Vec<usize>,
+    /// Identity indices of each group, ascending (shared by every image of the group).
+    pub members: Vec<Arc<Vec<usize>>>,
+}
+
+impl IdGroups {
+    /// The identities of `id`'s sequence; `None` for an index outside the table.
+    pub fn classes_of(&self, id: usize) -> Option<&Arc<Vec<usize>>> {
+        self.group_of.get(id).map(|&g| &self.members[g])
+    }
 }
 
 /// A decoded view kept in memory for training: what augmentation needs, nothing more.
@@ -235,4 +281,30 @@ pub fn load_training_views(
         });
     }
     Ok(views)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Groups are `(source, seq)`; a sequence name may hold '/' and the same track id in
+    /// two sequences or sources is two identities in two groups.
+    #[test]
+    fn identity_groups_are_the_sequences() {
+        let mut ids = Identities::default();
+        let a1 = ids.intern("synthetic", "plant_000", 1);
+        let b1 = ids.intern("synthetic", "plant_001", 1);
+        let a2 = ids.intern("synthetic", "plant_000", 12);
+        let r1 = ids.intern("real", "plant_000", 1);
+        let s1 = ids.intern("real", "row/plant_7", 3);
+        let g = ids.groups();
+        assert_eq!(g.group_of.len(), 5);
+        assert_eq!(**g.classes_of(a1).unwrap(), vec![a1, a2]);
+        assert_eq!(g.classes_of(a1), g.classes_of(a2));
+        assert_eq!(**g.classes_of(b1).unwrap(), vec![b1]);
+        assert_eq!(**g.classes_of(r1).unwrap(), vec![r1]);
+        assert_eq!(**g.classes_of(s1).unwrap(), vec![s1]);
+        assert_eq!(g.members.len(), 4);
+        assert!(g.classes_of(5).is_none());
+    }
 }

@@ -8,6 +8,7 @@
 //! L1      = sum over matched pairs of |b_q - b_t|_1      / num_boxes
 //! GIoU    = sum over matched pairs of (1 - GIoU(b_q, b_t)) / num_boxes
 //! L_id    = cross-entropy of the ID classifier on matched queries with a known identity
+//!           (optionally over the identities of the box's own sequence only)
 //! L_total = 0.5 * (exp(-s_det) * L_det + exp(-s_id) * L_id + s_det + s_id)
 //! ```
 //!
@@ -49,6 +50,13 @@ pub struct LossConfig {
     /// Weight of the dense objectness loss in `L_det` (query selection only).
     #[config(default = 1.0)]
     pub objectness_weight: f64,
+    /// The ID cross-entropy's softmax over the identities of the box's own sequence (plant)
+    /// only, not over every training identity (the reference's). The tracker only ever
+    /// tells apart the tomatoes of one plant; over all identities most of the gradient
+    /// goes to telling a tomato from the ones at the same place on other plants. Needs
+    /// [`ImageTargets::id_classes`] on every image with a known identity.
+    #[config(default = false)]
+    pub id_within_sequence: bool,
 }
 
 /// Scalar values of the loss terms, for logging (last decoder layer for ce / l1 / giou).
@@ -132,7 +140,7 @@ impl LossConfig {
         if let Some(o) = &objectness {
             det = det + o.clone() * self.objectness_weight;
         }
-        let id = self.id_loss(out, targets, &last.matches);
+        let id = self.id_loss(&out.id_logits, targets, &last.matches)?;
 
         let s_det = model.uncertainty.s_det.val();
         let s_id = model.uncertainty.s_id.val();
@@ -221,38 +229,55 @@ impl LossConfig {
         })
     }
 
-    /// Mean cross-entropy of the ID classifier over matched queries with a known identity;
-    /// zero (no gradient) when there are none.
+    /// Mean cross-entropy of the ID classifier (`id_logits`: `[B, N, num_ids]`) over
+    /// matched queries with a known identity; zero (no gradient) when there are none. With
+    /// `id_within_sequence`, the classes outside the image's `id_classes` get a logit of
+    /// -1e9 (probability 0, no gradient), so the softmax runs over its sequence only.
     fn id_loss(
         &self,
-        out: &MotDetrOutput,
+        id_logits: &Tensor<3>,
         targets: &[ImageTargets],
         matches: &[Vec<(usize, usize)>],
-    ) -> Tensor<1> {
-        let device = out.id_logits.device();
-        let [b, n, num_ids] = out.id_logits.dims();
+    ) -> Result<Tensor<1>, ModelError> {
+        let device = id_logits.device();
+        let [b, n, num_ids] = id_logits.dims();
         let mut idx = Vec::new();
         let mut ids = Vec::new();
+        let mut rows = Vec::new();
         for (i, pairs) in matches.iter().enumerate() {
             for &(q, t) in pairs {
                 if let Some(id) = targets[i].ids[t] {
                     idx.push((i * n + q) as i64);
                     ids.push(id as i64);
+                    if self.id_within_sequence {
+                        rows.push(targets[i].id_classes.clone().ok_or_else(|| {
+                            ModelError::Target {
+                                image: i,
+                                index: t,
+                                message: "id_within_sequence needs the image's id_classes \
+                                          (TrainingSet::id_groups)"
+                                    .into(),
+                            }
+                        })?);
+                    }
                 }
             }
         }
         let m = idx.len();
         if m == 0 {
-            return Tensor::zeros([1], &device);
+            return Ok(Tensor::zeros([1], &device));
         }
         let idx = Tensor::<1, Int>::from_data(TensorData::new(idx, [m]), &device);
         let ids = Tensor::<2, Int>::from_data(TensorData::new(ids, [m, 1]), &device);
-        let logits = out
-            .id_logits
-            .clone()
-            .reshape([b * n, num_ids])
-            .select(0, idx);
-        log_softmax(logits, 1).gather(1, ids).sum().neg() / m as f64
+        let mut logits = id_logits.clone().reshape([b * n, num_ids]).select(0, idx);
+        if self.id_within_sequence {
+            let mut mask = vec![-1.0e9f32; m * num_ids];
+            for (row, classes) in mask.chunks_exact_mut(num_ids).zip(&rows) {
+                classes.iter().for_each(|&c| row[c] = 0.0);
+            }
+            logits = logits + Tensor::<2>::from_data(TensorData::new(mask, [m, num_ids]), &device);
+        }
+        Ok(log_softmax(logits, 1).gather(1, ids).sum().neg() / m as f64)
     }
 }
 
@@ -324,11 +349,13 @@ mod tests {
                 ],
                 classes: vec![0, 0],
                 ids: vec![Some(1), Some(3)],
+                id_classes: None,
             },
             ImageTargets {
                 boxes: vec![BoxCxcywh::new(0.5, 0.5, 0.4, 0.4)],
                 classes: vec![0],
                 ids: vec![Some(2)],
+                id_classes: None,
             },
         ];
         (rgb, targets)
@@ -407,6 +434,81 @@ mod tests {
         model.visit(&mut read);
         let closed = 0.5 * (1.0 - (-p.s_det).exp() * p.det);
         assert!((read.found.unwrap() as f64 - closed).abs() < 1e-4);
+    }
+
+    /// The ID term by hand: mean over matched queries of -log softmax(logits)[id], the
+    /// softmax over all identities, or over the image's `id_classes` with
+    /// `id_within_sequence` (and `id_classes` ignored without it).
+    #[test]
+    fn id_loss_over_all_identities_or_the_sequence() {
+        let device = Device::flex();
+        let (b, n, k) = (2, 3, 6);
+        let values: Vec<f32> = (0..b * n * k)
+            .map(|i| ((i * 7) % 11) as f32 * 0.3 - 1.2)
+            .collect();
+        let logits = Tensor::<3>::from_data(TensorData::new(values.clone(), [b, n, k]), &device);
+        let (_, mut targets) = batch(&device);
+        // image 0: boxes 0 / 1 (ids 1, 3) matched to queries 2 / 0; image 1: box 0 (id 2) to 1
+        let matches = vec![vec![(2, 0), (0, 1)], vec![(1, 0)]];
+        let picked = [(0usize, 2usize, 1usize), (0, 0, 3), (1, 1, 2)];
+        let by_hand = |classes: &[&[usize]]| -> f64 {
+            picked
+                .iter()
+                .zip(classes)
+                .map(|(&(i, q, id), cs)| {
+                    let row = &values[(i * n + q) * k..(i * n + q + 1) * k];
+                    let lse = cs.iter().map(|&c| (row[c] as f64).exp()).sum::<f64>().ln();
+                    lse - row[id] as f64
+                })
+                .sum::<f64>()
+                / 3.0
+        };
+        let loss = |cfg: &LossConfig, t: &[ImageTargets]| {
+            to_f32(cfg.id_loss(&logits, t, &matches).unwrap())[0] as f64
+        };
+        let all: &[usize] = &[0, 1, 2, 3, 4, 5];
+        let plain = LossConfig::new();
+        assert!((loss(&plain, &targets) - by_hand(&[all, all, all])).abs() < 1e-5);
+
+        targets[0].id_classes = Some(std::sync::Arc::new(vec![1, 3, 4]));
+        targets[1].id_classes = Some(std::sync::Arc::new(vec![0, 2]));
+        for t in &targets {
+            t.validate(0, 1, k).unwrap();
+        }
+        // without the switch the classes are ignored
+        assert!((loss(&plain, &targets) - by_hand(&[all, all, all])).abs() < 1e-5);
+        let within = LossConfig::new().with_id_within_sequence(true);
+        let want = by_hand(&[&[1, 3, 4], &[1, 3, 4], &[0, 2]]);
+        assert!((loss(&within, &targets) - want).abs() < 1e-5, "{want}");
+        assert!(want < by_hand(&[all, all, all]));
+
+        // the switch without classes is an error naming the image and box
+        targets[1].id_classes = None;
+        let e = within.id_loss(&logits, &targets, &matches).unwrap_err();
+        assert!(e.to_string().contains("id_classes"), "{e}");
+        // an identity outside its image's classes, or classes out of order, fail validation
+        let mut bad = targets[0].clone();
+        bad.id_classes = Some(std::sync::Arc::new(vec![1, 4]));
+        assert!(
+            bad.validate(0, 1, k)
+                .unwrap_err()
+                .to_string()
+                .contains("identity 3")
+        );
+        bad.id_classes = Some(std::sync::Arc::new(vec![3, 1]));
+        assert!(
+            bad.validate(0, 1, k)
+                .unwrap_err()
+                .to_string()
+                .contains("ascending")
+        );
+        bad.id_classes = Some(std::sync::Arc::new(vec![1, 3, 6]));
+        assert!(
+            bad.validate(0, 1, k)
+                .unwrap_err()
+                .to_string()
+                .contains("< num_ids")
+        );
     }
 
     #[test]

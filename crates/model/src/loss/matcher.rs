@@ -170,6 +170,7 @@ mod tests {
                 boxes: (0..t).map(|_| random_box(&mut rng)).collect(),
                 classes: (0..t).map(|_| rng.random_range(0..2)).collect(),
                 ids: vec![None; t],
+                id_classes: None,
             };
             let pairs = matcher.match_image(&probs, &boxes, &targets).unwrap();
             assert_eq!(pairs.len(), t);
@@ -196,6 +197,7 @@ mod tests {
             ],
             classes: vec![0, 0],
             ids: vec![None, None],
+            id_classes: None,
         };
         let pairs = MatcherConfig::new()
             .match_image(&probs, &boxes, &targets)

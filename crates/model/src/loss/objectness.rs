@@ -59,6 +59,7 @@ mod tests {
             ],
             classes: vec![0, 0],
             ids: vec![None, None],
+            id_classes: None,
         };
         // 2 x 4 grid: (0.1, 0.1) -> cell (0, 0); (1.0, 0.6) -> (x 3, y 1).
         let c = centre_targets(&[ImageTargets::default(), t], 2, 4);

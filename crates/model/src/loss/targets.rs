@@ -1,5 +1,7 @@
 //! Ground truth of one training image, in the network's output conventions.
 
+use std::sync::Arc;
+
 use motdetr_geometry::BoxCxcywh;
 
 use crate::error::ModelError;
@@ -14,6 +16,11 @@ pub struct ImageTargets {
     /// Training identity of each box in `0..num_ids` (the `(sequence, track_id)` pair's
     /// index); `None` leaves the box out of the ID loss.
     pub ids: Vec<Option<usize>>,
+    /// With the ID loss restricted to a box's own sequence
+    /// ([`crate::loss::LossConfig::id_within_sequence`]): the identities of this image's
+    /// sequence, ascending, over which its boxes' ID softmax runs (the batcher fills it
+    /// from [`crate::input::IdGroups`]). `None`: all identities (the reference's).
+    pub id_classes: Option<Arc<Vec<usize>>>,
 }
 
 impl ImageTargets {
@@ -50,6 +57,15 @@ impl ImageTargets {
                 ),
             );
         }
+        if let Some(classes) = &self.id_classes
+            && (classes.windows(2).any(|w| w[0] >= w[1])
+                || classes.last().is_some_and(|&c| c >= num_ids))
+        {
+            return err(
+                0,
+                format!("id_classes must be ascending, distinct and < num_ids {num_ids}"),
+            );
+        }
         for (i, b) in self.boxes.iter().enumerate() {
             let v = [b.cx, b.cy, b.w, b.h];
             if v.iter().any(|x| !x.is_finite()) || b.w <= 0.0 || b.h <= 0.0 {
@@ -65,6 +81,14 @@ impl ImageTargets {
                 && id >= num_ids
             {
                 return err(i, format!("identity {id} >= num_ids {num_ids}"));
+            }
+            if let (Some(id), Some(classes)) = (self.ids[i], &self.id_classes)
+                && classes.binary_search(&id).is_err()
+            {
+                return err(
+                    i,
+                    format!("identity {id} is not among the image's id_classes"),
+                );
             }
         }
         Ok(())
