@@ -125,6 +125,46 @@ fn train_resume_eval_and_demo_errors() {
     for f in ["run.json", "loss.png", "log.json", "best/best.json"] {
         assert!(a.join(f).is_file(), "{f} missing");
     }
+    // The ID loss over each box's own plant: recorded in run.json, honoured on resume
+    // (the loss refuses targets without their plant's classes), and smaller than over all
+    // identities at the same first step (same seed, same network, fewer classes).
+    let c = dir.join("seq");
+    let out = xtask(&train_args(
+        &data,
+        &c,
+        &["--id-classes", "sequence", "--stop-after", "1"],
+    ));
+    ok(&out);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("ID loss within each of"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(c.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["train"]["loss"]["id_within_sequence"], true, "{run}");
+    ok(&xtask(&["train", "--out", c.to_str().unwrap(), "--resume"]));
+    let id_loss = |d: &Path, row: usize| -> f64 {
+        let t = std::fs::read_to_string(d.join("log.csv")).unwrap();
+        let head: Vec<&str> = t.lines().next().unwrap().split(',').collect();
+        let col = head.iter().position(|h| *h == "id").unwrap();
+        t.lines()
+            .nth(1 + row)
+            .unwrap()
+            .split(',')
+            .nth(col)
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    assert_eq!(log(&c).len(), log(&a).len());
+    assert!(
+        id_loss(&c, 0) < id_loss(&a, 0),
+        "{} vs {}",
+        id_loss(&c, 0),
+        id_loss(&a, 0)
+    );
+
     // A second start into the same folder is refused.
     let again = xtask(&train_args(&data, &a, &[]));
     assert_eq!(again.status.code(), Some(2));
