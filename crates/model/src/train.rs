@@ -55,9 +55,11 @@ pub struct TrainConfig {
 /// | field                      | added      | value for older files |
 /// |----------------------------|------------|-----------------------|
 /// | `loss.objectness_weight`   | 2026-12-15 | 1.0 (unused by them)  |
+/// | `loss.id_within_sequence`  | 2026-12-14 | false (all identities, as they trained) |
 pub fn fill_added_train_fields(config: &mut serde_json::Value) {
     if let Some(loss) = config.get_mut("loss").and_then(|l| l.as_object_mut()) {
         loss.entry("objectness_weight").or_insert(1.0.into());
+        loss.entry("id_within_sequence").or_insert(false.into());
     }
 }
 
@@ -363,10 +365,10 @@ mod tests {
     #[test]
     fn older_train_configs_load_with_the_added_fields_filled() {
         let mut v = serde_json::to_value(TrainConfig::new().with_lr(3e-4)).unwrap();
-        v["loss"]
-            .as_object_mut()
-            .unwrap()
-            .remove("objectness_weight");
+        v["loss"]["id_within_sequence"] = true.into();
+        for added in ["objectness_weight", "id_within_sequence"] {
+            v["loss"].as_object_mut().unwrap().remove(added);
+        }
         assert!(serde_json::from_value::<TrainConfig>(v.clone()).is_err());
         #[derive(serde::Deserialize)]
         struct Outer {
@@ -376,6 +378,7 @@ mod tests {
         let outer: Outer = serde_json::from_value(serde_json::json!({ "train": v })).unwrap();
         assert_eq!(outer.train.lr, 3e-4);
         assert_eq!(outer.train.loss.objectness_weight, 1.0);
+        assert!(!outer.train.loss.id_within_sequence);
     }
 
     #[test]
