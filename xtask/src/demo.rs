@@ -20,7 +20,7 @@ use motdetr_geometry::BoxXywh;
 use motdetr_model::{Backend, TrainedModel};
 use motdetr_track::{ColouredPoint, PlyOptions, Tracker, write_outputs};
 
-use crate::eval::{self, EvalOptions, ExperimentChoice};
+use crate::eval::{self, EvalOptions, ExperimentChoice, TrackerSettings};
 use crate::overlay::{OverlayBox, write_overlay_png};
 
 /// Where the shipped checkpoint lives, relative to the workspace root.
@@ -139,7 +139,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         pose_noise: vec![],
         match_radius: 0.05,
         min_score: args.min_score,
-        cosine_gate: args.cosine_gate,
+        tracker: TrackerSettings {
+            cosine_gate: args.cosine_gate,
+            ..TrackerSettings::default()
+        },
     };
     let report = eval::evaluate(&options, &sets)?;
     eval::print_summary(&report);

@@ -36,6 +36,15 @@ pub enum Normalisation {
     Gate,
 }
 
+impl Normalisation {
+    pub fn to_track(self) -> PositionNormalisation {
+        match self {
+            Normalisation::Max => PositionNormalisation::MatrixMax,
+            Normalisation::Gate => PositionNormalisation::Gate,
+        }
+    }
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// JSON Lines, one detection a line: {"frame": 1, "bbox": [left, top, width, height],
@@ -113,10 +122,7 @@ fn build_tracker(args: &Args) -> anyhow::Result<Box<dyn Tracker>> {
                 weight: args.weight,
                 cosine_gate: args.cosine_gate,
                 mahalanobis_gate: args.mahalanobis_gate.unwrap_or(defaults.mahalanobis_gate),
-                normalisation: match args.normalise {
-                    Normalisation::Max => PositionNormalisation::MatrixMax,
-                    Normalisation::Gate => PositionNormalisation::Gate,
-                },
+                normalisation: args.normalise.to_track(),
                 max_age: args.max_age,
                 filter,
             })?)

@@ -644,6 +644,74 @@ fn cosine_gate_decides_whether_similar_identities_merge() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--cosine-gate"));
 }
 
+/// The 3D filter's variances: with the authors' R = P0 = 0.01 m² (10 cm per axis) the 3D
+/// position tracker's gate spans tens of centimetres, so a tomato seen for the first time
+/// takes over the track of an unseen neighbour; with 1 cm² and no process noise the exact
+/// positions of ground-truth detections keep every tomato apart (AssA 1). `eval.json`
+/// records the settings; out-of-range values exit 2 naming the flag.
+#[test]
+fn filter_variances_decide_whether_neighbours_merge_in_3d() {
+    let data = robot_data();
+    let dir = tmp("filter-variances");
+    let path = dir.join("gt.json");
+    write_json(&path, &gt_detections(data, "gt", "3d", 1000, true));
+    let dets = path.to_str().unwrap();
+    let run = |name: &str, extra: &[&str]| -> (Value, Value) {
+        let out = dir.join(name);
+        ok(&xtask(&eval_args(dets, data, "real-random", &out, extra)));
+        (
+            read_json(&out.join("real-random-r1/metrics.json")),
+            read_json(&out.join("eval.json")),
+        )
+    };
+    let (wide, wide_opts) = run("authors", &[]);
+    let tight_flags = [
+        "--initial-variance",
+        "0.0001",
+        "--measurement-variance",
+        "0.0001",
+        "--process-variance",
+        "0",
+        "--hybrid-weight",
+        "0.8",
+        "--hybrid-normalise",
+        "gate",
+    ];
+    let (tight, tight_opts) = run("tight", &tight_flags);
+    let assa = |m: &Value, name: &str| method(m, name)["combined"]["AssA"].as_f64().unwrap();
+    assert!(assa(&wide, "3D position (gt)") < 0.99, "{wide}");
+    assert!(assa(&tight, "3D position (gt)") > 0.999, "{tight}");
+    // SORT associates on its own box filter.
+    assert_eq!(assa(&wide, "SORT (gt)"), assa(&tight, "SORT (gt)"));
+    let opts = &wide_opts["options"];
+    assert_eq!(opts["filter"]["measurement_variance"], 0.01, "{wide_opts}");
+    assert_eq!(opts["hybrid_weight"], 0.5, "{wide_opts}");
+    assert_eq!(opts["hybrid_normalisation"], "max", "{wide_opts}");
+    let opts = &tight_opts["options"];
+    assert_eq!(opts["filter"]["initial_variance"], 0.0001, "{tight_opts}");
+    assert_eq!(opts["filter"]["process_variance"], 0.0, "{tight_opts}");
+    assert_eq!(opts["hybrid_weight"], 0.8, "{tight_opts}");
+    assert_eq!(opts["hybrid_normalisation"], "gate", "{tight_opts}");
+
+    for (flag, value) in [
+        ("--measurement-variance", "0"),
+        ("--initial-variance", "nan"),
+        ("--process-variance", "inf"),
+        ("--hybrid-weight", "1.5"),
+    ] {
+        let out = xtask(&eval_args(
+            dets,
+            data,
+            "real-random",
+            &dir.join("bad"),
+            &[flag, value],
+        ));
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(flag), "{flag} {value}: {err}");
+    }
+}
+
 /// `embedding-check` on ground-truth detections: one-hot identities are at distance ~0
 /// (same) and 1 (different); with a shared component the different pairs move to 0.5, so
 /// the 0.8 gate admits them all and 0.3 none; the nearest identity is always the own one.

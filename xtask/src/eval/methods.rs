@@ -16,8 +16,51 @@
 use super::view_detections::{Input, ViewDetections};
 use motdetr_data::sequences::sanitise_name;
 use motdetr_track::{
-    COSINE_GATE, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Tracker, TrackerKind,
+    COSINE_GATE, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
+    Position3dTracker, PositionFilterParams, PositionNormalisation, SortConfig, SortTracker,
+    Tracker, TrackerKind,
 };
+use serde::Serialize;
+
+/// The association settings `eval` lets a user change from the track crate's defaults (the
+/// paper's and the authors' values). A half-trained detector's embeddings and positions are
+/// noisier or sharper than the paper's, so the gates and filter variances that suit them
+/// differ; choose them on tuning plants, never on the test plants.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrackerSettings {
+    /// Largest admissible cosine distance of MOT-DETR and Hybrid (paper: 0.8).
+    pub cosine_gate: f64,
+    /// Hybrid: weight `w` of the cosine term (1 = appearance only, with the position gate).
+    pub hybrid_weight: f64,
+    /// Hybrid: how the squared Mahalanobis term is scaled to `[0, 1]`.
+    #[serde(serialize_with = "serialize_normalisation")]
+    pub hybrid_normalisation: PositionNormalisation,
+    /// The 3D position filter of every track: Hybrid's and 3D position's association, and
+    /// every tracker's map (SORT associates on its own box filter).
+    pub filter: PositionFilterParams,
+}
+
+impl Default for TrackerSettings {
+    fn default() -> Self {
+        let hybrid = HybridConfig::default();
+        Self {
+            cosine_gate: COSINE_GATE,
+            hybrid_weight: hybrid.weight,
+            hybrid_normalisation: hybrid.normalisation,
+            filter: PositionFilterParams::default(),
+        }
+    }
+}
+
+fn serialize_normalisation<S: serde::Serializer>(
+    n: &PositionNormalisation,
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    s.serialize_str(match n {
+        PositionNormalisation::MatrixMax => "max",
+        PositionNormalisation::Gate => "gate",
+    })
+}
 
 /// One row of the tables.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,26 +72,37 @@ pub struct Method {
     pub tracker: TrackerKind,
     /// Index of the detections file it runs on.
     pub detections: usize,
-    /// Largest admissible cosine distance of the trackers that use appearance (MOT-DETR,
-    /// Hybrid); the paper's 0.8 unless `eval --cosine-gate` says otherwise.
-    pub cosine_gate: f64,
+    /// Gates, hybrid weight and filter variances: the track crate's defaults unless `eval`'s
+    /// options say otherwise.
+    pub settings: TrackerSettings,
 }
 
 impl Method {
-    /// A fresh tracker (one per sequence): the track crate's defaults, with this row's
-    /// cosine gate. Errors on an invalid gate.
+    /// A fresh tracker (one per sequence): the track crate's defaults with this row's
+    /// settings. Errors on an invalid setting, naming it.
     pub fn build_tracker(&self) -> anyhow::Result<Box<dyn Tracker>> {
-        let cosine_gate = self.cosine_gate;
+        let s = self.settings;
         Ok(match self.tracker {
             TrackerKind::MotDetr => Box::new(MotDetrTracker::new(MotDetrConfig {
-                cosine_gate,
+                cosine_gate: s.cosine_gate,
+                filter: s.filter,
                 ..MotDetrConfig::default()
             })?),
             TrackerKind::Hybrid => Box::new(HybridTracker::new(HybridConfig {
-                cosine_gate,
+                cosine_gate: s.cosine_gate,
+                weight: s.hybrid_weight,
+                normalisation: s.hybrid_normalisation,
+                filter: s.filter,
                 ..HybridConfig::default()
             })?),
-            TrackerKind::Sort | TrackerKind::Position3d => self.tracker.build_default(),
+            TrackerKind::Position3d => Box::new(Position3dTracker::new(Position3dConfig {
+                filter: s.filter,
+                ..Position3dConfig::default()
+            })?),
+            TrackerKind::Sort => Box::new(SortTracker::new(SortConfig {
+                filter: s.filter,
+                ..SortConfig::default()
+            })?),
         })
     }
 }
@@ -76,7 +130,7 @@ pub fn methods(sets: &[ViewDetections]) -> anyhow::Result<Vec<Method>> {
             slug: slug(&format!("motdetr-{variant}-{}", s.model)),
             tracker: TrackerKind::MotDetr,
             detections: i,
-            cosine_gate: COSINE_GATE,
+            settings: TrackerSettings::default(),
         });
     }
     if let Some(i) = sets.iter().position(|s| s.input == Input::ThreeD) {
@@ -91,7 +145,7 @@ pub fn methods(sets: &[ViewDetections]) -> anyhow::Result<Vec<Method>> {
                 slug: slug(&format!("{prefix}-{model}")),
                 tracker,
                 detections: i,
-                cosine_gate: COSINE_GATE,
+                settings: TrackerSettings::default(),
             });
         }
     }

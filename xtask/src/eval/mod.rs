@@ -37,9 +37,10 @@ pub mod view_detections;
 use anyhow::{Context, bail};
 use columns::ExperimentResults;
 use indicatif::{ProgressBar, ProgressStyle};
-use methods::Method;
+pub use methods::{Method, TrackerSettings};
 use motdetr_data::sequences::{SequenceOptions, build_sequences, pools, write_sequences};
 use motdetr_data::{Dataset, Experiment};
+use motdetr_track::PositionFilterParams;
 use repetition::{RepContext, run_repetition};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -109,6 +110,25 @@ pub struct Args {
     /// tracks of unseen ones (choose it on views that are not the test plants).
     #[arg(long, default_value_t = motdetr_track::COSINE_GATE)]
     pub cosine_gate: f64,
+    /// Hybrid: weight w of the cosine term in (1 - w) * Mahalanobis^2 / scale + w * cosine
+    /// distance (1 = appearance only, with the position gate still applied).
+    #[arg(long, default_value_t = 0.5)]
+    pub hybrid_weight: f64,
+    /// Hybrid: the Mahalanobis term's scale: the frame's matrix maximum (the authors' code)
+    /// or the gate (a fixed scale, whatever else the frame holds).
+    #[arg(long, value_enum, default_value = "max")]
+    pub hybrid_normalise: crate::track::Normalisation,
+    /// 3D filter of every track: initial covariance P0 = v I (m^2; the authors' 0.01).
+    #[arg(long, default_value_t = 0.01)]
+    pub initial_variance: f64,
+    /// 3D filter: measurement noise R = v I (m^2; the authors' 0.01, a 10 cm standard
+    /// deviation per axis). Positions better than that need less, or the Hybrid and 3D
+    /// position trackers' gates admit tomatoes a truss apart.
+    #[arg(long, default_value_t = 0.01)]
+    pub measurement_variance: f64,
+    /// 3D filter: process noise Q = v I per frame (m^2; the authors' 0.001).
+    #[arg(long, default_value_t = 0.001)]
+    pub process_variance: f64,
 }
 
 /// Everything [`evaluate`] needs besides the detections.
@@ -127,8 +147,10 @@ pub struct EvalOptions {
     pub match_radius: f64,
     /// Detections scoring below this are dropped before tracking (`--min-score`).
     pub min_score: f64,
-    /// Cosine gate of the appearance trackers (`--cosine-gate`).
-    pub cosine_gate: f64,
+    /// Gates, hybrid weight and 3D filter of the trackers (`--cosine-gate`,
+    /// `--hybrid-weight`, `--hybrid-normalise`, `--*-variance`), flattened into `eval.json`.
+    #[serde(flatten)]
+    pub tracker: TrackerSettings,
 }
 
 impl EvalOptions {
@@ -143,7 +165,16 @@ impl EvalOptions {
             pose_noise: args.pose_noise.clone(),
             match_radius: args.match_radius,
             min_score: args.min_score,
-            cosine_gate: args.cosine_gate,
+            tracker: TrackerSettings {
+                cosine_gate: args.cosine_gate,
+                hybrid_weight: args.hybrid_weight,
+                hybrid_normalisation: args.hybrid_normalise.to_track(),
+                filter: PositionFilterParams {
+                    initial_variance: args.initial_variance,
+                    measurement_variance: args.measurement_variance,
+                    process_variance: args.process_variance,
+                },
+            },
         }
     }
 }
@@ -270,7 +301,7 @@ pub fn evaluate_with(
     };
     let mut methods = methods::methods(detection_sets)?;
     for m in &mut methods {
-        m.cosine_gate = options.cosine_gate;
+        m.settings = options.tracker;
     }
     let dataset = Dataset::open(&options.data)
         .with_context(|| format!("opening dataset {}", options.data.display()))?;
@@ -388,10 +419,28 @@ fn check_options(options: &EvalOptions) -> anyhow::Result<()> {
             options.min_score
         );
     }
-    if !(options.cosine_gate.is_finite() && options.cosine_gate > 0.0) {
+    let t = &options.tracker;
+    if !(t.cosine_gate.is_finite() && t.cosine_gate > 0.0) {
         bail!(
             "--cosine-gate {} must be finite and > 0 (cosine distances lie in [0, 2])",
-            options.cosine_gate
+            t.cosine_gate
+        );
+    }
+    if !(t.hybrid_weight.is_finite() && (0.0..=1.0).contains(&t.hybrid_weight)) {
+        bail!("--hybrid-weight {} must be in [0, 1]", t.hybrid_weight);
+    }
+    for (flag, v) in [
+        ("--initial-variance", t.filter.initial_variance),
+        ("--measurement-variance", t.filter.measurement_variance),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("{flag} {v} must be finite and > 0 (m^2)");
+        }
+    }
+    if !(t.filter.process_variance.is_finite() && t.filter.process_variance >= 0.0) {
+        bail!(
+            "--process-variance {} must be finite and >= 0 (m^2)",
+            t.filter.process_variance
         );
     }
     for &t in &options.pose_noise {
