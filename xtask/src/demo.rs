@@ -141,6 +141,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         min_score: args.min_score,
         tracker: TrackerSettings {
             cosine_gate: args.cosine_gate,
+            hybrid_cosine_gate: args.cosine_gate,
             ..TrackerSettings::default()
         },
     };

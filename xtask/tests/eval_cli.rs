@@ -676,6 +676,8 @@ fn filter_variances_decide_whether_neighbours_merge_in_3d() {
         "0.8",
         "--hybrid-normalise",
         "gate",
+        "--hybrid-cosine-gate",
+        "0.5",
     ];
     let (tight, tight_opts) = run("tight", &tight_flags);
     let assa = |m: &Value, name: &str| method(m, name)["combined"]["AssA"].as_f64().unwrap();
@@ -687,17 +689,21 @@ fn filter_variances_decide_whether_neighbours_merge_in_3d() {
     assert_eq!(opts["filter"]["measurement_variance"], 0.01, "{wide_opts}");
     assert_eq!(opts["hybrid_weight"], 0.5, "{wide_opts}");
     assert_eq!(opts["hybrid_normalisation"], "max", "{wide_opts}");
+    assert_eq!(opts["hybrid_cosine_gate"], 0.8, "{wide_opts}");
     let opts = &tight_opts["options"];
     assert_eq!(opts["filter"]["initial_variance"], 0.0001, "{tight_opts}");
     assert_eq!(opts["filter"]["process_variance"], 0.0, "{tight_opts}");
     assert_eq!(opts["hybrid_weight"], 0.8, "{tight_opts}");
     assert_eq!(opts["hybrid_normalisation"], "gate", "{tight_opts}");
+    assert_eq!(opts["hybrid_cosine_gate"], 0.5, "{tight_opts}");
+    assert_eq!(opts["cosine_gate"], 0.8, "{tight_opts}");
 
     for (flag, value) in [
         ("--measurement-variance", "0"),
         ("--initial-variance", "nan"),
         ("--process-variance", "inf"),
         ("--hybrid-weight", "1.5"),
+        ("--hybrid-cosine-gate", "0"),
     ] {
         let out = xtask(&eval_args(
             dets,

@@ -28,8 +28,11 @@ use serde::Serialize;
 /// differ; choose them on tuning plants, never on the test plants.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TrackerSettings {
-    /// Largest admissible cosine distance of MOT-DETR and Hybrid (paper: 0.8).
+    /// Largest admissible cosine distance of MOT-DETR (paper: 0.8).
     pub cosine_gate: f64,
+    /// The same for Hybrid, whose position gate also keeps tomatoes apart, so it may want
+    /// a wider one than the appearance-only tracker.
+    pub hybrid_cosine_gate: f64,
     /// Hybrid: weight `w` of the cosine term (1 = appearance only, with the position gate).
     pub hybrid_weight: f64,
     /// Hybrid: how the squared Mahalanobis term is scaled to `[0, 1]`.
@@ -45,6 +48,7 @@ impl Default for TrackerSettings {
         let hybrid = HybridConfig::default();
         Self {
             cosine_gate: COSINE_GATE,
+            hybrid_cosine_gate: COSINE_GATE,
             hybrid_weight: hybrid.weight,
             hybrid_normalisation: hybrid.normalisation,
             filter: PositionFilterParams::default(),
@@ -89,7 +93,7 @@ impl Method {
                 ..MotDetrConfig::default()
             })?),
             TrackerKind::Hybrid => Box::new(HybridTracker::new(HybridConfig {
-                cosine_gate: s.cosine_gate,
+                cosine_gate: s.hybrid_cosine_gate,
                 weight: s.hybrid_weight,
                 normalisation: s.hybrid_normalisation,
                 filter: s.filter,

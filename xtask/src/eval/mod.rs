@@ -110,6 +110,10 @@ pub struct Args {
     /// tracks of unseen ones (choose it on views that are not the test plants).
     #[arg(long, default_value_t = motdetr_track::COSINE_GATE)]
     pub cosine_gate: f64,
+    /// The Hybrid tracker's cosine gate [default: --cosine-gate]. Its position gate also
+    /// keeps tomatoes apart, so it may do best with a wider one than MOT-DETR.
+    #[arg(long)]
+    pub hybrid_cosine_gate: Option<f64>,
     /// Hybrid: weight w of the cosine term in (1 - w) * Mahalanobis^2 / scale + w * cosine
     /// distance (1 = appearance only, with the position gate still applied).
     #[arg(long, default_value_t = 0.5)]
@@ -167,6 +171,7 @@ impl EvalOptions {
             min_score: args.min_score,
             tracker: TrackerSettings {
                 cosine_gate: args.cosine_gate,
+                hybrid_cosine_gate: args.hybrid_cosine_gate.unwrap_or(args.cosine_gate),
                 hybrid_weight: args.hybrid_weight,
                 hybrid_normalisation: args.hybrid_normalise.to_track(),
                 filter: PositionFilterParams {
@@ -424,6 +429,12 @@ fn check_options(options: &EvalOptions) -> anyhow::Result<()> {
         bail!(
             "--cosine-gate {} must be finite and > 0 (cosine distances lie in [0, 2])",
             t.cosine_gate
+        );
+    }
+    if !(t.hybrid_cosine_gate.is_finite() && t.hybrid_cosine_gate > 0.0) {
+        bail!(
+            "--hybrid-cosine-gate {} must be finite and > 0 (cosine distances lie in [0, 2])",
+            t.hybrid_cosine_gate
         );
     }
     if !(t.hybrid_weight.is_finite() && (0.0..=1.0).contains(&t.hybrid_weight)) {
