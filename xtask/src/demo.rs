@@ -144,6 +144,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             hybrid_cosine_gate: args.cosine_gate,
             ..TrackerSettings::default()
         },
+        centre_shift: 0.0,
     };
     let report = eval::evaluate(&options, &sets)?;
     eval::print_summary(&report);
@@ -170,7 +171,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .iter()
         .map(|s| s.with_min_score(args.min_score))
         .collect();
-    let frames = eval::frames::sequence_frames(&dataset, seq, &kept, None)?;
+    let frames = eval::frames::sequence_frames(&dataset, seq, &kept, None, 0.0)?;
     let mut tracker = motdetr_track::MotDetrTracker::new(motdetr_track::MotDetrConfig {
         cosine_gate: args.cosine_gate,
         ..Default::default()

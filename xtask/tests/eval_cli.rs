@@ -718,6 +718,84 @@ fn filter_variances_decide_whether_neighbours_merge_in_3d() {
     }
 }
 
+/// `--centre-shift`: ground-truth detections whose positions lie on the side of the fruit
+/// facing the camera (the true centre moved towards the camera so that one box radius at the
+/// new distance leads back to it) give a map about a radius off the true centres; with
+/// `--centre-shift 1` the map is back on them (MOT-DETR's map: its one-hot embeddings
+/// associate perfectly, so each map object averages one tomato's positions). `eval.json` records the shift; out of range
+/// exits 2.
+#[test]
+fn centre_shift_moves_surface_positions_back_to_the_centre() {
+    let data = robot_data();
+    let dir = tmp("centre-shift");
+    let coco = read_json(&data.join("annotations.json"));
+    let mut cameras = BTreeMap::new();
+    for im in coco["images"].as_array().unwrap() {
+        let stem = Path::new(im["file_name"].as_str().unwrap())
+            .file_stem()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        let cam = read_json(&data.join(im["camera_file"].as_str().unwrap()));
+        let centre: Vec<f64> = serde_json::from_value(cam["pose"]["translation"].clone()).unwrap();
+        cameras.insert(stem, (centre, cam["intrinsics"]["fx"].as_f64().unwrap()));
+    }
+    let mut set = gt_detections(data, "gt", "3d", 1000, true);
+    let mut moved = 0;
+    for (stem, dets) in set["views"].as_object_mut().unwrap() {
+        let (c, fx) = &cameras[stem];
+        for d in dets.as_array_mut().unwrap() {
+            let p: Vec<f64> = serde_json::from_value(d["position"].clone()).unwrap();
+            let b: Vec<f64> = serde_json::from_value(d["bbox"].clone()).unwrap();
+            let half = 0.5 * b[2].max(b[3]) / fx;
+            // surface = c + (p - c) / (1 + half): then surface + half * |surface - c| along
+            // the ray is p again.
+            let surface: Vec<f64> = (0..3)
+                .map(|k| c[k] + (p[k] - c[k]) / (1.0 + half))
+                .collect();
+            d["position"] = json!(surface);
+            moved += 1;
+        }
+    }
+    assert!(moved > 0);
+    let path = dir.join("surface.json");
+    write_json(&path, &set);
+    let dets = path.to_str().unwrap();
+    let run = |name: &str, extra: &[&str]| -> (Value, Value) {
+        let out = dir.join(name);
+        ok(&xtask(&eval_args(dets, data, "real-random", &out, extra)));
+        (
+            read_json(&out.join("real-random-r1/metrics.json")),
+            read_json(&out.join("eval.json")),
+        )
+    };
+    let map_error = |m: &Value| {
+        method(m, "MOT-DETR-3D (gt)")["map"]["mean_error_m"]
+            .as_f64()
+            .unwrap()
+    };
+    let (surface, surface_opts) = run("surface", &[]);
+    let (shifted, shifted_opts) = run("shifted", &["--centre-shift", "1"]);
+    assert!(map_error(&surface) > 0.01, "{surface}");
+    assert!(map_error(&shifted) < 1e-6, "{shifted}");
+    assert_eq!(surface_opts["options"]["centre_shift"], 0.0);
+    assert_eq!(shifted_opts["options"]["centre_shift"], 1.0);
+    for bad in ["-1", "nan", "4"] {
+        let out = xtask(&eval_args(
+            dets,
+            data,
+            "real-random",
+            &dir.join("bad"),
+            &[&format!("--centre-shift={bad}")],
+        ));
+        assert_eq!(out.status.code(), Some(2), "{bad}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("--centre-shift"),
+            "{bad}"
+        );
+    }
+}
+
 /// `embedding-check` on ground-truth detections: one-hot identities are at distance ~0
 /// (same) and 1 (different); with a shared component the different pairs move to 0.5, so
 /// the 0.8 gate admits them all and 0.3 none; the nearest identity is always the own one.

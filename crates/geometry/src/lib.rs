@@ -29,4 +29,4 @@ pub use cloud::{CloudError, NO_RETURN, OrganisedCloud, is_valid_point};
 pub use noise::{NoiseError, PoseNoise, sample_gaussian_6dof, sample_uniform_translation};
 pub use normalise::{LimitsError, WorkspaceLimits, normalise_value};
 pub use pose::{CameraPose, PoseError};
-pub use position::{PositionReducer, central_region, detection_position};
+pub use position::{PositionReducer, central_region, detection_position, towards_centre};

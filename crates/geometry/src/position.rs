@@ -11,9 +11,17 @@
 //! its centre `(col + 0.5, row + 0.5)` does. Pixels off the image are ignored. So a box
 //! `[x, y, w, h] = [10, 20, 8, 4]` (centre (14, 22)) uses columns 12..=15 and rows 21..=22.
 //! A region too small to hold any pixel centre gives `None`.
+//!
+//! # From the surface to the fruit's centre
+//! That mean lies on the side of the fruit facing the camera: for a sphere of radius `r`
+//! the visible points of the central half sit 0.87 r to r in front of the centre. Two views
+//! from opposite sides then put one tomato about two radii (5-6 cm) apart, the spacing of
+//! tomatoes in a truss, and a tracker on 3D positions reads it as two. [`towards_centre`]
+//! moves the point back along the viewing ray by the radius the box implies.
 
 use crate::boxes::BoxXywh;
 use crate::cloud::{OrganisedCloud, is_valid_point};
+use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 /// How the points of the region are reduced to one position.
@@ -94,6 +102,27 @@ pub fn detection_position(
     }
 }
 
+/// The fruit's centre estimated from a detection's surface position (module docs):
+/// `surface` moved away from the camera centre along the viewing ray by `k` times the radius
+/// the box implies at that distance, `r = max(w, h) / 2 * distance / fx` (the larger side,
+/// because a leaf or the image border cuts a box short, never long). `k = 0` returns
+/// `surface`. All points in one frame (world); `fx` in pixels.
+pub fn towards_centre(
+    surface: Point3<f64>,
+    camera_centre: Point3<f64>,
+    bbox: BoxXywh,
+    fx: f64,
+    k: f64,
+) -> Point3<f64> {
+    let ray = surface - camera_centre;
+    let distance = ray.norm();
+    if k == 0.0 || distance == 0.0 {
+        return surface;
+    }
+    let radius = 0.5 * bbox.w.max(bbox.h) * distance / fx;
+    surface + ray * (k * radius / distance)
+}
+
 /// Median of finite values (sorts in place).
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
@@ -108,6 +137,24 @@ fn median(v: &mut [f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn towards_centre_moves_along_the_ray_by_the_box_radius() {
+        // A 34 px box at 1 m with fx = 340 spans 0.1 m: radius 0.05 m.
+        let cam = Point3::new(1.0, 2.0, 3.0);
+        let surface = Point3::new(1.0, 2.0, 4.0);
+        let b = BoxXywh::new(100.0, 100.0, 34.0, 20.0);
+        let c = towards_centre(surface, cam, b, 340.0, 1.0);
+        assert!((c - Point3::new(1.0, 2.0, 4.05)).norm() < 1e-12, "{c}");
+        // Off axis: the same distance along the ray, whatever its direction.
+        let surface = Point3::new(1.6, 2.0, 3.8);
+        let c = towards_centre(surface, cam, b, 340.0, 0.5);
+        let moved = c - surface;
+        assert!((moved.norm() - 0.025).abs() < 1e-12);
+        assert!((moved.normalize() - (surface - cam).normalize()).norm() < 1e-12);
+        assert_eq!(towards_centre(surface, cam, b, 340.0, 0.0), surface);
+        assert_eq!(towards_centre(cam, cam, b, 340.0, 1.0), cam);
+    }
 
     /// A 40 x 30 cloud whose point at (col, row) is (col, row, 1) — easy to check by hand.
     fn index_cloud() -> OrganisedCloud {

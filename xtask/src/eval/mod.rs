@@ -133,6 +133,12 @@ pub struct Args {
     /// 3D filter: process noise Q = v I per frame (m^2; the authors' 0.001).
     #[arg(long, default_value_t = 0.001)]
     pub process_variance: f64,
+    /// Move each detection's 3D position this many box radii along the viewing ray, from
+    /// the fruit's visible surface (the authors' mean of the box's central half) towards its
+    /// centre (radius = half the box's larger side at the point's distance). 0: the
+    /// authors' positions. Affects the Hybrid and 3D position rows and every map.
+    #[arg(long, default_value_t = 0.0)]
+    pub centre_shift: f64,
 }
 
 /// Everything [`evaluate`] needs besides the detections.
@@ -155,6 +161,8 @@ pub struct EvalOptions {
     /// `--hybrid-weight`, `--hybrid-normalise`, `--*-variance`), flattened into `eval.json`.
     #[serde(flatten)]
     pub tracker: TrackerSettings,
+    /// `--centre-shift`: box radii from the surface towards the fruit's centre.
+    pub centre_shift: f64,
 }
 
 impl EvalOptions {
@@ -180,6 +188,7 @@ impl EvalOptions {
                     process_variance: args.process_variance,
                 },
             },
+            centre_shift: args.centre_shift,
         }
     }
 }
@@ -365,6 +374,7 @@ pub fn evaluate_with(
             match_radius: options.match_radius,
             t_noise,
             noise_in_detections: detected_noisy.is_some(),
+            centre_shift: options.centre_shift,
         };
         let mut results = Vec::new();
         for (seq_options, reps) in &drawn {
@@ -447,6 +457,12 @@ fn check_options(options: &EvalOptions) -> anyhow::Result<()> {
         if !(v.is_finite() && v > 0.0) {
             bail!("{flag} {v} must be finite and > 0 (m^2)");
         }
+    }
+    if !(options.centre_shift.is_finite() && (0.0..=3.0).contains(&options.centre_shift)) {
+        bail!(
+            "--centre-shift {} must be in [0, 3] (box radii; about 1 reaches the centre)",
+            options.centre_shift
+        );
     }
     if !(t.filter.process_variance.is_finite() && t.filter.process_variance >= 0.0) {
         bail!(

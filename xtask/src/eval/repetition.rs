@@ -30,6 +30,8 @@ pub struct RepContext<'a> {
     pub t_noise: Option<f64>,
     /// `sets` were detected from noisy poses already: do not move their positions again.
     pub noise_in_detections: bool,
+    /// Box radii by which positions move towards the fruit's centre (`--centre-shift`).
+    pub centre_shift: f64,
 }
 
 /// The map of one method over a repetition's sequences.
@@ -143,7 +145,7 @@ fn run_sequence(
             seed: ctx.seed,
             rep,
         });
-    let frames = sequence_frames(ctx.dataset, seq, ctx.sets, noise)?;
+    let frames = sequence_frames(ctx.dataset, seq, ctx.sets, noise, ctx.centre_shift)?;
     let gt: Vec<MetricsRow> = sequence_gt_rows(ctx.dataset, seq)?
         .into_iter()
         .map(|r| {
