@@ -112,8 +112,9 @@ impl Method {
 }
 
 /// The rows for these detection sets, in table order: the MOT-DETR rows in file order,
-/// then the baselines. Errors when two files share a model label (rows would collide).
-pub fn methods(sets: &[ViewDetections]) -> anyhow::Result<Vec<Method>> {
+/// then the baselines, all with `settings`. Errors when two files share a model label (rows
+/// would collide).
+pub fn methods(sets: &[ViewDetections], settings: TrackerSettings) -> anyhow::Result<Vec<Method>> {
     if sets.is_empty() {
         anyhow::bail!("no detections to evaluate (give --detections FILE[,FILE...])");
     }
@@ -134,7 +135,7 @@ pub fn methods(sets: &[ViewDetections]) -> anyhow::Result<Vec<Method>> {
             slug: slug(&format!("motdetr-{variant}-{}", s.model)),
             tracker: TrackerKind::MotDetr,
             detections: i,
-            settings: TrackerSettings::default(),
+            settings,
         });
     }
     if let Some(i) = sets.iter().position(|s| s.input == Input::ThreeD) {
@@ -149,7 +150,7 @@ pub fn methods(sets: &[ViewDetections]) -> anyhow::Result<Vec<Method>> {
                 slug: slug(&format!("{prefix}-{model}")),
                 tracker,
                 detections: i,
-                settings: TrackerSettings::default(),
+                settings,
             });
         }
     }
@@ -178,7 +179,11 @@ mod tests {
 
     #[test]
     fn rows_names_and_baselines_on_the_first_3d_set() {
-        let m = methods(&[set("a 2d", Input::TwoD), set("b", Input::ThreeD)]).unwrap();
+        let d = TrackerSettings {
+            cosine_gate: 0.1,
+            ..TrackerSettings::default()
+        };
+        let m = methods(&[set("a 2d", Input::TwoD), set("b", Input::ThreeD)], d).unwrap();
         let names: Vec<&str> = m.iter().map(|m| m.name.as_str()).collect();
         assert_eq!(
             names,
@@ -192,8 +197,9 @@ mod tests {
         );
         assert_eq!(m[0].slug, "motdetr-2d-a_2d");
         assert!(m[2..].iter().all(|m| m.detections == 1));
-        assert_eq!(methods(&[set("a", Input::TwoD)]).unwrap().len(), 1);
-        assert!(methods(&[set("a", Input::TwoD), set("a", Input::ThreeD)]).is_err());
-        assert!(methods(&[]).is_err());
+        assert!(m.iter().all(|m| m.settings == d));
+        assert_eq!(methods(&[set("a", Input::TwoD)], d).unwrap().len(), 1);
+        assert!(methods(&[set("a", Input::TwoD), set("a", Input::ThreeD)], d).is_err());
+        assert!(methods(&[], d).is_err());
     }
 }

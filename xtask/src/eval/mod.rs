@@ -313,10 +313,7 @@ pub fn evaluate_with(
     } else {
         (detection_sets, noisy_sets)
     };
-    let mut methods = methods::methods(detection_sets)?;
-    for m in &mut methods {
-        m.settings = options.tracker;
-    }
+    let methods = methods::methods(detection_sets, options.tracker)?;
     let dataset = Dataset::open(&options.data)
         .with_context(|| format!("opening dataset {}", options.data.display()))?;
     let experiments = selected_experiments(&dataset, options.experiment)?;
