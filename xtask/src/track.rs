@@ -45,6 +45,32 @@ impl Normalisation {
     }
 }
 
+/// The 3D Kalman filter of every track (`track` and `eval`); defaults are the authors'.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct FilterArgs {
+    /// 3D filter: initial covariance P0 = v I (m^2; the authors' 0.01).
+    #[arg(long, default_value_t = 0.01)]
+    pub initial_variance: f64,
+    /// 3D filter: measurement noise R = v I (m^2; the authors' 0.01, a 10 cm standard
+    /// deviation per axis). Positions better than that need less, or the Hybrid and 3D
+    /// position trackers' gates admit tomatoes a truss apart.
+    #[arg(long, default_value_t = 0.01)]
+    pub measurement_variance: f64,
+    /// 3D filter: process noise Q = v I per frame (m^2; the authors' 0.001).
+    #[arg(long, default_value_t = 0.001)]
+    pub process_variance: f64,
+}
+
+impl FilterArgs {
+    pub fn params(&self) -> PositionFilterParams {
+        PositionFilterParams {
+            initial_variance: self.initial_variance,
+            measurement_variance: self.measurement_variance,
+            process_variance: self.process_variance,
+        }
+    }
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// JSON Lines, one detection a line: {"frame": 1, "bbox": [left, top, width, height],
@@ -77,15 +103,8 @@ pub struct Args {
     /// SORT: smallest IoU of a match.
     #[arg(long, default_value_t = 0.3)]
     pub min_iou: f64,
-    /// 3D filter: initial covariance P0 = v I (m^2).
-    #[arg(long, default_value_t = 0.01)]
-    pub initial_variance: f64,
-    /// 3D filter: measurement noise R = v I (m^2).
-    #[arg(long, default_value_t = 0.01)]
-    pub measurement_variance: f64,
-    /// 3D filter: process noise Q = v I per frame (m^2).
-    #[arg(long, default_value_t = 0.001)]
-    pub process_variance: f64,
+    #[command(flatten)]
+    pub filter: FilterArgs,
     /// PLY: sphere radius of each tomato (m).
     #[arg(long, default_value_t = 0.03)]
     pub sphere_radius: f64,
@@ -105,11 +124,7 @@ pub struct Args {
 }
 
 fn build_tracker(args: &Args) -> anyhow::Result<Box<dyn Tracker>> {
-    let filter = PositionFilterParams {
-        initial_variance: args.initial_variance,
-        measurement_variance: args.measurement_variance,
-        process_variance: args.process_variance,
-    };
+    let filter = args.filter.params();
     Ok(match args.tracker {
         TrackerChoice::Motdetr => Box::new(MotDetrTracker::new(MotDetrConfig {
             cosine_gate: args.cosine_gate,

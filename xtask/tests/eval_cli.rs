@@ -172,6 +172,28 @@ fn csv_rows(path: &Path) -> Vec<BTreeMap<String, String>> {
         .collect()
 }
 
+/// `eval` with `--flag=value` on these detections exits 2 and its error names the flag.
+fn assert_eval_refuses(
+    dets: &str,
+    data: &Path,
+    experiment: &str,
+    dir: &Path,
+    flag: &str,
+    value: &str,
+) {
+    let arg = format!("{flag}={value}");
+    let out = xtask(&eval_args(
+        dets,
+        data,
+        experiment,
+        &dir.join("bad"),
+        &[&arg],
+    ));
+    assert_eq!(out.status.code(), Some(2), "{arg}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(flag), "{arg}: {err}");
+}
+
 fn eval_args(dets: &str, data: &Path, experiment: &str, out: &Path, extra: &[&str]) -> Vec<String> {
     let mut v: Vec<String> = [
         "eval",
@@ -523,18 +545,7 @@ fn min_score_drops_low_scoring_detections_for_every_method() {
     assert_eq!(eval_json["options"]["min_score"], 0.5, "{eval_json}");
 
     for bad in ["1.5", "-0.1", "NaN"] {
-        let out = xtask(&eval_args(
-            dets,
-            data,
-            "real-sort",
-            &dir.join("bad"),
-            &[&format!("--min-score={bad}")],
-        ));
-        assert_eq!(out.status.code(), Some(2), "{bad}");
-        assert!(
-            String::from_utf8_lossy(&out.stderr).contains("--min-score"),
-            "{bad}"
-        );
+        assert_eval_refuses(dets, data, "real-sort", &dir, "--min-score", bad);
     }
 }
 
@@ -705,16 +716,7 @@ fn filter_variances_decide_whether_neighbours_merge_in_3d() {
         ("--hybrid-weight", "1.5"),
         ("--hybrid-cosine-gate", "0"),
     ] {
-        let out = xtask(&eval_args(
-            dets,
-            data,
-            "real-random",
-            &dir.join("bad"),
-            &[flag, value],
-        ));
-        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(flag), "{flag} {value}: {err}");
+        assert_eval_refuses(dets, data, "real-random", &dir, flag, value);
     }
 }
 
@@ -781,18 +783,7 @@ fn centre_shift_moves_surface_positions_back_to_the_centre() {
     assert_eq!(surface_opts["options"]["centre_shift"], 0.0);
     assert_eq!(shifted_opts["options"]["centre_shift"], 1.0);
     for bad in ["-1", "nan", "4"] {
-        let out = xtask(&eval_args(
-            dets,
-            data,
-            "real-random",
-            &dir.join("bad"),
-            &[&format!("--centre-shift={bad}")],
-        ));
-        assert_eq!(out.status.code(), Some(2), "{bad}");
-        assert!(
-            String::from_utf8_lossy(&out.stderr).contains("--centre-shift"),
-            "{bad}"
-        );
+        assert_eval_refuses(dets, data, "real-random", &dir, "--centre-shift", bad);
     }
 }
 

@@ -40,7 +40,6 @@ use indicatif::{ProgressBar, ProgressStyle};
 pub use methods::{Method, TrackerSettings};
 use motdetr_data::sequences::{SequenceOptions, build_sequences, pools, write_sequences};
 use motdetr_data::{Dataset, Experiment};
-use motdetr_track::PositionFilterParams;
 use repetition::{RepContext, run_repetition};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -122,17 +121,8 @@ pub struct Args {
     /// or the gate (a fixed scale, whatever else the frame holds).
     #[arg(long, value_enum, default_value = "max")]
     pub hybrid_normalise: crate::track::Normalisation,
-    /// 3D filter of every track: initial covariance P0 = v I (m^2; the authors' 0.01).
-    #[arg(long, default_value_t = 0.01)]
-    pub initial_variance: f64,
-    /// 3D filter: measurement noise R = v I (m^2; the authors' 0.01, a 10 cm standard
-    /// deviation per axis). Positions better than that need less, or the Hybrid and 3D
-    /// position trackers' gates admit tomatoes a truss apart.
-    #[arg(long, default_value_t = 0.01)]
-    pub measurement_variance: f64,
-    /// 3D filter: process noise Q = v I per frame (m^2; the authors' 0.001).
-    #[arg(long, default_value_t = 0.001)]
-    pub process_variance: f64,
+    #[command(flatten)]
+    pub filter: crate::track::FilterArgs,
     /// Move each detection's 3D position this many box radii along the viewing ray, from
     /// the fruit's visible surface (the authors' mean of the box's central half) towards its
     /// centre (radius = half the box's larger side at the point's distance). 0: the
@@ -182,11 +172,7 @@ impl EvalOptions {
                 hybrid_cosine_gate: args.hybrid_cosine_gate.unwrap_or(args.cosine_gate),
                 hybrid_weight: args.hybrid_weight,
                 hybrid_normalisation: args.hybrid_normalise.to_track(),
-                filter: PositionFilterParams {
-                    initial_variance: args.initial_variance,
-                    measurement_variance: args.measurement_variance,
-                    process_variance: args.process_variance,
-                },
+                filter: args.filter.params(),
             },
             centre_shift: args.centre_shift,
         }
