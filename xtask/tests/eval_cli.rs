@@ -172,6 +172,15 @@ fn csv_rows(path: &Path) -> Vec<BTreeMap<String, String>> {
         .collect()
 }
 
+/// Runs `eval` on Real-Random into `out`; returns repetition 1's `metrics.json` and `eval.json`.
+fn real_random_r1(dets: &str, data: &Path, out: &Path, extra: &[&str]) -> (Value, Value) {
+    ok(&xtask(&eval_args(dets, data, "real-random", out, extra)));
+    (
+        read_json(&out.join("real-random-r1/metrics.json")),
+        read_json(&out.join("eval.json")),
+    )
+}
+
 /// `eval` with `--flag=value` on these detections exits 2 and its error names the flag.
 fn assert_eval_refuses(
     dets: &str,
@@ -667,14 +676,7 @@ fn filter_variances_decide_whether_neighbours_merge_in_3d() {
     let path = dir.join("gt.json");
     write_json(&path, &gt_detections(data, "gt", "3d", 1000, true));
     let dets = path.to_str().unwrap();
-    let run = |name: &str, extra: &[&str]| -> (Value, Value) {
-        let out = dir.join(name);
-        ok(&xtask(&eval_args(dets, data, "real-random", &out, extra)));
-        (
-            read_json(&out.join("real-random-r1/metrics.json")),
-            read_json(&out.join("eval.json")),
-        )
-    };
+    let run = |name: &str, extra: &[&str]| real_random_r1(dets, data, &dir.join(name), extra);
     let (wide, wide_opts) = run("authors", &[]);
     let tight_flags = [
         "--initial-variance",
@@ -763,14 +765,7 @@ fn centre_shift_moves_surface_positions_back_to_the_centre() {
     let path = dir.join("surface.json");
     write_json(&path, &set);
     let dets = path.to_str().unwrap();
-    let run = |name: &str, extra: &[&str]| -> (Value, Value) {
-        let out = dir.join(name);
-        ok(&xtask(&eval_args(dets, data, "real-random", &out, extra)));
-        (
-            read_json(&out.join("real-random-r1/metrics.json")),
-            read_json(&out.join("eval.json")),
-        )
-    };
+    let run = |name: &str, extra: &[&str]| real_random_r1(dets, data, &dir.join(name), extra);
     let map_error = |m: &Value| {
         method(m, "MOT-DETR-3D (gt)")["map"]["mean_error_m"]
             .as_f64()
