@@ -145,6 +145,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ..TrackerSettings::default()
         },
         centre_shift: 0.0,
+        map_min_hits: 1,
     };
     let report = eval::evaluate(&options, &sets)?;
     eval::print_summary(&report);

@@ -121,6 +121,11 @@ pub struct Args {
     /// Largest distance (m) at which a map object can match a true centre.
     #[arg(long, default_value_t = 0.05)]
     pub match_radius: f64,
+    /// Map objects with fewer detections than this are left out of the count, the
+    /// localisation score and the summary (map.json keeps every object with its `hits`).
+    /// 1 keeps them all.
+    #[arg(long, default_value_t = 1)]
+    pub map_min_hits: u32,
 }
 
 fn build_tracker(args: &Args) -> anyhow::Result<Box<dyn Tracker>> {
@@ -166,6 +171,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.sphere_radius
         );
     }
+    if args.map_min_hits == 0 {
+        bail!("--map-min-hits must be at least 1 (1 keeps every map object)");
+    }
     let mut tracker = build_tracker(&args)?;
     let sequence = DetectionSequence::read(&args.detections)?;
     sequence.check_needs(tracker.name(), tracker.needs())?;
@@ -197,18 +205,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let paths = write_outputs(&args.out, &output.rows, &map, &cloud, &ply)
         .with_context(|| format!("writing to {}", args.out.display()))?;
 
-    let located = map.located(1);
+    let located = map.located(args.map_min_hits);
     // The summary is informational: a closed stdout (`| head`) must not fail the run.
     let mut out = std::io::stdout().lock();
     let _ = writeln!(
         out,
-        "{}: {} frames, {} detections ({} dropped), {} tracks ({} located in 3D), {} MOTChallenge rows",
+        "{}: {} frames, {} detections ({} dropped), {} tracks ({} located in 3D with >= {} hits), {} MOTChallenge rows",
         tracker.name(),
         output.frames,
         sequence.detection_count(),
         output.dropped,
         map.objects.len(),
         located.len(),
+        args.map_min_hits,
         output.rows.len()
     );
     for p in [&paths.tracker_txt, &paths.map_json, &paths.map_ply] {

@@ -174,6 +174,61 @@ fn track_writes_mot_rows_and_a_map_for_every_tracker() {
     }
 }
 
+/// `track --map-min-hits N`: map_eval.json scores exactly the objects of map.json with at
+/// least N hits and a position (map.json keeps them all); 0 exits 2 naming the flag.
+#[test]
+fn track_map_min_hits_scores_the_objects_seen_often_enough() {
+    let d = tmp("track-min-hits");
+    let truth = d.join("truth.json");
+    std::fs::write(&truth, "[[0.0, 0.0, 1.0]]").unwrap();
+    let run = |n: &str| {
+        let o = d.join(format!("min-{n}"));
+        let out = xtask(&[
+            "track",
+            "--detections",
+            "assets/sample-detections.jsonl",
+            "--tracker",
+            "motdetr",
+            "--truth",
+            truth.to_str().unwrap(),
+            "--map-min-hits",
+            n,
+            "--out",
+            o.to_str().unwrap(),
+        ]);
+        (out, o)
+    };
+    let mut estimated = Vec::new();
+    for n in [1u64, 2, 5] {
+        let (out, o) = run(&n.to_string());
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let read = |f: &str| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(o.join(f)).unwrap()).unwrap()
+        };
+        let map = read("map.json");
+        let expected = map["objects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|o| o["hits"].as_u64().unwrap() >= n && !o["position"].is_null())
+            .count();
+        let e = read("map_eval.json")["estimated"].as_u64().unwrap() as usize;
+        assert_eq!(e, expected, "--map-min-hits {n}");
+        estimated.push(e);
+    }
+    assert!(
+        estimated[0] > estimated[2],
+        "{estimated:?}: some objects have fewer than 5 hits"
+    );
+    let (out, _) = run("0");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--map-min-hits"));
+}
+
 #[test]
 fn track_rejects_a_malformed_line_with_its_number() {
     let d = tmp("badjsonl");

@@ -782,6 +782,67 @@ fn centre_shift_moves_surface_positions_back_to_the_centre() {
     }
 }
 
+/// `--map-min-hits`: a false positive seen in one view only (a far-off position and an
+/// embedding of its own, so every tracker opens a new object for it) is a spurious map
+/// object at the default 1 and none at 2 (ground-truth detections otherwise, tight filter), while the tracks, and so every MOT column, stay
+/// the same. `eval.json` records the value; 0 exits 2.
+#[test]
+fn map_min_hits_leaves_one_off_false_positives_out_of_the_map() {
+    let data = robot_data();
+    let dir = tmp("map-min-hits");
+    let mut set = gt_detections(data, "gt", "3d", 1000, true);
+    for (k, dets) in set["views"]
+        .as_object_mut()
+        .unwrap()
+        .values_mut()
+        .enumerate()
+    {
+        let mut embedding = vec![0.0f32; 1000];
+        embedding[999 - k] = 1.0;
+        dets.as_array_mut().unwrap().push(json!({
+            "bbox": [2.0, 2.0, 12.0, 12.0],
+            "score": 0.9,
+            "embedding": embedding,
+            "position": [5.0 + k as f64, 5.0, 5.0],
+        }));
+    }
+    let path = dir.join("with-false-positives.json");
+    write_json(&path, &set);
+    let dets = path.to_str().unwrap();
+    // The tight 3D filter keeps the true tomatoes apart in every row (see
+    // `filter_variances_decide_whether_neighbours_merge_in_3d`), so all that is spurious
+    // is the false positives.
+    let tight = [
+        "--initial-variance",
+        "0.0001",
+        "--measurement-variance",
+        "0.0001",
+        "--process-variance",
+        "0",
+    ];
+    let run = |name: &str, extra: &[&str]| {
+        let flags: Vec<&str> = tight.iter().chain(extra).copied().collect();
+        real_random_r1(dets, data, &dir.join(name), &flags)
+    };
+    let (all, all_opts) = run("all", &[]);
+    let (seen_twice, twice_opts) = run("twice", &["--map-min-hits", "2"]);
+    for name in ["MOT-DETR-3D (gt)", "3D position (gt)", "Hybrid (gt)"] {
+        let map = |m: &Value, key: &str| method(m, name)["map"][key].as_u64().unwrap();
+        // One false positive in each of the sequence's 6 views.
+        assert!(map(&all, "spurious") >= 6, "{name}: {all}");
+        assert_eq!(map(&seen_twice, "spurious"), 0, "{name}: {seen_twice}");
+        assert!(map(&seen_twice, "matched") > 0, "{name}: {seen_twice}");
+        assert_eq!(
+            method(&all, name)["combined"],
+            method(&seen_twice, name)["combined"],
+            "{name}: the filter must not touch the tracks"
+        );
+    }
+    assert_eq!(all_opts["options"]["map_min_hits"], 1);
+    assert_eq!(twice_opts["options"]["map_min_hits"], 2);
+    assert_eval_refuses(dets, data, "real-random", &dir, "--map-min-hits", "0");
+}
+
 /// `embedding-check` on ground-truth detections: one-hot identities are at distance ~0
 /// (same) and 1 (different); with a shared component the different pairs move to 0.5, so
 /// the 0.8 gate admits them all and 0.3 none; the nearest identity is always the own one.

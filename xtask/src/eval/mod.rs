@@ -129,6 +129,11 @@ pub struct Args {
     /// authors' positions. Affects the Hybrid and 3D position rows and every map.
     #[arg(long, default_value_t = 0.0)]
     pub centre_shift: f64,
+    /// The map columns count and score only the objects of each final map with at least
+    /// this many detections: a false positive seen once makes no fruit. 1 (the default)
+    /// keeps every object.
+    #[arg(long, default_value_t = 1)]
+    pub map_min_hits: u32,
 }
 
 /// Everything [`evaluate`] needs besides the detections.
@@ -153,6 +158,8 @@ pub struct EvalOptions {
     pub tracker: TrackerSettings,
     /// `--centre-shift`: box radii from the surface towards the fruit's centre.
     pub centre_shift: f64,
+    /// `--map-min-hits`: detections a map object needs to count in the map columns.
+    pub map_min_hits: u32,
 }
 
 impl EvalOptions {
@@ -175,6 +182,7 @@ impl EvalOptions {
                 filter: args.filter.params(),
             },
             centre_shift: args.centre_shift,
+            map_min_hits: args.map_min_hits,
         }
     }
 }
@@ -358,6 +366,7 @@ pub fn evaluate_with(
             t_noise,
             noise_in_detections: detected_noisy.is_some(),
             centre_shift: options.centre_shift,
+            map_min_hits: options.map_min_hits,
         };
         let mut results = Vec::new();
         for (seq_options, reps) in &drawn {
@@ -446,6 +455,9 @@ fn check_options(options: &EvalOptions) -> anyhow::Result<()> {
             "--centre-shift {} must be in [0, 3] (box radii; about 1 reaches the centre)",
             options.centre_shift
         );
+    }
+    if options.map_min_hits == 0 {
+        bail!("--map-min-hits must be at least 1 (1 keeps every map object)");
     }
     if !(t.filter.process_variance.is_finite() && t.filter.process_variance >= 0.0) {
         bail!(

@@ -32,6 +32,8 @@ pub struct RepContext<'a> {
     pub noise_in_detections: bool,
     /// Box radii by which positions move towards the fruit's centre (`--centre-shift`).
     pub centre_shift: f64,
+    /// Detections a map object needs to count in the map columns (`--map-min-hits`).
+    pub map_min_hits: u32,
 }
 
 /// The map of one method over a repetition's sequences.
@@ -156,7 +158,7 @@ fn run_sequence(
     let truth = true_centres(ctx.dataset, seq);
     let mut scores = Vec::with_capacity(ctx.methods.len());
     for method in ctx.methods {
-        let (rows, located) = track(method, &frames)
+        let (rows, located) = track(method, &frames, ctx.map_min_hits)
             .with_context(|| format!("{} on sequence `{}`", method.name, seq.name))?;
         let path = bench
             .join("trackers")
@@ -189,10 +191,12 @@ fn run_sequence(
 }
 
 /// Steps a fresh tracker through every frame (empty ones included: each is a predict
-/// step); returns its MOTChallenge rows and the located objects of its final map.
+/// step); returns its MOTChallenge rows and the located objects of its final map that have
+/// at least `map_min_hits` detections.
 fn track(
     method: &Method,
     frames: &SequenceFrames,
+    map_min_hits: u32,
 ) -> anyhow::Result<(Vec<MotRow>, Vec<Vector3<f64>>)> {
     let mut tracker = method.build_tracker()?;
     let mut rows = Vec::new();
@@ -203,7 +207,7 @@ fn track(
             .with_context(|| format!("frame {frame}"))?;
         rows.extend(result.mot_rows(detections));
     }
-    Ok((rows, tracker.map().located(1)))
+    Ok((rows, tracker.map().located(map_min_hits)))
 }
 
 /// The true centres of the tomatoes annotated in the sequence's views (one per track id),
