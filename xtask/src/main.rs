@@ -15,6 +15,7 @@ mod embedding_check;
 mod eval;
 mod generate;
 mod gt_detections;
+mod locate;
 mod metrics;
 #[cfg(feature = "model")]
 mod overfit_check;
@@ -57,6 +58,8 @@ enum Command {
     Eval(eval::Args),
     /// A detections file made from a dataset's ground truth (the oracle detector).
     GtDetections(gt_detections::Args),
+    /// A detections file's 3D positions recomputed from the dataset's depth (mean or median).
+    Locate(locate::Args),
     /// How well a detections file's embeddings separate identities, per cosine gate.
     EmbeddingCheck(embedding_check::Args),
     /// Parameter counts of a model preset (CNN / transformer / total).
@@ -89,6 +92,7 @@ fn main() {
         Command::Track(a) => track::run(a),
         Command::Eval(a) => eval::run(a),
         Command::GtDetections(a) => gt_detections::run(a),
+        Command::Locate(a) => locate::run(a),
         Command::EmbeddingCheck(a) => embedding_check::run(a),
         #[cfg(feature = "model")]
         Command::Params(a) => params::run(a),

@@ -843,6 +843,86 @@ fn map_min_hits_leaves_one_off_false_positives_out_of_the_map() {
     assert_eval_refuses(dets, data, "real-random", &dir, "--map-min-hits", "0");
 }
 
+/// `locate` on ground-truth boxes: the recomputed positions lie on the fruit's visible
+/// surface, a few cm from the true centres the file held (neither reducer can reach the
+/// centre, both stay on the fruit); boxes, scores and embeddings are copied unchanged, the
+/// label gets the reducer; a view the dataset lacks exits 2 naming it.
+#[test]
+fn locate_recomputes_positions_from_the_depth() {
+    let data = robot_data();
+    let dir = tmp("locate");
+    let gt = gt_detections(data, "gt", "3d", 1000, true);
+    let path = dir.join("gt.json");
+    write_json(&path, &gt);
+    for reducer in ["mean", "median"] {
+        let out = dir.join(format!("{reducer}.json"));
+        ok(&xtask(&[
+            "locate",
+            "--detections",
+            path.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--reducer",
+            reducer,
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        let located = read_json(&out);
+        assert_eq!(located["model"], format!("gt-{reducer}"));
+        let mut distances = Vec::new();
+        for (view, dets) in gt["views"].as_object().unwrap() {
+            let new = located["views"][view].as_array().unwrap();
+            let old = dets.as_array().unwrap();
+            assert_eq!(new.len(), old.len(), "{view}");
+            for (n, o) in new.iter().zip(old) {
+                for key in ["bbox", "score"] {
+                    assert_eq!(n[key], o[key], "{view}: {key}");
+                }
+                // Embeddings are f32 in the file.
+                let f32s = |v: &Value| -> Vec<f32> { serde_json::from_value(v.clone()).unwrap() };
+                assert_eq!(f32s(&n["embedding"]), f32s(&o["embedding"]), "{view}");
+                if let (Some(p), Some(c)) = (n["position"].as_array(), o["position"].as_array()) {
+                    let d: f64 = p
+                        .iter()
+                        .zip(c)
+                        .map(|(a, b)| (a.as_f64().unwrap() - b.as_f64().unwrap()).powi(2))
+                        .sum();
+                    distances.push(d.sqrt());
+                }
+            }
+        }
+        assert!(
+            distances.len() > 20,
+            "{reducer}: {} located",
+            distances.len()
+        );
+        distances.sort_by(f64::total_cmp);
+        let median = distances[distances.len() / 2];
+        assert!(
+            (0.005..0.05).contains(&median),
+            "{reducer}: median distance to the true centre {median} m"
+        );
+    }
+    let mut wrong = gt.clone();
+    let views = wrong["views"].as_object_mut().unwrap();
+    let first = views.values().next().unwrap().clone();
+    views.insert("no_such_view".to_string(), first);
+    let bad = dir.join("wrong.json");
+    write_json(&bad, &wrong);
+    let out = xtask(&[
+        "locate",
+        "--detections",
+        bad.to_str().unwrap(),
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        dir.join("never.json").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no_such_view"));
+    assert!(!dir.join("never.json").exists());
+}
+
 /// `embedding-check` on ground-truth detections: one-hot identities are at distance ~0
 /// (same) and 1 (different); with a shared component the different pairs move to 0.5, so
 /// the 0.8 gate admits them all and 0.3 none; the nearest identity is always the own one.
