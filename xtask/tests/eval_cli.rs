@@ -843,9 +843,9 @@ fn map_min_hits_leaves_one_off_false_positives_out_of_the_map() {
     assert_eval_refuses(dets, data, "real-random", &dir, "--map-min-hits", "0");
 }
 
-/// `locate` on ground-truth boxes: the recomputed positions lie on the fruit's visible
-/// surface, a few cm from the true centres the file held (neither reducer can reach the
-/// centre, both stay on the fruit); boxes, scores and embeddings are copied unchanged, the
+/// `locate` on ground-truth boxes: mean and median give points of the fruit's visible
+/// surface, a few cm from the true centres the file held; the sphere fit gives the centres
+/// (to a few mm); boxes, scores and embeddings are copied unchanged, the
 /// label gets the reducer; a view the dataset lacks exits 2 naming it.
 #[test]
 fn locate_recomputes_positions_from_the_depth() {
@@ -854,7 +854,7 @@ fn locate_recomputes_positions_from_the_depth() {
     let gt = gt_detections(data, "gt", "3d", 1000, true);
     let path = dir.join("gt.json");
     write_json(&path, &gt);
-    for reducer in ["mean", "median"] {
+    for reducer in ["mean", "median", "sphere"] {
         let out = dir.join(format!("{reducer}.json"));
         ok(&xtask(&[
             "locate",
@@ -898,8 +898,15 @@ fn locate_recomputes_positions_from_the_depth() {
         );
         distances.sort_by(f64::total_cmp);
         let median = distances[distances.len() / 2];
+        // Surface points lie about a radius (1-3.5 cm) from the centre; a sphere fitted to
+        // them finds the centre itself (within the depth PNG's millimetre steps).
+        let expected = if reducer == "sphere" {
+            0.0..0.003
+        } else {
+            0.005..0.05
+        };
         assert!(
-            (0.005..0.05).contains(&median),
+            expected.contains(&median),
             "{reducer}: median distance to the true centre {median} m"
         );
     }
@@ -921,6 +928,26 @@ fn locate_recomputes_positions_from_the_depth() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no_such_view"));
     assert!(!dir.join("never.json").exists());
+    for (flag, value) in [
+        ("--sphere-min-radius", "0"),
+        ("--sphere-max-radius", "0.001"),
+    ] {
+        let out = xtask(&[
+            "locate",
+            "--detections",
+            path.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--reducer",
+            "sphere",
+            flag,
+            value,
+            "--out",
+            dir.join("never.json").to_str().unwrap(),
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains(flag));
+    }
 }
 
 /// `embedding-check` on ground-truth detections: one-hot identities are at distance ~0

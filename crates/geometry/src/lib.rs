@@ -21,6 +21,7 @@ pub mod noise;
 pub mod normalise;
 pub mod pose;
 pub mod position;
+pub mod sphere;
 
 pub use assignment::{AssignmentError, linear_sum_assignment};
 pub use boxes::{BoxCxcywh, BoxXywh, BoxXyxy, giou_xyxy, iou_xywh, iou_xyxy, nms};
@@ -29,4 +30,7 @@ pub use cloud::{CloudError, NO_RETURN, OrganisedCloud, is_valid_point};
 pub use noise::{NoiseError, PoseNoise, sample_gaussian_6dof, sample_uniform_translation};
 pub use normalise::{LimitsError, WorkspaceLimits, normalise_value};
 pub use pose::{CameraPose, PoseError};
-pub use position::{PositionReducer, central_region, detection_position, towards_centre};
+pub use position::{
+    PositionReducer, box_region, central_region, detection_position, towards_centre,
+};
+pub use sphere::{Sphere, SphereFit, detection_sphere, fit_sphere, sphere_through};

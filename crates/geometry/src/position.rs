@@ -64,6 +64,25 @@ pub fn central_region(
     (rows.0..rows.1).flat_map(move |r| (cols.0..cols.1).map(move |c| (c, r)))
 }
 
+/// The pixels `(col, row)` whose centres lie in the whole of `bbox` (the same rule as
+/// [`central_region`] over `[x, x + w) x [y, y + h)`), clipped to a `width x height` image;
+/// empty for an invalid box.
+pub fn box_region(
+    bbox: BoxXywh,
+    width: usize,
+    height: usize,
+) -> impl Iterator<Item = (usize, usize)> {
+    let (cols, rows) = if bbox.is_valid() {
+        (
+            centre_range(bbox.x, bbox.x + bbox.w, width),
+            centre_range(bbox.y, bbox.y + bbox.h, height),
+        )
+    } else {
+        ((0, 0), (0, 0))
+    };
+    (rows.0..rows.1).flat_map(move |r| (cols.0..cols.1).map(move |c| (c, r)))
+}
+
 /// The 3D position of the detection `bbox` (pixels) in the frame of `cloud`, or `None` when
 /// the central half of the box holds no valid point (or the box is invalid).
 pub fn detection_position(
@@ -162,6 +181,23 @@ mod tests {
             .flat_map(|r| (0..40).map(move |c| [c as f32, r as f32, 1.0]))
             .collect();
         OrganisedCloud::new(40, 30, pts).unwrap()
+    }
+
+    #[test]
+    fn box_region_is_the_whole_box() {
+        let px: Vec<_> = box_region(BoxXywh::new(10.0, 20.0, 8.0, 4.0), 40, 30).collect();
+        assert_eq!(px.len(), 32);
+        assert_eq!(px.first(), Some(&(10, 20)));
+        assert_eq!(px.last(), Some(&(17, 23)));
+        // Clipped to the image; nothing for an invalid box.
+        assert_eq!(
+            box_region(BoxXywh::new(36.0, 28.0, 8.0, 4.0), 40, 30).count(),
+            8
+        );
+        assert_eq!(
+            box_region(BoxXywh::new(1.0, 1.0, 0.0, 4.0), 40, 30).count(),
+            0
+        );
     }
 
     #[test]
