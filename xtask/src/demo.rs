@@ -146,6 +146,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         centre_shift: 0.0,
         map_min_hits: 1,
+        positions: eval::Positions::File,
     };
     let report = eval::evaluate(&options, &sets)?;
     eval::print_summary(&report);

@@ -950,6 +950,45 @@ fn locate_recomputes_positions_from_the_depth() {
     }
 }
 
+/// `eval --positions median`: a file whose positions are all wrong (one far-off point)
+/// scores no map match as it is (`file`), and matches again once eval recomputes them
+/// from the depth (the median of each box's central half, moved one radius back to the
+/// centre); the MOT columns of the rows that do not use positions stay the same.
+/// `eval.json` records the choice.
+#[test]
+fn eval_positions_recomputes_them_from_the_depth() {
+    let data = robot_data();
+    let dir = tmp("eval-positions");
+    let mut set = gt_detections(data, "gt", "3d", 1000, true);
+    for dets in set["views"].as_object_mut().unwrap().values_mut() {
+        for d in dets.as_array_mut().unwrap() {
+            d["position"] = json!([9.0, 9.0, 9.0]);
+        }
+    }
+    let path = dir.join("wrong-positions.json");
+    write_json(&path, &set);
+    let dets = path.to_str().unwrap();
+    let run = |name: &str, extra: &[&str]| real_random_r1(dets, data, &dir.join(name), extra);
+    let (file, file_opts) = run("file", &[]);
+    let (median, median_opts) = run("median", &["--positions", "median", "--centre-shift", "1"]);
+    let map = |m: &Value, key: &str| method(m, "MOT-DETR-3D (gt)")["map"][key].clone();
+    assert_eq!(map(&file, "matched"), 0, "{file}");
+    assert!(map(&median, "matched").as_u64().unwrap() > 0, "{median}");
+    assert!(
+        map(&median, "mean_error_m").as_f64().unwrap() < 0.02,
+        "{median}"
+    );
+    for name in ["MOT-DETR-3D (gt)", "SORT (gt)"] {
+        assert_eq!(
+            method(&file, name)["combined"]["HOTA"],
+            method(&median, name)["combined"]["HOTA"],
+            "{name}"
+        );
+    }
+    assert_eq!(file_opts["options"]["positions"], "file");
+    assert_eq!(median_opts["options"]["positions"], "median");
+}
+
 /// `embedding-check` on ground-truth detections: one-hot identities are at distance ~0
 /// (same) and 1 (different); with a shared component the different pairs move to 0.5, so
 /// the 0.8 gate admits them all and 0.3 none; the nearest identity is always the own one.

@@ -134,6 +134,36 @@ pub struct Args {
     /// keeps every object.
     #[arg(long, default_value_t = 1)]
     pub map_min_hits: u32,
+    /// Where the 3D positions come from: the detections files as they are (`file`), or
+    /// recomputed from the dataset's depth for every file (`cargo xtask locate`'s rules:
+    /// `mean` is the authors', `median` resists leaves and background in the box, `sphere`
+    /// writes fitted centres, so use it with --centre-shift 0).
+    #[arg(long, value_enum, default_value = "file")]
+    pub positions: Positions,
+}
+
+/// `--positions`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Positions {
+    File,
+    Mean,
+    Median,
+    Sphere,
+}
+
+impl Positions {
+    /// The rule that recomputes positions, `None` for `file`.
+    fn locator(self) -> Option<crate::locate::Locator> {
+        use crate::locate::Locator;
+        use motdetr_geometry::{PositionReducer, SphereFit};
+        match self {
+            Self::File => None,
+            Self::Mean => Some(Locator::Surface(PositionReducer::Mean)),
+            Self::Median => Some(Locator::Surface(PositionReducer::Median)),
+            Self::Sphere => Some(Locator::Sphere(SphereFit::default())),
+        }
+    }
 }
 
 /// Everything [`evaluate`] needs besides the detections.
@@ -160,6 +190,8 @@ pub struct EvalOptions {
     pub centre_shift: f64,
     /// `--map-min-hits`: detections a map object needs to count in the map columns.
     pub map_min_hits: u32,
+    /// `--positions`: the files' positions, or recomputed from the depth.
+    pub positions: Positions,
 }
 
 impl EvalOptions {
@@ -183,6 +215,7 @@ impl EvalOptions {
             },
             centre_shift: args.centre_shift,
             map_min_hits: args.map_min_hits,
+            positions: args.positions,
         }
     }
 }
@@ -307,9 +340,33 @@ pub fn evaluate_with(
     } else {
         (detection_sets, noisy_sets)
     };
-    let methods = methods::methods(detection_sets, options.tracker)?;
     let dataset = Dataset::open(&options.data)
         .with_context(|| format!("opening dataset {}", options.data.display()))?;
+    let located;
+    let detection_sets = match options.positions.locator() {
+        None => detection_sets,
+        Some(locator) => {
+            if !noisy_sets.is_empty() {
+                // Those were detected from noisy poses; recomputing them from the clean
+                // depth would take the noise out again.
+                bail!(
+                    "--positions {:?} cannot be combined with --pose-noise through the network \
+                     (--model without --detections); give the files with --detections",
+                    options.positions
+                );
+            }
+            located = detection_sets
+                .iter()
+                .map(|s| {
+                    let (mut out, _) = crate::locate::locate(s, &dataset, locator)?;
+                    out.source = s.source.clone();
+                    Ok(out)
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            located.as_slice()
+        }
+    };
+    let methods = methods::methods(detection_sets, options.tracker)?;
     let experiments = selected_experiments(&dataset, options.experiment)?;
 
     // Draw every experiment's sequences first, so a view missing from a file fails fast.
