@@ -203,6 +203,21 @@ fn assert_eval_refuses(
     assert!(err.contains(flag), "{arg}: {err}");
 }
 
+/// `set` plus a view the dataset lacks, written to `dir`: the command `args(file)` exits 2
+/// and names that view.
+fn assert_refuses_foreign_view(dir: &Path, set: &Value, args: impl Fn(&str) -> Vec<String>) {
+    let mut foreign = set.clone();
+    foreign["views"]
+        .as_object_mut()
+        .unwrap()
+        .insert("no_such_view".into(), json!([]));
+    let path = dir.join("foreign.json");
+    write_json(&path, &foreign);
+    let out = xtask(&args(path.to_str().unwrap()));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no_such_view"));
+}
+
 fn eval_args(dets: &str, data: &Path, experiment: &str, out: &Path, extra: &[&str]) -> Vec<String> {
     let mut v: Vec<String> = [
         "eval",
@@ -910,24 +925,22 @@ fn locate_recomputes_positions_from_the_depth() {
             "{reducer}: median distance to the true centre {median} m"
         );
     }
-    let mut wrong = gt.clone();
-    let views = wrong["views"].as_object_mut().unwrap();
-    let first = views.values().next().unwrap().clone();
-    views.insert("no_such_view".to_string(), first);
-    let bad = dir.join("wrong.json");
-    write_json(&bad, &wrong);
-    let out = xtask(&[
-        "locate",
-        "--detections",
-        bad.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-        "--out",
-        dir.join("never.json").to_str().unwrap(),
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no_such_view"));
-    assert!(!dir.join("never.json").exists());
+    let never = dir.join("never.json");
+    assert_refuses_foreign_view(&dir, &gt, |file| {
+        let (data, never) = (data.to_str().unwrap(), never.to_str().unwrap());
+        [
+            "locate",
+            "--detections",
+            file,
+            "--data",
+            data,
+            "--out",
+            never,
+        ]
+        .map(String::from)
+        .to_vec()
+    });
+    assert!(!never.exists());
     for (flag, value) in [
         ("--sphere-min-radius", "0"),
         ("--sphere-max-radius", "0.001"),
@@ -1045,20 +1058,10 @@ fn embedding_check_measures_same_and_different_pairs_per_gate() {
     assert_eq!(r["nearest"]["position_queries"], json!(0), "{r}");
     assert_eq!(r["nearest"]["position_top1"], json!(0.0), "{r}");
 
-    let mut foreign = distinct.clone();
-    foreign["views"]
-        .as_object_mut()
-        .unwrap()
-        .insert("no_such_view".into(), json!([]));
-    let path = dir.join("foreign.json");
-    write_json(&path, &foreign);
-    let out = xtask(&[
-        "embedding-check",
-        "--detections",
-        path.to_str().unwrap(),
-        "--data",
-        data.to_str().unwrap(),
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no_such_view"));
+    assert_refuses_foreign_view(&dir, &distinct, |file| {
+        let data = data.to_str().unwrap();
+        ["embedding-check", "--detections", file, "--data", data]
+            .map(String::from)
+            .to_vec()
+    });
 }
