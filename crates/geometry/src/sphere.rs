@@ -13,10 +13,11 @@
 //!
 //! Measured (session 12, docs/RESULTS.md, synthetic tuning plants, `cargo xtask locate`):
 //! with the true boxes, positions more than two radii from the centre fell from 52 % to 5 %
-//! for tomatoes 20-40 % visible, and the Hybrid tracker's HOTA rose from 87 % (median of the
-//! central half, moved one radius back) to 97 %. With a half-trained detector's boxes
-//! (tiny-3d, box IoU with the truth 0.70 at the median) it did worse than that median: a
-//! box that is off often frames another object better than its own fruit.
+//! for tomatoes 20-40 % visible, and the Hybrid tracker's HOTA rose from 93.0 % (median of
+//! the central half, moved one radius back; filter `R = P0 = 0.0003 m²`) to 98.8 %. With a
+//! half-trained detector's boxes (tiny-3d, box IoU with the truth 0.70 at the median) it
+//! did worse than that median (36.8 against 38.7 %): a box that is off often frames
+//! another object better than its own fruit.
 //!
 //! Written here because no maintained crate has a sphere model with radius bounds (the Rust
 //! RANSAC crates are generic frameworks without one); the minimal solver and the algebraic
@@ -252,9 +253,11 @@ fn ransac(
 /// [`fit_sphere`], both because a box around a half-hidden tomato is mostly the leaf or
 /// the neighbour in front of it: the four points of a draw lie near each other in the
 /// image (within a quarter of the box's larger side of the first), so that they more
-/// often come from one object; and a sphere scores by its inliers times how well their
-/// pixel box fills the detection box (IoU), since a box is drawn around what is visible
-/// of its own fruit, while a neighbour in front fills only part of it. Narrow the radius
+/// often come from one object; and a sphere scores by how well the pixel box of its
+/// inliers fills the detection box (IoU; inliers break ties), since a box is drawn around
+/// what is visible of its own fruit, while a neighbour in front fills only part of it.
+/// (Scoring by inliers times that IoU did better with tiny-3d's loose boxes and worse with
+/// the true ones, session 12.) Narrow the radius
 /// range to the box first ([`SphereFit::for_box`]): a sphere through two neighbours
 /// fills a box too.
 pub fn detection_sphere(
@@ -311,7 +314,7 @@ pub fn detection_sphere(
             let ih = (y1.min(bbox.y + bbox.h) - y0.max(bbox.y)).max(0.0);
             let inter = iw * ih;
             let iou = inter / ((x1 - x0) * (y1 - y0) + box_area - inter);
-            iou * count as f64
+            iou + 1e-6 * count as f64
         },
     )
 }
