@@ -139,6 +139,11 @@ pub struct Args {
     /// feature (Deformable DETR's two-stage; default: the preset's, off everywhere).
     #[arg(long)]
     pub token_queries: Option<bool>,
+    /// Iterative box refinement: each decoder layer after the first corrects the previous
+    /// layer's box, and the query's position moves with it (needs --query-selection;
+    /// default: the preset's, off everywhere).
+    #[arg(long)]
+    pub box_refine: Option<bool>,
     /// Initial box width and height as a fraction of the image (the box head's size bias
     /// starts at logit(P); default: the standard initialisation, boxes near half the image).
     #[arg(long)]
@@ -477,6 +482,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         if let Some(t) = args.token_queries {
             model.token_queries = t;
+        }
+        if let Some(r) = args.box_refine {
+            model.box_refine = r;
         }
         if let Some(p) = args.box_size_init {
             model.box_size_init = Some(p);

@@ -165,6 +165,30 @@ fn train_resume_eval_and_demo_errors() {
         id_loss(&a, 0)
     );
 
+    // Box refinement: recorded in run.json and trains; without query positions it is
+    // refused, naming the field, before any folder is written.
+    let r = dir.join("refine");
+    let flags = [
+        "--query-selection",
+        "true",
+        "--box-refine",
+        "true",
+        "--stop-after",
+        "1",
+    ];
+    ok(&xtask(&train_args(&data, &r, &flags)));
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(r.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["model"]["box_refine"], true, "{run}");
+    let bad = xtask(&train_args(
+        &data,
+        &dir.join("refine-bad"),
+        &["--box-refine", "true"],
+    ));
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("box_refine"));
+    assert!(!dir.join("refine-bad").join("run.json").exists());
+
     // A second start into the same folder is refused.
     let again = xtask(&train_args(&data, &a, &[]));
     assert_eq!(again.status.code(), Some(2));

@@ -115,6 +115,14 @@ pub struct MotDetrConfig {
     /// is. Off in the paper presets.
     #[config(default = false)]
     pub token_queries: bool,
+    /// Iterative box refinement (Deformable DETR's `with_box_refine`, with DAB-DETR's moving
+    /// query positions): decoder layer `l > 1` predicts its box as a correction of layer
+    /// `l - 1`'s (logits, the earlier box detached), with its own box MLP whose last layer
+    /// starts at zero, and between layers the query's positional part moves to the refined
+    /// centre. Needs query positions from reference points (`query_selection`, or
+    /// `reference_points` with `reference_positions`). Off in the paper presets.
+    #[config(default = false)]
+    pub box_refine: bool,
     /// Initial box width and height as a fraction of the image: the bias of the box head's
     /// `(w, h)` outputs starts at `logit(p)` (Deformable DETR starts it at -2, p = 0.12).
     /// `None`: the default initialisation, boxes start near half the image (the reference).
@@ -247,6 +255,22 @@ impl MotDetrConfig {
                 "needs query_selection (it reads the selected tokens)".into(),
             );
         }
+        if self.box_refine && !(self.query_selection || self.reference_positions) {
+            return bad(
+                "box_refine",
+                "needs query positions from reference points: query_selection, or \
+                 reference_points with reference_positions"
+                    .into(),
+            );
+        }
+        if self.box_refine && self.positions_every_layer {
+            return bad(
+                "box_refine",
+                "moves the positions the queries carry from the input, which \
+                 positions_every_layer does not do: switch one of them off"
+                    .into(),
+            );
+        }
         if let Some(p) = self.box_size_init
             && !(p > 0.0 && p < 1.0)
         {
@@ -305,6 +329,7 @@ impl MotDetrConfig {
 /// | `token_queries`            | session 7  | false                 |
 /// | `box_size_init`            | session 7  | null (default init)   |
 /// | `id_embedding_scale`       | session 8  | null (raw embedding)  |
+/// | `box_refine`               | session 12 | false                 |
 pub fn fill_added_fields(config: &mut serde_json::Value) {
     if let Some(obj) = config.as_object_mut() {
         obj.entry("positions_every_layer")
@@ -321,6 +346,8 @@ pub fn fill_added_fields(config: &mut serde_json::Value) {
             .or_insert(serde_json::Value::Null);
         obj.entry("id_embedding_scale")
             .or_insert(serde_json::Value::Null);
+        obj.entry("box_refine")
+            .or_insert(serde_json::Value::Bool(false));
         if let Some(backbone) = obj.get_mut("backbone").and_then(|b| b.as_object_mut()) {
             backbone.entry("output_stride").or_insert(32.into());
         }
@@ -363,6 +390,7 @@ mod tests {
         v.as_object_mut().unwrap().remove("token_queries");
         v.as_object_mut().unwrap().remove("box_size_init");
         v.as_object_mut().unwrap().remove("id_embedding_scale");
+        v.as_object_mut().unwrap().remove("box_refine");
         v["backbone"]
             .as_object_mut()
             .unwrap()
@@ -379,6 +407,7 @@ mod tests {
         assert!(!old.reference_positions);
         assert!(!old.query_selection);
         assert!(!old.token_queries);
+        assert!(!old.box_refine);
         assert_eq!(old.box_size_init, None);
         assert_eq!(old.id_embedding_scale, None);
         // Inside another struct (run.json's `model`).

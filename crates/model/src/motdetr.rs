@@ -19,7 +19,7 @@ use burn::prelude::*;
 
 use crate::backbone::ResNet;
 use crate::config::{InputKind, MotDetrConfig};
-use crate::heads::{HeadOutputs, Heads, HeadsConfig};
+use crate::heads::{HeadOutputs, Heads, HeadsConfig, Mlp};
 use crate::position::SinePositionConfig;
 use crate::query_selection::{TokenContent, best_tokens, gather_tokens, token_references};
 use crate::transformer::Transformer;
@@ -60,6 +60,9 @@ pub struct MotDetr {
     pub objectness: Option<Linear>,
     /// The selected tokens' share of the query content, with `token_queries` only.
     pub token_content: Option<TokenContent>,
+    /// With `box_refine`: the box MLP of decoder layers 2, 3, ... (layer 1 uses the heads'),
+    /// each predicting a correction of the previous layer's box logits; empty otherwise.
+    pub refine: Vec<Mlp>,
 }
 
 /// Network outputs for a batch.
@@ -100,6 +103,15 @@ impl MotDetrConfig {
             }
         }
         model.visit(&mut Draw);
+        // After the draw too: the refinement heads' last layers start at zero, so at
+        // initialisation every layer's box is the first layer's.
+        for mlp in &mut model.refine {
+            let last = mlp.layers.last_mut().expect("refinement MLP layers");
+            last.weight = Param::from_tensor(last.weight.val().zeros_like());
+            if let Some(bias) = last.bias.take() {
+                last.bias = Some(Param::from_tensor(bias.val().zeros_like()));
+            }
+        }
         if let Some(p) = self.box_size_init {
             // After the draw, so the other weights are the same with and without it.
             let last = model.heads.bbox.layers.last_mut().expect("box MLP layers");
@@ -169,6 +181,13 @@ impl MotDetrConfig {
                 .query_selection
                 .then(|| LinearConfig::new(d, 1).init(device)),
             token_content: self.token_queries.then(|| TokenContent::new(d, device)),
+            refine: if self.box_refine {
+                (1..self.layers)
+                    .map(|_| Mlp::new(&[d, d, d, 4], device))
+                    .collect()
+            } else {
+                Vec::new()
+            },
         }
     }
 }
@@ -271,13 +290,21 @@ impl MotDetr {
             }
         };
         let queries = queries.expand([b, n, d]);
-        let mut layers = self.transformer.decode(memory, pos, queries, self.aux_loss);
-        let hs = layers.pop().expect("at least one decoder layer");
-        let aux = layers
-            .into_iter()
-            .map(|l| self.heads.detect(l, reference.clone()))
-            .collect();
-        let HeadOutputs { logits, boxes } = self.heads.detect(hs.clone(), reference);
+        let (hs, aux, HeadOutputs { logits, boxes }) = match reference {
+            Some(reference) if !self.refine.is_empty() => {
+                self.decode_refined(memory, queries, reference, &encode)
+            }
+            reference => {
+                let mut layers = self.transformer.decode(memory, pos, queries, self.aux_loss);
+                let hs = layers.pop().expect("at least one decoder layer");
+                let aux = layers
+                    .into_iter()
+                    .map(|l| self.heads.detect(l, reference.clone()))
+                    .collect();
+                let last = self.heads.detect(hs.clone(), reference);
+                (hs, aux, last)
+            }
+        };
         let embeddings = self.heads.embed(hs);
         let id_logits = self.heads.classify_ids(embeddings.clone());
         MotDetrOutput {
@@ -289,6 +316,62 @@ impl MotDetr {
             objectness,
             token_grid: [h, w],
         }
+    }
+
+    /// The decoder with box refinement (`box_refine`): layer 1's box is the heads' offset from
+    /// the reference point, layer `l > 1`'s is `sigmoid(refine[l - 2](hs_l) + raw_{l-1})`
+    /// with layer `l - 1`'s raw (pre-sigmoid) box detached, as Deformable DETR's
+    /// `with_box_refine`; between layers the query's positional part, the sine encoding of
+    /// its centre that it received at the input, moves to the refined centre (DAB-DETR's
+    /// moving anchors, here on the residual stream since positions enter once). Returns the
+    /// last layer's normed output, the earlier layers' heads (empty without `aux_loss`) and
+    /// the last layer's heads.
+    ///
+    /// * `queries`: `[B, N, d]`, already carrying `encode(reference)`;
+    /// * `reference`: `[1 or B, N, 2]` centre logits; `encode`: logits -> `[., N, d]`.
+    fn decode_refined(
+        &self,
+        memory: Tensor<3>,
+        queries: Tensor<3>,
+        reference: Tensor<3>,
+        encode: &dyn Fn(Tensor<3>) -> Tensor<3>,
+    ) -> (Tensor<3>, Vec<HeadOutputs>, HeadOutputs) {
+        let [b, n, _] = queries.dims();
+        let layers = self.transformer.decoder.len();
+        let reference = reference.expand([b, n, 2]);
+        let mut x = queries;
+        let mut centre = reference.clone();
+        let mut raw_prev: Option<Tensor<3>> = None;
+        let mut outputs = Vec::with_capacity(layers);
+        let mut hs = None;
+        for i in 0..layers {
+            x = self
+                .transformer
+                .decode_layer(i, x, memory.clone(), None, None);
+            let h = self.transformer.decoder_norm.forward(x.clone());
+            let raw = match &raw_prev {
+                None => {
+                    let offset = Tensor::cat(vec![reference.clone(), reference.zeros_like()], 2);
+                    self.heads.bbox.forward(h.clone()) + offset
+                }
+                Some(prev) => self.refine[i - 1].forward(h.clone()) + prev.clone().detach(),
+            };
+            if i + 1 < layers {
+                let moved = raw.clone().detach().slice([0..b, 0..n, 0..2]);
+                x = x + encode(moved.clone()) - encode(centre);
+                centre = moved;
+            }
+            if self.aux_loss || i + 1 == layers {
+                outputs.push(HeadOutputs {
+                    logits: self.heads.class.forward(h.clone()),
+                    boxes: burn::tensor::activation::sigmoid(raw.clone()),
+                });
+            }
+            raw_prev = Some(raw);
+            hs = Some(h);
+        }
+        let last = outputs.pop().expect("at least one decoder layer");
+        (hs.expect("at least one decoder layer"), outputs, last)
     }
 
     /// The backbones, the part counted as "CNN" in the paper's parameter table.
@@ -542,6 +625,60 @@ mod tests {
             .validate()
             .unwrap_err();
         assert!(err.to_string().contains("token_queries"), "{err}");
+    }
+
+    #[test]
+    fn box_refine_starts_as_the_first_layers_box_and_moves_the_next_layers_position() {
+        let device = Device::flex();
+        let cfg = query_selection_config()
+            .with_aux_loss(true)
+            .with_box_size_init(Some(0.05));
+        let refined = cfg.clone().with_box_refine(true);
+        let plain = cfg.init(&device);
+        let model = refined.init(&device);
+        assert!(plain.refine.is_empty());
+        assert_eq!(model.refine.len(), 1, "tiny presets: 2 decoder layers");
+        let rgb = Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let f = crate::loss::matcher::to_f32;
+        let out = model.forward(rgb.clone(), None);
+        // At initialisation the correction is zero: layer 2's box is layer 1's.
+        let (first, last) = (f(out.aux[0].boxes.clone()), f(out.boxes.clone()));
+        assert!(first.iter().zip(&last).all(|(a, b)| (a - b).abs() < 1e-6));
+        // Layer 2 reads layer 1's box: moving that box (the first box head's last bias)
+        // changes layer 2's class logits, which in the plain model it cannot.
+        let shift = |m: &MotDetr| {
+            let mut m = m.clone();
+            let last = m.heads.bbox.layers.last_mut().unwrap();
+            last.bias = last.bias.take().map(|b| Param::from_tensor(b.val() + 0.5));
+            f(m.forward(rgb.clone(), None).logits)
+        };
+        let moved = |m: &MotDetr| {
+            let before = f(m.forward(rgb.clone(), None).logits);
+            before
+                .iter()
+                .zip(&shift(m))
+                .any(|(a, b)| (a - b).abs() > 1e-4)
+        };
+        assert!(moved(&model));
+        assert!(!moved(&plain));
+        // The refinement head learns.
+        let model = refined.init(&device.clone().autodiff());
+        let (_, grads) = loss_on_one_box(&model);
+        let g = model.refine[0].layers[2]
+            .weight
+            .grad(&grads)
+            .expect("refinement head gets a gradient");
+        assert!(crate::loss::matcher::to_f32(g).iter().any(|v| *v != 0.0));
+        // Needs query positions from reference points, and positions entering once.
+        for bad in [
+            MotDetrConfig::preset("tiny-2d")
+                .unwrap()
+                .with_box_refine(true),
+            refined.clone().with_positions_every_layer(true),
+        ] {
+            let err = bad.validate().unwrap_err();
+            assert!(err.to_string().contains("box_refine"), "{err}");
+        }
     }
 
     #[test]

@@ -173,19 +173,8 @@ impl Transformer {
         };
         let mut outputs = Vec::new();
         let last = self.decoder.len().saturating_sub(1);
-        let own_layers = self.positions_every_layer || !memory.device().is_autodiff();
-        for (i, layer) in self.decoder.iter().enumerate() {
-            x = if own_layers {
-                decoder_layer(
-                    &layer.layers[0],
-                    x,
-                    memory.clone(),
-                    query_pos.clone(),
-                    pos.clone(),
-                )
-            } else {
-                layer.forward(TransformerDecoderInput::new(x, memory.clone()))
-            };
+        for i in 0..self.decoder.len() {
+            x = self.decode_layer(i, x, memory.clone(), query_pos.clone(), pos.clone());
             if all_layers || i == last {
                 outputs.push(self.decoder_norm.forward(x.clone()));
             }
@@ -194,6 +183,28 @@ impl Transformer {
             outputs.push(self.decoder_norm.forward(x));
         }
         outputs
+    }
+}
+
+impl Transformer {
+    /// Decoder layer `i` alone: `x: [B, N, d]` (its input, before the final norm) ->
+    /// `[B, N, d]`. `query_pos` / `pos` as in [`Self::decode`] with `positions_every_layer`
+    /// (`[B, N, d]` / `[B, S, d]`), `None` otherwise. What [`Self::decode`] runs per layer, for
+    /// callers that act between layers (box refinement, `motdetr.rs`).
+    pub fn decode_layer(
+        &self,
+        i: usize,
+        x: Tensor<3>,
+        memory: Tensor<3>,
+        query_pos: Option<Tensor<3>>,
+        pos: Option<Tensor<3>>,
+    ) -> Tensor<3> {
+        let layer = &self.decoder[i];
+        if self.positions_every_layer || !memory.device().is_autodiff() {
+            decoder_layer(&layer.layers[0], x, memory, query_pos, pos)
+        } else {
+            layer.forward(TransformerDecoderInput::new(x, memory))
+        }
     }
 }
 
