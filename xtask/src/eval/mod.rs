@@ -153,6 +153,16 @@ pub enum Positions {
 }
 
 impl Positions {
+    /// As on the command line.
+    fn name(self) -> &'static str {
+        match self {
+            Self::File => "file",
+            Self::Mean => "mean",
+            Self::Median => "median",
+            Self::Sphere => "sphere",
+        }
+    }
+
     /// The rule that recomputes positions, `None` for `file`.
     fn locator(self) -> Option<crate::locate::Locator> {
         use crate::locate::Locator;
@@ -350,9 +360,9 @@ pub fn evaluate_with(
                 // Those were detected from noisy poses; recomputing them from the clean
                 // depth would take the noise out again.
                 bail!(
-                    "--positions {:?} cannot be combined with --pose-noise through the network \
+                    "--positions {} cannot be combined with --pose-noise through the network \
                      (--model without --detections); give the files with --detections",
-                    options.positions
+                    options.positions.name()
                 );
             }
             located = detection_sets
