@@ -238,6 +238,24 @@ fn train_resume_eval_and_demo_errors() {
     );
     let table6 = std::fs::read_to_string(ev.join("pose_noise.md")).unwrap();
     assert!(table6.contains("The network ran again"), "{table6}");
+    // Positions recomputed from the clean depth would undo that noise: refused.
+    let out = xtask(&[
+        "eval",
+        "--model",
+        a.to_str().unwrap(),
+        "--data",
+        test.to_str().unwrap(),
+        "--experiment",
+        "synthetic-random",
+        "--pose-noise",
+        "0.05",
+        "--positions",
+        "median",
+        "--out",
+        dir.join("eval-positions").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--positions median"));
     let table = std::fs::read_to_string(ev.join("table.md")).unwrap();
     assert!(
         table.contains("MOT-DETR-3D (a)") && table.contains("SORT (a)"),
