@@ -45,6 +45,23 @@ fn centre_range(lo: f64, hi: f64, size: usize) -> (usize, usize) {
     (first as usize, (end as usize).max(first as usize))
 }
 
+/// The pixels `(col, row)` whose centres lie in `[x0, x1) x [y0, y1)`, clipped to a
+/// `width x height` image; empty unless `valid`.
+fn pixels_in(
+    valid: bool,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    width: usize,
+    height: usize,
+) -> impl Iterator<Item = (usize, usize)> {
+    let (cols, rows) = if valid {
+        (centre_range(x0, x1, width), centre_range(y0, y1, height))
+    } else {
+        ((0, 0), (0, 0))
+    };
+    (rows.0..rows.1).flat_map(move |r| (cols.0..cols.1).map(move |c| (c, r)))
+}
+
 /// The pixels `(col, row)` of the central half of `bbox` (see the module docs), clipped to
 /// a `width x height` image; empty for an invalid box.
 pub fn central_region(
@@ -52,16 +69,15 @@ pub fn central_region(
     width: usize,
     height: usize,
 ) -> impl Iterator<Item = (usize, usize)> {
-    let (cols, rows) = if bbox.is_valid() {
-        let (cx, cy) = bbox.centre();
-        (
-            centre_range(cx - bbox.w / 4.0, cx + bbox.w / 4.0, width),
-            centre_range(cy - bbox.h / 4.0, cy + bbox.h / 4.0, height),
-        )
-    } else {
-        ((0, 0), (0, 0))
-    };
-    (rows.0..rows.1).flat_map(move |r| (cols.0..cols.1).map(move |c| (c, r)))
+    let (cx, cy) = bbox.centre();
+    let (qw, qh) = (bbox.w / 4.0, bbox.h / 4.0);
+    pixels_in(
+        bbox.is_valid(),
+        (cx - qw, cx + qw),
+        (cy - qh, cy + qh),
+        width,
+        height,
+    )
 }
 
 /// The pixels `(col, row)` whose centres lie in the whole of `bbox` (the same rule as
@@ -72,15 +88,14 @@ pub fn box_region(
     width: usize,
     height: usize,
 ) -> impl Iterator<Item = (usize, usize)> {
-    let (cols, rows) = if bbox.is_valid() {
-        (
-            centre_range(bbox.x, bbox.x + bbox.w, width),
-            centre_range(bbox.y, bbox.y + bbox.h, height),
-        )
-    } else {
-        ((0, 0), (0, 0))
-    };
-    (rows.0..rows.1).flat_map(move |r| (cols.0..cols.1).map(move |c| (c, r)))
+    let (x, y) = (bbox.x, bbox.y);
+    pixels_in(
+        bbox.is_valid(),
+        (x, x + bbox.w),
+        (y, y + bbox.h),
+        width,
+        height,
+    )
 }
 
 /// The 3D position of the detection `bbox` (pixels) in the frame of `cloud`, or `None` when
