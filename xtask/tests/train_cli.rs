@@ -198,26 +198,27 @@ fn train_resume_eval_and_demo_errors() {
     let test = dir.join("test");
     generate(&test, "2");
     let ev = dir.join("eval");
-    let out = xtask(&[
-        "eval",
-        "--model",
-        a.to_str().unwrap(),
-        "--data",
-        test.to_str().unwrap(),
-        "--experiment",
-        "synthetic-random",
-        "--reps",
-        "2",
-        "--len",
-        "4",
-        "--seed",
-        "1",
-        "--pose-noise",
-        "0.05",
-        "--out",
-        ev.to_str().unwrap(),
-    ]);
-    ok(&out);
+    // `eval --model a` on the test set with network pose noise, into `out`.
+    let eval_a = |out: &Path, extra: &[&str]| {
+        let (model, data, out) = (
+            a.to_str().unwrap(),
+            test.to_str().unwrap(),
+            out.to_str().unwrap(),
+        );
+        let mut args = vec!["eval", "--model", model, "--data", data];
+        args.extend([
+            "--experiment",
+            "synthetic-random",
+            "--reps",
+            "2",
+            "--len",
+            "4",
+        ]);
+        args.extend(["--seed", "1", "--pose-noise", "0.05", "--out", out]);
+        args.extend(extra);
+        xtask(&args)
+    };
+    ok(&eval_a(&ev, &[]));
     let read = |name: &str| -> serde_json::Value {
         serde_json::from_slice(&std::fs::read(ev.join("detections").join(name)).unwrap()).unwrap()
     };
@@ -239,21 +240,7 @@ fn train_resume_eval_and_demo_errors() {
     let table6 = std::fs::read_to_string(ev.join("pose_noise.md")).unwrap();
     assert!(table6.contains("The network ran again"), "{table6}");
     // Positions recomputed from the clean depth would undo that noise: refused.
-    let out = xtask(&[
-        "eval",
-        "--model",
-        a.to_str().unwrap(),
-        "--data",
-        test.to_str().unwrap(),
-        "--experiment",
-        "synthetic-random",
-        "--pose-noise",
-        "0.05",
-        "--positions",
-        "median",
-        "--out",
-        dir.join("eval-positions").to_str().unwrap(),
-    ]);
+    let out = eval_a(&dir.join("eval-positions"), &["--positions", "median"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--positions median"));
     let table = std::fs::read_to_string(ev.join("table.md")).unwrap();
