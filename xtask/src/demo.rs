@@ -126,8 +126,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let t_generated = started.elapsed().as_secs_f64();
 
     let eval_out = args.out.join("eval");
-    let sets =
-        eval::detect::detect_all(&[model_dir.clone()], &data, &eval_out, Backend::Flex, None)?;
+    let sets = eval::detect::detect_all(
+        &[model_dir.clone()],
+        &data,
+        &eval_out,
+        Backend::Flex,
+        None,
+        1.0,
+    )?;
     let t_detected = started.elapsed().as_secs_f64();
     let options = EvalOptions {
         data: data.clone(),
@@ -147,6 +153,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         centre_shift: 0.0,
         map_min_hits: 1,
         positions: eval::Positions::File,
+        box_refine: None,
     };
     let report = eval::evaluate(&options, &sets)?;
     eval::print_summary(&report);

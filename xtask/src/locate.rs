@@ -23,12 +23,14 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use motdetr_data::Dataset;
+use motdetr_data::ViewRecord;
 use motdetr_geometry::{
-    BoxXywh, PositionReducer, SphereFit, detection_position, detection_sphere, towards_centre,
+    BoxXywh, DepthBoxRefine, OrganisedCloud, PositionReducer, SphereFit, depth_refined_box,
+    detection_position, detection_sphere, towards_centre,
 };
 use motdetr_track::nalgebra::Point3;
 
-use crate::eval::view_detections::{Input, ViewDetections};
+use crate::eval::view_detections::{Input, ViewDetection, ViewDetections};
 
 /// `--reducer`: how the points of the box's central half become one position.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -70,6 +72,44 @@ pub struct LocateCounts {
     pub spheres: usize,
 }
 
+/// The settings of the depth box refinement (`locate --refine-boxes`, `eval --boxes depth`).
+#[derive(clap::Args, Debug, Clone)]
+pub struct BoxRefineArgs {
+    /// Depth box refinement: a pixel is the fruit's when its point lies within this many
+    /// box-implied radii of the fruit's estimated centre.
+    #[arg(long, default_value_t = DepthBoxRefine::default().radius_factor)]
+    pub box_radius_factor: f64,
+    /// Depth box refinement: the search window is the box grown by this factor.
+    #[arg(long, default_value_t = DepthBoxRefine::default().window_growth)]
+    pub box_window_growth: f64,
+    /// Depth box refinement: a new box is kept only when its IoU with the detector's box
+    /// is at least this.
+    #[arg(long, default_value_t = DepthBoxRefine::default().min_iou)]
+    pub box_min_iou: f64,
+}
+
+impl BoxRefineArgs {
+    /// The settings, or an error naming the flag of the bad value.
+    pub fn settings(&self) -> anyhow::Result<DepthBoxRefine> {
+        let s = DepthBoxRefine {
+            radius_factor: self.box_radius_factor,
+            window_growth: self.box_window_growth,
+            min_iou: self.box_min_iou,
+            ..DepthBoxRefine::default()
+        };
+        if let Err((field, why)) = s.validate() {
+            let flag = match field {
+                "radius_factor" => "--box-radius-factor",
+                "window_growth" => "--box-window-growth",
+                "min_iou" => "--box-min-iou",
+                other => other,
+            };
+            bail!("{flag}: {why}");
+        }
+        Ok(s)
+    }
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// Per-view detections file (JSON, docs/EVALUATION.md).
@@ -88,6 +128,12 @@ pub struct Args {
     /// sphere: largest distance (m) of an inlier from the sphere (about the depth noise).
     #[arg(long, default_value_t = SphereFit::default().inlier_tolerance)]
     pub sphere_tolerance: f64,
+    /// First tighten every box to the fruit the depth shows in it
+    /// (`motdetr_geometry::depth_refined_box`), then compute the positions from the new boxes.
+    #[arg(long)]
+    pub refine_boxes: bool,
+    #[command(flatten)]
+    pub box_refine: BoxRefineArgs,
     /// Detections file to write (atomically).
     #[arg(long)]
     pub out: PathBuf,
@@ -97,14 +143,15 @@ pub struct Args {
     pub label: Option<String>,
 }
 
-/// `set` with every position recomputed from `dataset`'s depth by `locator` (`None` where
-/// the box's central half holds no valid point, as the detector does).
-pub fn locate(
+/// `set` with each view's detections replaced by `f(view, world cloud, camera centre,
+/// detections)`: the loop that `locate` and `refine_boxes` share. A view the dataset lacks,
+/// or one without depth, is an error naming it.
+fn map_views(
     set: &ViewDetections,
     dataset: &Dataset,
-    locator: Locator,
-) -> anyhow::Result<(ViewDetections, LocateCounts)> {
-    let mut counts = LocateCounts::default();
+    what: &str,
+    mut f: impl FnMut(&ViewRecord, &OrganisedCloud, Point3<f64>, &[ViewDetection]) -> Vec<ViewDetection>,
+) -> anyhow::Result<ViewDetections> {
     let file = set
         .source
         .as_ref()
@@ -122,27 +169,45 @@ pub fn locate(
             .with_context(|| format!("{}: view `{name}`", dataset.dir().display()))?;
         let Some(cloud) = view.cloud_camera().map(|c| c.to_world(&view.pose)) else {
             bail!(
-                "{}: view `{name}` has no depth, so its detections cannot be located",
+                "{}: view `{name}` has no depth, so its detections cannot be {what}",
                 dataset.dir().display()
             );
         };
-        let camera = view.pose.centre();
-        let located = dets
-            .iter()
+        views.insert(name.clone(), f(&view, &cloud, view.pose.centre(), dets));
+    }
+    Ok(ViewDetections {
+        model: set.model.clone(),
+        input: set.input,
+        dataset: set.dataset.clone(),
+        views,
+        source: None,
+    })
+}
+
+/// `set` with every position recomputed from `dataset`'s depth by `locator` (`None` where
+/// the box's central half holds no valid point, as the detector does).
+pub fn locate(
+    set: &ViewDetections,
+    dataset: &Dataset,
+    locator: Locator,
+) -> anyhow::Result<(ViewDetections, LocateCounts)> {
+    let mut counts = LocateCounts::default();
+    let out = map_views(set, dataset, "located", |view, cloud, camera, dets| {
+        dets.iter()
             .map(|d| {
                 let [x, y, w, h] = d.bbox;
                 let bbox = BoxXywh::new(x, y, w, h);
                 let mut d = d.clone();
                 d.position = match locator {
-                    Locator::Surface(reducer) => detection_position(&cloud, bbox, reducer),
+                    Locator::Surface(reducer) => detection_position(cloud, bbox, reducer),
                     Locator::Sphere(fit) => {
                         // The median surface point gives the distance for the box's
                         // radius range, and the fallback.
                         let fx = view.intrinsics.fx();
-                        detection_position(&cloud, bbox, PositionReducer::Median).map(|p| {
+                        detection_position(cloud, bbox, PositionReducer::Median).map(|p| {
                             let surface = Point3::from(p);
                             let fit = fit.for_box(bbox, (surface - camera).norm(), fx);
-                            match detection_sphere(&cloud, bbox, &fit, Some(&camera)) {
+                            match detection_sphere(cloud, bbox, &fit, Some(&camera)) {
                                 Some(s) => {
                                     counts.spheres += 1;
                                     s.centre.coords.into()
@@ -158,17 +223,38 @@ pub fn locate(
                 counts.located += usize::from(d.position.is_some());
                 d
             })
-            .collect();
-        views.insert(name.clone(), located);
-    }
-    let out = ViewDetections {
-        model: set.model.clone(),
-        input: set.input,
-        dataset: set.dataset.clone(),
-        views,
-        source: None,
-    };
+            .collect()
+    })?;
     Ok((out, counts))
+}
+
+/// `set` with every box tightened to the fruit the depth shows in it
+/// ([`motdetr_geometry::depth_refined_box`]; a box it cannot refine is kept), and the number
+/// of boxes changed. Positions, scores and embeddings are copied: the positions belong to
+/// the old boxes, so [`locate`] them again.
+pub fn refine_boxes(
+    set: &ViewDetections,
+    dataset: &Dataset,
+    settings: &DepthBoxRefine,
+) -> anyhow::Result<(ViewDetections, usize)> {
+    let mut refined = 0;
+    let out = map_views(set, dataset, "refined", |view, cloud, camera, dets| {
+        let fx = view.intrinsics.fx();
+        dets.iter()
+            .map(|d| {
+                let [x, y, w, h] = d.bbox;
+                let mut d = d.clone();
+                if let Some(b) =
+                    depth_refined_box(cloud, BoxXywh::new(x, y, w, h), camera, fx, settings)
+                {
+                    d.bbox = [b.x, b.y, b.w, b.h];
+                    refined += 1;
+                }
+                d
+            })
+            .collect()
+    })?;
+    Ok((out, refined))
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -205,7 +291,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Locator::Sphere(fit)
         }
     };
-    let (mut out, counts) = locate(&set, &dataset, locator)?;
+    let box_settings = args.box_refine.settings()?;
+    let (refined, boxes_changed) = if args.refine_boxes {
+        let (mut r, n) = refine_boxes(&set, &dataset, &box_settings)?;
+        r.source = set.source.clone();
+        (Some(r), n)
+    } else {
+        (None, 0)
+    };
+    let (mut out, counts) = locate(refined.as_ref().unwrap_or(&set), &dataset, locator)?;
     out.model = args
         .label
         .clone()
@@ -218,8 +312,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             counts.spheres
         ),
     };
+    let boxes = if args.refine_boxes {
+        format!("; {boxes_changed} boxes refined from the depth")
+    } else {
+        String::new()
+    };
     println!(
-        "wrote {}: {} views, {} detections, {} with a position ({how})",
+        "wrote {}: {} views, {} detections, {} with a position ({how}){boxes}",
         args.out.display(),
         out.views.len(),
         counts.detections,

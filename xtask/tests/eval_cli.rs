@@ -1065,3 +1065,147 @@ fn embedding_check_measures_same_and_different_pairs_per_gate() {
             .to_vec()
     });
 }
+
+/// Every box of `set` grown by `factor` about its centre (a detector that frames too much).
+fn grown_boxes(set: &Value, factor: f64) -> Value {
+    let mut out = set.clone();
+    for dets in out["views"].as_object_mut().unwrap().values_mut() {
+        for d in dets.as_array_mut().unwrap() {
+            let b: Vec<f64> = serde_json::from_value(d["bbox"].clone()).unwrap();
+            let (cx, cy) = (b[0] + b[2] / 2.0, b[1] + b[3] / 2.0);
+            let (w, h) = (b[2] * factor, b[3] * factor);
+            d["bbox"] = json!([cx - w / 2.0, cy - h / 2.0, w, h]);
+        }
+    }
+    out
+}
+
+/// Mean IoU of each box of `a` with the box at the same place in `b`.
+fn mean_iou(a: &Value, b: &Value) -> f64 {
+    let iou = |p: &[f64], q: &[f64]| {
+        let iw = ((p[0] + p[2]).min(q[0] + q[2]) - p[0].max(q[0])).max(0.0);
+        let ih = ((p[1] + p[3]).min(q[1] + q[3]) - p[1].max(q[1])).max(0.0);
+        iw * ih / (p[2] * p[3] + q[2] * q[3] - iw * ih)
+    };
+    let mut v = Vec::new();
+    for (view, dets) in a["views"].as_object().unwrap() {
+        for (x, y) in dets
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(b["views"][view].as_array().unwrap())
+        {
+            let p: Vec<f64> = serde_json::from_value(x["bbox"].clone()).unwrap();
+            let q: Vec<f64> = serde_json::from_value(y["bbox"].clone()).unwrap();
+            v.push(iou(&p, &q));
+        }
+    }
+    assert!(v.len() > 20, "{} boxes", v.len());
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+/// `locate --refine-boxes`: true boxes grown by 40 % come back much closer to the true ones
+/// (the fruit's pixels in the depth), scores and count unchanged; bad settings exit 2 naming
+/// the flag.
+#[test]
+fn locate_refine_boxes_tightens_grown_boxes_to_the_fruit() {
+    let data = robot_data();
+    let dir = tmp("refine-boxes");
+    let gt = gt_detections(data, "gt", "3d", 1000, true);
+    let grown = grown_boxes(&gt, 1.4);
+    let path = dir.join("grown.json");
+    write_json(&path, &grown);
+    let out = dir.join("refined.json");
+    let args = |extra: &[&str], out: &Path| {
+        let mut v = vec![
+            "locate",
+            "--detections",
+            path.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+            "--reducer",
+            "median",
+            "--refine-boxes",
+            "--out",
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+        v.push(out.to_str().unwrap().to_string());
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    ok(&xtask(&args(&[], &out)));
+    let refined = read_json(&out);
+    let (before, after) = (mean_iou(&grown, &gt), mean_iou(&refined, &gt));
+    assert!(before < 0.55, "grown boxes: mean IoU {before}");
+    // Measured 0.51 -> 0.73: the box-implied radius is 40 % too large here, so some leaf
+    // and neighbour pixels join the fruit's.
+    assert!(
+        after > before + 0.15,
+        "refined boxes: mean IoU {after} (grown {before})"
+    );
+    for (view, dets) in grown["views"].as_object().unwrap() {
+        let new = refined["views"][view].as_array().unwrap();
+        assert_eq!(new.len(), dets.as_array().unwrap().len());
+        for (n, o) in new.iter().zip(dets.as_array().unwrap()) {
+            assert_eq!(n["score"], o["score"], "{view}");
+        }
+    }
+    for (flag, value) in [
+        ("--box-radius-factor", "0"),
+        ("--box-window-growth", "0.5"),
+        ("--box-min-iou", "2"),
+    ] {
+        let never = dir.join("never.json");
+        let res = xtask(&args(&[flag, value], &never));
+        assert_eq!(res.status.code(), Some(2), "{flag} {value}");
+        assert!(String::from_utf8_lossy(&res.stderr).contains(flag));
+        assert!(!never.exists());
+    }
+}
+
+/// `eval --boxes depth`: with grown boxes, the 3D file's rows localise better (LocA up),
+/// the 2D file's row keeps its boxes (same HOTA with and without), `eval.json` records
+/// the settings, and the files' own positions are refused with it.
+#[test]
+fn eval_boxes_depth_refines_3d_boxes_only() {
+    let data = robot_data();
+    let dir = tmp("eval-boxes");
+    let gt = gt_detections(data, "gt", "3d", 1000, true);
+    let mut grown = grown_boxes(&gt, 1.4);
+    let p3 = dir.join("grown-3d.json");
+    write_json(&p3, &grown);
+    grown["model"] = json!("gt2d");
+    grown["input"] = json!("2d");
+    let p2 = dir.join("grown-2d.json");
+    write_json(&p2, &grown);
+    let dets = format!("{},{}", p3.display(), p2.display());
+    let median = ["--positions", "median", "--centre-shift", "1"];
+    let (file, file_opts) = real_random_r1(&dets, data, &dir.join("file"), &median);
+    let mut depth_args = median.to_vec();
+    depth_args.extend(["--boxes", "depth"]);
+    let (depth, depth_opts) = real_random_r1(&dets, data, &dir.join("depth"), &depth_args);
+    let loca = |m: &Value, name: &str| method(m, name)["combined"]["LocA"].as_f64().unwrap();
+    assert!(
+        loca(&depth, "MOT-DETR-3D (gt)") > loca(&file, "MOT-DETR-3D (gt)") + 0.05,
+        "LocA {} -> {}",
+        loca(&file, "MOT-DETR-3D (gt)"),
+        loca(&depth, "MOT-DETR-3D (gt)")
+    );
+    assert_eq!(
+        method(&file, "MOT-DETR-2D (gt2d)")["combined"]["HOTA"],
+        method(&depth, "MOT-DETR-2D (gt2d)")["combined"]["HOTA"]
+    );
+    assert!(file_opts["options"]["box_refine"].is_null());
+    assert_eq!(depth_opts["options"]["box_refine"]["radius_factor"], 1.25);
+    let out = xtask(&eval_args(
+        &dets,
+        data,
+        "real-random",
+        &dir.join("bad"),
+        &["--boxes", "depth"],
+    ));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--positions"));
+}

@@ -243,6 +243,44 @@ fn train_resume_eval_and_demo_errors() {
     let out = eval_a(&dir.join("eval-positions"), &["--positions", "median"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--positions median"));
+    // So would boxes refined from it.
+    let out = eval_a(
+        &dir.join("eval-boxes"),
+        &["--positions", "median", "--boxes", "depth"],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--boxes depth"));
+    // A test-time input scale: its own file and label, boxes in the view's pixels,
+    // other boxes than at the native scale; a scale out of range exits 2 naming the flag.
+    let ev2 = dir.join("eval-x2");
+    ok(&eval_a(&ev2, &["--input-scale", "2"]));
+    let scaled: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(ev2.join("detections/a-x2.json")).unwrap()).unwrap();
+    assert_eq!(scaled["model"], "a-x2");
+    assert_eq!(scaled["views"].as_object().unwrap().len(), 8);
+    let boxes: Vec<Vec<f64>> = scaled["views"]
+        .as_object()
+        .unwrap()
+        .values()
+        .flat_map(|v| v.as_array().unwrap().iter())
+        .map(|d| serde_json::from_value(d["bbox"].clone()).unwrap())
+        .collect();
+    assert!(!boxes.is_empty());
+    // Box centres are sigmoid outputs times the network's input size (192 x 128 here):
+    // back in the view's pixels they lie in 96 x 64.
+    for b in &boxes {
+        let (cx, cy) = (b[0] + b[2] / 2.0, b[1] + b[3] / 2.0);
+        assert!(
+            (0.0..=96.0 + 1e-6).contains(&cx) && (0.0..=64.0 + 1e-6).contains(&cy),
+            "{b:?}: centre outside the 96 x 64 view"
+        );
+    }
+    assert_ne!(scaled["views"], dets["views"]);
+    for bad in ["0", "NaN", "5"] {
+        let out = eval_a(&dir.join("eval-bad-scale"), &["--input-scale", bad]);
+        assert_eq!(out.status.code(), Some(2), "--input-scale {bad}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--input-scale"));
+    }
     let table = std::fs::read_to_string(ev.join("table.md")).unwrap();
     assert!(
         table.contains("MOT-DETR-3D (a)") && table.contains("SORT (a)"),

@@ -10,6 +10,7 @@
 //! * [`normalise`]: the authors' workspace normalisation of a cloud to the network's XYZ image.
 //! * [`noise`]: camera-pose noise (the paper's 6-DoF Gaussian, the code's uniform translation).
 //! * [`position`]: the 3D position of a detection from the cloud inside its box.
+//! * [`depth_box`]: a detection's box tightened to the fruit the depth shows inside it.
 //!
 //! Nothing here depends on Burn, so any crate can use it.
 
@@ -17,6 +18,7 @@ pub mod assignment;
 pub mod boxes;
 pub mod camera;
 pub mod cloud;
+pub mod depth_box;
 pub mod noise;
 pub mod normalise;
 pub mod pose;
@@ -27,6 +29,7 @@ pub use assignment::{AssignmentError, linear_sum_assignment};
 pub use boxes::{BoxCxcywh, BoxXywh, BoxXyxy, giou_xyxy, iou_xywh, iou_xyxy, nms};
 pub use camera::{CameraError, Intrinsics};
 pub use cloud::{CloudError, NO_RETURN, OrganisedCloud, is_valid_point};
+pub use depth_box::{DepthBoxRefine, depth_refined_box};
 pub use noise::{NoiseError, PoseNoise, sample_gaussian_6dof, sample_uniform_translation};
 pub use normalise::{LimitsError, WorkspaceLimits, normalise_value};
 pub use pose::{CameraPose, PoseError};

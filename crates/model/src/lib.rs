@@ -52,4 +52,4 @@ pub use inference::{Detection, Detector, ImageView};
 pub use loss::{ImageTargets, LossConfig, LossOutput, LossParts};
 pub use motdetr::{MotDetr, MotDetrOutput};
 pub use params::ParamCounts;
-pub use trained::{LocatedDetection, TrainedModel};
+pub use trained::{LocatedDetection, MAX_INPUT_SCALE, TrainedModel, check_input_scale};

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 use motdetr_data::ViewRecord;
-use motdetr_geometry::{PoseNoise, PositionReducer, detection_position};
+use motdetr_geometry::{BoxXywh, PoseNoise, PositionReducer, detection_position};
 use rand::Rng;
 
 use crate::checkpoint::load_checkpoint;
@@ -13,7 +13,8 @@ use crate::config::{InputKind, MotDetrConfig};
 use crate::error::ModelError;
 use crate::fit::{BEST_FILE, RUN_FILE, RunSpec};
 use crate::inference::{Detection, Detector, ImageView};
-use crate::input::{InputNormalisation, NetworkInput};
+use crate::input::augment::resize;
+use crate::input::{InputNormalisation, NetworkInput, Sample};
 
 /// A detection with its 3D position (world frame, metres; `None` when the central half of
 /// the box has no valid point, or for a view without depth).
@@ -74,23 +75,80 @@ impl TrainedModel {
         pose_noise: &PoseNoise,
         rng: &mut R,
     ) -> Result<Vec<LocatedDetection>, ModelError> {
+        self.detect_view_scaled(view, pose_noise, rng, 1.0)
+    }
+
+    /// [`Self::detect_view`] with the network's input resized by `input_scale` (RGB
+    /// bilinear, XYZ nearest-neighbour, as the training's multi-scale batches): the boxes
+    /// come back in the view's own pixels and the 3D positions from its full-resolution
+    /// cloud. Above 1 small fruit cover more backbone tokens (a test-time zoom); the
+    /// training's random crops already showed the network fruit at up to ~2.5 x their
+    /// native size. `input_scale` must be finite and in (0, 4].
+    pub fn detect_view_scaled<R: Rng + ?Sized>(
+        &self,
+        view: &ViewRecord,
+        pose_noise: &PoseNoise,
+        rng: &mut R,
+        input_scale: f64,
+    ) -> Result<Vec<LocatedDetection>, ModelError> {
+        check_input_scale(input_scale)?;
         let input =
             NetworkInput::from_view(view, &self.normalisation, self.is_3d(), pose_noise, rng)?;
         let (w, h) = (input.width, input.height);
+        let scaled = if input_scale == 1.0 {
+            None
+        } else {
+            let sw = ((w as f64 * input_scale).round() as usize).max(1);
+            let sh = ((h as f64 * input_scale).round() as usize).max(1);
+            let native = Sample {
+                width: w,
+                height: h,
+                rgb: input.rgb.clone(),
+                xyz: input.xyz.clone(),
+                boxes: Vec::new(),
+                ids: Vec::new(),
+            };
+            Some(resize(&native, sw, sh))
+        };
+        let (rgb, xyz, nw, nh) = match &scaled {
+            None => (&input.rgb, &input.xyz, w, h),
+            Some(s) => (&s.rgb, &s.xyz, s.width, s.height),
+        };
         let found = self.detector.detect(
-            ImageView::new(w, h, &input.rgb),
-            input.xyz.as_deref().map(|x| ImageView::new(w, h, x)),
+            ImageView::new(nw, nh, rgb),
+            xyz.as_deref().map(|x| ImageView::new(nw, nh, x)),
         )?;
+        // Back to the view's pixels (per axis: the rounding of the sizes differs a little).
+        let (fx, fy) = (w as f64 / nw as f64, h as f64 / nh as f64);
         Ok(found
             .into_iter()
-            .map(|d| LocatedDetection {
-                position: input
-                    .cloud_world
-                    .as_ref()
-                    .and_then(|c| detection_position(c, d.bbox, PositionReducer::Mean)),
-                detection: d,
+            .map(|mut d| {
+                let b = d.bbox;
+                d.bbox = BoxXywh::new(b.x * fx, b.y * fy, b.w * fx, b.h * fy);
+                LocatedDetection {
+                    position: input
+                        .cloud_world
+                        .as_ref()
+                        .and_then(|c| detection_position(c, d.bbox, PositionReducer::Mean)),
+                    detection: d,
+                }
             })
             .collect())
+    }
+}
+
+/// Largest test-time input scale: beyond it a 960 x 540 view would need tens of GB.
+pub const MAX_INPUT_SCALE: f64 = 4.0;
+
+/// `input_scale` of [`TrainedModel::detect_view_scaled`]: finite, in `(0, MAX_INPUT_SCALE]`.
+pub fn check_input_scale(input_scale: f64) -> Result<(), ModelError> {
+    if input_scale.is_finite() && input_scale > 0.0 && input_scale <= MAX_INPUT_SCALE {
+        Ok(())
+    } else {
+        Err(ModelError::Config {
+            field: "input_scale",
+            message: format!("{input_scale} is not a number in (0, {MAX_INPUT_SCALE}]"),
+        })
     }
 }
 

@@ -31,6 +31,16 @@ pub fn label(run: &Path) -> String {
         .unwrap_or_else(|| run.display().to_string())
 }
 
+/// The label of a model run at `input_scale` (`--input-scale`): the run's label, with
+/// `-x<scale>` unless the scale is 1, so that the rows and files of two scales differ.
+pub fn scaled_label(run: &Path, input_scale: f64) -> String {
+    if input_scale == 1.0 {
+        label(run)
+    } else {
+        format!("{}-x{input_scale}", label(run))
+    }
+}
+
 /// Camera-pose noise for a detection pass: the paper's level `t_noise` and the seed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PassNoise {
@@ -38,17 +48,20 @@ pub struct PassNoise {
     pub seed: u64,
 }
 
-/// Detects in every test view of `data` with the model in `run`; writes (or reuses)
-/// `out/detections/<label>.json` (or the pose-noise file, see the module docs) and returns
-/// its contents.
+/// Detects in every test view of `data` with the model in `run`, its input resized by
+/// `input_scale` (1: native resolution, [`TrainedModel::detect_view_scaled`]); writes (or
+/// reuses) `out/detections/<label>.json` (or the pose-noise file, see the module docs) and
+/// returns its contents.
 pub fn detect_test_views(
     run: &Path,
     data: &Path,
     out: &Path,
     backend: Backend,
     noise: Option<PassNoise>,
+    input_scale: f64,
 ) -> anyhow::Result<ViewDetections> {
-    let label = label(run);
+    motdetr_model::check_input_scale(input_scale).context("--input-scale")?;
+    let label = scaled_label(run, input_scale);
     let file_name = match noise {
         None => format!("{label}.json"),
         Some(n) => format!("{label}-pose-noise-{}-seed-{}.json", n.t_noise, n.seed),
@@ -97,7 +110,7 @@ pub fn detect_test_views(
         let key = mix_seed(noise.map_or(0, |n| n.seed), stable_hash(&ds.name(i)));
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(key);
         let found = model
-            .detect_view(&view, &pose_noise, &mut rng)
+            .detect_view_scaled(&view, &pose_noise, &mut rng, input_scale)
             .with_context(|| format!("{}: detecting in view `{}`", data.display(), view.name))?;
         let dets = found
             .into_iter()
@@ -141,8 +154,9 @@ pub fn detect_all(
     out: &Path,
     backend: Backend,
     noise: Option<PassNoise>,
+    input_scale: f64,
 ) -> anyhow::Result<Vec<ViewDetections>> {
     runs.iter()
-        .map(|r| detect_test_views(r, data, out, backend, noise))
+        .map(|r| detect_test_views(r, data, out, backend, noise, input_scale))
         .collect()
 }

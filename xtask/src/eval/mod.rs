@@ -73,6 +73,13 @@ pub struct Args {
     #[cfg(feature = "model")]
     #[arg(long, default_value = "flex")]
     pub backend: String,
+    /// --model: resize each view by this factor before the network (boxes come back in
+    /// the view's pixels, positions from its full-resolution cloud). Above 1, small fruit
+    /// cover more backbone tokens at the cost of scale^2 the compute. The rows and files
+    /// are labelled `<run>-x<scale>`. 1 (the default) is the native resolution.
+    #[cfg(feature = "model")]
+    #[arg(long, default_value_t = 1.0)]
+    pub input_scale: f64,
     /// Test dataset folder (with `dataset.json`): views, ground truth, camera poses.
     #[arg(long)]
     pub data: PathBuf,
@@ -140,6 +147,23 @@ pub struct Args {
     /// writes fitted centres, so use it with --centre-shift 0).
     #[arg(long, value_enum, default_value = "file")]
     pub positions: Positions,
+    /// The boxes: the detections files' as they are (`file`), or each 3D model's box
+    /// tightened to the fruit the dataset's depth shows in it (`depth`, `cargo xtask locate
+    /// --refine-boxes`) before anything else (a 2D model's boxes are kept: its row stands
+    /// for a system without depth); the positions then come from the new boxes, so `depth`
+    /// needs --positions mean|median|sphere.
+    #[arg(long, value_enum, default_value = "file")]
+    pub boxes: Boxes,
+    #[command(flatten)]
+    pub box_refine: crate::locate::BoxRefineArgs,
+}
+
+/// `--boxes`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Boxes {
+    File,
+    Depth,
 }
 
 /// `--positions`.
@@ -202,11 +226,19 @@ pub struct EvalOptions {
     pub map_min_hits: u32,
     /// `--positions`: the files' positions, or recomputed from the depth.
     pub positions: Positions,
+    /// `--boxes depth`: the settings of the depth box refinement; `None` (`--boxes file`)
+    /// keeps the files' boxes.
+    pub box_refine: Option<motdetr_geometry::DepthBoxRefine>,
 }
 
 impl EvalOptions {
-    pub fn from_args(args: &Args) -> Self {
-        Self {
+    /// The options of `args`; an error names the flag of a bad box-refinement setting.
+    pub fn from_args(args: &Args) -> anyhow::Result<Self> {
+        let box_refine = match args.boxes {
+            Boxes::File => None,
+            Boxes::Depth => Some(args.box_refine.settings()?),
+        };
+        Ok(Self {
             data: args.data.clone(),
             experiment: args.experiment,
             reps: args.reps,
@@ -226,7 +258,8 @@ impl EvalOptions {
             centre_shift: args.centre_shift,
             map_min_hits: args.map_min_hits,
             positions: args.positions,
-        }
+            box_refine,
+        })
     }
 }
 
@@ -257,19 +290,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &args.out,
             backend,
             None,
+            args.input_scale,
         )?);
         // Pose noise through the network needs every row's network: only without
         // --detections files (whose inputs are not known); otherwise the positions-only
         // fallback of `noise.rs` applies to all rows alike.
         if !args.model.is_empty() && args.detections.is_empty() {
-            check_options(&EvalOptions::from_args(&args))?;
+            check_options(&EvalOptions::from_args(&args)?)?;
             for &t_noise in &args.pose_noise {
                 let noise = detect::PassNoise {
                     t_noise,
                     seed: args.seed,
                 };
-                let level =
-                    detect::detect_all(&args.model, &args.data, &args.out, backend, Some(noise))?;
+                let level = detect::detect_all(
+                    &args.model,
+                    &args.data,
+                    &args.out,
+                    backend,
+                    Some(noise),
+                    args.input_scale,
+                )?;
                 noisy_sets.push((t_noise, level));
             }
         }
@@ -280,7 +320,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for p in &args.detections {
         sets.push(ViewDetections::read(p)?);
     }
-    let report = evaluate_with(&EvalOptions::from_args(&args), &sets, &noisy_sets)?;
+    let report = evaluate_with(&EvalOptions::from_args(&args)?, &sets, &noisy_sets)?;
     print_summary(&report);
     Ok(())
 }
@@ -352,6 +392,37 @@ pub fn evaluate_with(
     };
     let dataset = Dataset::open(&options.data)
         .with_context(|| format!("opening dataset {}", options.data.display()))?;
+    let refined;
+    let detection_sets = match &options.box_refine {
+        None => detection_sets,
+        Some(settings) => {
+            if options.positions == Positions::File {
+                bail!(
+                    "--boxes depth changes the boxes, and the files' positions belong to the \
+                     old ones: give --positions mean|median|sphere"
+                );
+            }
+            if !noisy_sets.is_empty() {
+                bail!(
+                    "--boxes depth cannot be combined with --pose-noise through the network \
+                     (--model without --detections); give the files with --detections"
+                );
+            }
+            // A 2D model's row stands for a system without depth: its boxes stay its own.
+            refined = detection_sets
+                .iter()
+                .map(|s| {
+                    if s.input == view_detections::Input::TwoD {
+                        return Ok(s.clone());
+                    }
+                    let (mut out, _) = crate::locate::refine_boxes(s, &dataset, settings)?;
+                    out.source = s.source.clone();
+                    Ok(out)
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            refined.as_slice()
+        }
+    };
     let located;
     let detection_sets = match options.positions.locator() {
         None => detection_sets,
