@@ -12,10 +12,13 @@
 //! the points of the whole box ([`motdetr_geometry::detection_sphere`]) and writes its
 //! centre; where no sphere fits (a few points, a fruit mostly hidden), the median moved one
 //! box radius along the viewing ray, so every position of the file is a centre estimate
-//! (evaluate with `--centre-shift 0`). Boxes, scores and embeddings are copied unchanged.
+//! (evaluate with `--centre-shift 0`). Boxes, scores and embeddings are copied unchanged,
+//! unless `--refine-boxes` first tightens every box to the fruit the depth shows in it
+//! ([`motdetr_geometry::depth_refined_box`]; `eval --boxes depth` does the same).
 //!
 //! ```text
 //! cargo xtask locate --detections F --data DATASET --reducer median|mean|sphere --out F2 [--label L]
+//!     [--refine-boxes [--box-radius-factor 1.25] [--box-window-growth 1.1] [--box-min-iou 0.3]]
 //! ```
 
 use std::collections::BTreeMap;

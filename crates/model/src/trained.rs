@@ -81,9 +81,11 @@ impl TrainedModel {
     /// [`Self::detect_view`] with the network's input resized by `input_scale` (RGB
     /// bilinear, XYZ nearest-neighbour, as the training's multi-scale batches): the boxes
     /// come back in the view's own pixels and the 3D positions from its full-resolution
-    /// cloud. Above 1 small fruit cover more backbone tokens (a test-time zoom); the
+    /// cloud. Above 1 small fruit cover more backbone tokens (a test-time zoom; the
     /// training's random crops already showed the network fruit at up to ~2.5 x their
-    /// native size. `input_scale` must be finite and in (0, 4].
+    /// native size), for data whose resolution differs from the training's; on this
+    /// project's tiny-3d every scale but 1 lowered HOTA (docs/RESULTS.md, session 13).
+    /// `input_scale` must be finite and in (0, 4].
     pub fn detect_view_scaled<R: Rng + ?Sized>(
         &self,
         view: &ViewRecord,
@@ -137,7 +139,8 @@ impl TrainedModel {
     }
 }
 
-/// Largest test-time input scale: beyond it a 960 x 540 view would need tens of GB.
+/// Largest test-time input scale: at 4 a 960 x 540 view already makes 32,400 stride-16
+/// tokens, and the encoder's attention matrices grow with their square.
 pub const MAX_INPUT_SCALE: f64 = 4.0;
 
 /// `input_scale` of [`TrainedModel::detect_view_scaled`]: finite, in `(0, MAX_INPUT_SCALE]`.

@@ -75,8 +75,9 @@ pub struct Args {
     pub backend: String,
     /// --model: resize each view by this factor before the network (boxes come back in
     /// the view's pixels, positions from its full-resolution cloud). Above 1, small fruit
-    /// cover more backbone tokens at the cost of scale^2 the compute. The rows and files
-    /// are labelled `<run>-x<scale>`. 1 (the default) is the native resolution.
+    /// cover more backbone tokens at the cost of scale^2 the compute (on this project's
+    /// tiny-3d every other scale did worse than 1). The rows and files are labelled
+    /// `<run>-x<scale>`. 1 (the default) is the native resolution.
     #[cfg(feature = "model")]
     #[arg(long, default_value_t = 1.0)]
     pub input_scale: f64,
@@ -158,9 +159,8 @@ pub struct Args {
     pub box_refine: crate::locate::BoxRefineArgs,
 }
 
-/// `--boxes`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
+/// `--boxes` (`eval.json` records the settings instead: `box_refine`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Boxes {
     File,
     Depth,
