@@ -6,8 +6,8 @@
 //! the median point of the box's central half lies on its visible surface
 //! ([`detection_position`]), one box-implied radius behind it is the centre
 //! ([`towards_centre`]), and the pixels of a slightly grown window whose points lie within
-//! `radius_factor` radii of that centre are the fruit's visible pixels. Their extent is the
-//! new box, kept only when it still overlaps the detector's by `min_iou`: where the central
+//! `radius_factor` radii of that centre and that connect (4-neighbours) to such pixels of
+//! the central half are the fruit's visible pixels. Their extent is the new box, kept only when it still overlaps the detector's by `min_iou`: where the central
 //! half is on a leaf in front, the "fruit" found is the leaf and usually another shape.
 //!
 //! A sphere fit ([`crate::detection_sphere`]) would give a better centre when the box is
@@ -16,14 +16,17 @@
 
 use crate::boxes::{BoxXywh, iou_xywh};
 use crate::cloud::{OrganisedCloud, is_valid_point};
-use crate::position::{PositionReducer, box_region, detection_position, towards_centre};
+use crate::position::{
+    PositionReducer, box_region, central_region, detection_position, towards_centre,
+};
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 /// Settings of [`depth_refined_box`]. The defaults were chosen on the project's tuning
 /// plants (never its test plants) by the Hybrid tracker's HOTA over a grid (radius factor
-/// 1.1-1.3, growth 1.0-1.5, min IoU 0.1-0.5; RESULTS.md, session 13): 43.81 / 51.68 / 51.75
-/// on Synthetic-Random / Real-Sort / Real-Random against 38.72 / 46.44 / 46.55 unrefined.
+/// 1.1-1.45, growth 1.0-1.5, min IoU 0.1-0.5; RESULTS.md, session 13): 44.61 / 52.62 /
+/// 52.63 on Synthetic-Random / Real-Sort / Real-Random against 38.72 / 46.44 / 46.55
+/// unrefined.
 /// The factor matters most: at 1.0 the fruit's rim is lost, at 1.5 the leaf behind joins.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DepthBoxRefine {
@@ -100,17 +103,48 @@ pub fn depth_refined_box(
         bbox.h * settings.window_growth,
     );
     let window = BoxXywh::new(cx - gw / 2.0, cy - gh / 2.0, gw, gh);
-    let (width, points) = (cloud.width(), cloud.points());
+    let (width, height, points) = (cloud.width(), cloud.height(), cloud.points());
+    // The window is a pixel rectangle [wc0, wc1] x [wr0, wr1]; `near` marks its pixels
+    // whose point lies within reach of the centre.
+    let pixels: Vec<(usize, usize)> = box_region(window, width, height).collect();
+    let (&(wc0, wr0), &(wc1, wr1)) = (pixels.first()?, pixels.last()?);
+    let ww = wc1 - wc0 + 1;
+    let near: Vec<bool> = pixels
+        .iter()
+        .map(|&(c, r)| {
+            let p = points[r * width + c];
+            is_valid_point(&p)
+                && (Point3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre).norm_squared()
+                    <= reach
+        })
+        .collect();
+    // The fruit: the near pixels 4-connected to those of the central half. A neighbour's
+    // edge or a leaf that happens to lie within reach but does not touch the fruit in the
+    // image stays out (on the tuning plants: mean IoU with the true box +0.01).
+    let index = |c: usize, r: usize| (r - wr0) * ww + (c - wc0);
+    let mut fruit = vec![false; near.len()];
+    let mut stack: Vec<(usize, usize)> = central_region(bbox, width, height)
+        .filter(|&(c, r)| near[index(c, r)])
+        .collect();
+    for &(c, r) in &stack {
+        fruit[index(c, r)] = true;
+    }
     let (mut c0, mut r0, mut c1, mut r1, mut n) = (usize::MAX, usize::MAX, 0, 0, 0usize);
-    for (c, r) in box_region(window, width, cloud.height()) {
-        let p = points[r * width + c];
-        if !is_valid_point(&p) {
-            continue;
-        }
-        let d2 = (Point3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre).norm_squared();
-        if d2 <= reach {
-            (c0, r0, c1, r1) = (c0.min(c), r0.min(r), c1.max(c), r1.max(r));
-            n += 1;
+    while let Some((c, r)) = stack.pop() {
+        (c0, r0, c1, r1) = (c0.min(c), r0.min(r), c1.max(c), r1.max(r));
+        n += 1;
+        let neighbours = [
+            (c > wc0).then(|| (c - 1, r)),
+            (c < wc1).then(|| (c + 1, r)),
+            (r > wr0).then(|| (c, r - 1)),
+            (r < wr1).then(|| (c, r + 1)),
+        ];
+        for (nc, nr) in neighbours.into_iter().flatten() {
+            let i = index(nc, nr);
+            if near[i] && !fruit[i] {
+                fruit[i] = true;
+                stack.push((nc, nr));
+            }
         }
     }
     if n < settings.min_pixels {
@@ -254,6 +288,76 @@ mod tests {
             depth_refined_box(&cloud, on_fruit, Point3::origin(), 100.0, &many),
             None
         );
+    }
+
+    #[test]
+    fn a_near_object_apart_in_the_image_stays_out_of_the_box() {
+        // Fruit A (r 3 cm at 0.5 m) and a small ball B (r 1 cm) 4.5 cm to its right: B's
+        // near side is within reach of A's centre, but in the image a strip of wall lies
+        // between them. fx = 200 so that the strip is a few pixels wide.
+        let (w, h, fx) = (200usize, 120usize, 200.0);
+        let spheres = [([0.0, 0.0, 0.5], 0.03), ([0.045, 0.0, 0.5], 0.01)];
+        let mut pts = Vec::with_capacity(w * h);
+        let mut label = Vec::with_capacity(w * h);
+        for row in 0..h {
+            for col in 0..w {
+                let d = nalgebra::Vector3::new(
+                    (col as f64 + 0.5 - w as f64 / 2.0) / fx,
+                    (row as f64 + 0.5 - h as f64 / 2.0) / fx,
+                    1.0,
+                )
+                .normalize();
+                let mut hit = (0.8 / d.z, 2usize);
+                for (k, (c, r)) in spheres.iter().enumerate() {
+                    let c = nalgebra::Vector3::from(*c);
+                    let b = d.dot(&c);
+                    let disc = b * b - (c.norm_squared() - r * r);
+                    if disc >= 0.0 && b - disc.sqrt() < hit.0 {
+                        hit = (b - disc.sqrt(), k);
+                    }
+                }
+                let p = d * hit.0;
+                pts.push([p.x as f32, p.y as f32, p.z as f32]);
+                label.push(hit.1);
+            }
+        }
+        let cloud = OrganisedCloud::new(w, h, pts).unwrap();
+        let of = |k: usize| {
+            let cells: Vec<(usize, usize)> = (0..w * h)
+                .filter(|&i| label[i] == k)
+                .map(|i| (i % w, i / w))
+                .collect();
+            let (c0, c1) = (
+                cells.iter().map(|p| p.0).min().unwrap(),
+                cells.iter().map(|p| p.0).max().unwrap(),
+            );
+            let (r0, r1) = (
+                cells.iter().map(|p| p.1).min().unwrap(),
+                cells.iter().map(|p| p.1).max().unwrap(),
+            );
+            BoxXywh::new(
+                c0 as f64,
+                r0 as f64,
+                (c1 - c0 + 1) as f64,
+                (r1 - r0 + 1) as f64,
+            )
+        };
+        let (a, b) = (of(0), of(1));
+        assert!(
+            b.x > a.x + a.w + 1.0,
+            "B must lie apart from A in the image: {a:?} {b:?}"
+        );
+        // The detector's box: A's grown by 30 %, so that the window reaches into B.
+        let (cx, cy) = a.centre();
+        let large = BoxXywh::new(cx - 0.65 * a.w, cy - 0.65 * a.h, 1.3 * a.w, 1.3 * a.h);
+        let refined = depth_refined_box(
+            &cloud,
+            large,
+            Point3::origin(),
+            fx,
+            &DepthBoxRefine::default(),
+        );
+        assert_eq!(refined, Some(a));
     }
 
     #[test]
