@@ -123,8 +123,11 @@ pub fn depth_refined_box(
     // image stays out (on the tuning plants: mean IoU with the true box +0.01).
     let index = |c: usize, r: usize| (r - wr0) * ww + (c - wc0);
     let mut fruit = vec![false; near.len()];
+    // (The central half lies inside the window for any growth >= 1; the bounds check keeps
+    // a caller's unvalidated smaller growth from indexing outside it.)
+    let inside = |c: usize, r: usize| (wc0..=wc1).contains(&c) && (wr0..=wr1).contains(&r);
     let mut stack: Vec<(usize, usize)> = central_region(bbox, width, height)
-        .filter(|&(c, r)| near[index(c, r)])
+        .filter(|&(c, r)| inside(c, r) && near[index(c, r)])
         .collect();
     for &(c, r) in &stack {
         fruit[index(c, r)] = true;
@@ -373,5 +376,20 @@ mod tests {
         assert_eq!(bad(|s| s.min_iou = 1.5), "min_iou");
         assert_eq!(bad(|s| s.min_pixels = 0), "min_pixels");
         assert!(DepthBoxRefine::default().validate().is_ok());
+        // Unvalidated settings give an answer, never a panic.
+        let cloud = scene(64, 48, [0.0, 0.0, 0.5], 0.03, 0.8);
+        let b = silhouette(&cloud, 0.8);
+        for s in [
+            DepthBoxRefine {
+                window_growth: 0.3,
+                ..DepthBoxRefine::default()
+            },
+            DepthBoxRefine {
+                radius_factor: f64::NAN,
+                ..DepthBoxRefine::default()
+            },
+        ] {
+            let _ = depth_refined_box(&cloud, b, Point3::origin(), 100.0, &s);
+        }
     }
 }
