@@ -94,31 +94,32 @@ impl TrainedModel {
         input_scale: f64,
     ) -> Result<Vec<LocatedDetection>, ModelError> {
         check_input_scale(input_scale)?;
-        let input =
-            NetworkInput::from_view(view, &self.normalisation, self.is_3d(), pose_noise, rng)?;
-        let (w, h) = (input.width, input.height);
-        let scaled = if input_scale == 1.0 {
-            None
+        let NetworkInput {
+            width: w,
+            height: h,
+            rgb,
+            xyz,
+            cloud_world,
+        } = NetworkInput::from_view(view, &self.normalisation, self.is_3d(), pose_noise, rng)?;
+        let native = Sample {
+            width: w,
+            height: h,
+            rgb,
+            xyz,
+            boxes: Vec::new(),
+            ids: Vec::new(),
+        };
+        let input = if input_scale == 1.0 {
+            native
         } else {
             let sw = ((w as f64 * input_scale).round() as usize).max(1);
             let sh = ((h as f64 * input_scale).round() as usize).max(1);
-            let native = Sample {
-                width: w,
-                height: h,
-                rgb: input.rgb.clone(),
-                xyz: input.xyz.clone(),
-                boxes: Vec::new(),
-                ids: Vec::new(),
-            };
-            Some(resize(&native, sw, sh))
+            resize(&native, sw, sh)
         };
-        let (rgb, xyz, nw, nh) = match &scaled {
-            None => (&input.rgb, &input.xyz, w, h),
-            Some(s) => (&s.rgb, &s.xyz, s.width, s.height),
-        };
+        let (nw, nh) = (input.width, input.height);
         let found = self.detector.detect(
-            ImageView::new(nw, nh, rgb),
-            xyz.as_deref().map(|x| ImageView::new(nw, nh, x)),
+            ImageView::new(nw, nh, &input.rgb),
+            input.xyz.as_deref().map(|x| ImageView::new(nw, nh, x)),
         )?;
         // Back to the view's pixels (per axis: the rounding of the sizes differs a little).
         let (fx, fy) = (w as f64 / nw as f64, h as f64 / nh as f64);
@@ -128,8 +129,7 @@ impl TrainedModel {
                 let b = d.bbox;
                 d.bbox = BoxXywh::new(b.x * fx, b.y * fy, b.w * fx, b.h * fy);
                 LocatedDetection {
-                    position: input
-                        .cloud_world
+                    position: cloud_world
                         .as_ref()
                         .and_then(|c| detection_position(c, d.bbox, PositionReducer::Mean)),
                     detection: d,
