@@ -1,26 +1,30 @@
-//! COCO bbox AP against pycocotools: every case under `oracle/detection/` (the
-//! shared reference cases) and under `tests/data/coco/` (extra cases made by
-//! `tests/data/coco/make_cases.py`), all 12 numbers within 1e-9, plus the
-//! per-IoU and per-category AP and the printed summary.
+//! COCO bbox AP against pycocotools: every case under `tests/data/oracle/detection/` (the
+//! metric reference cases, committed; plus `$MOTDETR_ORACLE/detection/` when that is set)
+//! and under `tests/data/coco/` (extra cases made by `tests/data/coco/make_cases.py`), all
+//! 12 numbers within 1e-9, plus the per-IoU and per-category AP and the printed summary.
+//! A missing case folder or expected file fails the test.
 
 use std::path::{Path, PathBuf};
 
-use motdetr_integration_tests::{oracle_dir, workspace_root};
+use motdetr_integration_tests::{case_dirs, oracle_dirs, vendored_oracle_dir, workspace_root};
 use motdetr_metrics::coco::{self, CocoDets, CocoGt, CocoStats};
 use serde_json::Value;
 
 const TOL: f64 = 1e-9;
 
-/// Sub-folders of `root` that hold a `gt.json`, sorted.
-fn case_dirs(root: &Path) -> Vec<PathBuf> {
-    let mut dirs: Vec<PathBuf> = std::fs::read_dir(root)
-        .unwrap_or_else(|e| panic!("{}: {e}", root.display()))
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.join("gt.json").is_file())
-        .collect();
-    dirs.sort();
-    dirs
-}
+/// The committed pycocotools reference case (tests/data/oracle/README.md).
+const ORACLE_CASES: [&str; 1] = ["det_simple"];
+
+/// The cases of `tests/data/coco/` (make_cases.py).
+const EXTRA_CASES: [&str; 4] = [
+    "crowd_multi_category",
+    "gt_id_zero",
+    "many_images_maxdets",
+    "no_small_area_field",
+];
+
+/// The files every COCO case holds.
+const CASE_FILES: [&str; 3] = ["gt.json", "detections.json", "expected.json"];
 
 fn read_json(path: &Path) -> Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -112,9 +116,8 @@ fn check_case(dir: &Path) -> (String, f64, usize) {
     (name, worst, exact)
 }
 
-fn check_all(root: &Path) -> usize {
-    let dirs = case_dirs(root);
-    for dir in &dirs {
+fn check_all(dirs: &[PathBuf]) -> usize {
+    for dir in dirs {
         let (name, worst, exact) = check_case(dir);
         eprintln!("{name}: 12 stats within {worst:e} of pycocotools, {exact}/12 equal to the bit");
     }
@@ -123,26 +126,24 @@ fn check_all(root: &Path) -> usize {
 
 #[test]
 fn oracle_detection_cases_match_pycocotools() {
-    let Some(oracle) = oracle_dir() else {
-        return;
-    };
-    let n = check_all(&oracle.join("detection"));
-    assert!(
-        n >= 1,
-        "no case found under {}",
-        oracle.join("detection").display()
-    );
+    let vendored = vendored_oracle_dir();
+    let mut n = 0;
+    for oracle in oracle_dirs() {
+        let names: &[&str] = if oracle == vendored {
+            &ORACLE_CASES
+        } else {
+            &[]
+        };
+        n += check_all(&case_dirs(&oracle, "detection", names, &CASE_FILES));
+    }
+    assert!(n >= ORACLE_CASES.len(), "{n} cases checked");
 }
 
 #[test]
 fn extra_pycocotools_cases_match() {
-    let root = workspace_root().join("tests/data/coco");
-    let n = check_all(&root);
-    assert!(
-        n >= 4,
-        "expected the cases of make_cases.py under {}, found {n}",
-        root.display()
-    );
+    let root = workspace_root().join("tests/data");
+    let n = check_all(&case_dirs(&root, "coco", &EXTRA_CASES, &CASE_FILES));
+    assert!(n >= EXTRA_CASES.len(), "{n} cases checked");
 }
 
 #[test]

@@ -1,6 +1,9 @@
 //! The tracking metrics against TrackEval's own numbers.
 //!
-//! Every case folder under `<oracle>/metrics/` is run (discovered, not listed):
+//! The cases are the committed copy in `tests/data/oracle/metrics/` (the five listed in
+//! [`CASES`] must be there) and, when `MOTDETR_ORACLE` names a folder, its `metrics/` too.
+//! Every case folder is run (discovered, so added cases run as well); a missing folder,
+//! case or expected file fails the test:
 //! * a single-sequence case holds `gt.txt`, `tracker.txt`, `meta.json` and
 //!   `expected.json` (`metrics` and `per_alpha` are TrackEval's COMBINED values);
 //! * a multi-sequence case has `sequences` in `expected.json` and the files of
@@ -18,6 +21,15 @@ use motdetr_metrics::motchallenge::{self, MotRow};
 use serde_json::Value;
 
 const TOLERANCE: f64 = 1e-9;
+
+/// The committed TrackEval cases (tests/data/oracle/README.md).
+const CASES: [&str; 5] = [
+    "empty_tracker",
+    "fragmented",
+    "id_switch",
+    "occlusion_reappear",
+    "perfect",
+];
 
 fn read_json(path: &Path) -> Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -142,17 +154,18 @@ fn check(label: &str, expected: &Value, got: &MotResult, failures: &mut Vec<Stri
 
 #[test]
 fn every_oracle_case_matches_trackeval() {
-    let Some(oracle) = motdetr_integration_tests::oracle_dir() else {
-        return;
-    };
-    let root = oracle.join("metrics");
-    let mut cases: Vec<PathBuf> = std::fs::read_dir(&root)
-        .unwrap_or_else(|e| panic!("{}: {e}", root.display()))
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.join("expected.json").is_file())
-        .collect();
-    cases.sort();
-    assert!(!cases.is_empty(), "no cases under {}", root.display());
+    let oracles = motdetr_integration_tests::oracle_dirs();
+    let vendored = motdetr_integration_tests::vendored_oracle_dir();
+    let mut cases = Vec::new();
+    for oracle in &oracles {
+        let names: &[&str] = if *oracle == vendored { &CASES } else { &[] };
+        cases.extend(motdetr_integration_tests::case_dirs(
+            oracle,
+            "metrics",
+            names,
+            &["expected.json"],
+        ));
+    }
 
     let mut failures = Vec::new();
     let mut checked = 0;
@@ -188,6 +201,7 @@ fn every_oracle_case_matches_trackeval() {
         "oracle_mot: {} cases, {checked} values checked",
         cases.len()
     );
+    assert!(checked > 0, "no value checked");
     assert!(
         failures.is_empty(),
         "{} mismatches:\n{}",
