@@ -11,6 +11,9 @@ use burn::prelude::*;
 
 use crate::error::ModelError;
 
+#[cfg(test)]
+pub(crate) mod testing;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Backend {
     Flex,
@@ -69,7 +72,7 @@ mod tests {
         let cfg = MotDetrConfig::preset("tiny-3d").unwrap().with_num_ids(3);
         let flex = Backend::Flex.device().unwrap();
         let nd = Backend::NdArray.device().unwrap();
-        let model_flex = cfg.init(&flex);
+        let model_flex = cfg.init_seeded(&flex, 1);
         let mut save = SafetensorsStore::from_bytes(None);
         model_flex.save_into(&mut save).unwrap();
         let bytes = save.get_bytes().unwrap();

@@ -396,9 +396,8 @@ mod tests {
             .unwrap()
             .remove("output_stride");
         assert!(serde_json::from_value::<MotDetrConfig>(v.clone()).is_err());
-        let dir = std::env::temp_dir().join(format!("motdetr-old-config-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("config.json");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("config.json");
         std::fs::write(&path, v.to_string()).unwrap();
         let old = MotDetrConfig::load_json(&path).unwrap();
         assert_eq!(old.backbone.output_stride, 32);
@@ -418,7 +417,6 @@ mod tests {
         }
         let outer: Outer = serde_json::from_value(serde_json::json!({ "model": v })).unwrap();
         assert_eq!(outer.model.backbone.output_stride, 32);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

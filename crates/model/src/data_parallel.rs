@@ -284,18 +284,18 @@ pub fn split_batch(batch: &Batch, n: usize) -> Result<Vec<Batch>, ModelError> {
 mod tests {
     use super::*;
     use crate::backend::Backend;
+    use crate::backend::testing::uniform;
     use crate::config::MotDetrConfig;
     use crate::loss::ImageTargets;
     use crate::loss::matcher::to_f32;
     use crate::train::TrainConfig;
     use burn::module::{ModuleVisitor, Param};
-    use burn::tensor::Distribution;
     use motdetr_geometry::BoxCxcywh;
 
     /// Four images, one box with a known identity each (so that every shard of two images
     /// holds half the boxes and identities: the case where sharding is exact).
     fn batch(device: &Device) -> Batch {
-        let rgb = Tensor::<4>::random([4, 3, 64, 64], Distribution::Default, device);
+        let rgb = uniform([4, 3, 64, 64], 1, device);
         let boxes = [
             (0.3, 0.4, 0.2, 0.3),
             (0.6, 0.5, 0.3, 0.3),
@@ -318,12 +318,20 @@ mod tests {
         }
     }
 
+    /// A fresh trainer of tiny-2d, its weights from a seed (not the backend's global RNG).
     fn trainer(device: &Device) -> Trainer {
         let cfg = MotDetrConfig::preset("tiny-2d")
             .unwrap()
             .with_num_ids(2)
             .with_dropout(0.0);
-        Trainer::new(cfg, TrainConfig::new().with_lr(1e-3), device.clone()).unwrap()
+        let mut t = Trainer::new(
+            cfg.clone(),
+            TrainConfig::new().with_lr(1e-3),
+            device.clone(),
+        )
+        .unwrap();
+        *t.model_mut() = cfg.init_seeded(device, 2);
+        t
     }
 
     /// Largest `|a - b|` over all parameters, relative to the largest `|a|`.

@@ -593,6 +593,7 @@ mod tests {
             .collect()
     }
 
+    /// A run in `dir` (inside a test's own temporary folder: the initial weights go beside it).
     fn setup(dir: &Path) -> (Fit, TrainingSet, Vec<TrainingView>) {
         let set = TrainingSet {
             sources: vec![TrainingSource {
@@ -606,8 +607,8 @@ mod tests {
             id_groups: None,
         };
         // No dropout: the backend RNG is global and the other tests of this process draw
-        // from it concurrently (the xtask end-to-end test checks resumption with dropout in
-        // a process of its own).
+        // from it concurrently, between the loop's reseeding and the step (the xtask
+        // end-to-end test checks resumption with dropout in a process of its own).
         let model = MotDetrConfig::preset("tiny-3d")
             .unwrap()
             .with_num_ids(2)
@@ -634,15 +635,14 @@ mod tests {
             identities: 2,
         };
         let device = Device::flex().autodiff();
-        // Both runs start from the same weights: written once, then loaded.
-        let init = std::env::temp_dir().join(format!("motdetr-fit-init-{}", std::process::id()));
-        static ONCE: std::sync::Once = std::sync::Once::new();
-        ONCE.call_once(|| {
-            Trainer::new(model, train.clone(), device.clone())
-                .unwrap()
-                .save(&init)
-                .unwrap()
-        });
+        // Every run of a test starts from the same weights (drawn from a seed, not from the
+        // backend's global RNG) and parameter ids: written once beside the runs, then loaded.
+        let init = dir.with_file_name("init");
+        if !init.exists() {
+            let mut trainer = Trainer::new(model.clone(), train, device.clone()).unwrap();
+            *trainer.model_mut() = model.init_seeded(&device, 3);
+            trainer.save(&init).unwrap();
+        }
         let trainer = Trainer::resume(&init, device).unwrap();
         let val = views(2);
         (Fit::start(dir, spec, trainer).unwrap(), set, val)
@@ -736,7 +736,7 @@ mod tests {
     #[test]
     fn data_that_does_not_match_the_run_is_refused() {
         let tmp = tempfile::tempdir().unwrap();
-        let (mut f, mut set, val) = setup(tmp.path());
+        let (mut f, mut set, val) = setup(&tmp.path().join("run"));
         set.sources[0].views.pop();
         let err = f
             .run(&set, &val, StopAt::default(), &mut Quiet)

@@ -206,7 +206,7 @@ mod tests {
     fn detector(preset: &str) -> Detector {
         let device = Device::flex();
         let cfg = MotDetrConfig::preset(preset).unwrap().with_num_ids(3);
-        Detector::new(cfg.init(&device), &cfg, device)
+        Detector::new(cfg.init_seeded(&device, 1), &cfg, device)
     }
 
     fn image(w: usize, h: usize) -> Vec<f32> {

@@ -103,7 +103,23 @@ impl MotDetrConfig {
             }
         }
         model.visit(&mut Draw);
-        // After the draw too: the refinement heads' last layers start at zero, so at
+        self.after_draw(&mut model, device);
+        model
+    }
+
+    /// [`MotDetrConfig::init`] with every random weight drawn from `seed` instead of the
+    /// backend's process-wide RNG ([`crate::backend::testing::reseeded`]): the same network
+    /// on every run, whatever the tests beside it draw.
+    #[cfg(test)]
+    pub(crate) fn init_seeded(&self, device: &Device, seed: u64) -> MotDetr {
+        let mut model = crate::backend::testing::reseeded(self.init(device), seed);
+        self.after_draw(&mut model, device);
+        model
+    }
+
+    /// The parts of the initial network set after the random draw.
+    fn after_draw(&self, model: &mut MotDetr, device: &Device) {
+        // After the draw: the refinement heads' last layers start at zero, so at
         // initialisation every layer's box is the first layer's.
         for mlp in &mut model.refine {
             let last = mlp.layers.last_mut().expect("refinement MLP layers");
@@ -125,7 +141,6 @@ impl MotDetrConfig {
                 last.bias = Some(Param::from_tensor(bias));
             }
         }
-        model
     }
 
     fn init_lazy(&self, device: &Device) -> MotDetr {
@@ -388,6 +403,7 @@ impl MotDetr {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::backend::testing::uniform;
 
     #[test]
     fn output_shapes_tiny_3d_and_2d() {
@@ -397,9 +413,8 @@ mod tests {
                 .unwrap()
                 .with_num_ids(7)
                 .with_aux_loss(true);
-            let model = cfg.init(&device);
-            let rgb =
-                Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+            let model = cfg.init_seeded(&device, 101);
+            let rgb = uniform([2, 3, 64, 96], 1, &device);
             let xyz = with_xyz.then(|| rgb.clone());
             let out = model.forward(rgb, xyz);
             assert_eq!(out.logits.dims(), [2, 10, 2]);
@@ -430,7 +445,7 @@ mod tests {
             .with_num_ids(3)
             .with_aux_loss(true)
             .with_reference_points(true);
-        let mut model = cfg.init(&device);
+        let mut model = cfg.init_seeded(&device, 102);
         zero_box_offsets(&mut model);
         let reference: Vec<f32> = model
             .reference
@@ -448,7 +463,7 @@ mod tests {
             distinct.len() > reference.len() / 2,
             "references not spread"
         );
-        let rgb = Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let rgb = uniform([2, 3, 64, 96], 2, &device);
         let out = model.forward(rgb, None);
         let sig = |v: f32| 1.0 / (1.0 + (-v).exp());
         for boxes in std::iter::once(out.boxes).chain(out.aux.into_iter().map(|a| a.boxes)) {
@@ -481,8 +496,8 @@ mod tests {
             .with_dropout(0.0)
             .with_reference_points(true)
             .with_reference_positions(true);
-        let mut model = cfg.init(&device);
-        let rgb = Tensor::<4>::random([1, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let mut model = cfg.init_seeded(&device, 103);
+        let rgb = uniform([1, 3, 64, 96], 3, &device);
         let logits = |m: &MotDetr| {
             m.forward(rgb.clone(), None)
                 .logits
@@ -513,7 +528,7 @@ mod tests {
     /// loss against one box, and that loss's gradients.
     fn loss_on_one_box(model: &MotDetr) -> (crate::loss::LossOutput, burn::tensor::Gradients) {
         let device = model.queries.val().device();
-        let rgb = Tensor::<4>::random([1, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let rgb = uniform([1, 3, 64, 96], 4, &device);
         let out = model.forward(rgb, None);
         let targets = vec![crate::loss::ImageTargets {
             boxes: vec![motdetr_geometry::BoxCxcywh::new(0.3, 0.6, 0.1, 0.1)],
@@ -549,9 +564,9 @@ mod tests {
     fn query_selection_starts_boxes_at_the_best_tokens_and_trains_the_objectness_head() {
         let device = Device::flex();
         let cfg = query_selection_config();
-        let mut model = cfg.init(&device);
+        let mut model = cfg.init_seeded(&device, 104);
         zero_box_offsets(&mut model);
-        let rgb = Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let rgb = uniform([2, 3, 64, 96], 5, &device);
         let out = model.forward(rgb, None);
         let [h, w] = out.token_grid;
         assert_eq!([h, w], [4, 6], "stride 16");
@@ -572,7 +587,7 @@ mod tests {
             }
         }
         // The dense loss is part of the total and reaches the objectness head.
-        let model = cfg.init(&device.clone().autodiff());
+        let model = cfg.init_seeded(&device.clone().autodiff(), 105);
         let (loss, grads) = loss_on_one_box(&model);
         assert!(loss.parts.objectness > 0.0);
         let head = model.objectness.as_ref().unwrap();
@@ -589,12 +604,12 @@ mod tests {
         let cfg = query_selection_config();
         let with = cfg.clone().with_token_queries(true);
         // (That the other weights of a seed stay the same: tests/init_seed.rs.)
-        let plain = cfg.init(&device);
-        let model = with.init(&device);
+        let plain = cfg.init_seeded(&device, 106);
+        let model = with.init_seeded(&device, 107);
         assert!(plain.token_content.is_none() && model.token_content.is_some());
         // The logits depend on the gathered token features: zeroing the projection (the
         // token share of the content) changes them.
-        let rgb = Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let rgb = uniform([2, 3, 64, 96], 6, &device);
         let a = crate::loss::matcher::to_f32(model.forward(rgb.clone(), None).logits);
         let mut zeroed = model.clone();
         let tc = zeroed.token_content.as_mut().unwrap();
@@ -607,7 +622,7 @@ mod tests {
         let b = crate::loss::matcher::to_f32(zeroed.forward(rgb, None).logits);
         assert!(a.iter().zip(&b).any(|(x, y)| (x - y).abs() > 1e-4));
         // Gradients reach the token projection through the matched queries' losses.
-        let model = with.init(&device.clone().autodiff());
+        let model = with.init_seeded(&device.clone().autodiff(), 108);
         let (_, grads) = loss_on_one_box(&model);
         let g = model
             .token_content
@@ -634,11 +649,11 @@ mod tests {
             .with_aux_loss(true)
             .with_box_size_init(Some(0.05));
         let refined = cfg.clone().with_box_refine(true);
-        let plain = cfg.init(&device);
-        let model = refined.init(&device);
+        let plain = cfg.init_seeded(&device, 109);
+        let model = refined.init_seeded(&device, 110);
         assert!(plain.refine.is_empty());
         assert_eq!(model.refine.len(), 1, "tiny presets: 2 decoder layers");
-        let rgb = Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let rgb = uniform([2, 3, 64, 96], 7, &device);
         let f = crate::loss::matcher::to_f32;
         let out = model.forward(rgb.clone(), None);
         // At initialisation the correction is zero: layer 2's box is layer 1's.
@@ -662,7 +677,7 @@ mod tests {
         assert!(moved(&model));
         assert!(!moved(&plain));
         // The refinement head learns.
-        let model = refined.init(&device.clone().autodiff());
+        let model = refined.init_seeded(&device.clone().autodiff(), 111);
         let (_, grads) = loss_on_one_box(&model);
         let g = model.refine[0].layers[2]
             .weight
@@ -688,11 +703,11 @@ mod tests {
             .unwrap()
             .with_num_ids(3)
             .with_box_size_init(Some(0.05));
-        let mut model = cfg.init(&device);
+        let mut model = cfg.init_seeded(&device, 112);
         // Zero the last layer's weights only: the raw output is its bias.
         let last = model.heads.bbox.layers.last_mut().unwrap();
         last.weight = Param::from_tensor(last.weight.val().zeros_like());
-        let rgb = Tensor::<4>::random([1, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let rgb = uniform([1, 3, 64, 96], 8, &device);
         let b = crate::loss::matcher::to_f32(model.forward(rgb, None).boxes);
         for q in b.chunks(4) {
             assert!(
@@ -714,8 +729,8 @@ mod tests {
             .with_num_ids(4)
             .with_dropout(0.0)
             .with_id_embedding_scale(Some(s));
-        let model = cfg.init(&device);
-        let rgb = Tensor::<4>::random([1, 3, 64, 96], burn::tensor::Distribution::Default, &device);
+        let model = cfg.init_seeded(&device, 113);
+        let rgb = uniform([1, 3, 64, 96], 9, &device);
         let out = model.forward(rgb, None);
         // By hand: Linear(s * e / |e|), from the embeddings the network returned.
         let e = out.embeddings.clone();
@@ -738,7 +753,7 @@ mod tests {
         let raw3 = crate::loss::matcher::to_f32(raw.heads.classify_ids(e * 3.0));
         assert!(raw1.iter().zip(&raw3).any(|(a, b)| (a - b).abs() > 1e-3));
         // The ID loss trains the re-ID head through the normalisation.
-        let model = cfg.init(&device.clone().autodiff());
+        let model = cfg.init_seeded(&device.clone().autodiff(), 114);
         let (loss, grads) = loss_on_one_box(&model);
         assert!(loss.parts.id.is_finite() && loss.parts.id > 0.0);
         let g = model.heads.reid.layers[0]
@@ -760,10 +775,9 @@ mod tests {
         // value must be what each branch computes by itself, bit for bit.
         let device = Device::flex();
         let cfg = MotDetrConfig::preset("tiny-3d").unwrap().with_num_ids(3);
-        let model = cfg.init(&device);
-        let input =
-            || Tensor::<4>::random([2, 3, 64, 96], burn::tensor::Distribution::Default, &device);
-        let (rgb, xyz) = (input(), input());
+        let model = cfg.init_seeded(&device, 115);
+        let input = |seed| uniform([2, 3, 64, 96], seed, &device);
+        let (rgb, xyz) = (input(10), input(11));
         let got = crate::loss::matcher::to_f32(model.features(rgb.clone(), Some(xyz.clone())));
         let alone_rgb = model.rgb_proj.forward(model.rgb_backbone.forward(rgb));
         let alone_xyz = model

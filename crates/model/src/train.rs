@@ -337,11 +337,11 @@ fn with_suffix(dir: &Path, suffix: &str) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::tensor::Distribution;
+    use crate::backend::testing::uniform;
     use motdetr_geometry::BoxCxcywh;
 
     fn batch(device: &Device) -> Batch {
-        let rgb = Tensor::<4>::random([2, 3, 64, 64], Distribution::Default, device);
+        let rgb = uniform([2, 3, 64, 64], 1, device);
         Batch {
             xyz: None,
             rgb,
@@ -396,8 +396,13 @@ mod tests {
             .unwrap()
             .with_num_ids(2)
             .with_dropout(0.0);
-        let mut trainer =
-            Trainer::new(cfg, TrainConfig::new().with_lr(1e-3), device.clone()).unwrap();
+        let mut trainer = Trainer::new(
+            cfg.clone(),
+            TrainConfig::new().with_lr(1e-3),
+            device.clone(),
+        )
+        .unwrap();
+        *trainer.model_mut() = cfg.init_seeded(&device, 1);
         let b = batch(&device);
         let first = trainer.step(&b).unwrap().total;
         for _ in 0..14 {

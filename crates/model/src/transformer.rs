@@ -294,7 +294,8 @@ fn decoder_layer(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::tensor::{Distribution, Tolerance};
+    use crate::backend::testing::{reseeded, uniform};
+    use burn::tensor::Tolerance;
 
     /// With zero or no positions this module's layers must be Burn's layers: this pins which
     /// of Burn's norms sits where, and (on flex, without autodiff) that the fused attention
@@ -303,9 +304,9 @@ mod tests {
     fn own_layers_equal_burns_layers_without_positions() {
         let device = Device::flex();
         let cfg = TransformerConfig::new(16, 4, 32, 1, 1).with_dropout(0.0);
-        let t = cfg.init(&device);
-        let x = Tensor::<3>::random([2, 6, 16], Distribution::Default, &device);
-        let tgt = Tensor::<3>::random([2, 3, 16], Distribution::Default, &device);
+        let t = reseeded(cfg.init(&device), 1);
+        let x = uniform([2, 6, 16], 1, &device);
+        let tgt = uniform([2, 3, 16], 2, &device);
         let enc = &t.encoder.layers[0];
         let burn = enc.forward(x.clone(), None, None).into_data();
         for pos in [Some(x.zeros_like()), None] {
@@ -339,10 +340,10 @@ mod tests {
                 .with_dropout(0.0)
                 .with_positions_every_layer(every_layer);
             let device = Device::flex();
-            let t = cfg.init(&device);
-            let tokens = Tensor::<3>::random([2, 7, 16], Distribution::Default, &device);
-            let pos = Tensor::<2>::random([7, 16], Distribution::Default, &device);
-            let queries = Tensor::<2>::random([3, 16], Distribution::Default, &device);
+            let t = reseeded(cfg.init(&device), 2);
+            let tokens = uniform([2, 7, 16], 3, &device);
+            let pos = uniform([7, 16], 4, &device);
+            let queries = uniform([3, 16], 5, &device);
             let inference = t.forward(tokens.clone(), pos.clone(), queries.clone(), true);
             let ad = Device::flex().autodiff();
             let t_ad = t.clone().fork(&ad);
@@ -368,12 +369,12 @@ mod tests {
     fn the_placements_differ_and_queries_act_as_positions() {
         let device = Device::flex();
         let base = TransformerConfig::new(16, 4, 32, 2, 2).with_dropout(0.0);
-        let input = base.init(&device);
+        let input = reseeded(base.init(&device), 3);
         let mut every = input.clone();
         every.positions_every_layer = true;
-        let tokens = Tensor::<3>::random([1, 6, 16], Distribution::Default, &device);
-        let pos = Tensor::<2>::random([6, 16], Distribution::Default, &device);
-        let queries = Tensor::<2>::random([3, 16], Distribution::Default, &device);
+        let tokens = uniform([1, 6, 16], 6, &device);
+        let pos = uniform([6, 16], 7, &device);
+        let queries = uniform([3, 16], 8, &device);
         let a = input.forward(tokens.clone(), pos.clone(), queries.clone(), false);
         let b = every.forward(tokens.clone(), pos.clone(), queries, false);
         let diff = (a[0].clone() - b[0].clone())

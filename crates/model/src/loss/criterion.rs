@@ -284,9 +284,10 @@ impl LossConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::backend::testing::uniform;
     use crate::config::MotDetrConfig;
     use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
-    use burn::tensor::{Distribution, Gradients};
+    use burn::tensor::Gradients;
     use motdetr_geometry::BoxCxcywh;
 
     /// Adds `delta` to element `index` of the parameter at `path` (e.g. `heads.class.bias`).
@@ -340,7 +341,7 @@ mod tests {
     }
 
     fn batch(device: &Device) -> (Tensor<4>, Vec<ImageTargets>) {
-        let rgb = Tensor::<4>::random([2, 3, 64, 64], Distribution::Default, device);
+        let rgb = uniform([2, 3, 64, 64], 1, device);
         let targets = vec![
             ImageTargets {
                 boxes: vec![
@@ -364,15 +365,14 @@ mod tests {
     #[test]
     fn gradients_match_finite_differences() {
         let device = Device::flex().autodiff();
-        // The backend RNG is global and other tests draw from it concurrently, so the
-        // initial weights vary between runs; a small step keeps the central difference away
-        // from the kinks of L1 and of the matching for almost every draw.
-        device.seed(7);
+        // Weights and image from seeds, not from the backend's process-wide RNG (which the
+        // tests beside this one draw from): the same network on every run. A small step
+        // keeps the central difference away from the kinks of L1 and of the matching.
         let cfg = MotDetrConfig::preset("tiny-2d")
             .unwrap()
             .with_dropout(0.0)
             .with_num_ids(4);
-        let model = cfg.init(&device);
+        let model = cfg.init_seeded(&device, 7);
         let (rgb, targets) = batch(&device);
         let loss_cfg = LossConfig::new();
         let out = model.forward(rgb.clone(), None);
@@ -518,7 +518,7 @@ mod tests {
             .unwrap()
             .with_num_ids(4)
             .with_aux_loss(true);
-        let model = cfg.init(&device);
+        let model = cfg.init_seeded(&device, 2);
         let (rgb, targets) = batch(&device);
         let out = model.forward(rgb, None);
         let l = LossConfig::new().compute(&model, &out, &targets).unwrap();
