@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! cargo xtask bench-render [--seed S] [--views N] [--reps R] [--threads 2]
-//!                          [--width 960 --height 540] [--python /work/venvs/synth/bin/python]
+//!                          [--width 960 --height 540] [--python python3]
 //!                          [--out DIR]
 //! ```
 //! Rows of the table (median and best over `views x reps` timed renders):
@@ -49,9 +49,10 @@ pub struct Args {
     pub height: u32,
     #[arg(long, default_value_t = 3)]
     pub background_plants: usize,
-    /// Python with open3d and numpy (`python3 -m venv /work/venvs/synth && pip install
-    /// open3d`); the Open3D rows are skipped when it fails.
-    #[arg(long, default_value = "/work/venvs/synth/bin/python")]
+    /// Python with open3d and numpy: a program found on PATH or a path (for example a
+    /// venv's, `python3 -m venv "$VENV" && "$VENV/bin/pip" install open3d`, then
+    /// `--python "$VENV/bin/python"`); the Open3D rows are skipped when it fails.
+    #[arg(long, default_value = "python3")]
     pub python: String,
     /// Scratch folder for the mesh, cameras and Open3D depth maps.
     #[arg(long, default_value = "target/bench-render")]

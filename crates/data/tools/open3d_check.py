@@ -1,8 +1,8 @@
 """Cross-check our PCD files with Open3D (a dev check, not a product dependency).
 
-    python3 -m venv /work/venvs/data && /work/venvs/data/bin/pip install open3d
-    cargo run --release -p motdetr-data --example pcd_interop -- write /tmp/pcdcheck
-    /work/venvs/data/bin/python crates/data/tools/open3d_check.py /tmp/pcdcheck <path-to-example-binary>
+    python3 -m venv "$VENV" && "$VENV/bin/pip" install open3d   # VENV: a folder outside the repo
+    cargo run --release -p motdetr-data --example pcd_interop -- write out/pcdcheck
+    "$VENV/bin/python" crates/data/tools/open3d_check.py out/pcdcheck <path-to-example-binary>
 
 1. Open3D reads our binary and ASCII files: same points (NaN kept), same colours.
 2. Open3D writes binary, ASCII and binary_compressed files; our reader reads them back.

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """PyTorch peer of `cargo xtask bench-model`: the same paper-size networks, random weights, CPU.
 
-    python3 -m venv /work/venvs/model && /work/venvs/model/bin/pip install torch safetensors numpy
-    /work/venvs/model/bin/python crates/model/peers/torch_forward.py [--threads 2]
+    python3 -m venv "$VENV" && "$VENV/bin/pip" install torch safetensors numpy   # VENV: outside the repo
+    "$VENV/bin/python" crates/model/peers/torch_forward.py [--threads 2]
 
 Median and fastest of `--runs` runs (5) after `--warmup` warm-ups (2). The network is tests/data/make_reference.py's, at the
 paper's sizes (ResNet34 x 2, C 128, 8 heads, FFN 2048, 6 + 6 layers, 30 queries).

@@ -1,5 +1,6 @@
 //! Renders a few views of one plant to PNGs for looking at: `cargo run --release -p
-//! motdetr-synth --example preview -- OUT_DIR [SEED] [WIDTH HEIGHT]`.
+//! motdetr-synth --example preview -- [OUT_DIR [SEED [WIDTH HEIGHT]]]` (OUT_DIR defaults to
+//! `out/synth-preview`).
 use motdetr_geometry::Intrinsics;
 use motdetr_synth::preview::{depth_to_rgb, draw_boxes, save_png};
 use motdetr_synth::*;
@@ -8,7 +9,7 @@ use std::path::PathBuf;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let out = PathBuf::from(args.get(1).cloned().unwrap_or("/tmp/synth-preview".into()));
+    let out = PathBuf::from(args.get(1).cloned().unwrap_or("out/synth-preview".into()));
     let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
     let w: u32 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(480);
     let h: u32 = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(270);

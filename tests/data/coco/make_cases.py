@@ -1,14 +1,14 @@
 """Extra COCO bbox reference cases for tests/oracle_coco.rs, computed with pycocotools.
 
 Each case folder gets gt.json, detections.json and expected.json in the layout of
-shared/oracle/detection/* (expected.json: `metrics` = the 12 summarize() numbers,
+tests/data/oracle/detection/* (expected.json: `metrics` = the 12 summarize() numbers,
 `AP_per_iou_threshold`, `AP_per_category_iou_50_95`, `coco_summarize_stdout`).
 
 Run from anywhere (the venv is outside the repo and never a product dependency):
 
-    python3 -m venv /work/venvs/coco
-    /work/venvs/coco/bin/pip install pycocotools==2.0.7 "numpy<2"
-    /work/venvs/coco/bin/python tests/data/coco/make_cases.py
+    python3 -m venv "$VENV"                 # VENV: any folder outside the repository
+    "$VENV/bin/pip" install pycocotools==2.0.7 "numpy<2"
+    "$VENV/bin/python" tests/data/coco/make_cases.py
 
 Seeded: the same script gives the same files. Scores are distinct within each
 case (no tie questions); boxes have 2 decimals.

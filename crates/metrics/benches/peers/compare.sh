@@ -2,12 +2,13 @@
 # Times our tracking evaluation against TrackEval and motrics on the same files,
 # checks that the numbers agree, and prints a table.
 #
-#   PYTHON=/work/venvs/trackeval/bin/python crates/metrics/benches/peers/compare.sh [DATA_DIR]
+#   PYTHON=$VENV/bin/python crates/metrics/benches/peers/compare.sh [DATA_DIR]
 #
-# DATA_DIR (default /tmp/motdetr-mot-bench) receives the seeded benchmark dataset
+# DATA_DIR (default target/motdetr-mot-bench) receives the seeded benchmark dataset
 # (50 sequences x 1000 frames x 40 objects, TrackEval's MOTChallenge layout) if
-# it has none yet. PYTHON must have `trackeval` and `motrics` installed
-# (`python3 -m venv /work/venvs/trackeval && /work/venvs/trackeval/bin/pip install trackeval motrics`).
+# it has none yet. PYTHON (default: python3 on PATH) must have `trackeval` and `motrics`
+# installed (`python3 -m venv "$VENV" && "$VENV/bin/pip" install trackeval motrics`, with
+# VENV any folder outside the repository).
 # REPEAT (default 3) runs of each Rust configuration; the Python peers run once
 # (TrackEval takes about a minute). Every tool reads all files, evaluates every
 # sequence and combines them inside its timed region.
@@ -15,10 +16,10 @@ set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/../../../.." && pwd)"
-data="${1:-/tmp/motdetr-mot-bench}"
 python="${PYTHON:-python3}"
 repeat="${REPEAT:-3}"
 target="${CARGO_TARGET_DIR:-$root/target}"
+data="${1:-$target/motdetr-mot-bench}"
 
 cd "$root"
 cargo build --release -q -p motdetr-metrics --example mot_bench

@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
-"""Generates the PyTorch reference files used by crates/model/tests/pytorch_parity.rs.
+"""Generates the PyTorch reference files used by crates/model/tests/reference.rs.
 
 Run (not needed for the tests, which only read the committed outputs):
 
-    python3 -m venv /work/venvs/model
-    /work/venvs/model/bin/pip install torch safetensors numpy
-    /work/venvs/model/bin/python crates/model/tests/data/make_reference.py
+    python3 -m venv "$VENV"                 # VENV: any folder outside the repository
+    "$VENV/bin/pip" install torch safetensors numpy
+    "$VENV/bin/python" crates/model/tests/data/make_reference.py
 
 It writes, next to itself:
 
@@ -18,7 +18,7 @@ It writes, next to itself:
   would write it, with the transformer keys renamed to this crate's module paths;
 * tiny_motdetr_expected.json: its logits, boxes, embeddings and ID logits.
 
-The PyTorch network is written from the facts in shared/notes/reference-implementation.md
+The PyTorch network is written from the published facts of the reference implementation
 (torchvision ResNet with frozen BN, nn.Transformer(norm_first=True), DETR sine positions
 added once to the encoder input, queries as decoder input), not from the authors' code.
 """
