@@ -230,9 +230,8 @@ mod tests {
 
     #[test]
     fn validations_sum_the_seconds_and_skip_epochs_without_validation() {
-        let dir = std::env::temp_dir().join(format!("overfit-csv-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("epochs.csv");
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("epochs.csv");
         std::fs::write(
             &p,
             "epoch,iteration,seconds,total,det,ce,l1,giou,id,val_map50,objectness\n\
@@ -263,6 +262,5 @@ mod tests {
         std::fs::write(&p, "epoch,iteration,val_map50\n").unwrap();
         let err = read_validations(&p).unwrap_err().to_string();
         assert!(err.contains("no column `seconds`"), "{err}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

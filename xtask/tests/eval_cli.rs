@@ -32,21 +32,37 @@ fn ok(out: &Output) {
     );
 }
 
-fn base() -> PathBuf {
-    std::env::temp_dir().join(format!("motdetr-eval-cli-{}", std::process::id()))
+/// A test's own scratch folder (a fresh temporary folder, removed when dropped), usable
+/// as a `Path`.
+struct Tmp(tempfile::TempDir);
+impl std::ops::Deref for Tmp {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        self.0.path()
+    }
+}
+impl AsRef<Path> for Tmp {
+    fn as_ref(&self) -> &Path {
+        self.0.path()
+    }
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = base().join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> Tmp {
+    Tmp(tempfile::Builder::new()
+        .prefix(&format!("motdetr-eval-cli-{name}-"))
+        .tempdir()
+        .unwrap())
 }
 
-/// A one-plant dataset whose plant is the test plant, 16 views of 160 x 90.
+/// A one-plant dataset whose plant is the test plant, 16 views of 160 x 90, in a fresh
+/// folder of this process under the target directory's scratch folder (shared by the tests
+/// of this binary, read only; the statics holding it are never dropped, so it stays there).
 fn generate(camera: &str) -> PathBuf {
-    let dir = base().join(format!("data-{camera}"));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = tempfile::Builder::new()
+        .prefix(&format!("motdetr-eval-cli-data-{camera}-"))
+        .tempdir_in(env!("CARGO_TARGET_TMPDIR"))
+        .unwrap()
+        .keep();
     ok(&xtask(&[
         "generate",
         "--plants",

@@ -31,11 +31,26 @@ fn ok(out: &Output) {
     );
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("motdetr-train-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A test's own scratch folder (a fresh temporary folder, removed when dropped), usable
+/// as a `Path`.
+struct Tmp(tempfile::TempDir);
+impl std::ops::Deref for Tmp {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        self.0.path()
+    }
+}
+impl AsRef<Path> for Tmp {
+    fn as_ref(&self) -> &Path {
+        self.0.path()
+    }
+}
+
+fn tmp(name: &str) -> Tmp {
+    Tmp(tempfile::Builder::new()
+        .prefix(&format!("motdetr-train-cli-{name}-"))
+        .tempdir()
+        .unwrap())
 }
 
 fn generate(dir: &Path, test_plants: &str) {

@@ -201,8 +201,8 @@ mod tests {
 
     #[test]
     fn round_trip_and_format() {
-        let dir = std::env::temp_dir().join(format!("vd-test-{}", std::process::id()));
-        let path = dir.join("detections.json");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("detections.json");
         let s = sample();
         s.write(&path).unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
@@ -216,7 +216,6 @@ mod tests {
             },
             s
         );
-        std::fs::remove_dir_all(dir).unwrap();
     }
 
     #[test]
