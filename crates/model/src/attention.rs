@@ -114,7 +114,7 @@ pub(crate) fn multi_head_attention(
 /// only SSE2's 4 lanes. No fused multiply-adds are formed, so every version computes the same
 /// floats.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
-fn softmax_in_place(row: &mut [f32]) {
+pub(crate) fn softmax_in_place(row: &mut [f32]) {
     let max = lanes(row, f32::NEG_INFINITY, f32::max);
     for x in row.iter_mut() {
         *x = exp_nonpositive(*x - max);

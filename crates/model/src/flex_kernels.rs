@@ -9,7 +9,31 @@ use burn::prelude::*;
 use burn::tensor::{DType, TensorData};
 use burn_flex::{Flex, FlexTensor};
 
-/// Whether `device` is flex without autodiff: where the kernels run.
+/// Whether the training kernels (custom autodiff operations on `Device::flex().autodiff()`)
+/// run; on by default. Off, training runs Burn's own ops and their backward passes: the
+/// reference path, kept selectable to compare the two (`cargo xtask train --flex-kernels
+/// false`, `cargo xtask bench-model`). Process-wide because a model's layers take no
+/// options at run time; tests compare the two paths by calling them directly, never by
+/// switching this.
+static TRAINING_KERNELS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns the flex training kernels on or off for the whole process (see [`TRAINING_KERNELS`]).
+pub fn set_training_kernels(enabled: bool) {
+    TRAINING_KERNELS.store(enabled, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Whether the flex training kernels are on ([`set_training_kernels`]).
+pub fn training_kernels_enabled() -> bool {
+    TRAINING_KERNELS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Whether `device` is flex with autodiff and the training kernels are on: where the
+/// training kernels run. (Device equality ignores autodiff, so both are checked.)
+pub(crate) fn is_flex_training(device: &Device) -> bool {
+    *device == Device::flex() && device.is_autodiff() && training_kernels_enabled()
+}
+
+/// Whether `device` is flex without autodiff: where the inference kernels run.
 pub(crate) fn is_flex_inference(device: &Device) -> bool {
     *device == Device::flex() && !device.is_autodiff()
 }

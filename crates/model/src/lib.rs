@@ -21,14 +21,17 @@
 //! parameter); model code is backend-agnostic.
 
 mod attention;
+mod attention_grad;
 pub mod backbone;
 pub mod backend;
 pub mod checkpoint;
 pub mod config;
 pub mod data_parallel;
+mod dropout;
 pub mod error;
 pub mod fit;
 mod flex_kernels;
+pub use flex_kernels::{set_training_kernels, training_kernels_enabled};
 pub mod frozen_bn;
 pub mod heads;
 pub mod import;

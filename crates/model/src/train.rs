@@ -121,6 +121,26 @@ impl Batch {
     }
 }
 
+/// Wall seconds of the phases of one [`Trainer::step_timed`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepPhases {
+    /// The network's forward pass.
+    pub forward: f64,
+    /// The loss, Hungarian matching included.
+    pub loss: f64,
+    /// `backward()`: every gradient.
+    pub backward: f64,
+    /// Gradient bookkeeping and the AdamW updates.
+    pub optimizer: f64,
+}
+
+impl StepPhases {
+    /// The whole step.
+    pub fn total(&self) -> f64 {
+        self.forward + self.loss + self.backward + self.optimizer
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct TrainState {
     iteration: usize,
@@ -214,9 +234,25 @@ impl Trainer {
 
     /// Forward, loss, backward and one AdamW update; returns the loss before the update.
     pub fn step(&mut self, batch: &Batch) -> Result<LossParts, ModelError> {
+        self.step_timed(batch).map(|(parts, _)| parts)
+    }
+
+    /// [`Trainer::step`], also returning the wall time of each phase (the profile of
+    /// `cargo xtask bench-model`). On a CPU backend every op runs when it is called, so each
+    /// phase's time is its own; a GPU backend may queue work into later phases.
+    pub fn step_timed(&mut self, batch: &Batch) -> Result<(LossParts, StepPhases), ModelError> {
+        let mut phases = StepPhases::default();
+        let lap = |from: &mut std::time::Instant| {
+            let s = from.elapsed().as_secs_f64();
+            *from = std::time::Instant::now();
+            s
+        };
+        let mut t = std::time::Instant::now();
         batch.check(self.model.is_3d())?;
         let out = self.model.forward(batch.rgb.clone(), batch.xyz.clone());
+        phases.forward = lap(&mut t);
         let loss = self.train.loss.compute(&self.model, &out, &batch.targets)?;
+        phases.loss = lap(&mut t);
         if !loss.parts.total.is_finite() {
             return Err(ModelError::NonFinite {
                 what: "training loss",
@@ -225,11 +261,13 @@ impl Trainer {
             });
         }
         let mut grads = loss.total.backward();
+        phases.backward = lap(&mut t);
         let backbone_ids: Vec<_> = self.model.backbones().flat_map(list_param_ids).collect();
         let backbone = GradientsParams::from_params(&mut grads, &self.model, &backbone_ids);
         let rest = GradientsParams::from_grads(grads, &self.model);
         self.apply_gradients(backbone, rest);
-        Ok(loss.parts)
+        phases.optimizer = lap(&mut t);
+        Ok((loss.parts, phases))
     }
 
     /// Writes a resumable checkpoint folder (see the module docs).

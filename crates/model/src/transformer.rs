@@ -40,7 +40,10 @@ use burn::prelude::*;
 use burn::tensor::module::attention;
 use burn::tensor::ops::AttentionModuleOptions;
 
-use crate::flex_kernels::is_flex_f32;
+use burn::nn::transformer::PositionWiseFeedForward;
+
+use crate::dropout::dropout;
+use crate::flex_kernels::{is_flex_f32, is_flex_training};
 
 /// Transformer hyper-parameters.
 #[derive(Config, Debug)]
@@ -137,7 +140,7 @@ impl Transformer {
     pub fn encode(&self, tokens: Tensor<3>, pos: Tensor<2>) -> Tensor<3> {
         let [b, s, d] = tokens.dims();
         let pos = pos.unsqueeze_dim::<3>(0).expand([b, s, d]);
-        if self.positions_every_layer || !tokens.device().is_autodiff() {
+        if self.positions_every_layer || own_layers(&tokens.device()) {
             let (mut x, layer_pos) = if self.positions_every_layer {
                 (tokens, Some(pos))
             } else {
@@ -200,7 +203,7 @@ impl Transformer {
         pos: Option<Tensor<3>>,
     ) -> Tensor<3> {
         let layer = &self.decoder[i];
-        if self.positions_every_layer || !memory.device().is_autodiff() {
+        if self.positions_every_layer || own_layers(&memory.device()) {
             decoder_layer(&layer.layers[0], x, memory, query_pos, pos)
         } else {
             layer.forward(TransformerDecoderInput::new(x, memory))
@@ -208,12 +211,34 @@ impl Transformer {
     }
 }
 
-/// Multi-head attention `[B, Sq, d]`, `[B, Sk, d]`, `[B, Sk, d]` -> `[B, Sq, d]`: Burn's
-/// `MultiHeadAttention` under autodiff (dropout on the weights while training), otherwise the
-/// same projections around one fused attention: this crate's on flex (`crate::attention`),
+/// Whether the default placement runs this module's own layer functions: without autodiff
+/// (their attention is one fused kernel) and when training on flex with the training kernels
+/// (attention and dropout are [`crate::attention_grad`] and [`crate::dropout`]); elsewhere
+/// under autodiff, Burn's layers.
+fn own_layers(device: &Device) -> bool {
+    !device.is_autodiff() || is_flex_training(device)
+}
+
+/// Multi-head attention `[B, Sq, d]`, `[B, Sk, d]`, `[B, Sk, d]` -> `[B, Sq, d]`: the
+/// projections around one fused attention. Training on flex (with the training kernels):
+/// [`crate::attention_grad`], dropout on the weights included; under autodiff elsewhere:
+/// Burn's `MultiHeadAttention`; otherwise this crate's kernel on flex (`crate::attention`),
 /// Burn's `attention` op elsewhere (no masks here; scale `1 / sqrt(d_k)`, as the module's).
 fn attend(mha: &MultiHeadAttention, q: Tensor<3>, k: Tensor<3>, v: Tensor<3>) -> Tensor<3> {
-    if q.device().is_autodiff() || mha.quiet_softmax {
+    let device = q.device();
+    if is_flex_training(&device) && !mha.quiet_softmax {
+        let (pq, pk, pv) = (
+            mha.query.forward(q.clone()),
+            mha.key.forward(k.clone()),
+            mha.value.forward(v.clone()),
+        );
+        let p = crate::dropout::active_probability(&mha.dropout, &device);
+        if let Some(context) = crate::attention_grad::multi_head_attention(&pq, &pk, &pv, mha.n_heads, p)
+        {
+            return mha.output.forward(context);
+        }
+    }
+    if device.is_autodiff() || mha.quiet_softmax {
         return mha.forward(MhaInput::new(q, k, v)).context;
     }
     let [b, sq, d] = q.dims();
@@ -256,9 +281,16 @@ fn encoder_layer(
         None => r.clone(),
     };
     let attn = attend(&layer.mha, qk.clone(), qk, r);
-    let x = x + layer.dropout.forward(attn);
+    let x = x + dropout(&layer.dropout, attn);
     let r = layer.norm_1.forward(x.clone());
-    x + layer.dropout.forward(layer.pwff.forward(r))
+    x + dropout(&layer.dropout, feed_forward(&layer.pwff, r))
+}
+
+/// Burn's `PositionWiseFeedForward::forward` (linear, activation, dropout, linear) with this
+/// crate's [`dropout`].
+fn feed_forward(pwff: &PositionWiseFeedForward, x: Tensor<3>) -> Tensor<3> {
+    let x = pwff.activation.forward(pwff.linear_inner.forward(x));
+    pwff.linear_outer.forward(dropout(&pwff.dropout, x))
 }
 
 /// A pre-norm decoder layer: `[B, N, d]` target, `[B, S, d]` memory, and, in DETR's
@@ -278,7 +310,7 @@ fn decoder_layer(
     let r = layer.norm_3.forward(tgt.clone());
     let qk = with(r.clone(), &query_pos);
     let attn = attend(&layer.self_attn, qk.clone(), qk, r);
-    let tgt = tgt + layer.dropout.forward(attn);
+    let tgt = tgt + dropout(&layer.dropout, attn);
     let r = layer.norm_1.forward(tgt.clone());
     let attn = attend(
         &layer.cross_attn,
@@ -286,9 +318,9 @@ fn decoder_layer(
         with(memory.clone(), &pos),
         memory,
     );
-    let tgt = tgt + layer.dropout.forward(attn);
+    let tgt = tgt + dropout(&layer.dropout, attn);
     let r = layer.norm_2.forward(tgt.clone());
-    tgt + layer.dropout.forward(layer.pwff.forward(r))
+    tgt + dropout(&layer.dropout, feed_forward(&layer.pwff, r))
 }
 
 #[cfg(test)]

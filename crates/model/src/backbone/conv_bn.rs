@@ -34,7 +34,7 @@ use burn::tensor::activation::relu;
 use gemm::Parallelism;
 use rayon::prelude::*;
 
-use super::winograd;
+use super::{conv_bn_grad, winograd};
 use crate::flex_kernels::{
     SharedMut, f32_slice, flex_contiguous, flex_tensor, for_each_band, is_flex_inference,
 };
@@ -54,10 +54,16 @@ pub fn conv_bn(
     residual: Option<Tensor<4>>,
     apply_relu: bool,
 ) -> Tensor<4> {
-    match flex_geometry(conv, bn, &x, residual.as_ref()) {
-        Some(geometry) => flex_conv_bn(&geometry, conv, bn, x, residual, apply_relu),
-        None => composed(conv, bn, x, residual, apply_relu),
+    if let Some(geometry) = flex_geometry(conv, bn, &x, residual.as_ref()) {
+        return flex_conv_bn(&geometry, conv, bn, x, residual, apply_relu);
     }
+    if let Some(geometry) = conv_bn_grad::flex_autodiff_geometry(conv, bn, &x, residual.as_ref()) {
+        if let Some(y) = conv_bn_grad::conv_bn(&geometry, conv, bn, &x, residual.as_ref(), apply_relu)
+        {
+            return y;
+        }
+    }
+    composed(conv, bn, x, residual, apply_relu)
 }
 
 /// The same computation as a composition of Burn ops (any device, autodiff included).
@@ -80,30 +86,30 @@ pub fn composed(
 
 /// Shapes of one convolution (NCHW input, OIHW weight).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct ConvGeometry {
-    batch: usize,
-    c_in: usize,
-    h: usize,
-    w: usize,
-    c_out: usize,
-    kh: usize,
-    kw: usize,
-    stride: [usize; 2],
-    dilation: [usize; 2],
+pub(super) struct ConvGeometry {
+    pub batch: usize,
+    pub c_in: usize,
+    pub h: usize,
+    pub w: usize,
+    pub c_out: usize,
+    pub kh: usize,
+    pub kw: usize,
+    pub stride: [usize; 2],
+    pub dilation: [usize; 2],
     /// Top and left padding (bottom and right only enter `out_h`, `out_w`).
-    pad: [usize; 2],
-    out_h: usize,
-    out_w: usize,
+    pub pad: [usize; 2],
+    pub out_h: usize,
+    pub out_w: usize,
 }
 
 impl ConvGeometry {
     /// `C_in * kh * kw`: the GEMM's inner dimension.
-    fn patch_len(&self) -> usize {
+    pub(super) fn patch_len(&self) -> usize {
         self.c_in * self.kh * self.kw
     }
 
     /// A 1x1 stride-1 unpadded convolution is a plain matrix product with the input.
-    fn is_pointwise(&self) -> bool {
+    pub(super) fn is_pointwise(&self) -> bool {
         self.kh == 1 && self.kw == 1 && self.stride == [1, 1] && self.pad == [0, 0]
     }
 
@@ -123,16 +129,31 @@ impl ConvGeometry {
     }
 }
 
-/// The geometry when the call can take the flex path (flex without autodiff, f32 throughout,
-/// ungrouped, explicit or no padding, a residual of the output's shape); `None` otherwise.
+/// The geometry when the call can take the flex inference path (flex without autodiff);
+/// `None` otherwise.
 fn flex_geometry(
     conv: &Conv2d,
     bn: Option<&FrozenBatchNorm>,
     x: &Tensor<4>,
     residual: Option<&Tensor<4>>,
 ) -> Option<ConvGeometry> {
+    if !is_flex_inference(&x.device()) {
+        return None;
+    }
+    conv_geometry(conv, bn, x, residual)
+}
+
+/// The geometry when a hand-written convolution can compute the call on `x`'s device: f32
+/// throughout, every tensor on that device, ungrouped, explicit or no padding, a residual of
+/// the output's shape; `None` otherwise. Callers check the device kind.
+pub(super) fn conv_geometry(
+    conv: &Conv2d,
+    bn: Option<&FrozenBatchNorm>,
+    x: &Tensor<4>,
+    residual: Option<&Tensor<4>>,
+) -> Option<ConvGeometry> {
     let device = x.device();
-    if !is_flex_inference(&device) || x.dtype() != DType::F32 {
+    if x.dtype() != DType::F32 {
         return None;
     }
     let weight = conv.weight.val();
@@ -192,17 +213,19 @@ fn flex_geometry(
 }
 
 /// The per-channel affine map after the convolution: `y = (conv + bias) * scale + shift`.
-struct ChannelAffine {
-    bias: Vec<f32>,
-    scale: Vec<f32>,
-    shift: Vec<f32>,
+pub(super) struct ChannelAffine {
+    pub bias: Vec<f32>,
+    pub scale: Vec<f32>,
+    pub shift: Vec<f32>,
 }
 
 impl ChannelAffine {
     /// The conv's bias (or 0) and the frozen batch norm's `scale`, `shift` (or 1, 0), computed
     /// in the same f32 operations as [`FrozenBatchNorm::forward`].
-    fn new(conv: &Conv2d, bn: Option<&FrozenBatchNorm>, c_out: usize) -> Self {
-        let values = |t: Tensor<1>| f32_slice(&flex_contiguous(t)).to_vec();
+    /// The parameters are read without autodiff (`inner`): nothing here receives gradients
+    /// (a training caller handles the convolution's own bias, if any, itself).
+    pub(super) fn new(conv: &Conv2d, bn: Option<&FrozenBatchNorm>, c_out: usize) -> Self {
+        let values = |t: Tensor<1>| f32_slice(&flex_contiguous(t.inner())).to_vec();
         let bias = match &conv.bias {
             Some(b) => values(b.val()),
             None => vec![0.0; c_out],
@@ -253,7 +276,7 @@ fn flex_conv_bn(
 /// `iy = oy * sh + i * dh - pad_top`, `ix = ox * sw + j * dw - pad_left` (zero outside).
 /// `x`: `[B, C_in, H, W]`, `w`: `[C_out, C_in, kh, kw]`, `out`: `[B, C_out, H_out, W_out]`.
 /// Then `out = act((out + bias) * scale + shift + residual)` (`Epilogue`).
-fn convolve(
+pub(super) fn convolve(
     g: &ConvGeometry,
     x: &[f32],
     w: &[f32],
@@ -367,7 +390,7 @@ fn convolve(
 /// `dst` must be valid for writes of `(m - 1) * dst_rs + n` elements and no other thread may
 /// access those written; `lhs.len() >= m * k`; `rhs.len() >= (k - 1) * rhs_rs + n`.
 #[allow(clippy::too_many_arguments)]
-unsafe fn matmul(
+pub(super) unsafe fn matmul(
     m: usize,
     n: usize,
     k: usize,
@@ -409,7 +432,14 @@ unsafe fn matmul(
 
 /// Fills `col` (`[C_in * kh * kw, (y1 - y0) * W_out]`, row-major) with the patches of output
 /// rows `y0..y1`; row `(ci * kh + i) * kw + j` holds `x[ci, iy, ix]` for every output pixel.
-fn im2col(g: &ConvGeometry, x: &[f32], y0: usize, y1: usize, col: &mut [f32], parallel: bool) {
+pub(super) fn im2col(
+    g: &ConvGeometry,
+    x: &[f32],
+    y0: usize,
+    y1: usize,
+    col: &mut [f32],
+    parallel: bool,
+) {
     let n = (y1 - y0) * g.out_w;
     let fill_row = |(row, dst): (usize, &mut [f32])| {
         let (ci, ij) = (row / (g.kh * g.kw), row % (g.kh * g.kw));
@@ -467,12 +497,12 @@ fn im2col(g: &ConvGeometry, x: &[f32], y0: usize, y1: usize, col: &mut [f32], pa
 /// absent are exact). Applied to each piece of output right after it is computed, while it is
 /// still in cache, instead of in extra passes over the whole tensor.
 pub(super) struct Epilogue<'a> {
-    affine: &'a ChannelAffine,
+    pub affine: &'a ChannelAffine,
     /// This image's residual, `[C_out, H_out, W_out]`.
-    residual: Option<&'a [f32]>,
+    pub residual: Option<&'a [f32]>,
     /// `H_out * W_out`.
-    plane: usize,
-    relu: bool,
+    pub plane: usize,
+    pub relu: bool,
 }
 
 impl Epilogue<'_> {

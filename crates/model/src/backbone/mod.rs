@@ -2,6 +2,7 @@
 
 pub mod blocks;
 pub mod conv_bn;
+mod conv_bn_grad;
 pub mod max_pool;
 pub mod resnet;
 mod winograd;
