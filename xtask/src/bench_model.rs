@@ -114,7 +114,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     let device = backend.training_device()?;
-    let kernels = if args.flex_kernels { "kernels" } else { "burn-ops" };
+    let kernels = if args.flex_kernels {
+        "kernels"
+    } else {
+        "burn-ops"
+    };
     for case in &args.train {
         let (model, train, batch) = training_case(case, &device)?;
         let mut trainer = Trainer::new(model, train, device.clone())?;
@@ -177,7 +181,11 @@ fn training_case(
                 rgb,
                 targets: vec![target.clone(), target],
             };
-            Ok((MotDetrConfig::preset("paper-3d")?, TrainConfig::new(), batch))
+            Ok((
+                MotDetrConfig::preset("paper-3d")?,
+                TrainConfig::new(),
+                batch,
+            ))
         }
         "tiny-3d" | "tiny-2d" => {
             let mut model = MotDetrConfig::preset(case)?.with_num_ids(RECIPE_IDENTITIES);
@@ -186,7 +194,9 @@ fn training_case(
             model.token_queries = true;
             model.box_size_init = Some(0.05);
             model.aux_loss = true;
-            let mut train = TrainConfig::new().with_lr(5e-4).with_backbone_lr_factor(1.0);
+            let mut train = TrainConfig::new()
+                .with_lr(5e-4)
+                .with_backbone_lr_factor(1.0);
             train.loss.background_weight = 0.1;
             train.loss.id_within_sequence = true;
             let (h, w) = (270, 480);
@@ -227,7 +237,12 @@ fn recipe_targets(images: usize, width: f64, height: f64) -> Vec<ImageTargets> {
                 let h = (w * a).clamp(10.0, 35.0);
                 let cx = w / 2.0 + u() * (width - w);
                 let cy = h / 2.0 + u() * (height - h);
-                boxes.push(BoxCxcywh::new(cx / width, cy / height, w / width, h / height));
+                boxes.push(BoxCxcywh::new(
+                    cx / width,
+                    cy / height,
+                    w / width,
+                    h / height,
+                ));
                 ids.push(Some(lo + (k + j) % size));
             }
             ImageTargets {
@@ -253,7 +268,12 @@ mod tests {
         let b = t[0].boxes[0];
         assert_eq!(
             (b.cx, b.cy, b.w, b.h),
-            (0.7727491133627672, 0.9313729313350404, 0.039771076730627526, 0.05890200424190808)
+            (
+                0.7727491133627672,
+                0.9313729313350404,
+                0.039771076730627526,
+                0.05890200424190808
+            )
         );
         assert!(t.iter().all(|i| i.boxes.len() == 10));
     }

@@ -83,7 +83,13 @@ pub(crate) fn multi_head_attention(
     if kb != batch || kd != d || v.dims() != [batch, sk, d] || heads == 0 || d % heads != 0 {
         return None;
     }
-    let dims = Dims { batch, sq, sk, d, heads };
+    let dims = Dims {
+        batch,
+        sq,
+        sk,
+        d,
+        heads,
+    };
     let device = q.device();
     let qa = q.clone().try_into_primitive::<FlexAutodiff>().ok()?;
     let ka = k.clone().try_into_primitive::<FlexAutodiff>().ok()?;
@@ -92,7 +98,11 @@ pub(crate) fn multi_head_attention(
         stream: MaskStream::draw(&device, p),
         scale: (1.0 / (1.0 - p)) as f32,
     });
-    let (qi, ki, vi) = (contiguous(qa.primitive()), contiguous(ka.primitive()), contiguous(va.primitive()));
+    let (qi, ki, vi) = (
+        contiguous(qa.primitive()),
+        contiguous(ka.primitive()),
+        contiguous(va.primitive()),
+    );
     let (context, probs) = forward(&dims, f32s(&qi), f32s(&ki), f32s(&vi), drop);
     let out = FlexTensor::from_data(TensorData::new(context, [batch, sq, d]));
     let state = AttentionState {
@@ -147,7 +157,21 @@ fn forward(
             let vh = &v[block(d, sk, image, head)..];
             // SAFETY: `qh` / `kh` hold `sq` / `sk` rows of stride `d` with `dk` values from the
             // head's column; `p` is this pair's dense `sq x sk` block.
-            unsafe { gemm_nt(sq, sk, dk, p.as_mut_ptr(), sk, qh, dd, kh, dd, d.scale(), false) };
+            unsafe {
+                gemm_nt(
+                    sq,
+                    sk,
+                    dk,
+                    p.as_mut_ptr(),
+                    sk,
+                    qh,
+                    dd,
+                    kh,
+                    dd,
+                    d.scale(),
+                    false,
+                )
+            };
             for row in p.chunks_exact_mut(sk) {
                 softmax_in_place(row);
             }
@@ -287,7 +311,19 @@ fn backward(
             let ds: &[f32] = dp;
             unsafe {
                 // dQ_h = dS K_h / sqrt(dk): [sq, dk].
-                gemm_nn(sq, dk, sk, pq.0.add(bq), dd, ds, sk, kh, dd, d.scale(), false);
+                gemm_nn(
+                    sq,
+                    dk,
+                    sk,
+                    pq.0.add(bq),
+                    dd,
+                    ds,
+                    sk,
+                    kh,
+                    dd,
+                    d.scale(),
+                    false,
+                );
                 // dK_h = dS^T Q_h / sqrt(dk): [sk, dk].
                 gemm_tn(sk, dk, sq, pk.0.add(bk), dd, ds, sk, qh, dd, d.scale());
             }
@@ -342,9 +378,25 @@ unsafe fn gemm_nt(
 ) {
     unsafe {
         gemm::gemm(
-            m, n, k, dst, 1, dst_rs as isize, accumulate, lhs.as_ptr(), 1, lhs_rs as isize,
-            rhs.as_ptr(), rhs_rs as isize, 1, if accumulate { 1.0 } else { 0.0 }, alpha, false,
-            false, false, Parallelism::None,
+            m,
+            n,
+            k,
+            dst,
+            1,
+            dst_rs as isize,
+            accumulate,
+            lhs.as_ptr(),
+            1,
+            lhs_rs as isize,
+            rhs.as_ptr(),
+            rhs_rs as isize,
+            1,
+            if accumulate { 1.0 } else { 0.0 },
+            alpha,
+            false,
+            false,
+            false,
+            Parallelism::None,
         )
     }
 }
@@ -369,9 +421,25 @@ unsafe fn gemm_nn(
 ) {
     unsafe {
         gemm::gemm(
-            m, n, k, dst, 1, dst_rs as isize, accumulate, lhs.as_ptr(), 1, lhs_rs as isize,
-            rhs.as_ptr(), 1, rhs_rs as isize, if accumulate { 1.0 } else { 0.0 }, alpha, false,
-            false, false, Parallelism::None,
+            m,
+            n,
+            k,
+            dst,
+            1,
+            dst_rs as isize,
+            accumulate,
+            lhs.as_ptr(),
+            1,
+            lhs_rs as isize,
+            rhs.as_ptr(),
+            1,
+            rhs_rs as isize,
+            if accumulate { 1.0 } else { 0.0 },
+            alpha,
+            false,
+            false,
+            false,
+            Parallelism::None,
         )
     }
 }
@@ -396,8 +464,24 @@ unsafe fn gemm_tn(
 ) {
     unsafe {
         gemm::gemm(
-            m, n, k, dst, 1, dst_rs as isize, false, lhs.as_ptr(), lhs_rs as isize, 1,
-            rhs.as_ptr(), 1, rhs_rs as isize, 0.0, alpha, false, false, false,
+            m,
+            n,
+            k,
+            dst,
+            1,
+            dst_rs as isize,
+            false,
+            lhs.as_ptr(),
+            lhs_rs as isize,
+            1,
+            rhs.as_ptr(),
+            1,
+            rhs_rs as isize,
+            0.0,
+            alpha,
+            false,
+            false,
+            false,
             Parallelism::None,
         )
     }
@@ -435,7 +519,10 @@ mod tests {
     }
 
     fn tensor(dims: [usize; 3], seed: u64, device: &Device) -> Tensor<3> {
-        Tensor::from_data(TensorData::new(values(dims.iter().product(), seed), dims), device)
+        Tensor::from_data(
+            TensorData::new(values(dims.iter().product(), seed), dims),
+            device,
+        )
     }
 
     fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
@@ -444,7 +531,11 @@ mod tests {
 
     fn relative_diff(a: &[f32], b: &[f32]) -> f32 {
         assert_eq!(a.len(), b.len());
-        let scale = a.iter().chain(b).fold(0f32, |m, v| m.max(v.abs())).max(1e-12);
+        let scale = a
+            .iter()
+            .chain(b)
+            .fold(0f32, |m, v| m.max(v.abs()))
+            .max(1e-12);
         a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs())) / scale
     }
 
@@ -465,9 +556,11 @@ mod tests {
         if let Some((stream, p)) = drop {
             let n = b * heads * sq * sk;
             let scale = (1.0 / (1.0 - p)) as f32;
-            let mask: Vec<f32> =
-                (0..n as u64).map(|i| if stream.keep(i) { scale } else { 0.0 }).collect();
-            let mask = Tensor::<4>::from_data(TensorData::new(mask, [b, heads, sq, sk]), &w.device());
+            let mask: Vec<f32> = (0..n as u64)
+                .map(|i| if stream.keep(i) { scale } else { 0.0 })
+                .collect();
+            let mask =
+                Tensor::<4>::from_data(TensorData::new(mask, [b, heads, sq, sk]), &w.device());
             w = w * mask;
         }
         w.matmul(split(v, sk)).swap_dims(1, 2).reshape([b, sq, d])
@@ -475,7 +568,12 @@ mod tests {
 
     type Results = [Vec<f32>; 4];
 
-    fn run(dims: [usize; 4], heads: usize, drop: Option<(MaskStream, f64)>, custom: bool) -> Results {
+    fn run(
+        dims: [usize; 4],
+        heads: usize,
+        drop: Option<(MaskStream, f64)>,
+        custom: bool,
+    ) -> Results {
         let [b, sq, sk, d] = dims;
         let device = Device::flex().autodiff();
         let q = tensor([b, sq, d], 1, &device).require_grad();
@@ -483,16 +581,36 @@ mod tests {
         let v = tensor([b, sk, d], 3, &device).require_grad();
         let y = if custom {
             let [batch, sq, d] = q.dims();
-            let dims = Dims { batch, sq, sk, d, heads };
+            let dims = Dims {
+                batch,
+                sq,
+                sk,
+                d,
+                heads,
+            };
             // The op itself with a given stream, so that the reference can use the same mask.
-            let drop = drop.map(|(stream, p)| WeightDropout { stream, scale: (1.0 / (1.0 - p)) as f32 });
+            let drop = drop.map(|(stream, p)| WeightDropout {
+                stream,
+                scale: (1.0 / (1.0 - p)) as f32,
+            });
             let qa = q.clone().try_into_primitive::<FlexAutodiff>().unwrap();
             let ka = k.clone().try_into_primitive::<FlexAutodiff>().unwrap();
             let va = v.clone().try_into_primitive::<FlexAutodiff>().unwrap();
-            let (qi, ki, vi) = (contiguous(qa.primitive()), contiguous(ka.primitive()), contiguous(va.primitive()));
+            let (qi, ki, vi) = (
+                contiguous(qa.primitive()),
+                contiguous(ka.primitive()),
+                contiguous(va.primitive()),
+            );
             let (context, probs) = forward(&dims, f32s(&qi), f32s(&ki), f32s(&vi), drop);
             let out = FlexTensor::from_data(TensorData::new(context, [batch, sq, d]));
-            let state = AttentionState { dims, q: qi, k: ki, v: vi, probs: Arc::new(probs), dropout: drop };
+            let state = AttentionState {
+                dims,
+                q: qi,
+                k: ki,
+                v: vi,
+                probs: Arc::new(probs),
+                dropout: drop,
+            };
             let output = match AttentionBackward
                 .prepare::<NoCheckpointing>([qa.node(), ka.node(), va.node()])
                 .compute_bound()
@@ -528,12 +646,25 @@ mod tests {
             ([3, 17, 17, 6], 1),
         ];
         for (dims, heads) in cases {
-            for drop in [None, Some((MaskStream::new(0xfeed, 0.1), 0.1)), Some((MaskStream::new(3, 0.5), 0.5))] {
+            for drop in [
+                None,
+                Some((MaskStream::new(0xfeed, 0.1), 0.1)),
+                Some((MaskStream::new(3, 0.5), 0.5)),
+            ] {
                 let fast = run(dims, heads, drop, true);
                 let slow = run(dims, heads, drop, false);
-                for (what, a, b) in ["context", "dq", "dk", "dv"].iter().zip(&fast).zip(&slow).map(|((w, a), b)| (w, a, b)) {
+                for (what, a, b) in ["context", "dq", "dk", "dv"]
+                    .iter()
+                    .zip(&fast)
+                    .zip(&slow)
+                    .map(|((w, a), b)| (w, a, b))
+                {
                     let diff = relative_diff(a, b);
-                    assert!(diff <= 1e-4, "{dims:?} heads {heads} dropout {:?}: {what} differs by {diff:e}", drop.map(|d| d.1));
+                    assert!(
+                        diff <= 1e-4,
+                        "{dims:?} heads {heads} dropout {:?}: {what} differs by {diff:e}",
+                        drop.map(|d| d.1)
+                    );
                 }
             }
         }
@@ -542,7 +673,10 @@ mod tests {
     #[test]
     fn gradients_are_deterministic() {
         let drop = Some((MaskStream::new(7, 0.1), 0.1));
-        assert_eq!(run([4, 30, 60, 16], 4, drop, true), run([4, 30, 60, 16], 4, drop, true));
+        assert_eq!(
+            run([4, 30, 60, 16], 4, drop, true),
+            run([4, 30, 60, 16], 4, drop, true)
+        );
     }
 
     #[test]

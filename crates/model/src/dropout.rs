@@ -98,7 +98,14 @@ fn apply_mask(seed: u64, threshold: u32, first: u64, values: &mut [f32], scale: 
         let to_boundary = ((index | 0xFFFF_FFFF) - index + 1) as usize;
         let end = (start + to_boundary).min(values.len());
         let key = block_key(seed, index >> 32);
-        apply_mask_block(key, seed, threshold, index as u32, &mut values[start..end], scale);
+        apply_mask_block(
+            key,
+            seed,
+            threshold,
+            index as u32,
+            &mut values[start..end],
+            scale,
+        );
         start = end;
     }
 }
@@ -172,7 +179,10 @@ mod tests {
         }
         let (a, b) = (MaskStream::new(1, 0.5), MaskStream::new(2, 0.5));
         let same = (0..10_000u64).filter(|&i| a.keep(i) == b.keep(i)).count();
-        assert!((4_500..5_500).contains(&same), "seeds 1 and 2 agree on {same} of 10000");
+        assert!(
+            (4_500..5_500).contains(&same),
+            "seeds 1 and 2 agree on {same} of 10000"
+        );
     }
 
     /// A slice across a 2^32 boundary of the index gets the element-wise mask.
@@ -205,10 +215,19 @@ mod tests {
         let y = dropout(&layer, x.clone());
         let values = y.clone().into_data().try_to_vec::<f32>().unwrap();
         let kept = values.iter().filter(|v| **v != 0.0).count();
-        assert!(values.iter().all(|v| *v == 0.0 || (*v - 4.0 / 3.0).abs() < 1e-6));
+        assert!(
+            values
+                .iter()
+                .all(|v| *v == 0.0 || (*v - 4.0 / 3.0).abs() < 1e-6)
+        );
         assert!((2_100..2_700).contains(&kept), "kept {kept} of 3200");
         let grads = y.sum().backward();
-        let g = x.grad(&grads).unwrap().into_data().try_to_vec::<f32>().unwrap();
+        let g = x
+            .grad(&grads)
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         assert_eq!(g, values, "the gradient of sum(x * mask) is the mask");
     }
 

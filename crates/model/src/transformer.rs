@@ -233,7 +233,8 @@ fn attend(mha: &MultiHeadAttention, q: Tensor<3>, k: Tensor<3>, v: Tensor<3>) ->
             mha.value.forward(v.clone()),
         );
         let p = crate::dropout::active_probability(&mha.dropout, &device);
-        if let Some(context) = crate::attention_grad::multi_head_attention(&pq, &pk, &pv, mha.n_heads, p)
+        if let Some(context) =
+            crate::attention_grad::multi_head_attention(&pq, &pk, &pv, mha.n_heads, p)
         {
             return mha.output.forward(context);
         }

@@ -58,7 +58,8 @@ pub fn conv_bn(
         return flex_conv_bn(&geometry, conv, bn, x, residual, apply_relu);
     }
     if let Some(geometry) = conv_bn_grad::flex_autodiff_geometry(conv, bn, &x, residual.as_ref()) {
-        if let Some(y) = conv_bn_grad::conv_bn(&geometry, conv, bn, &x, residual.as_ref(), apply_relu)
+        if let Some(y) =
+            conv_bn_grad::conv_bn(&geometry, conv, bn, &x, residual.as_ref(), apply_relu)
         {
             return y;
         }
@@ -432,6 +433,12 @@ pub(super) unsafe fn matmul(
 
 /// Fills `col` (`[C_in * kh * kw, (y1 - y0) * W_out]`, row-major) with the patches of output
 /// rows `y0..y1`; row `(ci * kh + i) * kw + j` holds `x[ci, iy, ix]` for every output pixel.
+///
+/// The `kw` rows of one `(ci, i)` are filled together, input row by input row: for stride 1
+/// each is a copy of a slice of the input row; for stride 2 the input row is first split into
+/// its even and odd columns, and each of the `kw` rows is a copy of a slice of one of them
+/// (a strided gather per element measured about 13 % of a tiny training step, in the stem's
+/// 7x7 / 2 convolution).
 pub(super) fn im2col(
     g: &ConvGeometry,
     x: &[f32],
@@ -441,13 +448,10 @@ pub(super) fn im2col(
     parallel: bool,
 ) {
     let n = (y1 - y0) * g.out_w;
-    let fill_row = |(row, dst): (usize, &mut [f32])| {
-        let (ci, ij) = (row / (g.kh * g.kw), row % (g.kh * g.kw));
-        let (i, j) = (ij / g.kw, ij % g.kw);
-        let plane = &x[ci * g.h * g.w..][..g.h * g.w];
-        let [sh, sw] = g.stride;
-        // Input column of output column `ox`: `ox * sw + j * dw - pad_left`; the output
-        // columns whose input column lies inside the image are `ox_lo..ox_hi`.
+    let [sh, sw] = g.stride;
+    // Output columns `ox_lo..ox_hi` of tap column `j` read input columns inside the image,
+    // from input column `first` on.
+    let tap_columns = |j: usize| {
         let dx = (j * g.dilation[1]) as isize - g.pad[1] as isize;
         let ox_lo = if dx >= 0 {
             0
@@ -462,33 +466,59 @@ pub(super) fn im2col(
         .div_ceil(sw)
         .min(g.out_w);
         let ox_lo = ox_lo.min(ox_hi);
+        let first = (ox_lo as isize * sw as isize + dx).max(0) as usize;
+        (ox_lo, ox_hi, first)
+    };
+    let fill_rows = |(ci_i, dst): (usize, &mut [f32])| {
+        let (ci, i) = (ci_i / g.kh, ci_i % g.kh);
+        let plane = &x[ci * g.h * g.w..][..g.h * g.w];
+        let mut halves = Vec::new();
         for (r, oy) in (y0..y1).enumerate() {
-            let dst = &mut dst[r * g.out_w..][..g.out_w];
             let iy = (oy * sh + i * g.dilation[0]) as isize - g.pad[0] as isize;
             if iy < 0 || iy >= g.h as isize {
-                dst.fill(0.0);
+                for j in 0..g.kw {
+                    dst[j * n + r * g.out_w..][..g.out_w].fill(0.0);
+                }
                 continue;
             }
             let src = &plane[iy as usize * g.w..][..g.w];
-            dst[..ox_lo].fill(0.0);
-            dst[ox_hi..].fill(0.0);
-            let first = (ox_lo as isize * sw as isize + dx) as usize;
-            if sw == 1 {
-                dst[ox_lo..ox_hi].copy_from_slice(&src[first..first + (ox_hi - ox_lo)]);
-            } else {
-                for (d, s) in dst[ox_lo..ox_hi]
-                    .iter_mut()
-                    .zip(src[first..].iter().step_by(sw))
-                {
-                    *d = *s;
+            if sw == 2 {
+                // `halves` = the even columns, then the odd ones.
+                halves.clear();
+                halves.extend(src.iter().step_by(2));
+                halves.extend(src.iter().skip(1).step_by(2));
+            }
+            for j in 0..g.kw {
+                let (ox_lo, ox_hi, first) = tap_columns(j);
+                let row = &mut dst[j * n + r * g.out_w..][..g.out_w];
+                row[..ox_lo].fill(0.0);
+                row[ox_hi..].fill(0.0);
+                let len = ox_hi - ox_lo;
+                match sw {
+                    1 => row[ox_lo..ox_hi].copy_from_slice(&src[first..first + len]),
+                    2 => {
+                        // Input column `first + 2 k` is entry `first / 2 + k` of its parity.
+                        let base = if first % 2 == 0 { 0 } else { g.w.div_ceil(2) };
+                        let from = base + first / 2;
+                        row[ox_lo..ox_hi].copy_from_slice(&halves[from..from + len]);
+                    }
+                    _ => {
+                        for (d, s) in row[ox_lo..ox_hi]
+                            .iter_mut()
+                            .zip(src[first..].iter().step_by(sw))
+                        {
+                            *d = *s;
+                        }
+                    }
                 }
             }
         }
     };
+    let rows = g.kw * n;
     if parallel {
-        col.par_chunks_mut(n).enumerate().for_each(fill_row);
+        col.par_chunks_mut(rows).enumerate().for_each(fill_rows);
     } else {
-        col.chunks_mut(n).enumerate().for_each(fill_row);
+        col.chunks_mut(rows).enumerate().for_each(fill_rows);
     }
 }
 

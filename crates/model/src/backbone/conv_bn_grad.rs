@@ -84,7 +84,11 @@ pub(super) fn conv_bn(
     relu: bool,
 ) -> Option<Tensor<4>> {
     let x = x.clone().try_into_primitive::<FlexAutodiff>().ok()?;
-    let w = conv.weight.val().try_into_primitive::<FlexAutodiff>().ok()?;
+    let w = conv
+        .weight
+        .val()
+        .try_into_primitive::<FlexAutodiff>()
+        .ok()?;
     let residual = match residual {
         Some(r) => Some(r.clone().try_into_primitive::<FlexAutodiff>().ok()?),
         None => None,
@@ -162,7 +166,13 @@ impl Backward<Flex, 2> for ConvBnBackward {
         let grad = grads.consume::<Flex>(&ops.node);
         let g_pre = relu_grad(&ops.state, grad);
         let g_conv = scale_by_channel(&ops.state, g_pre);
-        register_conv_grads(&ops.state, &g_conv, node_x.map(|n| n.id), node_w.map(|n| n.id), grads);
+        register_conv_grads(
+            &ops.state,
+            &g_conv,
+            node_x.map(|n| n.id),
+            node_w.map(|n| n.id),
+            grads,
+        );
     }
 }
 
@@ -178,7 +188,13 @@ impl Backward<Flex, 3> for ConvBnResidualBackward {
             let shape = out_shape(&ops.state.g);
             grads.register::<Flex>(node.id, to_tensor(g_pre, shape));
         }
-        register_conv_grads(&ops.state, &g_conv, node_x.map(|n| n.id), node_w.map(|n| n.id), grads);
+        register_conv_grads(
+            &ops.state,
+            &g_conv,
+            node_x.map(|n| n.id),
+            node_w.map(|n| n.id),
+            grads,
+        );
     }
 }
 
@@ -378,10 +394,18 @@ fn col2im_channel(g: &ConvGeometry, rows: &[f32], y0: usize, y1: usize, dst: &mu
             // Output column `ox` adds to input column `ox * sw + dx`; the columns landing
             // inside the image are `ox_lo..ox_hi` (as in `im2col`).
             let dx = (j * g.dilation[1]) as isize - g.pad[1] as isize;
-            let ox_lo = if dx >= 0 { 0 } else { (-dx as usize).div_ceil(sw) };
-            let ox_hi = if g.w as isize - dx <= 0 { 0 } else { (g.w as isize - dx) as usize }
-                .div_ceil(sw)
-                .min(g.out_w);
+            let ox_lo = if dx >= 0 {
+                0
+            } else {
+                (-dx as usize).div_ceil(sw)
+            };
+            let ox_hi = if g.w as isize - dx <= 0 {
+                0
+            } else {
+                (g.w as isize - dx) as usize
+            }
+            .div_ceil(sw)
+            .min(g.out_w);
             if ox_lo >= ox_hi {
                 continue;
             }
@@ -426,24 +450,28 @@ fn shifted_weight_grad(g: &ConvGeometry, x: &[f32], g_conv: &[f32]) -> Vec<f32> 
     let taps = g.kh * g.kw;
     // Padded copies of every image's input and output gradient.
     let mut xp = vec![0.0f32; g.batch * g.c_in * plane_p];
-    xp.par_chunks_mut(plane_p).enumerate().for_each(|(bc, dst)| {
-        let src = &x[bc * g.h * g.w..][..g.h * g.w];
-        for y in 0..g.h {
-            let yp = y + g.pad[0];
-            if yp >= hp {
-                break;
+    xp.par_chunks_mut(plane_p)
+        .enumerate()
+        .for_each(|(bc, dst)| {
+            let src = &x[bc * g.h * g.w..][..g.h * g.w];
+            for y in 0..g.h {
+                let yp = y + g.pad[0];
+                if yp >= hp {
+                    break;
+                }
+                let cols = g.w.min(wp.saturating_sub(g.pad[1]));
+                dst[yp * wp + g.pad[1]..][..cols].copy_from_slice(&src[y * g.w..][..cols]);
             }
-            let cols = g.w.min(wp.saturating_sub(g.pad[1]));
-            dst[yp * wp + g.pad[1]..][..cols].copy_from_slice(&src[y * g.w..][..cols]);
-        }
-    });
+        });
     let mut gp = vec![0.0f32; g.batch * g.c_out * len];
-    gp.par_chunks_mut(len.max(1)).enumerate().for_each(|(bc, dst)| {
-        let src = &g_conv[bc * pixels..][..pixels];
-        for y in 0..g.out_h {
-            dst[y * wp..][..g.out_w].copy_from_slice(&src[y * g.out_w..][..g.out_w]);
-        }
-    });
+    gp.par_chunks_mut(len.max(1))
+        .enumerate()
+        .for_each(|(bc, dst)| {
+            let src = &g_conv[bc * pixels..][..pixels];
+            for y in 0..g.out_h {
+                dst[y * wp..][..g.out_w].copy_from_slice(&src[y * g.out_w..][..g.out_w]);
+            }
+        });
     let mut gw = vec![0.0f32; g.c_out * g.c_in * taps];
     let dst = SharedMut(gw.as_mut_ptr());
     let threads = rayon::current_num_threads();
@@ -484,7 +512,9 @@ fn shifted_weight_grad(g: &ConvGeometry, x: &[f32], g_conv: &[f32]) -> Vec<f32> 
         }
     };
     if threads > 1 && taps >= threads {
-        (0..taps).into_par_iter().for_each(|t| tap(t, Parallelism::None));
+        (0..taps)
+            .into_par_iter()
+            .for_each(|t| tap(t, Parallelism::None));
     } else {
         let parallelism = if threads > 1 {
             Parallelism::Rayon(threads)
@@ -657,17 +687,81 @@ mod tests {
     /// for several bands (parallel weight-gradient chunks).
     fn cases() -> Vec<Case> {
         vec![
-            Case { c_in: 3, c_out: 5, k: 7, stride: 2, pad: 3, h: 23, w: 19, ..BASE },
+            Case {
+                c_in: 3,
+                c_out: 5,
+                k: 7,
+                stride: 2,
+                pad: 3,
+                h: 23,
+                w: 19,
+                ..BASE
+            },
             BASE,
-            Case { batch: 5, h: 8, w: 5, ..BASE },
-            Case { stride: 2, h: 12, w: 9, ..BASE },
-            Case { stride: 2, batch: 5, h: 7, w: 7, ..BASE },
-            Case { k: 1, pad: 0, ..BASE },
-            Case { k: 1, pad: 0, stride: 2, batch: 5, h: 11, w: 6, ..BASE },
-            Case { dilation: 2, pad: 2, h: 10, w: 11, ..BASE },
-            Case { dilation: 2, pad: 2, batch: 5, h: 5, w: 6, ..BASE },
-            Case { c_in: 6, c_out: 7, h: 70, w: 37, batch: 2, ..BASE },
-            Case { c_in: 6, c_out: 7, h: 61, w: 40, stride: 2, ..BASE },
+            Case {
+                batch: 5,
+                h: 8,
+                w: 5,
+                ..BASE
+            },
+            Case {
+                stride: 2,
+                h: 12,
+                w: 9,
+                ..BASE
+            },
+            Case {
+                stride: 2,
+                batch: 5,
+                h: 7,
+                w: 7,
+                ..BASE
+            },
+            Case {
+                k: 1,
+                pad: 0,
+                ..BASE
+            },
+            Case {
+                k: 1,
+                pad: 0,
+                stride: 2,
+                batch: 5,
+                h: 11,
+                w: 6,
+                ..BASE
+            },
+            Case {
+                dilation: 2,
+                pad: 2,
+                h: 10,
+                w: 11,
+                ..BASE
+            },
+            Case {
+                dilation: 2,
+                pad: 2,
+                batch: 5,
+                h: 5,
+                w: 6,
+                ..BASE
+            },
+            Case {
+                c_in: 6,
+                c_out: 7,
+                h: 70,
+                w: 37,
+                batch: 2,
+                ..BASE
+            },
+            Case {
+                c_in: 6,
+                c_out: 7,
+                h: 61,
+                w: 40,
+                stride: 2,
+                ..BASE
+            },
         ]
     }
 
@@ -697,7 +791,11 @@ mod tests {
     /// Largest difference relative to the larger of the two tensors' largest magnitude.
     fn relative_diff(a: &[f32], b: &[f32]) -> f32 {
         assert_eq!(a.len(), b.len());
-        let scale = a.iter().chain(b).fold(0f32, |m, v| m.max(v.abs())).max(1e-12);
+        let scale = a
+            .iter()
+            .chain(b)
+            .fold(0f32, |m, v| m.max(v.abs()))
+            .max(1e-12);
         let diff = a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
         diff / scale
     }
@@ -754,7 +852,14 @@ mod tests {
     /// The same call twice gives bit-identical gradients (fixed partial sums).
     #[test]
     fn gradients_are_deterministic() {
-        let case = Case { c_in: 6, c_out: 7, h: 70, w: 37, batch: 3, ..BASE };
+        let case = Case {
+            c_in: 6,
+            c_out: 7,
+            h: 70,
+            w: 37,
+            batch: 3,
+            ..BASE
+        };
         let first = run(case, true, true, true);
         let again = run(case, true, true, true);
         assert_eq!(first, again);
@@ -765,7 +870,16 @@ mod tests {
     #[test]
     fn frozen_input_gets_no_gradient() {
         let device = Device::flex().autodiff();
-        let case = Case { c_in: 3, c_out: 5, k: 7, stride: 2, pad: 3, h: 16, w: 13, ..BASE };
+        let case = Case {
+            c_in: 3,
+            c_out: 5,
+            k: 7,
+            stride: 2,
+            pad: 3,
+            h: 16,
+            w: 13,
+            ..BASE
+        };
         let (conv, bn) = layers(case, &device);
         let x = tensor([1, 3, 16, 13], 7, &device);
         let g = flex_autodiff_geometry(&conv, Some(&bn), &x, None).unwrap();

@@ -4,15 +4,27 @@
 //! (its `max_pool2d` goes through the with-indices kernel): about 10 % of a paper-2d forward at
 //! 960 x 540 (`perf`). This path computes the same maxima row by row: the vertical maximum of
 //! three input rows element-wise, then the horizontal maximum of three with stride 2 from the
-//! row's even and odd columns, loops the compiler vectorises. Everywhere else (autodiff, other
-//! backends, other pooling shapes) it is Burn's `MaxPool2d`.
+//! row's even and odd columns, loops the compiler vectorises. Training on flex (with the
+//! training kernels) runs the same forward as a custom autodiff operation whose backward
+//! sends each output's gradient to its window's maximum, chosen as burn-flex chooses it (the
+//! first maximum in row-major window order, a NaN over any number), so gradients equal
+//! Burn's also where a ReLU left ties at zero. Everywhere else (other backends, other
+//! pooling shapes, kernels off) it is Burn's `MaxPool2d`.
 
 use burn::nn::PaddingConfig2d;
 use burn::nn::pool::MaxPool2d;
 use burn::prelude::*;
 use rayon::prelude::*;
 
-use crate::flex_kernels::{f32_slice, flex_contiguous, flex_tensor, is_flex_f32};
+use burn::tensor::DType;
+
+use crate::flex_kernels::{f32_slice, flex_contiguous, flex_tensor, is_flex_f32, is_flex_training};
+
+/// Output size of the stem pooling (3x3, stride 2, padding 1): PyTorch / Burn's
+/// `floor((n + 2 - 3) / 2) + 1`.
+fn pooled(n: usize) -> usize {
+    (n - 1) / 2 + 1
+}
 
 /// `pool.forward(x)`, `[B, C, H, W]` -> `[B, C, H_out, W_out]`.
 pub fn max_pool(pool: &MaxPool2d, x: Tensor<4>) -> Tensor<4> {
@@ -22,11 +34,15 @@ pub fn max_pool(pool: &MaxPool2d, x: Tensor<4>) -> Tensor<4> {
         && !pool.ceil_mode
         && pool.padding == PaddingConfig2d::Explicit(1, 1, 1, 1);
     let [b, c, h, w] = x.dims();
+    if stem_shape && h > 0 && w > 0 && is_flex_training(&x.device()) && x.dtype() == DType::F32 {
+        if let Some(y) = training::max_pool(&x) {
+            return y;
+        }
+    }
     if !stem_shape || !is_flex_f32(&x) || h == 0 || w == 0 {
         return pool.forward(x);
     }
-    // PyTorch / Burn: floor((n + 2 - 3) / 2) + 1.
-    let (out_h, out_w) = ((h - 1) / 2 + 1, (w - 1) / 2 + 1);
+    let (out_h, out_w) = (pooled(h), pooled(w));
     let x = flex_contiguous(x);
     let x = f32_slice(&x);
     let mut out = vec![0.0f32; b * c * out_h * out_w];
@@ -65,6 +81,112 @@ fn pool_plane(plane: &[f32], h: usize, w: usize, out: &mut [f32], out_w: usize) 
         // Output column ox covers padded columns 2 ox .. 2 ox + 2.
         for (((d, a), b), c) in out_row.iter_mut().zip(&even).zip(&odd).zip(&even[1..]) {
             *d = max_nan(max_nan(*a, *b), *c);
+        }
+    }
+}
+
+/// The stem pooling as a custom autodiff operation on flex.
+mod training {
+    use burn::tensor::TensorData;
+    use burn_autodiff::Autodiff;
+    use burn_autodiff::checkpoint::base::Checkpointer;
+    use burn_autodiff::checkpoint::strategy::NoCheckpointing;
+    use burn_autodiff::grads::Gradients;
+    use burn_autodiff::ops::{Backward, Ops, OpsKind};
+    use burn_flex::{Flex, FlexTensor};
+
+    use super::*;
+
+    type FlexAutodiff = Autodiff<Flex, NoCheckpointing>;
+
+    /// `[B, C, H, W]` (flex autodiff f32) -> `[B, C, H_out, W_out]`, or `None` for another
+    /// kind of tensor.
+    pub(super) fn max_pool(x: &Tensor<4>) -> Option<Tensor<4>> {
+        let [b, c, h, w] = x.dims();
+        let xa = x.clone().try_into_primitive::<FlexAutodiff>().ok()?;
+        let input = {
+            let p = xa.primitive();
+            if p.as_slice::<f32>().is_some() {
+                p.clone()
+            } else {
+                p.to_contiguous()
+            }
+        };
+        let (out_h, out_w) = (pooled(h), pooled(w));
+        let values = input.as_slice::<f32>()?;
+        let mut out = vec![0.0f32; b * c * out_h * out_w];
+        out.par_chunks_mut(out_h * out_w)
+            .zip(values.par_chunks(h * w))
+            .for_each(|(o, plane)| pool_plane(plane, h, w, o, out_w));
+        let out = FlexTensor::from_data(TensorData::new(out, [b, c, out_h, out_w]));
+        let output = match MaxPoolBackward
+            .prepare::<NoCheckpointing>([xa.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish((input, [b, c, h, w]), out),
+            OpsKind::UnTracked(prep) => prep.finish(out),
+        };
+        Some(Tensor::from_primitive::<FlexAutodiff>(output))
+    }
+
+    #[derive(Debug)]
+    struct MaxPoolBackward;
+
+    impl Backward<Flex, 1> for MaxPoolBackward {
+        /// The input (contiguous) and its shape.
+        type State = (FlexTensor, [usize; 4]);
+
+        fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+            let [node] = ops.parents;
+            let grad = grads.consume::<Flex>(&ops.node);
+            let Some(node) = node else { return };
+            let (input, [b, c, h, w]) = ops.state;
+            let grad = if grad.as_slice::<f32>().is_some() {
+                grad
+            } else {
+                grad.to_contiguous()
+            };
+            let (g, x) = (f32s(&grad), f32s(&input));
+            let (out_h, out_w) = (pooled(h), pooled(w));
+            let mut gx = vec![0.0f32; b * c * h * w];
+            gx.par_chunks_mut(h * w)
+                .zip(x.par_chunks(h * w))
+                .zip(g.par_chunks(out_h * out_w))
+                .for_each(|((gx, x), g)| route_plane(x, g, h, w, out_w, gx));
+            grads.register::<Flex>(
+                node.id,
+                FlexTensor::from_data(TensorData::new(gx, [b, c, h, w])),
+            );
+        }
+    }
+
+    fn f32s(t: &FlexTensor) -> &[f32] {
+        t.as_slice::<f32>()
+            .expect("max pool: contiguous f32 tensors")
+    }
+
+    /// Adds each output gradient of one plane to its window's maximum: the first in
+    /// row-major order over the window's positions inside the image, replaced by a later one
+    /// that is larger or NaN (burn-flex's rule).
+    fn route_plane(x: &[f32], g: &[f32], h: usize, w: usize, out_w: usize, gx: &mut [f32]) {
+        for (oy, g_row) in g.chunks_exact(out_w).enumerate() {
+            let (y0, y1) = ((2 * oy).saturating_sub(1), (2 * oy + 2).min(h));
+            for (ox, gv) in g_row.iter().enumerate() {
+                let (x0, x1) = ((2 * ox).saturating_sub(1), (2 * ox + 2).min(w));
+                let mut best = y0 * w + x0;
+                let mut max = x[best];
+                for y in y0..y1 {
+                    for xi in x0..x1 {
+                        let v = x[y * w + xi];
+                        if v > max || v.is_nan() {
+                            max = v;
+                            best = y * w + xi;
+                        }
+                    }
+                }
+                gx[best] += gv;
+            }
         }
     }
 }
@@ -118,5 +240,45 @@ mod tests {
         let burn = values(stem_pool().forward(x));
         let nan_at = |v: &[f32]| v.iter().map(|x| x.is_nan()).collect::<Vec<_>>();
         assert_eq!(nan_at(&y), nan_at(&burn), "ours {y:?}, Burn's {burn:?}");
+    }
+
+    /// Training on flex: the custom operation's values and gradients equal Burn's, ties at
+    /// zero (as after a ReLU) included, batch 1 and 5, odd and even sizes.
+    #[test]
+    fn training_path_matches_burns_autodiff() {
+        let device = Device::flex().autodiff();
+        for (dims, seed) in [([1, 3, 9, 7], 1u64), ([5, 2, 8, 11], 2), ([2, 4, 1, 6], 3)] {
+            let n: usize = dims.iter().product();
+            let mut s = seed;
+            let values: Vec<f32> = (0..n)
+                .map(|_| {
+                    s = s
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    // About half exact zeros: the ties a ReLU leaves.
+                    (((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5).max(0.0)
+                })
+                .collect();
+            let x = Tensor::<4>::from_data(TensorData::new(values, dims), &device).require_grad();
+            let probe_dims = stem_pool().forward(x.clone().detach()).dims();
+            let pn: usize = probe_dims.iter().product();
+            let probe = Tensor::<4>::from_data(
+                TensorData::new(
+                    (0..pn).map(|i| 1.0 + i as f32).collect::<Vec<f32>>(),
+                    probe_dims,
+                ),
+                &device,
+            );
+            let fast = training::max_pool(&x).expect("flex autodiff");
+            let slow = stem_pool().forward(x.clone());
+            assert_eq!(
+                fast.clone().into_data(),
+                slow.clone().into_data(),
+                "{dims:?} values"
+            );
+            let g_fast = x.grad(&(fast * probe.clone()).sum().backward()).unwrap();
+            let g_slow = x.grad(&(slow * probe).sum().backward()).unwrap();
+            assert_eq!(g_fast.into_data(), g_slow.into_data(), "{dims:?} gradients");
+        }
     }
 }
