@@ -44,7 +44,7 @@ use gemm::Parallelism;
 use rayon::prelude::*;
 
 use super::conv_bn::{ChannelAffine, ConvGeometry, conv_geometry, convolve, im2col};
-use crate::flex_kernels::{SharedMut, is_flex_training, with_scratch};
+use crate::flex_kernels::{is_flex_training, with_scratch};
 use crate::frozen_bn::FrozenBatchNorm;
 
 /// The autodiff backend of `Device::flex().autodiff()`.
@@ -472,28 +472,29 @@ fn shifted_weight_grad(g: &ConvGeometry, x: &[f32], g_conv: &[f32]) -> Vec<f32> 
                 dst[y * wp..][..g.out_w].copy_from_slice(&src[y * g.out_w..][..g.out_w]);
             }
         });
-    let mut gw = vec![0.0f32; g.c_out * g.c_in * taps];
-    let dst = SharedMut(gw.as_mut_ptr());
+    // Each tap's `[C_out, C_in]` block is computed contiguous (a GEMM writes a unit-stride
+    // output much faster than one strided by the tap count), then interleaved into `gw`.
+    let block = g.c_out * g.c_in;
+    let mut per_tap = vec![0.0f32; taps * block];
     let threads = rayon::current_num_threads();
-    let tap = |t: usize, parallelism: Parallelism| {
-        let dst = dst; // the whole wrapper (Sync), not its raw-pointer field
+    let tap = |(t, dst): (usize, &mut [f32]), parallelism: Parallelism| {
         let (i, j) = (t / g.kw, t % g.kw);
         let offset = i * dh * wp + j * dw;
         for b in 0..g.batch {
             let lhs = &gp[b * g.c_out * len..][..g.c_out * len];
             let rhs = &xp[b * g.c_in * plane_p + offset..];
-            // SAFETY: tap `t` writes elements `(co * C_in + ci) * taps + t` of `gw` only (no
-            // other tap does); `lhs` is `C_out x L` dense; `rhs` holds, for each input channel
-            // `ci`, `L` values from `ci * Hp * Wp` (the window ends inside the padded plane:
-            // `offset + L <= Hp * Wp`). Image 0 overwrites, later ones add.
+            // SAFETY: `dst` is this tap's dense `C_out x C_in` block; `lhs` is `C_out x L`
+            // dense; `rhs` holds, for each input channel `ci`, `L` values from
+            // `ci * Hp * Wp` (the window ends inside the padded plane: `offset + L <= Hp *
+            // Wp`). Image 0 overwrites, later ones add.
             unsafe {
                 gemm::gemm(
                     g.c_out,
                     g.c_in,
                     len,
-                    dst.0.add(t),
-                    taps as isize,
-                    (g.c_in * taps) as isize,
+                    dst.as_mut_ptr(),
+                    1,
+                    g.c_in as isize,
                     b > 0,
                     lhs.as_ptr(),
                     1,
@@ -512,17 +513,27 @@ fn shifted_weight_grad(g: &ConvGeometry, x: &[f32], g_conv: &[f32]) -> Vec<f32> 
         }
     };
     if threads > 1 && taps >= threads {
-        (0..taps)
-            .into_par_iter()
-            .for_each(|t| tap(t, Parallelism::None));
+        per_tap
+            .par_chunks_mut(block)
+            .enumerate()
+            .for_each(|item| tap(item, Parallelism::None));
     } else {
         let parallelism = if threads > 1 {
             Parallelism::Rayon(threads)
         } else {
             Parallelism::None
         };
-        (0..taps).for_each(|t| tap(t, parallelism));
+        per_tap
+            .chunks_mut(block)
+            .enumerate()
+            .for_each(|item| tap(item, parallelism));
     }
+    let mut gw = vec![0.0f32; block * taps];
+    gw.par_chunks_mut(taps).enumerate().for_each(|(e, w)| {
+        for (t, v) in w.iter_mut().enumerate() {
+            *v = per_tap[t * block + e];
+        }
+    });
     gw
 }
 
