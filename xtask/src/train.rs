@@ -193,6 +193,11 @@ pub struct Args {
     /// flex (CPU, default), ndarray (CPU) or wgpu (GPU, needs --features gpu).
     #[arg(long, default_value = "flex")]
     pub backend: String,
+    /// On flex: train through the hand-written training kernels (true, the default) or
+    /// Burn's own ops and backward passes (false, the reference path; about 2x slower). The
+    /// two differ by float rounding and in their dropout masks (crates/model/README.md).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub flex_kernels: bool,
 }
 
 fn parse_sizes(sizes: &[String]) -> anyhow::Result<Vec<[usize; 2]>> {
@@ -416,6 +421,7 @@ impl FitObserver for Progress {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    motdetr_model::set_training_kernels(args.flex_kernels);
     let backend = Backend::parse(&args.backend)?;
     let device = backend.training_device()?;
     let stop = StopAt {

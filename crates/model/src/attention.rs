@@ -175,11 +175,12 @@ fn exp_nonpositive(x: f32) -> f32 {
 
 #[cfg(test)]
 mod tests {
+    use burn::tensor::Tolerance;
     use burn::tensor::module::attention;
     use burn::tensor::ops::AttentionModuleOptions;
-    use burn::tensor::{Distribution, Tolerance};
 
     use super::*;
+    use crate::backend::testing::uniform;
 
     #[test]
     fn exponential_is_within_a_few_ulp_of_std() {
@@ -216,9 +217,9 @@ mod tests {
     fn matches_burns_attention() {
         let device = Device::flex();
         let (b, sq, sk, d, heads) = (2, 5, 7, 12, 3);
-        let q = Tensor::<3>::random([b, sq, d], Distribution::Normal(0.0, 2.0), &device);
-        let k = Tensor::<3>::random([b, sk, d], Distribution::Normal(0.0, 2.0), &device);
-        let v = Tensor::<3>::random([b, sk, d], Distribution::Default, &device);
+        let q = (uniform([b, sq, d], 1, &device) - 0.5) * 7.0;
+        let k = (uniform([b, sk, d], 2, &device) - 0.5) * 7.0;
+        let v = uniform([b, sk, d], 3, &device);
         let ours = multi_head_attention(q.clone(), k.clone(), v.clone(), heads);
         let split = |x: Tensor<3>, s: usize| x.reshape([b, s, heads, d / heads]).swap_dims(1, 2);
         let burn = attention(

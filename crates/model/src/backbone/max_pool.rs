@@ -200,9 +200,10 @@ fn max_nan(a: f32, b: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use burn::nn::pool::MaxPool2dConfig;
-    use burn::tensor::{Distribution, Tolerance};
+    use burn::tensor::{TensorData, Tolerance};
 
     use super::*;
+    use crate::backend::testing::uniform;
 
     fn stem_pool() -> MaxPool2d {
         MaxPool2dConfig::new([3, 3])
@@ -216,7 +217,7 @@ mod tests {
         let device = Device::flex();
         let pool = stem_pool();
         for [h, w] in [[1, 1], [2, 3], [7, 8], [9, 13], [30, 17]] {
-            let x = Tensor::<4>::random([2, 3, h, w], Distribution::Normal(0.0, 1.0), &device);
+            let x = (uniform([2, 3, h, w], (h * 100 + w) as u64, &device) - 0.5) * 3.0;
             let ours = max_pool(&pool, x.clone());
             let burn = pool.forward(x);
             assert_eq!(ours.dims(), burn.dims(), "{h}x{w}");
