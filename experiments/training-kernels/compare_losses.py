@@ -40,7 +40,7 @@ def main():
                 continue
             m = statistics.fmean(vals)
             se = statistics.stdev(vals) / math.sqrt(len(vals)) if len(vals) > 1 else 0.0
-            means[(n, a)] = (m, se)
+            means[(n, a, b)] = (m, se)
             cells.append(f"{m:.3f} ± {se:.3f}" if len(vals) > 1 else f"{m:.4f}")
         secs = statistics.median(float(r["seconds"]) for r in rows)
         print(f"| {n} | {len(rows)} | {secs:.3f} | " + " | ".join(cells) + " |")
@@ -48,8 +48,8 @@ def main():
         print()
         for n in names[1:]:
             for a, b in windows:
-                if (n, a) in means and ("kernels", a) in means:
-                    (m0, s0), (m1, s1) = means[("kernels", a)], means[(n, a)]
+                if (n, a, b) in means and ("kernels", a, b) in means:
+                    (m0, s0), (m1, s1) = means[("kernels", a, b)], means[(n, a, b)]
                     noise = math.hypot(s0, s1)
                     z = (m1 - m0) / noise if noise > 0 else float("nan")
                     print(f"{n} - kernels, iterations {a}-{b - 1}: {m1 - m0:+.4f} ({z:+.2f} standard errors)")

@@ -20,6 +20,7 @@
 //! The backend is chosen at run time through the `Device` (Burn 0.22 has no backend type
 //! parameter); model code is backend-agnostic.
 
+mod adamw;
 mod attention;
 mod attention_grad;
 pub mod backbone;

@@ -181,9 +181,9 @@ impl Trainer {
         iteration: usize,
         device: Device,
     ) -> Self {
-        let optim = AdamWConfig::new()
-            .with_weight_decay(train.weight_decay as f32)
-            .init();
+        let optim = crate::adamw::FusedAdamW::module_optimizer(
+            &AdamWConfig::new().with_weight_decay(train.weight_decay as f32),
+        );
         Self {
             model,
             config,
