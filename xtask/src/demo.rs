@@ -8,7 +8,11 @@
 //!    baselines, scores them (HOTA, CLEAR, Identity, 3D map) and prints the table;
 //! 4. writes overlays (boxes + track ids) and the 3D map (PLY) of MOT-DETR's run.
 //!
-//! Outputs go to `--out` (default `demo-out/`).
+//! Outputs go to `--out` (default `demo-out/`). The demo never deletes what it did not
+//! write: it builds everything in a temporary sibling (`.<name>.demo-tmp`), marks it with
+//! [`MARKER`] from the start, and only at the end swaps it in for `--out`, which must be
+//! missing, empty, or an earlier demo output (holding the marker). Any other folder is
+//! refused, so a mistyped `--out .` or `--out ~` cannot empty a user's folder.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -26,9 +30,125 @@ use crate::overlay::{OverlayBox, write_overlay_png};
 /// Where the shipped checkpoint lives, relative to the workspace root.
 pub const DEMO_MODEL: &str = "assets/demo-model";
 
+/// The file that marks a folder as the demo's own output: only such a folder (or an empty
+/// one) is ever replaced.
+pub const MARKER: &str = ".motdetr-demo";
+
+const MARKER_TEXT: &str = "This folder was written by `cargo xtask demo`; the next demo \
+    with this --out replaces it as a whole (files added here are lost then).\n";
+
+/// Where the demo writes before the swap, and what `--out` holds now.
+struct OutPlan {
+    out: PathBuf,
+    tmp: PathBuf,
+    /// `--out` exists (empty or an earlier demo output) and is replaced at the end.
+    replaces: bool,
+    /// `--out` is an earlier demo output (not merely empty).
+    earlier: bool,
+}
+
+/// Checks `out` before anything is written: missing, an empty folder or an earlier demo
+/// output (marker file) are fine; a file or any other folder is refused. A temporary
+/// sibling left by a killed demo (it holds the marker) is removed; one without the marker
+/// is not ours and is refused.
+fn plan_out(out: &Path) -> anyhow::Result<OutPlan> {
+    // `.` or `..` have no file name to build a sibling from: work on the absolute path.
+    let abs = if out.exists() {
+        std::fs::canonicalize(out).with_context(|| format!("--out {}", out.display()))?
+    } else {
+        std::path::absolute(out).with_context(|| format!("--out {}", out.display()))?
+    };
+    let (Some(parent), Some(name)) = (abs.parent(), abs.file_name()) else {
+        bail!("--out {}: not a folder the demo can replace", out.display());
+    };
+    let earlier = abs.join(MARKER).is_file();
+    let replaces = match std::fs::symlink_metadata(&abs) {
+        Err(_) => false,
+        Ok(m) if !m.is_dir() => bail!(
+            "--out {} exists and is not a folder; the demo writes a folder: choose another --out",
+            out.display()
+        ),
+        Ok(_) => {
+            let empty = std::fs::read_dir(&abs)
+                .with_context(|| format!("--out {}", out.display()))?
+                .next()
+                .is_none();
+            if !empty && !earlier {
+                bail!(
+                    "--out {} is not empty and is not an earlier demo output (it has no {MARKER} \
+                     file): nothing was written or removed; choose another --out, or an empty \
+                     or missing folder",
+                    out.display()
+                );
+            }
+            true
+        }
+    };
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(".demo-tmp");
+    let tmp = parent.join(tmp_name);
+    if tmp.exists() {
+        if !tmp.join(MARKER).is_file() {
+            bail!(
+                "{} exists but is not the demo's (no {MARKER} file): the demo builds its \
+                 output there; move it away or choose another --out",
+                tmp.display()
+            );
+        }
+        std::fs::remove_dir_all(&tmp)
+            .with_context(|| format!("removing the killed demo's {}", tmp.display()))?;
+    }
+    Ok(OutPlan {
+        out: abs,
+        tmp,
+        replaces,
+        earlier,
+    })
+}
+
+/// Removes the temporary folder unless the demo finished and swapped it in.
+struct TmpGuard<'a>(&'a Path, bool);
+impl Drop for TmpGuard<'_> {
+    fn drop(&mut self) {
+        if !self.1 {
+            let _ = std::fs::remove_dir_all(self.0);
+        }
+    }
+}
+
+/// Swaps the finished temporary folder in for `--out`: the old output (empty, or the
+/// demo's own) is renamed aside first and removed only once the new one is in place.
+fn swap_in(plan: &OutPlan) -> anyhow::Result<()> {
+    if plan.replaces {
+        let mut old = plan.tmp.clone().into_os_string();
+        old.push("-old");
+        let old = PathBuf::from(old);
+        if old.exists() {
+            if !old.join(MARKER).is_file() && std::fs::read_dir(&old)?.next().is_some() {
+                bail!(
+                    "{} exists and is not the demo's: move it away",
+                    old.display()
+                );
+            }
+            std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
+        }
+        std::fs::rename(&plan.out, &old)
+            .with_context(|| format!("moving the earlier output {} aside", plan.out.display()))?;
+        std::fs::rename(&plan.tmp, &plan.out)
+            .with_context(|| format!("moving the new output to {}", plan.out.display()))?;
+        std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
+    } else {
+        std::fs::rename(&plan.tmp, &plan.out)
+            .with_context(|| format!("moving the new output to {}", plan.out.display()))?;
+    }
+    Ok(())
+}
+
 #[derive(clap::Args)]
 pub struct Args {
-    /// Output folder (replaced).
+    /// Output folder: created, or replaced when it is empty or an earlier demo output
+    /// (it holds the marker file `.motdetr-demo`); any other folder is refused.
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
     /// Checkpoint folder (model.bpk + config.json + best.json).
@@ -67,6 +187,11 @@ const REGENERATE: &str = "regenerate it with the recipe in docs/RECIPE.md \
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let started = Instant::now();
+    if args.views < 2 {
+        bail!("--views must be at least 2");
+    }
+    // Before anything else, so that a refused --out costs nothing and touches nothing.
+    let plan = plan_out(&args.out)?;
     let model_dir = args
         .model
         .clone()
@@ -85,9 +210,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             model_dir.display()
         )
     })?;
-    if args.views < 2 {
-        bail!("--views must be at least 2");
-    }
     let (width, height) = training_size(&model_dir)?;
     println!(
         "demo: {} ({} input) from {}, {} views at {width}x{height}",
@@ -102,11 +224,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.min_score, args.cosine_gate
     );
 
-    if args.out.exists() {
-        std::fs::remove_dir_all(&args.out)
-            .with_context(|| format!("replacing {}", args.out.display()))?;
-    }
-    let data = args.out.join("plant");
+    std::fs::create_dir_all(&plan.tmp)
+        .with_context(|| format!("creating {}", plan.tmp.display()))?;
+    let mut guard = TmpGuard(&plan.tmp, false);
+    // The marker goes in first: a temporary folder left by a killed demo is then known to
+    // be the demo's and is removed by the next one.
+    std::fs::write(plan.tmp.join(MARKER), MARKER_TEXT)
+        .with_context(|| format!("writing {}", plan.tmp.join(MARKER).display()))?;
+    println!(
+        "demo: building the output in {} ({} at the end)",
+        plan.tmp.display(),
+        if plan.earlier {
+            format!("replacing the earlier demo output {}", plan.out.display())
+        } else {
+            format!("moved to {}", plan.out.display())
+        }
+    );
+    let work = plan.tmp.clone();
+    let data = work.join("plant");
     crate::generate::run(crate::generate::Args {
         plants: 1,
         views: args.views,
@@ -125,7 +260,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     })?;
     let t_generated = started.elapsed().as_secs_f64();
 
-    let eval_out = args.out.join("eval");
+    let eval_out = work.join("eval");
     let sets = eval::detect::detect_all(
         &[model_dir.clone()],
         &data,
@@ -209,10 +344,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .collect()
         })
         .unwrap_or_default();
-    let track_dir = args.out.join("motdetr-track");
+    let track_dir = work.join("motdetr-track");
     let paths = write_outputs(&track_dir, &rows, &map, &cloud, &PlyOptions::default())
         .with_context(|| format!("writing {}", track_dir.display()))?;
-    let overlay_dir = args.out.join("overlays");
+    let overlay_dir = work.join("overlays");
     for (f, &view) in seq.views.iter().enumerate().take(args.overlays) {
         let frame = f as u32 + 1;
         let v = dataset.view(view)?;
@@ -231,15 +366,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &boxes,
         )?;
     }
+    swap_in(&plan)?;
+    guard.1 = true;
     let total = started.elapsed().as_secs_f64();
+    // The files now live under --out: name them there.
+    let moved = |p: &Path| plan.out.join(p.strip_prefix(&work).unwrap_or(p));
     println!(
         "tracked {} frames: {} map objects; wrote {}, {}, {}/ and {}/",
         frames[0].len(),
         map.located(1).len(),
-        paths.map_ply.display(),
-        paths.tracker_txt.display(),
-        overlay_dir.display(),
-        eval_out.display()
+        moved(&paths.map_ply).display(),
+        moved(&paths.tracker_txt).display(),
+        moved(&overlay_dir).display(),
+        moved(&eval_out).display()
+    );
+    println!(
+        "demo: {} {} (marked by its {MARKER} file)",
+        if plan.earlier {
+            "replaced the earlier demo output in"
+        } else {
+            "wrote"
+        },
+        plan.out.display()
     );
     println!(
         "time: generate {:.1} s, detect {:.1} s, track + score + write {:.1} s, total {:.1} s",

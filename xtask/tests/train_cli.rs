@@ -357,7 +357,92 @@ fn demo_runs_on_the_shipped_checkpoint() {
     assert_eq!(overlays.len(), 2);
     let ply = std::fs::read(dir.join("motdetr-track/map.ply")).unwrap();
     assert!(ply.starts_with(b"ply\n"), "not a PLY file");
+    assert!(dir.join(".motdetr-demo").is_file(), "no marker file");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `demo --out` never deletes what the demo did not write: a folder holding anything but
+/// an earlier demo output (or a plain file) is refused before anything is touched; an
+/// earlier output (its marker file) is replaced as a whole, and a temporary folder left by
+/// a killed demo is cleaned up.
+#[test]
+fn demo_out_refuses_a_users_folder_and_replaces_only_its_own() {
+    let dir = tmp("demo-out");
+    let demo = |out: &Path| {
+        xtask(&[
+            "demo",
+            "--out",
+            out.to_str().unwrap(),
+            "--views",
+            "2",
+            "--overlays",
+            "1",
+        ])
+    };
+    // The case: a user's folder with a file and a subfolder.
+    let user = dir.join("x");
+    std::fs::create_dir_all(user.join("sub")).unwrap();
+    std::fs::write(user.join("keep.txt"), b"mine").unwrap();
+    let out = demo(&user);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("not an earlier demo output") && err.contains(".motdetr-demo"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(user.join("keep.txt")).unwrap(), b"mine");
+    assert!(user.join("sub").is_dir());
+    let names = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(&user), ["keep.txt", "sub"]);
+    assert_eq!(names(&dir), ["x"], "something was left beside the folder");
+    // The same through `--out .` from inside it.
+    let out = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(["demo", "--out", ".", "--views", "2", "--overlays", "1"])
+        .current_dir(&user)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(names(&user), ["keep.txt", "sub"]);
+    // A plain file.
+    let file = dir.join("file");
+    std::fs::write(&file, b"mine").unwrap();
+    let out = demo(&file);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a folder"));
+    assert_eq!(std::fs::read(&file).unwrap(), b"mine");
+
+    // A new folder is written; a second run replaces it (stale files of the first run go),
+    // after cleaning a temporary folder a killed demo left (it holds the marker).
+    let fresh = dir.join("fresh");
+    ok(&demo(&fresh));
+    assert!(fresh.join(".motdetr-demo").is_file());
+    std::fs::write(fresh.join("eval/stale.txt"), b"old").unwrap();
+    let killed = dir.join(".fresh.demo-tmp");
+    std::fs::create_dir_all(&killed).unwrap();
+    std::fs::write(killed.join(".motdetr-demo"), b"").unwrap();
+    let out = demo(&fresh);
+    ok(&out);
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("replaced the earlier demo output"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(!fresh.join("eval/stale.txt").exists());
+    assert!(fresh.join("motdetr-track/map.ply").is_file());
+    assert_eq!(names(&dir), ["file", "fresh", "x"]);
+    // A temporary folder that is not the demo's is refused, not removed.
+    std::fs::create_dir_all(&killed).unwrap();
+    std::fs::write(killed.join("theirs.txt"), b"x").unwrap();
+    let out = demo(&fresh);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(killed.join("theirs.txt").is_file());
 }
 
 /// `overfit-check` runs the documented command end to end (one epoch, 10 iterations and a
