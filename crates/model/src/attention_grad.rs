@@ -34,7 +34,7 @@ use rayon::prelude::*;
 
 use crate::attention::softmax_in_place;
 use crate::dropout::MaskStream;
-use crate::flex_kernels::{SharedMut, with_scratch};
+use crate::flex_kernels::{SharedMut, f32_slice, made_contiguous, with_scratch};
 
 type FlexAutodiff = Autodiff<Flex, NoCheckpointing>;
 
@@ -99,11 +99,11 @@ pub(crate) fn multi_head_attention(
         scale: (1.0 / (1.0 - p)) as f32,
     });
     let (qi, ki, vi) = (
-        contiguous(qa.primitive()),
-        contiguous(ka.primitive()),
-        contiguous(va.primitive()),
+        made_contiguous(qa.primitive()),
+        made_contiguous(ka.primitive()),
+        made_contiguous(va.primitive()),
     );
-    let (context, probs) = forward(&dims, f32s(&qi), f32s(&ki), f32s(&vi), drop);
+    let (context, probs) = forward(&dims, f32_slice(&qi), f32_slice(&ki), f32_slice(&vi), drop);
     let out = FlexTensor::from_data(TensorData::new(context, [batch, sq, d]));
     let state = AttentionState {
         dims,
@@ -158,16 +158,12 @@ fn forward(
             // SAFETY: `qh` / `kh` hold `sq` / `sk` rows of stride `d` with `dk` values from the
             // head's column; `p` is this pair's dense `sq x sk` block.
             unsafe {
-                gemm_nt(
-                    sq,
-                    sk,
-                    dk,
+                gemm(
+                    (sq, sk, dk),
                     p.as_mut_ptr(),
                     sk,
-                    qh,
-                    dd,
-                    kh,
-                    dd,
+                    rows(qh, dd),
+                    transposed(kh, dd),
                     d.scale(),
                     false,
                 )
@@ -176,28 +172,16 @@ fn forward(
                 softmax_in_place(row);
             }
             with_scratch(|dropped, _| {
-                let weights: &[f32] = match drop {
-                    Some(w) => {
-                        dropped.clear();
-                        dropped.extend_from_slice(p);
-                        w.stream.apply(mask_offset(d, pair), dropped, w.scale);
-                        dropped
-                    }
-                    None => p,
-                };
+                let weights = applied_weights(p, drop, mask_offset(d, pair), dropped);
                 // SAFETY: the context block of `(image, head)`, `sq` rows of stride `d` from
                 // its column, is written by this task only; `vh` holds `sk` rows of stride `d`.
                 unsafe {
-                    gemm_nn(
-                        sq,
-                        dk,
-                        sk,
+                    gemm(
+                        (sq, dk, sk),
                         out.0.add(block(d, sq, image, head)),
                         dd,
-                        weights,
-                        sk,
-                        vh,
-                        dd,
+                        rows(weights, sk),
+                        rows(vh, dd),
                         1.0,
                         false,
                     )
@@ -227,17 +211,17 @@ impl Backward<Flex, 3> for AttentionBackward {
 
     fn backward(self, ops: Ops<AttentionState, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
         let [node_q, node_k, node_v] = ops.parents;
-        let grad = contiguous(&grads.consume::<Flex>(&ops.node));
+        let grad = made_contiguous(&grads.consume::<Flex>(&ops.node));
         let s = &ops.state;
         let d = &s.dims;
         let (gq, gk, gv) = backward(
             d,
-            f32s(&s.q),
-            f32s(&s.k),
-            f32s(&s.v),
+            f32_slice(&s.q),
+            f32_slice(&s.k),
+            f32_slice(&s.v),
             &s.probs,
             s.dropout,
-            f32s(&grad),
+            f32_slice(&grad),
         );
         let tensor = |values: Vec<f32>, rows: usize| {
             FlexTensor::from_data(TensorData::new(values, [d.batch, rows, d.d]))
@@ -282,26 +266,36 @@ fn backward(
         let (qh, kh, vh, gh) = (&q[bq..], &k[bk..], &v[bk..], &g[bq..]);
         with_scratch(|dropped, dp| {
             // P' (the weights as applied): P itself without dropout.
-            let weights: &[f32] = match drop {
-                Some(w) => {
-                    dropped.clear();
-                    dropped.extend_from_slice(p);
-                    w.stream.apply(mask_offset(d, pair), dropped, w.scale);
-                    dropped
-                }
-                None => p,
-            };
+            let weights = applied_weights(p, drop, mask_offset(d, pair), dropped);
             // SAFETY (all products): every operand block lies inside its buffer with the
             // strides given (rows of stride `d` from the head's column for the `[B, S, d]`
             // tensors, dense `sq x sk` for the weights); this pair writes only its own head's
             // columns of `gq`, `gk`, `gv`.
             unsafe {
                 // dV_h = P'^T G_h: [sk, dk].
-                gemm_tn(sk, dk, sq, pv.0.add(bk), dd, weights, sk, gh, dd, 1.0);
+                gemm(
+                    (sk, dk, sq),
+                    pv.0.add(bk),
+                    dd,
+                    transposed(weights, sk),
+                    rows(gh, dd),
+                    1.0,
+                    false,
+                );
             }
             dp.resize(sq * sk, 0.0);
             // dP' = G_h V_h^T: [sq, sk].
-            unsafe { gemm_nt(sq, sk, dk, dp.as_mut_ptr(), sk, gh, dd, vh, dd, 1.0, false) };
+            unsafe {
+                gemm(
+                    (sq, sk, dk),
+                    dp.as_mut_ptr(),
+                    sk,
+                    rows(gh, dd),
+                    transposed(vh, dd),
+                    1.0,
+                    false,
+                )
+            };
             if let Some(w) = drop {
                 w.stream.apply(mask_offset(d, pair), dp, w.scale);
             }
@@ -311,21 +305,25 @@ fn backward(
             let ds: &[f32] = dp;
             unsafe {
                 // dQ_h = dS K_h / sqrt(dk): [sq, dk].
-                gemm_nn(
-                    sq,
-                    dk,
-                    sk,
+                gemm(
+                    (sq, dk, sk),
                     pq.0.add(bq),
                     dd,
-                    ds,
-                    sk,
-                    kh,
-                    dd,
+                    rows(ds, sk),
+                    rows(kh, dd),
                     d.scale(),
                     false,
                 );
                 // dK_h = dS^T Q_h / sqrt(dk): [sk, dk].
-                gemm_tn(sk, dk, sq, pk.0.add(bk), dd, ds, sk, qh, dd, d.scale());
+                gemm(
+                    (sk, dk, sq),
+                    pk.0.add(bk),
+                    dd,
+                    transposed(ds, sk),
+                    rows(qh, dd),
+                    d.scale(),
+                    false,
+                );
             }
         });
     });
@@ -357,22 +355,40 @@ fn softmax_backward_row(dp: &mut [f32], p: &[f32]) {
     }
 }
 
-/// `dst[m, n] = alpha * lhs[m, k] rhs[n, k]^T` (`lhs`, `rhs` row-major with row strides
-/// `lhs_rs`, `rhs_rs`; `dst` row stride `dst_rs`).
+/// A matrix operand of [`gemm`]: its values and its column and row strides.
+#[derive(Clone, Copy)]
+struct Operand<'a> {
+    data: &'a [f32],
+    cs: usize,
+    rs: usize,
+}
+
+/// Row-major with row stride `rs`.
+fn rows(data: &[f32], rs: usize) -> Operand<'_> {
+    Operand { data, cs: 1, rs }
+}
+
+/// The transpose of a row-major matrix with row stride `rs`.
+fn transposed(data: &[f32], rs: usize) -> Operand<'_> {
+    Operand {
+        data,
+        cs: rs,
+        rs: 1,
+    }
+}
+
+/// `dst[m, n] = alpha * lhs[m, k] rhs[k, n]` (`+ dst` with `accumulate`), `dst` row-major
+/// with row stride `dst_rs`, on the calling thread.
 ///
 /// # Safety
-/// Every block must lie inside its buffer; no other thread may write `dst`'s block.
+/// Every operand's block must lie inside its buffer; no other thread may access `dst`'s.
 #[allow(clippy::too_many_arguments)]
-unsafe fn gemm_nt(
-    m: usize,
-    n: usize,
-    k: usize,
+unsafe fn gemm(
+    (m, n, k): (usize, usize, usize),
     dst: *mut f32,
     dst_rs: usize,
-    lhs: &[f32],
-    lhs_rs: usize,
-    rhs: &[f32],
-    rhs_rs: usize,
+    lhs: Operand,
+    rhs: Operand,
     alpha: f32,
     accumulate: bool,
 ) {
@@ -385,12 +401,12 @@ unsafe fn gemm_nt(
             1,
             dst_rs as isize,
             accumulate,
-            lhs.as_ptr(),
-            1,
-            lhs_rs as isize,
-            rhs.as_ptr(),
-            rhs_rs as isize,
-            1,
+            lhs.data.as_ptr(),
+            lhs.cs as isize,
+            lhs.rs as isize,
+            rhs.data.as_ptr(),
+            rhs.cs as isize,
+            rhs.rs as isize,
             if accumulate { 1.0 } else { 0.0 },
             alpha,
             false,
@@ -401,103 +417,22 @@ unsafe fn gemm_nt(
     }
 }
 
-/// `dst[m, n] = alpha * lhs[m, k] rhs[k, n]` (row-major, row strides given).
-///
-/// # Safety
-/// As [`gemm_nt`].
-#[allow(clippy::too_many_arguments)]
-unsafe fn gemm_nn(
-    m: usize,
-    n: usize,
-    k: usize,
-    dst: *mut f32,
-    dst_rs: usize,
-    lhs: &[f32],
-    lhs_rs: usize,
-    rhs: &[f32],
-    rhs_rs: usize,
-    alpha: f32,
-    accumulate: bool,
-) {
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst,
-            1,
-            dst_rs as isize,
-            accumulate,
-            lhs.as_ptr(),
-            1,
-            lhs_rs as isize,
-            rhs.as_ptr(),
-            1,
-            rhs_rs as isize,
-            if accumulate { 1.0 } else { 0.0 },
-            alpha,
-            false,
-            false,
-            false,
-            Parallelism::None,
-        )
+/// The attention weights as applied: `P` itself, or `P * M / (1 - p)` in `scratch`.
+fn applied_weights<'a>(
+    p: &'a [f32],
+    drop: Option<WeightDropout>,
+    offset: u64,
+    scratch: &'a mut Vec<f32>,
+) -> &'a [f32] {
+    match drop {
+        Some(w) => {
+            scratch.clear();
+            scratch.extend_from_slice(p);
+            w.stream.apply(offset, scratch, w.scale);
+            scratch
+        }
+        None => p,
     }
-}
-
-/// `dst[m, n] = alpha * lhs[k, m]^T rhs[k, n]` (`lhs` row-major `[k, m]` with row stride
-/// `lhs_rs`, `rhs` `[k, n]` with row stride `rhs_rs`).
-///
-/// # Safety
-/// As [`gemm_nt`].
-#[allow(clippy::too_many_arguments)]
-unsafe fn gemm_tn(
-    m: usize,
-    n: usize,
-    k: usize,
-    dst: *mut f32,
-    dst_rs: usize,
-    lhs: &[f32],
-    lhs_rs: usize,
-    rhs: &[f32],
-    rhs_rs: usize,
-    alpha: f32,
-) {
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst,
-            1,
-            dst_rs as isize,
-            false,
-            lhs.as_ptr(),
-            lhs_rs as isize,
-            1,
-            rhs.as_ptr(),
-            1,
-            rhs_rs as isize,
-            0.0,
-            alpha,
-            false,
-            false,
-            false,
-            Parallelism::None,
-        )
-    }
-}
-
-fn contiguous(t: &FlexTensor) -> FlexTensor {
-    if t.as_slice::<f32>().is_some() {
-        t.clone()
-    } else {
-        t.to_contiguous()
-    }
-}
-
-fn f32s(t: &FlexTensor) -> &[f32] {
-    t.as_slice::<f32>()
-        .expect("attention_grad: tensors are made contiguous f32 before they are read")
 }
 
 #[cfg(test)]
@@ -597,11 +532,12 @@ mod tests {
             let ka = k.clone().try_into_primitive::<FlexAutodiff>().unwrap();
             let va = v.clone().try_into_primitive::<FlexAutodiff>().unwrap();
             let (qi, ki, vi) = (
-                contiguous(qa.primitive()),
-                contiguous(ka.primitive()),
-                contiguous(va.primitive()),
+                made_contiguous(qa.primitive()),
+                made_contiguous(ka.primitive()),
+                made_contiguous(va.primitive()),
             );
-            let (context, probs) = forward(&dims, f32s(&qi), f32s(&ki), f32s(&vi), drop);
+            let (context, probs) =
+                forward(&dims, f32_slice(&qi), f32_slice(&ki), f32_slice(&vi), drop);
             let out = FlexTensor::from_data(TensorData::new(context, [batch, sq, d]));
             let state = AttentionState {
                 dims,

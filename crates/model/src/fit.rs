@@ -157,13 +157,26 @@ pub struct Fit {
 }
 
 impl Fit {
-    /// Starts a new run in `dir` (which must not hold a run already) with `trainer` fresh
-    /// (or with ImageNet backbones loaded).
+    /// Starts a new run in `dir` with `trainer` fresh (or with ImageNet backbones loaded).
+    /// `dir` must be missing or an empty folder: a run folder is resumed instead, and any
+    /// other folder holds files the run's own (`log.csv`, `best/`, ...) would overwrite.
     pub fn start(dir: &Path, spec: RunSpec, trainer: Trainer) -> Result<Self, ModelError> {
         if dir.join(RUN_FILE).exists() {
             return Err(ModelError::Input {
                 what: dir.display().to_string(),
                 message: "already holds a training run: resume it or choose another folder".into(),
+            });
+        }
+        let not_empty = match std::fs::read_dir(dir) {
+            Ok(mut entries) => entries.next().is_some(),
+            Err(_) => dir.exists(),
+        };
+        if not_empty {
+            return Err(ModelError::Input {
+                what: dir.display().to_string(),
+                message: "is not empty and holds no training run (no run.json): a run starts \
+                          in a new or empty folder"
+                    .into(),
             });
         }
         std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
@@ -731,6 +744,27 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    /// A new run never writes into a folder holding anything but nothing: its log.csv and
+    /// best/ would overwrite a user's files of the same name.
+    #[test]
+    fn a_run_starts_only_in_a_new_or_empty_folder() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("a");
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("log.csv"), b"mine").unwrap();
+        let model = MotDetrConfig::preset("tiny-3d").unwrap().with_num_ids(2);
+        let spec_of = |dir: &Path| {
+            let (fit, _, _) = setup(dir);
+            fit.spec().clone()
+        };
+        let spec = spec_of(&tmp.path().join("ok"));
+        let trainer = Trainer::new(model, TrainConfig::new(), Device::flex().autodiff()).unwrap();
+        let err = Fit::start(&dir, spec, trainer).err().expect("refused");
+        assert!(err.to_string().contains("holds no training run"), "{err}");
+        assert_eq!(std::fs::read(dir.join("log.csv")).unwrap(), b"mine");
+        assert!(!dir.join(RUN_FILE).exists());
     }
 
     #[test]

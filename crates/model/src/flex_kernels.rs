@@ -56,7 +56,18 @@ pub(crate) fn flex_contiguous<const D: usize>(t: Tensor<D>) -> FlexTensor {
     }
 }
 
-/// The f32 values of a tensor from [`flex_contiguous`].
+/// A flex primitive in row-major order: a cheap clone (shared buffer) when it already is,
+/// a contiguous copy otherwise. For the training kernels, which hold autodiff tensors'
+/// primitives by reference.
+pub(crate) fn made_contiguous(t: &FlexTensor) -> FlexTensor {
+    if t.as_slice::<f32>().is_some() {
+        t.clone()
+    } else {
+        t.to_contiguous()
+    }
+}
+
+/// The f32 values of a tensor from [`flex_contiguous`] or [`made_contiguous`].
 pub(crate) fn f32_slice(t: &FlexTensor) -> &[f32] {
     t.as_slice::<f32>()
         .expect("flex kernels: flex_contiguous returned a contiguous f32 tensor")

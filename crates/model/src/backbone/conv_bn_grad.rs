@@ -44,7 +44,7 @@ use gemm::Parallelism;
 use rayon::prelude::*;
 
 use super::conv_bn::{ChannelAffine, ConvGeometry, conv_geometry, convolve, im2col};
-use crate::flex_kernels::{is_flex_training, with_scratch};
+use crate::flex_kernels::{f32_slice, is_flex_training, made_contiguous, with_scratch};
 use crate::frozen_bn::FrozenBatchNorm;
 
 /// The autodiff backend of `Device::flex().autodiff()`.
@@ -94,17 +94,17 @@ pub(super) fn conv_bn(
         None => None,
     };
     let affine = ChannelAffine::new(conv, bn, g.c_out);
-    let x_inner = contiguous(x.primitive());
-    let w_inner = contiguous(w.primitive());
-    let r_inner = residual.as_ref().map(|r| contiguous(r.primitive()));
+    let x_inner = made_contiguous(x.primitive());
+    let w_inner = made_contiguous(w.primitive());
+    let r_inner = residual.as_ref().map(|r| made_contiguous(r.primitive()));
     let mut out = vec![0.0f32; g.batch * g.c_out * g.out_h * g.out_w];
     convolve(
         g,
-        f32s(&x_inner),
-        f32s(&w_inner),
+        f32_slice(&x_inner),
+        f32_slice(&w_inner),
         &mut out,
         &affine,
-        r_inner.as_ref().map(f32s),
+        r_inner.as_ref().map(f32_slice),
         relu,
     );
     let y = FlexTensor::from_data(TensorData::new(out, [g.batch, g.c_out, g.out_h, g.out_w]));
@@ -212,23 +212,23 @@ fn register_conv_grads(
 ) {
     let g = &s.g;
     if let Some(id) = x_id {
-        let gx = input_grad(g, f32s(&s.w), g_conv);
+        let gx = input_grad(g, f32_slice(&s.w), g_conv);
         grads.register::<Flex>(id, to_tensor(gx, [g.batch, g.c_in, g.h, g.w]));
     }
     if let Some(id) = w_id {
-        let gw = weight_grad(g, f32s(&s.x), g_conv);
+        let gw = weight_grad(g, f32_slice(&s.x), g_conv);
         grads.register::<Flex>(id, to_tensor(gw, [g.c_out, g.c_in, g.kh, g.kw]));
     }
 }
 
 /// `g_y * [y > 0]` with ReLU, `g_y` without: the gradient before the activation.
 fn relu_grad(s: &ConvBnState, grad: FlexTensor) -> Vec<f32> {
-    let grad = contiguous(&grad);
-    let mut g_pre = f32s(&grad).to_vec();
+    let grad = made_contiguous(&grad);
+    let mut g_pre = f32_slice(&grad).to_vec();
     if let Some(y) = &s.y {
         g_pre
             .par_chunks_mut(BAND_COLUMNS * 16)
-            .zip(f32s(y).par_chunks(BAND_COLUMNS * 16))
+            .zip(f32_slice(y).par_chunks(BAND_COLUMNS * 16))
             .for_each(|(g, y)| relu_mask(g, y));
     }
     g_pre
@@ -618,20 +618,6 @@ fn im2col_weight_grad(g: &ConvGeometry, x: &[f32], g_conv: &[f32]) -> Vec<f32> {
         }
     }
     gw
-}
-
-/// A flex tensor's values in row-major order (a copy only when it is not contiguous).
-fn contiguous(t: &FlexTensor) -> FlexTensor {
-    if t.as_slice::<f32>().is_some() {
-        t.clone()
-    } else {
-        t.to_contiguous()
-    }
-}
-
-fn f32s(t: &FlexTensor) -> &[f32] {
-    t.as_slice::<f32>()
-        .expect("conv_bn_grad: tensors are made contiguous f32 before they are read")
 }
 
 fn to_tensor(values: Vec<f32>, shape: [usize; 4]) -> FlexTensor {

@@ -18,7 +18,9 @@ use rayon::prelude::*;
 
 use burn::tensor::DType;
 
-use crate::flex_kernels::{f32_slice, flex_contiguous, flex_tensor, is_flex_f32, is_flex_training};
+use crate::flex_kernels::{
+    f32_slice, flex_contiguous, flex_tensor, is_flex_f32, is_flex_training, made_contiguous,
+};
 
 /// Output size of the stem pooling (3x3, stride 2, padding 1): PyTorch / Burn's
 /// `floor((n + 2 - 3) / 2) + 1`.
@@ -104,14 +106,7 @@ mod training {
     pub(super) fn max_pool(x: &Tensor<4>) -> Option<Tensor<4>> {
         let [b, c, h, w] = x.dims();
         let xa = x.clone().try_into_primitive::<FlexAutodiff>().ok()?;
-        let input = {
-            let p = xa.primitive();
-            if p.as_slice::<f32>().is_some() {
-                p.clone()
-            } else {
-                p.to_contiguous()
-            }
-        };
+        let input = made_contiguous(xa.primitive());
         let (out_h, out_w) = (pooled(h), pooled(w));
         let values = input.as_slice::<f32>()?;
         let mut out = vec![0.0f32; b * c * out_h * out_w];
@@ -142,12 +137,8 @@ mod training {
             let grad = grads.consume::<Flex>(&ops.node);
             let Some(node) = node else { return };
             let (input, [b, c, h, w]) = ops.state;
-            let grad = if grad.as_slice::<f32>().is_some() {
-                grad
-            } else {
-                grad.to_contiguous()
-            };
-            let (g, x) = (f32s(&grad), f32s(&input));
+            let grad = made_contiguous(&grad);
+            let (g, x) = (f32_slice(&grad), f32_slice(&input));
             let (out_h, out_w) = (pooled(h), pooled(w));
             let mut gx = vec![0.0f32; b * c * h * w];
             gx.par_chunks_mut(h * w)
@@ -159,11 +150,6 @@ mod training {
                 FlexTensor::from_data(TensorData::new(gx, [b, c, h, w])),
             );
         }
-    }
-
-    fn f32s(t: &FlexTensor) -> &[f32] {
-        t.as_slice::<f32>()
-            .expect("max pool: contiguous f32 tensors")
     }
 
     /// Adds each output gradient of one plane to its window's maximum: the first in
