@@ -9,9 +9,10 @@ use anyhow::{Context, bail};
 use motdetr_track::nalgebra::Vector3;
 use motdetr_track::ply::read_xyzrgb;
 use motdetr_track::{
-    DetectionSequence, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, PlyFormat,
-    PlyOptions, Position3dConfig, Position3dTracker, PositionFilterParams, PositionNormalisation,
-    SortConfig, SortTracker, Tracker, evaluate_map, run_sequence, write_outputs,
+    DetectionSequence, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, OUTPUT_FILES,
+    PlyFormat, PlyOptions, Position3dConfig, Position3dTracker, PositionFilterParams,
+    PositionNormalisation, SortConfig, SortTracker, Tracker, evaluate_map, run_sequence,
+    write_outputs_with,
 };
 use std::io::Write;
 use std::path::PathBuf;
@@ -79,9 +80,14 @@ pub struct Args {
     pub detections: PathBuf,
     #[arg(long, value_enum, default_value = "motdetr")]
     pub tracker: TrackerChoice,
-    /// Output folder (created): tracker.txt, map.json, map.ply.
+    /// Output folder (created): tracker.txt, map.json, map.ply (and map_eval.json with
+    /// --truth). Other files in it are left alone; existing outputs are replaced only with
+    /// --overwrite.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace the tracker.txt / map.json / map.ply / map_eval.json of an earlier run in --out.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Largest admissible cosine distance (motdetr, hybrid).
     #[arg(long, default_value_t = 0.8)]
     pub cosine_gate: f64,
@@ -164,7 +170,43 @@ fn build_tracker(args: &Args) -> anyhow::Result<Box<dyn Tracker>> {
     })
 }
 
+/// The file `--truth` adds to the outputs.
+const MAP_EVAL_FILE: &str = "map_eval.json";
+
+/// Refuses to replace an earlier run's outputs without `--overwrite` (checked before any
+/// work), and removes the `.tmp` files a killed run left under the outputs' own names.
+fn check_out(args: &Args) -> anyhow::Result<()> {
+    if args.out.exists() && !args.out.is_dir() {
+        bail!(
+            "--out {} exists and is not a folder: choose another --out",
+            args.out.display()
+        );
+    }
+    let names = OUTPUT_FILES.iter().copied().chain([MAP_EVAL_FILE]);
+    let existing: Vec<&str> = names
+        .clone()
+        .filter(|n| args.out.join(n).exists())
+        .collect();
+    if !existing.is_empty() && !args.overwrite {
+        bail!(
+            "--out {} already holds {} of an earlier run: nothing was written; pass \
+             --overwrite to replace them, or choose another --out",
+            args.out.display(),
+            existing.join(", ")
+        );
+    }
+    for n in names {
+        let tmp = motdetr_track::io::tmp_path(&args.out.join(n));
+        if tmp.is_file() {
+            std::fs::remove_file(&tmp)
+                .with_context(|| format!("removing {} (left by a killed run)", tmp.display()))?;
+        }
+    }
+    Ok(())
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
+    check_out(&args)?;
     if !(args.sphere_radius.is_finite() && args.sphere_radius > 0.0) {
         bail!(
             "--sphere-radius {} must be finite and > 0",
@@ -202,8 +244,38 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         ..PlyOptions::default()
     };
-    let paths = write_outputs(&args.out, &output.rows, &map, &cloud, &ply)
+    // The map's score is computed before anything is written, so that every output of
+    // the run lands in one set.
+    let evaluation = match &truth {
+        Some(truth) => Some(evaluate_map(
+            &map.located(args.map_min_hits),
+            truth,
+            args.match_radius,
+        )?),
+        None => None,
+    };
+    let eval_text = match &evaluation {
+        Some(e) => {
+            let mut text = serde_json::to_string_pretty(e)?;
+            text.push('\n');
+            Some(text)
+        }
+        None => None,
+    };
+    let extra: Vec<(&str, &[u8])> = eval_text
+        .iter()
+        .map(|t| (MAP_EVAL_FILE, t.as_bytes()))
+        .collect();
+    let paths = write_outputs_with(&args.out, &output.rows, &map, &cloud, &ply, &extra)
         .with_context(|| format!("writing to {}", args.out.display()))?;
+    // An earlier run's score of another map would sit beside this run's map: remove it
+    // (only reachable with --overwrite).
+    let stale_eval = args.out.join(MAP_EVAL_FILE);
+    let removed_stale = evaluation.is_none() && stale_eval.exists();
+    if removed_stale {
+        std::fs::remove_file(&stale_eval)
+            .with_context(|| format!("removing the earlier run's {}", stale_eval.display()))?;
+    }
 
     let located = map.located(args.map_min_hits);
     // The summary is informational: a closed stdout (`| head`) must not fail the run.
@@ -223,20 +295,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for p in [&paths.tracker_txt, &paths.map_json, &paths.map_ply] {
         let _ = writeln!(out, "wrote {}", p.display());
     }
-    if let Some(truth) = truth {
-        let e = evaluate_map(&located, &truth, args.match_radius)?;
+    if let Some(e) = evaluation {
         let _ = writeln!(
             out,
             "map vs truth (radius {} m): {} matched, {} spurious, {} missed, count error {:+}, \
              mean error {:.4} m, RMSE {:.4} m",
             args.match_radius, e.matched, e.spurious, e.missed, e.count_error, e.mean_error, e.rmse
         );
-        let path = args.out.join("map_eval.json");
-        let mut text = serde_json::to_string_pretty(&e)?;
-        text.push('\n');
-        motdetr_track::io::write_atomic(&path, text.as_bytes())
-            .with_context(|| format!("writing {}", path.display()))?;
-        let _ = writeln!(out, "wrote {}", path.display());
+        let _ = writeln!(out, "wrote {}", stale_eval.display());
+    }
+    if removed_stale {
+        let _ = writeln!(
+            out,
+            "removed the earlier run's {} (no --truth this time)",
+            stale_eval.display()
+        );
     }
     Ok(())
 }

@@ -420,6 +420,32 @@ impl FitObserver for Progress {
     }
 }
 
+/// `--out` of a new run: missing or an empty folder. A run folder (run.json) is for
+/// `--resume`; anything else is a user's folder the run's files would overwrite.
+fn check_new_run_dir(out: &Path) -> anyhow::Result<()> {
+    if out.join(motdetr_model::fit::RUN_FILE).exists() {
+        bail!(
+            "--out {} already holds a training run: resume it (--resume) or choose another --out",
+            out.display()
+        );
+    }
+    if out.exists() {
+        let empty = out.is_dir()
+            && std::fs::read_dir(out)
+                .with_context(|| format!("--out {}", out.display()))?
+                .next()
+                .is_none();
+        if !empty {
+            bail!(
+                "--out {} is not empty and holds no training run (no run.json): a run starts \
+                 in a new or empty folder; choose another --out",
+                out.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     motdetr_model::set_training_kernels(args.flex_kernels);
     let backend = Backend::parse(&args.backend)?;
@@ -456,6 +482,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
         (fit, data)
     } else {
+        // Before the data is read: a run starts only in a new or empty folder, so that it
+        // never overwrites (log.csv, best/, ...) files it did not write.
+        check_new_run_dir(&args.out)?;
         let mut model = MotDetrConfig::preset(&args.preset)?;
         if let Some(l) = args.layers {
             model.layers = l;

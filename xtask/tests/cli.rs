@@ -268,3 +268,69 @@ fn track_rejects_a_malformed_line_with_its_number() {
     );
     assert!(!d.join("o/tracker.txt").exists());
 }
+
+/// `track --out` never replaces an earlier run's outputs without `--overwrite` (refused
+/// before any work, the files untouched), leaves other files alone, removes the `.tmp`
+/// files a killed run left, and with `--overwrite` drops a stale map_eval.json that the new
+/// run (without `--truth`) would not rewrite.
+#[test]
+fn track_refuses_to_overwrite_without_the_flag() {
+    let d = tmp("track-overwrite");
+    let o = d.join("out");
+    let truth = d.join("truth.json");
+    std::fs::write(&truth, "[[0.0, 0.0, 1.0]]").unwrap();
+    let track = |extra: &[&str]| {
+        let mut a = vec![
+            "track",
+            "--detections",
+            "assets/sample-detections.jsonl",
+            "--out",
+            o.to_str().unwrap(),
+        ];
+        a.extend(extra);
+        xtask(&a)
+    };
+    let first = track(&["--truth", truth.to_str().unwrap()]);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    std::fs::write(o.join("notes.txt"), b"mine").unwrap();
+    let before = std::fs::read(o.join("tracker.txt")).unwrap();
+    // A second run with another tracker: refused, naming the flag and the files.
+    let out = track(&["--tracker", "sort"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--overwrite") && err.contains("tracker.txt") && err.contains("map_eval.json"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(o.join("tracker.txt")).unwrap(), before);
+    // A killed run's partial file is removed; --overwrite replaces the set.
+    std::fs::write(o.join("tracker.txt.tmp"), b"1,1,").unwrap();
+    let out = track(&["--tracker", "sort", "--overwrite"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("removed the earlier run's"));
+    assert_ne!(std::fs::read(o.join("tracker.txt")).unwrap(), before);
+    assert!(!o.join("map_eval.json").exists());
+    assert!(!o.join("tracker.txt.tmp").exists());
+    assert_eq!(std::fs::read(o.join("notes.txt")).unwrap(), b"mine");
+    let map: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(o.join("map.json")).unwrap()).unwrap();
+    assert_eq!(map["tracker"], "sort", "{map}");
+    // A plain file as --out.
+    let out = xtask(&[
+        "track",
+        "--detections",
+        "assets/sample-detections.jsonl",
+        "--out",
+        truth.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not a folder"));
+}

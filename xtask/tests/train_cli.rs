@@ -208,6 +208,19 @@ fn train_resume_eval_and_demo_errors() {
     let again = xtask(&train_args(&data, &a, &[]));
     assert_eq!(again.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&again.stderr).contains("already holds a training run"));
+    // So is a start into a folder that is not a run: its files stay as they were.
+    let user = dir.join("user");
+    std::fs::create_dir_all(&user).unwrap();
+    std::fs::write(user.join("log.csv"), b"mine").unwrap();
+    let out = xtask(&train_args(&data, &user, &[]));
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--out") && err.contains("holds no training run"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(user.join("log.csv")).unwrap(), b"mine");
+    assert!(!user.join("run.json").exists());
 
     // The checkpoint feeds eval --model on a test set.
     let test = dir.join("test");

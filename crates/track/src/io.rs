@@ -19,7 +19,32 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     result
 }
 
-fn tmp_path(path: &Path) -> PathBuf {
+/// Writes several files as one set: every `<path>.tmp` is written and flushed first, and
+/// only then are they renamed over their paths, one after another. A run killed while
+/// writing (the slow part) leaves the previous files complete and untouched; on error every
+/// temporary file is removed.
+pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> std::io::Result<()> {
+    let written = (|| {
+        for (path, bytes) in files {
+            let mut f = std::fs::File::create(tmp_path(path))?;
+            f.write_all(bytes)?;
+            f.sync_all()?;
+        }
+        for (path, _) in files {
+            std::fs::rename(tmp_path(path), path)?;
+        }
+        Ok(())
+    })();
+    if written.is_err() {
+        for (path, _) in files {
+            let _ = std::fs::remove_file(tmp_path(path));
+        }
+    }
+    written
+}
+
+/// The temporary file [`write_atomic`] writes beside `path` (a killed run may leave it).
+pub fn tmp_path(path: &Path) -> PathBuf {
     let mut name = path.as_os_str().to_owned();
     name.push(".tmp");
     PathBuf::from(name)
@@ -38,5 +63,19 @@ mod tests {
         assert_eq!(std::fs::read(&p).unwrap(), b"two");
         assert!(!dir.path().join("a.txt.tmp").exists());
         assert!(write_atomic(&dir.path().join("missing/dir/x"), b"x").is_err());
+    }
+
+    #[test]
+    fn a_set_is_replaced_whole_or_not_at_all() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+        write_all_atomic(&[(&a, b"a1"), (&b, b"b1")]).unwrap();
+        // The second file cannot be written: the first keeps its old bytes, no .tmp stays.
+        let missing = dir.path().join("missing/b");
+        assert!(write_all_atomic(&[(&a, b"a2"), (&missing, b"b2")]).is_err());
+        assert_eq!(std::fs::read(&a).unwrap(), b"a1");
+        assert_eq!(std::fs::read(&b).unwrap(), b"b1");
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(names.len(), 2, "{names:?}");
     }
 }

@@ -78,7 +78,7 @@ pub use gated_tracker::{
 pub use map::{MapObject, ObjectMap};
 pub use map_eval::{MapEvaluation, evaluate_map};
 pub use mot_rows::{MotRow, to_mot_text};
-pub use outputs::{OutputPaths, write_outputs};
+pub use outputs::{OUTPUT_FILES, OutputPaths, write_outputs, write_outputs_with};
 pub use ply::{ColouredPoint, PlyFormat, PlyOptions};
 pub use position_filter::{PositionFilter, PositionFilterParams};
 pub use sequence::{SequenceError, SequenceOutput, run_sequence};

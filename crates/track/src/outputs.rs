@@ -1,10 +1,13 @@
 //! The three files of a tracking run: `tracker.txt`, `map.json`, `map.ply`.
 
-use crate::io::write_atomic;
+use crate::io::write_all_atomic;
 use crate::map::ObjectMap;
 use crate::mot_rows::{MotRow, to_mot_text};
-use crate::ply::{ColouredPoint, PlyOptions, write_map_ply};
+use crate::ply::{ColouredPoint, PlyOptions, map_to_ply};
 use std::path::{Path, PathBuf};
+
+/// The file names [`write_outputs`] writes into its folder.
+pub const OUTPUT_FILES: [&str; 3] = ["tracker.txt", "map.json", "map.ply"];
 
 /// Paths written by [`write_outputs`].
 #[derive(Debug, Clone, PartialEq)]
@@ -15,7 +18,7 @@ pub struct OutputPaths {
 }
 
 /// Writes `dir/tracker.txt` (MOTChallenge rows), `dir/map.json` and `dir/map.ply`,
-/// each atomically, creating `dir` if needed.
+/// creating `dir` if needed, as one set (see [`write_outputs_with`]).
 pub fn write_outputs(
     dir: &Path,
     rows: &[MotRow],
@@ -23,14 +26,43 @@ pub fn write_outputs(
     cloud: &[ColouredPoint],
     ply: &PlyOptions,
 ) -> std::io::Result<OutputPaths> {
+    write_outputs_with(dir, rows, map, cloud, ply, &[])
+}
+
+/// [`write_outputs`] plus `extra` files (name, bytes) in the same folder. Every file is
+/// written to its `.tmp` first and the renames come last ([`write_all_atomic`]), so a run
+/// killed while writing leaves the previous files complete, never new ones beside
+/// half-written ones.
+pub fn write_outputs_with(
+    dir: &Path,
+    rows: &[MotRow],
+    map: &ObjectMap,
+    cloud: &[ColouredPoint],
+    ply: &PlyOptions,
+    extra: &[(&str, &[u8])],
+) -> std::io::Result<OutputPaths> {
     std::fs::create_dir_all(dir)?;
     let paths = OutputPaths {
-        tracker_txt: dir.join("tracker.txt"),
-        map_json: dir.join("map.json"),
-        map_ply: dir.join("map.ply"),
+        tracker_txt: dir.join(OUTPUT_FILES[0]),
+        map_json: dir.join(OUTPUT_FILES[1]),
+        map_ply: dir.join(OUTPUT_FILES[2]),
     };
-    write_atomic(&paths.tracker_txt, to_mot_text(rows).as_bytes())?;
-    map.write_json(&paths.map_json)?;
-    write_map_ply(&paths.map_ply, map, cloud, ply)?;
+    let text = to_mot_text(rows);
+    let mut json = map.to_json();
+    json.push('\n');
+    let ply_bytes = map_to_ply(map, cloud, ply);
+    let extra_paths: Vec<PathBuf> = extra.iter().map(|(name, _)| dir.join(name)).collect();
+    let mut files: Vec<(&Path, &[u8])> = vec![
+        (&paths.tracker_txt, text.as_bytes()),
+        (&paths.map_json, json.as_bytes()),
+        (&paths.map_ply, &ply_bytes),
+    ];
+    files.extend(
+        extra_paths
+            .iter()
+            .zip(extra)
+            .map(|(p, (_, b))| (p.as_path(), *b)),
+    );
+    write_all_atomic(&files)?;
     Ok(paths)
 }
