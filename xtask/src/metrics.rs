@@ -17,6 +17,7 @@ use std::path::PathBuf;
 
 use motdetr_metrics::layout::{self, Evaluation};
 use motdetr_metrics::mot::{INTEGER_METRICS, MotResult};
+use motdetr_metrics::motchallenge::MAX_FRAMES;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -28,7 +29,8 @@ pub struct Args {
     pub tracker: PathBuf,
     /// Sequence length for sequences without a `seqinfo.ini` (default: the last
     /// frame holding a GT or tracker box). Only `CLR_Frames` and `FP_per_frame`
-    /// depend on it; a box after it is an error.
+    /// depend on it; a box after it is an error. At most 1000000 (as frame numbers and
+    /// `seqLength`: the metrics lay a sequence out frame by frame).
     #[arg(long)]
     pub num_frames: Option<usize>,
     /// Print a human-readable table instead of JSON.
@@ -37,6 +39,11 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(n) = args.num_frames.filter(|&n| n > MAX_FRAMES) {
+        anyhow::bail!(
+            "--num-frames {n} is above the largest supported sequence length {MAX_FRAMES}"
+        );
+    }
     let evaluation = layout::evaluate_paths(&args.gt, &args.tracker, args.num_frames)?;
     let text = if args.table {
         table(&evaluation)

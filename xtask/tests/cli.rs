@@ -334,3 +334,84 @@ fn track_refuses_to_overwrite_without_the_flag() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("not a folder"));
 }
+
+/// A huge frame number, `seqLength` or `--num-frames` is an error naming its file and line
+/// (or the flag), exit 2, before anything is allocated per frame; not an abort. `track`
+/// refuses a detection at frame 1e9 the same way instead of stepping a billion frames.
+#[test]
+fn huge_frame_numbers_are_refused_naming_file_line_or_flag() {
+    let d = tmp("huge-frames");
+    let gt = "assets/sample-mot/gt/SYN-000/gt/gt.txt";
+    let tr = d.join("tr.txt");
+    std::fs::write(
+        &tr,
+        "1,1,10,10,5,5,1,-1,-1,-1\n1000000000,1,10,10,5,5,1,-1,-1,-1\n",
+    )
+    .unwrap();
+    let out = xtask(&["metrics", "--gt", gt, "--tracker", tr.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(&format!("{}:2:", tr.display())) && err.contains("above the largest"),
+        "{err}"
+    );
+    let out = xtask(&[
+        "metrics",
+        "--gt",
+        gt,
+        "--tracker",
+        gt,
+        "--num-frames",
+        "1000000000",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--num-frames 1000000000"));
+    // seqinfo.ini in a folder layout.
+    let gt_dir = d.join("gt");
+    let seq = gt_dir.join("SYN-000");
+    std::fs::create_dir_all(seq.join("gt")).unwrap();
+    std::fs::copy(root().join(gt), seq.join("gt/gt.txt")).unwrap();
+    std::fs::write(
+        seq.join("seqinfo.ini"),
+        "[Sequence]\nname=SYN-000\nseqLength=1000000000\n",
+    )
+    .unwrap();
+    let tr_dir = d.join("tracker");
+    std::fs::create_dir_all(&tr_dir).unwrap();
+    std::fs::copy(root().join(gt), tr_dir.join("SYN-000.txt")).unwrap();
+    let out = xtask(&[
+        "metrics",
+        "--gt",
+        gt_dir.to_str().unwrap(),
+        "--tracker",
+        tr_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("seqinfo.ini") && err.contains("line 3") && err.contains("seqLength"),
+        "{err}"
+    );
+
+    let dets = d.join("dets.jsonl");
+    std::fs::write(
+        &dets,
+        "{\"frame\": 1, \"bbox\": [1, 2, 3, 4], \"score\": 0.9, \"embedding\": [1.0, 0.0]}\n\
+         {\"frame\": 1000000000, \"bbox\": [1, 2, 3, 4], \"score\": 0.9, \"embedding\": [1.0, 0.0]}\n",
+    )
+    .unwrap();
+    let out = xtask(&[
+        "track",
+        "--detections",
+        dets.to_str().unwrap(),
+        "--out",
+        d.join("out").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("dets.jsonl") && err.contains("line 2"),
+        "{err}"
+    );
+    assert!(!d.join("out").exists(), "nothing is written");
+}

@@ -81,6 +81,13 @@ pub enum MetricsError {
     #[error("{side} rows: id {id} appears twice in frame {frame}")]
     DuplicateId { side: Side, frame: u32, id: i64 },
 
+    /// A sequence length above [`crate::motchallenge::MAX_FRAMES`].
+    #[error(
+        "a sequence of {num_frames} frames is longer than the supported {max} frames",
+        max = crate::motchallenge::MAX_FRAMES
+    )]
+    TooManyFrames { num_frames: usize },
+
     /// A row lies after the sequence's last frame (`seqLength` / `num_frames`).
     #[error(
         "{side} row {index} (id {id}) is in frame {frame}, but the sequence has only {num_frames} frames"

@@ -11,7 +11,7 @@
 //!   to floats;
 //! * spaces around fields and one trailing comma are tolerated (TrackEval's
 //!   `skipinitialspace` and trailing-field handling); blank lines are skipped;
-//! * `frame` an integer >= 1, `id` an integer (written `7` or `7.0`);
+//! * `frame` an integer in `1..=`[`MAX_FRAMES`], `id` an integer (written `7` or `7.0`);
 //! * coordinates finite, `width > 0`, `height > 0`, `conf` finite;
 //! * an id at most once per frame;
 //! * an empty (0-byte) file is valid and has no rows.
@@ -25,6 +25,13 @@ use motdetr_geometry::BoxXywh;
 
 use crate::error::MetricsError;
 use crate::id_hash::IdMap;
+
+/// The largest frame number and sequence length (`seqLength`, `--num-frames`) accepted:
+/// one million frames, over 9 hours at 30 frames per second. The metrics lay a sequence
+/// out frame by frame (about 100 bytes per frame, empty or not), so without a limit one
+/// row with frame 1000000000 would ask for gigabytes; with it a sequence costs at most
+/// about 100 MB beyond its rows, whatever the numbers in the file.
+pub const MAX_FRAMES: usize = 1_000_000;
 
 /// One line of a MOTChallenge file.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -176,7 +183,7 @@ fn parse_line_fast(b: &[u8], start: usize) -> Option<(MotRow, usize)> {
     let [frame, id] = ints;
     let [_, _, x, y, w, h, conf] = values;
     let conf = if field >= 7 { conf } else { 1.0 };
-    if field < 6 || frame < 1 || frame > u32::MAX as i64 || !positive(w) || !positive(h) {
+    if field < 6 || frame < 1 || frame > MAX_FRAMES as i64 || !positive(w) || !positive(h) {
         return None;
     }
     let row = MotRow {
@@ -361,11 +368,20 @@ fn parse_line(line: &str) -> Result<MotRow, String> {
 }
 
 fn parse_frame(s: &str) -> Result<u32, String> {
+    let too_large = || {
+        format!(
+            "frame {s} is above the largest supported frame number {MAX_FRAMES} \
+             (the metrics lay a sequence out frame by frame)"
+        )
+    };
     match s.parse::<i64>() {
-        Ok(f) if f >= 1 && f <= u32::MAX as i64 => Ok(f as u32),
-        Ok(f) => Err(format!(
+        Ok(f) if (1..=MAX_FRAMES as i64).contains(&f) => Ok(f as u32),
+        Ok(f) if f < 1 => Err(format!(
             "frame must be >= 1 (frames are 1-based), found {f}"
         )),
+        Ok(_) => Err(too_large()),
+        // Digits too many for an i64 are still a frame number, only a far too large one.
+        Err(_) if !s.is_empty() && s.bytes().all(|c| c.is_ascii_digit()) => Err(too_large()),
         Err(_) => Err(format!("frame must be an integer, found {s:?}")),
     }
 }
@@ -498,7 +514,17 @@ pub fn parse_seqinfo(text: &str, path: &Path) -> Result<SeqInfo, MetricsError> {
             ))
         };
         match key.as_str() {
-            "seqlength" => seq_length = Some(value.parse::<usize>().map_err(|_| bad("seqLength"))?),
+            "seqlength" => {
+                let n = value.parse::<u64>().map_err(|_| bad("seqLength"))?;
+                if n > MAX_FRAMES as u64 {
+                    return Err(err(format!(
+                        "line {}: seqLength {n} is above the largest supported sequence \
+                         length {MAX_FRAMES}",
+                        i + 1
+                    )));
+                }
+                seq_length = Some(n as usize);
+            }
             "name" => info.name = Some(value.to_string()),
             "framerate" => info.frame_rate = Some(value.parse().map_err(|_| bad("frameRate"))?),
             "imwidth" => info.im_width = Some(value.parse().map_err(|_| bad("imWidth"))?),
@@ -775,5 +801,41 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("s/seqinfo.ini") && e.contains("line 2"), "{e}");
+        // A length the metrics cannot lay out is refused before anything is allocated.
+        for n in ["1000001", "1000000000", "99999999999999999999"] {
+            let e = parse_seqinfo(&format!("[Sequence]\n\nseqLength={n}\n"), p)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("s/seqinfo.ini") && e.contains("line 3") && e.contains("seqLength"),
+                "{e}"
+            );
+        }
+        let info = parse_seqinfo(&format!("[Sequence]\nseqLength={MAX_FRAMES}\n"), p).unwrap();
+        assert_eq!(info.seq_length, MAX_FRAMES);
+    }
+
+    /// Frame numbers above [`MAX_FRAMES`] are an error naming file and line, in both
+    /// parsers (the fast path must not accept what the careful one refuses); frame
+    /// MAX_FRAMES itself is a valid row.
+    #[test]
+    fn frames_beyond_the_limit_name_file_and_line() {
+        for frame in [
+            "1000001",
+            "1000000000",
+            "99999999999",
+            "99999999999999999999999",
+        ] {
+            for tail in [",1,0,0,1,1\n", ", 1, 0, 0, 1, 1\n"] {
+                let text = format!("1,1,0,0,1,1\n{frame}{tail}");
+                let e = err_text(&text);
+                assert!(
+                    e.starts_with("seq/gt.txt:2:") && e.contains("above the largest"),
+                    "{text:?}: {e}"
+                );
+            }
+        }
+        let rows = parse_str(&format!("{MAX_FRAMES},1,0,0,1,1\n"), "x").unwrap();
+        assert_eq!(rows[0].frame as usize, MAX_FRAMES);
     }
 }

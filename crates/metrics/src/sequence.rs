@@ -91,6 +91,10 @@ impl SequenceData {
             .max()
             .unwrap_or(0);
         let num_frames = num_frames.unwrap_or(last_frame);
+        // Frames are laid out densely below: the length, not the rows, sets the memory.
+        if num_frames > crate::motchallenge::MAX_FRAMES {
+            return Err(MetricsError::TooManyFrames { num_frames });
+        }
         for (side, rows) in [(Side::GroundTruth, gt_rows), (Side::Tracker, tracker_rows)] {
             if let Some((index, r)) = rows
                 .iter()
@@ -431,5 +435,19 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("ground-truth"), "{e}");
+    }
+
+    /// Rows built in code with a wild frame number, or a wild sequence length, are refused
+    /// before the frame-by-frame layout is allocated (it would be gigabytes).
+    #[test]
+    fn refuses_sequences_longer_than_the_limit() {
+        use crate::motchallenge::MAX_FRAMES;
+        let far = MotRow::new(1_000_000_000, 1, 0.0, 0.0, 1.0, 1.0);
+        let e = SequenceData::from_rows(&[far], &[], None).unwrap_err();
+        assert!(matches!(e, MetricsError::TooManyFrames { .. }), "{e}");
+        let e = SequenceData::from_rows(&[], &[], Some(MAX_FRAMES + 1)).unwrap_err();
+        assert!(e.to_string().contains("1000001 frames"), "{e}");
+        let s = SequenceData::from_rows(&[], &[], Some(MAX_FRAMES)).unwrap();
+        assert_eq!(s.num_frames(), MAX_FRAMES);
     }
 }

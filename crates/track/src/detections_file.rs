@@ -3,7 +3,7 @@
 //! ```text
 //! {"frame": 1, "bbox": [left, top, width, height], "score": 0.9, "embedding": [...], "position": [x, y, z]}
 //! ```
-//! `frame` counts from 1; `bbox` is in pixels; `embedding` and `position` may be
+//! `frame` counts from 1 up to [`MAX_FRAMES`]; `bbox` is in pixels; `embedding` and `position` may be
 //! left out or `null`. Other keys are ignored (a detector may add its class, say).
 //! Lines may come in any frame order; blank lines are skipped. Values are checked
 //! by the tracker (finite box with positive size, finite score and embedding), and
@@ -16,6 +16,12 @@ use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
+
+/// The largest frame number a detections file may hold: one million frames, over 9 hours
+/// at 30 frames per second. [`crate::run_sequence`] steps the tracker through every frame
+/// up to the last (empty ones too, so that tracks age), so one detection at frame
+/// 1000000000 would otherwise cost half a minute of CPU; the limit bounds it at about 40 ms.
+pub const MAX_FRAMES: u32 = 1_000_000;
 
 /// Why a detections file could not be read.
 #[derive(Debug, Error)]
@@ -97,8 +103,18 @@ impl DetectionSequence {
                 serde_json::from_str(raw).map_err(|e| err(format!("malformed detection: {e}")))?;
             let frame = u32::try_from(d.frame)
                 .ok()
-                .filter(|&f| f >= 1)
-                .ok_or_else(|| err(format!("frame {} must be in 1..={}", d.frame, u32::MAX)))?;
+                .filter(|f| (1..=MAX_FRAMES).contains(f))
+                .ok_or_else(|| {
+                    err(if d.frame == 0 {
+                        "frame must be >= 1 (frames are 1-based), found 0".to_string()
+                    } else {
+                        format!(
+                            "frame {} is above the largest supported frame number {MAX_FRAMES} \
+                             (the tracker steps through every frame up to the last)",
+                            d.frame
+                        )
+                    })
+                })?;
             let [x, y, w, h] = d.bbox;
             records.push((
                 frame,
@@ -217,11 +233,23 @@ mod tests {
             ("\n{\"frame\": 1, \"bbox\": [0, 0, 1], \"score\": 0.5}", 2),
             ("{\"frame\": 1, \"bbox\": [0, 0, 1, 1]}", 1),
             ("{\"frame\": -2, \"bbox\": [0, 0, 1, 1], \"score\": 1}", 1),
+            // Beyond the limit: refused before any frame is stepped.
+            (
+                "\n\n{\"frame\": 1000000000, \"bbox\": [0, 0, 1, 1], \"score\": 1}",
+                3,
+            ),
+            (
+                "{\"frame\": 99999999999, \"bbox\": [0, 0, 1, 1], \"score\": 1}",
+                1,
+            ),
         ];
         for (text, want) in bad {
             match parse(text) {
                 Err(DetectionsFileError::Line { line, message, .. }) => {
-                    assert_eq!(line, want, "{text}: {message}")
+                    assert_eq!(line, want, "{text}: {message}");
+                    if text.contains("000000") {
+                        assert!(message.contains("above the largest"), "{message}");
+                    }
                 }
                 other => panic!("{text}: {other:?}"),
             }
