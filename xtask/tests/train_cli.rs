@@ -346,6 +346,38 @@ fn train_resume_eval_and_demo_errors() {
     ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("best.json"));
+    // Weights damaged in place (same length, so Burnpack's checks pass) fail the checksum
+    // written with them, in eval as in the demo, naming the file.
+    let damaged = dir.join("damaged");
+    std::fs::create_dir_all(&damaged).unwrap();
+    for f in ["config.json", "best.json", "model.bpk", "checksums.sha256"] {
+        std::fs::copy(a.join("best").join(f), damaged.join(f)).unwrap();
+    }
+    let mut bytes = std::fs::read(damaged.join("model.bpk")).unwrap();
+    let at = bytes.len() - 8192;
+    bytes[at..at + 4096].fill(0xFF);
+    std::fs::write(damaged.join("model.bpk"), &bytes).unwrap();
+    let out = xtask(&[
+        "eval",
+        "--model",
+        damaged.to_str().unwrap(),
+        "--data",
+        test.to_str().unwrap(),
+        "--experiment",
+        "synthetic-random",
+        "--reps",
+        "1",
+        "--len",
+        "4",
+        "--out",
+        dir.join("eval-damaged").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("model.bpk") && err.contains("damaged"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -366,6 +398,9 @@ fn demo_runs_on_the_shipped_checkpoint() {
     ok(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("MOT-DETR-3D"), "{stdout}");
+    // The shipped checkpoint predates checksums: it loads, with a warning saying so.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("loaded unverified"), "{stderr}");
     let overlays: Vec<_> = std::fs::read_dir(dir.join("overlays")).unwrap().collect();
     assert_eq!(overlays.len(), 2);
     let ply = std::fs::read(dir.join("motdetr-track/map.ply")).unwrap();

@@ -1,10 +1,20 @@
 //! Checkpoints: the weights (Burnpack, `model.bpk`) and the configuration (`config.json`)
-//! side by side in one folder, each written atomically.
+//! side by side in one folder, each written atomically, with the weights' SHA-256 in
+//! `checksums.sha256` (the `sha256sum` format, so `sha256sum -c checksums.sha256` checks a
+//! folder by hand too).
+//!
+//! Why a checksum: Burnpack checks the file's structure and length, not its bytes, so a
+//! file damaged in place (a bad disk, a partial copy over an old file) loaded silently
+//! with other weights. Every file listed in `checksums.sha256` is verified on load, and a
+//! mismatch is an error naming the file. A training checkpoint lists its optimizer state
+//! too ([`record_checksums`]). Checkpoints written before checksums (no such file, as the
+//! shipped `assets/demo-model`) still load, with a warning.
 
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 use burn::store::{BurnpackStore, ModuleSnapshot};
+use sha2::{Digest, Sha256};
 
 use crate::config::MotDetrConfig;
 use crate::error::ModelError;
@@ -14,6 +24,98 @@ use crate::motdetr::MotDetr;
 pub const WEIGHTS_FILE: &str = "model.bpk";
 /// Configuration file inside a checkpoint folder.
 pub const CONFIG_FILE: &str = "config.json";
+/// SHA-256 of the folder's binary files, one `<hex>  <name>` line each.
+pub const CHECKSUMS_FILE: &str = "checksums.sha256";
+
+/// The lowercase hex SHA-256 of `bytes`.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// `dir/checksums.sha256` as (file name, hex digest) in file order; `None` when the folder
+/// has none (a checkpoint written before checksums).
+pub fn read_checksums(dir: &Path) -> Result<Option<Vec<(String, String)>>, ModelError> {
+    let path = dir.join(CHECKSUMS_FILE);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(source) => return Err(ModelError::Io { path, source }),
+    };
+    let mut entries = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        // `sha256sum` writes `<hex>  <name>` (text mode) or `<hex> *<name>` (binary).
+        let parsed = line.split_once(' ').and_then(|(hex, name)| {
+            let name = name.strip_prefix([' ', '*'])?;
+            let ok = hex.len() == 64 && hex.bytes().all(|c| c.is_ascii_hexdigit());
+            (ok && !name.is_empty()).then(|| (name.to_string(), hex.to_ascii_lowercase()))
+        });
+        match parsed {
+            Some(entry) => entries.push(entry),
+            None => {
+                return Err(ModelError::Weights {
+                    path,
+                    message: format!(
+                        "line {}: expected `<64 hex digits>  <file name>`, found {line:?}",
+                        i + 1
+                    ),
+                });
+            }
+        }
+    }
+    Ok(Some(entries))
+}
+
+/// Records the SHA-256 of `names` (files in `dir`, read back from disk) in
+/// `dir/checksums.sha256`, replacing their earlier lines and keeping the others; the file is
+/// written atomically.
+pub fn record_checksums(dir: &Path, names: &[&str]) -> Result<(), ModelError> {
+    let mut entries = read_checksums(dir)?.unwrap_or_default();
+    for name in names {
+        let path = dir.join(name);
+        let bytes = std::fs::read(&path).map_err(|source| ModelError::Io { path, source })?;
+        let hex = sha256_hex(&bytes);
+        entries.retain(|(n, _)| n != name);
+        entries.push((name.to_string(), hex));
+    }
+    write_checksums(dir, &entries)
+}
+
+fn write_checksums(dir: &Path, entries: &[(String, String)]) -> Result<(), ModelError> {
+    let text: String = entries
+        .iter()
+        .map(|(name, hex)| format!("{hex}  {name}\n"))
+        .collect();
+    write_atomically(&dir.join(CHECKSUMS_FILE), text.as_bytes())
+}
+
+/// Checks `bytes`, the contents of `dir/name`, against the folder's checksums file.
+/// `Ok(true)`: listed and equal; `Ok(false)`: not listed, or no checksums file (an older
+/// checkpoint); a different digest is an error naming the file.
+pub fn verify_checksum(dir: &Path, name: &str, bytes: &[u8]) -> Result<bool, ModelError> {
+    let Some(entries) = read_checksums(dir)? else {
+        return Ok(false);
+    };
+    let Some((_, want)) = entries.iter().find(|(n, _)| n == name) else {
+        return Ok(false);
+    };
+    let got = sha256_hex(bytes);
+    if &got != want {
+        return Err(ModelError::Weights {
+            path: dir.join(name),
+            message: format!(
+                "damaged: its SHA-256 is {got}, but {CHECKSUMS_FILE} written with it says \
+                 {want}; restore the file from a copy or retrain"
+            ),
+        });
+    }
+    Ok(true)
+}
 
 /// Writes `bytes` to `<path>.tmp`, then renames it over `path`.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
@@ -53,10 +155,30 @@ pub fn save_checkpoint(
             path: tmp.clone(),
             message: e.to_string(),
         })?;
+    let bytes = std::fs::read(&tmp).map_err(|source| ModelError::Io {
+        path: tmp.clone(),
+        source,
+    })?;
+    let digest = sha256_hex(&bytes);
+    drop(bytes);
+    // The old weights' checksum goes before the new weights arrive: a save killed between
+    // the two renames leaves complete weights without a checksum (loaded with a warning),
+    // never a checksum that condemns good weights.
+    let mut entries = read_checksums(dir)?.unwrap_or_default();
+    entries.retain(|(n, _)| n != WEIGHTS_FILE);
+    let sums = dir.join(CHECKSUMS_FILE);
+    if sums.exists() {
+        std::fs::remove_file(&sums).map_err(|source| ModelError::Io {
+            path: sums.clone(),
+            source,
+        })?;
+    }
     std::fs::rename(&tmp, &weights).map_err(|source| ModelError::Io {
         path: weights.clone(),
         source,
     })?;
+    entries.insert(0, (WEIGHTS_FILE.to_string(), digest));
+    write_checksums(dir, &entries)?;
     config.save_json(&dir.join(CONFIG_FILE))
 }
 
@@ -73,9 +195,19 @@ pub fn load_checkpoint(
             message: "no such file".into(),
         });
     }
+    let bytes = std::fs::read(&weights).map_err(|source| ModelError::Io {
+        path: weights.clone(),
+        source,
+    })?;
+    if !verify_checksum(dir, WEIGHTS_FILE, &bytes)? {
+        eprintln!(
+            "warning: {} has no checksum in {CHECKSUMS_FILE} (written before checkpoints \
+             had one): loaded unverified",
+            weights.display()
+        );
+    }
     let mut model = config.init(device);
-    let mut store = BurnpackStore::from_file(&weights)
-        .auto_extension(false)
+    let mut store = BurnpackStore::from_bytes(Some(burn::tensor::Bytes::from_bytes_vec(bytes)))
         .allow_partial(false);
     let result = model
         .load_from(&mut store)
@@ -116,5 +248,63 @@ mod tests {
         // A missing folder is an error naming the file.
         let err = load_checkpoint(&dir.path().join("nope"), &device).unwrap_err();
         assert!(err.to_string().contains("config.json"), "{err}");
+    }
+
+    /// The weights' SHA-256 is written with them; bytes damaged in place (same length, so
+    /// Burnpack's own checks pass) are refused naming the file, and a malformed checksums
+    /// file names its line.
+    #[test]
+    fn damaged_weights_do_not_load() {
+        let device = Device::flex();
+        let cfg = MotDetrConfig::preset("tiny-2d").unwrap().with_num_ids(9);
+        let model = cfg.init(&device);
+        let dir = tempfile::tempdir().unwrap();
+        save_checkpoint(dir.path(), &model, &cfg).unwrap();
+        let weights = dir.path().join(WEIGHTS_FILE);
+        let good = std::fs::read(&weights).unwrap();
+        let sums = read_checksums(dir.path()).unwrap().unwrap();
+        assert_eq!(sums, [(WEIGHTS_FILE.to_string(), sha256_hex(&good))]);
+        // Saving again into the same folder keeps one line per file.
+        save_checkpoint(dir.path(), &model, &cfg).unwrap();
+        assert_eq!(read_checksums(dir.path()).unwrap().unwrap().len(), 1);
+
+        let mut bad = good.clone();
+        let at = bad.len() - 8192;
+        bad[at..at + 4096].fill(0xFF);
+        std::fs::write(&weights, &bad).unwrap();
+        let err = load_checkpoint(dir.path(), &device)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("model.bpk") && err.contains("damaged"),
+            "{err}"
+        );
+
+        std::fs::write(&weights, &good).unwrap();
+        std::fs::write(dir.path().join(CHECKSUMS_FILE), "nothex  model.bpk\n").unwrap();
+        let err = load_checkpoint(dir.path(), &device)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(CHECKSUMS_FILE) && err.contains("line 1"),
+            "{err}"
+        );
+        // `sha256sum`'s binary-mode marker and upper-case digits are read too.
+        let line = format!("{} *model.bpk\n", sha256_hex(&good).to_uppercase());
+        std::fs::write(dir.path().join(CHECKSUMS_FILE), line).unwrap();
+        load_checkpoint(dir.path(), &device).unwrap();
+    }
+
+    /// Checkpoints written before checksums still load: the committed demo checkpoint has
+    /// no checksums file (and must keep working as it is).
+    #[test]
+    fn a_checkpoint_without_checksums_still_loads() {
+        let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/demo-model");
+        assert!(
+            read_checksums(&demo).unwrap().is_none(),
+            "assets/demo-model gained a checksums file: this test then needs another old checkpoint"
+        );
+        let (_, cfg) = load_checkpoint(&demo, &Device::flex()).unwrap();
+        assert!(cfg.num_ids > 0);
     }
 }

@@ -29,7 +29,7 @@ use motdetr_metrics::coco::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::{save_checkpoint, write_atomically};
+use crate::checkpoint::{record_checksums, save_checkpoint, verify_checksum, write_atomically};
 use crate::config::MotDetrConfig;
 use crate::error::ModelError;
 use crate::inference::{Detector, ImageView};
@@ -147,6 +147,8 @@ pub struct StopAt {
 pub const RUN_FILE: &str = "run.json";
 pub const STATE_FILE: &str = "fit_state.json";
 pub const BEST_FILE: &str = "best.json";
+/// The optimizer state in a `last/` checkpoint (written by [`Trainer::save_with`]).
+pub const OPTIMIZER_FILE: &str = "optimizer.bin";
 
 /// A training run in a folder.
 pub struct Fit {
@@ -207,6 +209,14 @@ impl Fit {
                 message: "no `last/` checkpoint yet: the run never saved; start it again".into(),
             });
         }
+        // Burn's record reader checks the optimizer file's structure, not its bytes.
+        let optimizer = last.join(OPTIMIZER_FILE);
+        let bytes = std::fs::read(&optimizer).map_err(|source| ModelError::Io {
+            path: optimizer.clone(),
+            source,
+        })?;
+        verify_checksum(&last, OPTIMIZER_FILE, &bytes)?;
+        drop(bytes);
         let trainer = Trainer::resume(&last, device)?;
         let state: FitState = read_json(&last.join(STATE_FILE))?;
         if state.steps.len() != trainer.iteration() {
@@ -378,8 +388,11 @@ impl Fit {
             path: self.dir.join("last").join(STATE_FILE),
             source,
         })?;
-        self.trainer
-            .save_with(&self.dir.join("last"), &[(STATE_FILE, &state)])?;
+        let last = self.dir.join("last");
+        self.trainer.save_with(&last, &[(STATE_FILE, &state)])?;
+        // The weights' checksum comes with the checkpoint; the optimizer state's is added
+        // here (a save killed just before this line leaves it unverified, not refused).
+        record_checksums(&last, &[OPTIMIZER_FILE])?;
         self.write_logs()?;
         observer.saved(&self.dir, &self.state);
         Ok(())
@@ -744,6 +757,44 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    /// `last/` lists the SHA-256 of its weights and optimizer state; bytes damaged in place
+    /// (same length) in either are refused on resume, naming the file.
+    #[test]
+    fn a_damaged_last_checkpoint_does_not_resume() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("a");
+        let (mut fit, set, val) = setup(&dir);
+        let stop = StopAt {
+            iteration: Some(1),
+            wall_seconds: None,
+        };
+        fit.run(&set, &val, stop, &mut Quiet).unwrap();
+        drop(fit);
+        let last = dir.join("last");
+        let sums = std::fs::read_to_string(last.join(crate::checkpoint::CHECKSUMS_FILE)).unwrap();
+        assert!(
+            sums.contains("  model.bpk\n") && sums.contains("  optimizer.bin\n"),
+            "{sums}"
+        );
+        for name in [OPTIMIZER_FILE, "model.bpk"] {
+            let path = last.join(name);
+            let good = std::fs::read(&path).unwrap();
+            let mut bad = good.clone();
+            let mid = bad.len() / 2;
+            for b in &mut bad[mid..mid + 64] {
+                *b ^= 0xFF;
+            }
+            std::fs::write(&path, &bad).unwrap();
+            let err = Fit::resume(&dir, Device::flex().autodiff())
+                .err()
+                .expect("a damaged checkpoint resumed");
+            let text = err.to_string();
+            assert!(text.contains(name) && text.contains("damaged"), "{text}");
+            std::fs::write(&path, &good).unwrap();
+        }
+        Fit::resume(&dir, Device::flex().autodiff()).unwrap();
     }
 
     /// A new run never writes into a folder holding anything but nothing: its log.csv and
