@@ -114,12 +114,13 @@ mod training {
             .zip(values.par_chunks(h * w))
             .for_each(|(o, plane)| pool_plane(plane, h, w, o, out_w));
         let out = FlexTensor::from_data(TensorData::new(out, [b, c, out_h, out_w]));
+        let pooled_values = out.clone();
         let output = match MaxPoolBackward
             .prepare::<NoCheckpointing>([xa.node()])
             .compute_bound()
             .stateful()
         {
-            OpsKind::Tracked(prep) => prep.finish((input, [b, c, h, w]), out),
+            OpsKind::Tracked(prep) => prep.finish((input, pooled_values, [b, c, h, w]), out),
             OpsKind::UnTracked(prep) => prep.finish(out),
         };
         Some(Tensor::from_primitive::<FlexAutodiff>(output))
@@ -129,22 +130,26 @@ mod training {
     struct MaxPoolBackward;
 
     impl Backward<Flex, 1> for MaxPoolBackward {
-        /// The input (contiguous) and its shape.
-        type State = (FlexTensor, [usize; 4]);
+        /// The input and the pooled output (both contiguous) and the input's shape.
+        type State = (FlexTensor, FlexTensor, [usize; 4]);
 
         fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
             let [node] = ops.parents;
             let grad = grads.consume::<Flex>(&ops.node);
             let Some(node) = node else { return };
-            let (input, [b, c, h, w]) = ops.state;
+            let (input, pooled_values, [b, c, h, w]) = ops.state;
             let grad = made_contiguous(&grad);
-            let (g, x) = (f32_slice(&grad), f32_slice(&input));
+            let (g, x, y) = (
+                f32_slice(&grad),
+                f32_slice(&input),
+                f32_slice(&pooled_values),
+            );
             let (out_h, out_w) = (pooled(h), pooled(w));
             let mut gx = vec![0.0f32; b * c * h * w];
             gx.par_chunks_mut(h * w)
                 .zip(x.par_chunks(h * w))
-                .zip(g.par_chunks(out_h * out_w))
-                .for_each(|((gx, x), g)| route_plane(x, g, h, w, out_w, gx));
+                .zip(y.par_chunks(out_h * out_w).zip(g.par_chunks(out_h * out_w)))
+                .for_each(|((gx, x), (y, g))| route_plane(x, y, g, h, w, out_w, gx));
             grads.register::<Flex>(
                 node.id,
                 FlexTensor::from_data(TensorData::new(gx, [b, c, h, w])),
@@ -152,27 +157,79 @@ mod training {
         }
     }
 
-    /// Adds each output gradient of one plane to its window's maximum: the first in
-    /// row-major order over the window's positions inside the image, replaced by a later one
-    /// that is larger or NaN (burn-flex's rule).
-    fn route_plane(x: &[f32], g: &[f32], h: usize, w: usize, out_w: usize, gx: &mut [f32]) {
-        for (oy, g_row) in g.chunks_exact(out_w).enumerate() {
-            let (y0, y1) = ((2 * oy).saturating_sub(1), (2 * oy + 2).min(h));
-            for (ox, gv) in g_row.iter().enumerate() {
-                let (x0, x1) = ((2 * ox).saturating_sub(1), (2 * ox + 2).min(w));
-                let mut best = y0 * w + x0;
-                let mut max = x[best];
-                for y in y0..y1 {
-                    for xi in x0..x1 {
-                        let v = x[y * w + xi];
-                        if v > max || v.is_nan() {
-                            max = v;
-                            best = y * w + xi;
-                        }
+    /// Adds each output gradient of one plane to its window's maximum, chosen as burn-flex
+    /// chooses it: the first position in row-major window order holding the maximum `y`, or
+    /// with a NaN in the window (then `y` is NaN) the last NaN. Window positions are visited
+    /// in that order for a whole output row at once ([`mark`], a loop the compiler
+    /// vectorises over the even and odd input columns), so each output needs one scalar
+    /// scatter-add instead of nine compare-and-branch steps (measured: about 7 % of a tiny-3d
+    /// training step before).
+    fn route_plane(
+        x: &[f32],
+        y: &[f32],
+        g: &[f32],
+        h: usize,
+        w: usize,
+        out_w: usize,
+        gx: &mut [f32],
+    ) {
+        let mut code = vec![NONE; out_w];
+        let (mut even, mut odd) = (Vec::with_capacity(out_w + 1), Vec::with_capacity(out_w + 1));
+        for (oy, (g_row, y_row)) in g.chunks_exact(out_w).zip(y.chunks_exact(out_w)).enumerate() {
+            let first_row = (2 * oy).saturating_sub(1);
+            code.fill(NONE);
+            for (r, iy) in (first_row..(2 * oy + 2).min(h)).enumerate() {
+                let src = &x[iy * w..][..w];
+                even.clear();
+                even.extend(src.iter().step_by(2));
+                odd.clear();
+                odd.extend(src.iter().skip(1).step_by(2));
+                // Window column `dx` of output `ox` is input column `2 ox + dx - 1`: odd
+                // column `ox - 1`, even column `ox`, odd column `ox`.
+                for dx in 0..3usize {
+                    if dx > w {
+                        continue;
                     }
+                    let lo = usize::from(dx == 0);
+                    let hi = ((w - dx) / 2 + 1).min(out_w);
+                    if lo >= hi {
+                        continue;
+                    }
+                    let column: &[f32] = match dx {
+                        0 => &odd[lo - 1..hi - 1],
+                        1 => &even[lo..hi],
+                        _ => &odd[lo..hi],
+                    };
+                    mark(
+                        &mut code[lo..hi],
+                        &y_row[lo..hi],
+                        column,
+                        (3 * r + dx) as u32,
+                    );
                 }
-                gx[best] += gv;
             }
+            for (ox, (c, gv)) in code.iter().zip(g_row).enumerate() {
+                if *c == NONE {
+                    continue; // an empty window: no input (does not happen for h, w >= 1)
+                }
+                let (r, dx) = (*c as usize / 3, *c as usize % 3);
+                gx[(first_row + r) * w + 2 * ox + dx - 1] += gv;
+            }
+        }
+    }
+
+    /// No window position chosen yet.
+    const NONE: u32 = u32::MAX;
+
+    /// Records position `p` for the outputs whose maximum it is: with a non-NaN maximum the
+    /// first position equal to it, with a NaN maximum the last NaN (burn-flex's rule).
+    /// Branch-free on 32-bit lanes (a branch per element mispredicts on real activations).
+    #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl", "x86_64+avx2+fma"))]
+    fn mark(code: &mut [u32], y: &[f32], column: &[f32], p: u32) {
+        for ((c, yv), v) in code.iter_mut().zip(y).zip(column) {
+            let y_nan = yv.is_nan();
+            let hit = (y_nan & v.is_nan()) | (!y_nan & (*c == NONE) & (*v == *yv));
+            *c = if hit { p } else { *c };
         }
     }
 }
@@ -234,16 +291,27 @@ mod tests {
     #[test]
     fn training_path_matches_burns_autodiff() {
         let device = Device::flex().autodiff();
-        for (dims, seed) in [([1, 3, 9, 7], 1u64), ([5, 2, 8, 11], 2), ([2, 4, 1, 6], 3)] {
+        let cases = [
+            ([1, 3, 9, 7], 1u64, false),
+            ([5, 2, 8, 11], 2, false),
+            ([2, 4, 1, 6], 3, false),
+            ([1, 2, 10, 9], 4, true),
+            ([1, 1, 2, 2], 5, false),
+        ];
+        for (dims, seed, with_nan) in cases {
             let n: usize = dims.iter().product();
             let mut s = seed;
             let values: Vec<f32> = (0..n)
-                .map(|_| {
+                .map(|i| {
                     s = s
                         .wrapping_mul(6364136223846793005)
                         .wrapping_add(1442695040888963407);
-                    // About half exact zeros: the ties a ReLU leaves.
-                    (((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5).max(0.0)
+                    if with_nan && i % 7 == 3 {
+                        return f32::NAN; // windows with one NaN and with two
+                    }
+                    // About half zeros, some of them negative: the ties a ReLU leaves.
+                    let v = (((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5).max(0.0);
+                    if i % 5 == 0 && v == 0.0 { -0.0 } else { v }
                 })
                 .collect();
             let x = Tensor::<4>::from_data(TensorData::new(values, dims), &device).require_grad();
@@ -258,14 +326,24 @@ mod tests {
             );
             let fast = training::max_pool(&x).expect("flex autodiff");
             let slow = stem_pool().forward(x.clone());
-            assert_eq!(
-                fast.clone().into_data(),
-                slow.clone().into_data(),
-                "{dims:?} values"
-            );
-            let g_fast = x.grad(&(fast * probe.clone()).sum().backward()).unwrap();
-            let g_slow = x.grad(&(slow * probe).sum().backward()).unwrap();
-            assert_eq!(g_fast.into_data(), g_slow.into_data(), "{dims:?} gradients");
+            // Compared as bits: NaN outputs must be NaN on both sides.
+            let bits = |t: Tensor<4>| -> Vec<u32> {
+                t.into_data()
+                    .try_to_vec::<f32>()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect()
+            };
+            assert_eq!(bits(fast.clone()), bits(slow.clone()), "{dims:?} values");
+            // The probe has no NaN, so NaN outputs still send finite gradients back; the
+            // gradient is masked where the product is NaN (the loss would be NaN anyway).
+            let zero_nan = |t: Tensor<4>| t.clone().mask_fill(t.is_nan(), 0.0);
+            let g_fast = x
+                .grad(&(zero_nan(fast) * probe.clone()).sum().backward())
+                .unwrap();
+            let g_slow = x.grad(&(zero_nan(slow) * probe).sum().backward()).unwrap();
+            assert_eq!(bits(g_fast), bits(g_slow), "{dims:?} gradients");
         }
     }
 }
