@@ -483,10 +483,7 @@ pub(super) fn im2col(
             }
             let src = &plane[iy as usize * g.w..][..g.w];
             if sw == 2 {
-                // `halves` = the even columns, then the odd ones.
-                halves.clear();
-                halves.extend(src.iter().step_by(2));
-                halves.extend(src.iter().skip(1).step_by(2));
+                split_even_odd(src, &mut halves);
             }
             for j in 0..g.kw {
                 let (ox_lo, ox_hi, first) = tap_columns(j);
@@ -519,6 +516,21 @@ pub(super) fn im2col(
         col.par_chunks_mut(rows).enumerate().for_each(fill_rows);
     } else {
         col.chunks_mut(rows).enumerate().for_each(fill_rows);
+    }
+}
+
+/// `halves` = the even elements of `src`, then the odd ones (`src.len()` values in all).
+/// Pairs, not a strided iterator: the compiler turns this into vector shuffles.
+pub(super) fn split_even_odd(src: &[f32], halves: &mut Vec<f32>) {
+    let even = src.len().div_ceil(2);
+    halves.resize(src.len(), 0.0);
+    let (e, o) = halves.split_at_mut(even);
+    for ((e, o), pair) in e.iter_mut().zip(o.iter_mut()).zip(src.chunks_exact(2)) {
+        *e = pair[0];
+        *o = pair[1];
+    }
+    if src.len() % 2 == 1 {
+        e[even - 1] = src[src.len() - 1];
     }
 }
 

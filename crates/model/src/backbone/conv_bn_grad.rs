@@ -223,8 +223,11 @@ fn register_conv_grads(
 
 /// `g_y * [y > 0]` with ReLU, `g_y` without: the gradient before the activation.
 fn relu_grad(s: &ConvBnState, grad: FlexTensor) -> Vec<f32> {
-    let grad = made_contiguous(&grad);
-    let mut g_pre = f32_slice(&grad).to_vec();
+    // The incoming gradient is usually this op's alone: its buffer is then reused, not copied.
+    let mut g_pre = match grad.into_data().try_into_vec::<f32>() {
+        Ok(values) => values,
+        Err(e) => panic!("conv_bn_grad: the output gradient is not f32: {e:?}"),
+    };
     if let Some(y) = &s.y {
         g_pre
             .par_chunks_mut(BAND_COLUMNS * 16)

@@ -174,16 +174,14 @@ mod training {
         gx: &mut [f32],
     ) {
         let mut code = vec![NONE; out_w];
-        let (mut even, mut odd) = (Vec::with_capacity(out_w + 1), Vec::with_capacity(out_w + 1));
+        let mut halves = Vec::with_capacity(w);
         for (oy, (g_row, y_row)) in g.chunks_exact(out_w).zip(y.chunks_exact(out_w)).enumerate() {
             let first_row = (2 * oy).saturating_sub(1);
             code.fill(NONE);
             for (r, iy) in (first_row..(2 * oy + 2).min(h)).enumerate() {
                 let src = &x[iy * w..][..w];
-                even.clear();
-                even.extend(src.iter().step_by(2));
-                odd.clear();
-                odd.extend(src.iter().skip(1).step_by(2));
+                super::super::conv_bn::split_even_odd(src, &mut halves);
+                let (even, odd) = halves.split_at(w.div_ceil(2));
                 // Window column `dx` of output `ox` is input column `2 ox + dx - 1`: odd
                 // column `ox - 1`, even column `ox`, odd column `ox`.
                 for dx in 0..3usize {
