@@ -420,9 +420,106 @@ impl FitObserver for Progress {
     }
 }
 
+/// Refuses non-finite or out-of-range numbers before anything is written: `--lr NaN` used
+/// to fail only after the first step (as a NaN cost matrix), leaving a run that never saved.
+fn check_settings(args: &Args) -> anyhow::Result<()> {
+    let rule = |flag: &str, value: Option<f64>, ok: fn(f64) -> bool, what: &str| match value {
+        Some(v) if !(v.is_finite() && ok(v)) => bail!("--{flag} {v} must be {what}"),
+        _ => Ok(()),
+    };
+    rule("lr", Some(args.lr), |v| v > 0.0, "finite and > 0")?;
+    rule(
+        "backbone-lr-factor",
+        Some(args.backbone_lr_factor),
+        |v| v >= 0.0,
+        "finite and >= 0",
+    )?;
+    rule(
+        "size-scale",
+        Some(args.size_scale),
+        |v| v > 0.0,
+        "finite and > 0",
+    )?;
+    rule(
+        "box-size-init",
+        args.box_size_init,
+        |v| v > 0.0 && v < 1.0,
+        "in (0, 1)",
+    )?;
+    rule(
+        "id-embedding-scale",
+        args.id_embedding_scale,
+        |v| v > 0.0,
+        "finite and > 0",
+    )?;
+    rule(
+        "objectness-weight",
+        args.objectness_weight,
+        |v| v >= 0.0,
+        "finite and >= 0",
+    )?;
+    rule(
+        "background-weight",
+        args.background_weight,
+        |v| v >= 0.0,
+        "finite and >= 0",
+    )?;
+    rule("ce-weight", args.ce_weight, |v| v >= 0.0, "finite and >= 0")?;
+    rule(
+        "dropout",
+        args.dropout,
+        |v| (0.0..1.0).contains(&v),
+        "in [0, 1)",
+    )?;
+    rule(
+        "max-minutes",
+        args.max_minutes,
+        |v| v > 0.0,
+        "finite and > 0",
+    )?;
+    Ok(())
+}
+
+/// Files a run writes before its first checkpoint (`run.json`) or while saving one (the
+/// `.tmp` folders): a folder holding only these is a run that never saved, started again
+/// in place.
+const NEVER_SAVED: [&str; 3] = [motdetr_model::fit::RUN_FILE, "last.tmp", "best.tmp"];
+
+/// Whether `out` holds a run that was stopped (killed, or failed) before its first
+/// checkpoint: nothing but [`NEVER_SAVED`] files.
+fn never_saved(out: &Path) -> bool {
+    out.join(motdetr_model::fit::RUN_FILE).is_file()
+        && std::fs::read_dir(out).is_ok_and(|entries| {
+            entries
+                .filter_map(Result::ok)
+                .all(|e| NEVER_SAVED.iter().any(|n| e.file_name() == *n))
+        })
+}
+
 /// `--out` of a new run: missing or an empty folder. A run folder (run.json) is for
-/// `--resume`; anything else is a user's folder the run's files would overwrite.
+/// `--resume`; anything else is a user's folder the run's files would overwrite. A run
+/// that never saved a checkpoint has nothing to resume: its files are removed (they are
+/// the run's own) and it starts again in place.
 fn check_new_run_dir(out: &Path) -> anyhow::Result<()> {
+    if never_saved(out) {
+        for name in NEVER_SAVED {
+            let path = out.join(name);
+            let removed = if path.is_dir() {
+                std::fs::remove_dir_all(&path)
+            } else if path.exists() {
+                std::fs::remove_file(&path)
+            } else {
+                Ok(())
+            };
+            removed.with_context(|| format!("removing {}", path.display()))?;
+        }
+        println!(
+            "{}: the earlier run there stopped before its first checkpoint; starting it again \
+             in place",
+            out.display()
+        );
+        return Ok(());
+    }
     if out.join(motdetr_model::fit::RUN_FILE).exists() {
         bail!(
             "--out {} already holds a training run: resume it (--resume) or choose another --out",
@@ -446,7 +543,57 @@ fn check_new_run_dir(out: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Flags of one invocation rather than of the run: the only ones `--resume` takes.
+const PER_INVOCATION: [&str; 6] = [
+    "out",
+    "resume",
+    "stop_after",
+    "max_minutes",
+    "backend",
+    "flex_kernels",
+];
+
+/// The run settings typed on this `xtask train` command line (as the user typed them,
+/// `--lr`), other than [`PER_INVOCATION`]'s. Empty when this process is not `xtask train`
+/// (`overfit-check` calls [`run`] itself).
+fn run_flags_typed() -> Vec<String> {
+    use clap::Args as _;
+    use clap::parser::ValueSource;
+    let argv: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    if argv.get(1).is_none_or(|a| a != "train") {
+        return Vec::new();
+    }
+    let command = Args::augment_args(clap::Command::new("train"));
+    // Arguments only: the matches also hold the derive's group id (`Args`).
+    let flags: Vec<String> = command
+        .get_arguments()
+        .map(|a| a.get_id().to_string())
+        .collect();
+    let Ok(m) = command.try_get_matches_from(&argv[1..]) else {
+        return Vec::new();
+    };
+    flags
+        .iter()
+        .map(String::as_str)
+        .filter(|id| m.value_source(id) == Some(ValueSource::CommandLine))
+        .filter(|id| !PER_INVOCATION.contains(id))
+        .map(|id| format!("--{}", id.replace('_', "-")))
+        .collect()
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
+    check_settings(&args)?;
+    if args.resume {
+        let typed = run_flags_typed();
+        if !typed.is_empty() {
+            bail!(
+                "--resume continues the run in {} with the settings of its run.json, so {} \
+                 would be ignored: drop them, or start a new run in another --out",
+                args.out.display(),
+                typed.join(", ")
+            );
+        }
+    }
     motdetr_model::set_training_kernels(args.flex_kernels);
     let backend = Backend::parse(&args.backend)?;
     let device = backend.training_device()?;

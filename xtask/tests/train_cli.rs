@@ -221,6 +221,46 @@ fn train_resume_eval_and_demo_errors() {
     );
     assert_eq!(std::fs::read(user.join("log.csv")).unwrap(), b"mine");
     assert!(!user.join("run.json").exists());
+    // Non-finite or out-of-range settings are refused before anything is written.
+    for (flag, value) in [
+        ("--lr", "NaN"),
+        ("--lr", "0"),
+        ("--dropout", "1.5"),
+        ("--ce-weight", "inf"),
+    ] {
+        let nan = dir.join("nan");
+        let out = xtask(&train_args(&data, &nan, &[flag, value]));
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(&format!("{flag} {value}")), "{err}");
+        assert!(!nan.exists(), "{flag} {value}: a folder was written");
+    }
+    // A run killed before its first checkpoint (run.json and a half-saved last.tmp/ only):
+    // --resume says how to go on, and starting it again reuses the folder.
+    let never = dir.join("never");
+    std::fs::create_dir_all(never.join("last.tmp")).unwrap();
+    std::fs::copy(a.join("run.json"), never.join("run.json")).unwrap();
+    let out = xtask(&["train", "--out", never.to_str().unwrap(), "--resume"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("without --resume"), "{err}");
+    let out = xtask(&train_args(&data, &never, &["--stop-after", "1"]));
+    ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("starting it again in place"), "{stdout}");
+    assert!(never.join("last/model.bpk").is_file() && !never.join("last.tmp").exists());
+    // --resume takes the run's own settings: others typed with it are refused, by name.
+    let out = xtask(&[
+        "train",
+        "--out",
+        never.to_str().unwrap(),
+        "--resume",
+        "--lr",
+        "0.5",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--lr") && err.contains("run.json"), "{err}");
 
     // The checkpoint feeds eval --model on a test set.
     let test = dir.join("test");

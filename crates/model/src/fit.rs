@@ -206,7 +206,10 @@ impl Fit {
         if !last.exists() {
             return Err(ModelError::Input {
                 what: dir.display().to_string(),
-                message: "no `last/` checkpoint yet: the run never saved; start it again".into(),
+                message: "no `last/` checkpoint yet: the run stopped before its first \
+                          checkpoint; start it again with the same command without --resume \
+                          (the folder is reused)"
+                    .into(),
             });
         }
         // Burn's record reader checks the optimizer file's structure, not its bytes.
@@ -288,6 +291,19 @@ impl Fit {
                 device.seed(stream_seed(&[fit.seed, 4, iteration as u64]));
                 let lr = self.spec.train.lr_at(iteration);
                 let loss = self.trainer.step(&batch)?;
+                // A non-finite loss has already poisoned the weights in memory: stop before
+                // anything is saved, so `last/` and `best/` keep the last good checkpoint.
+                if !loss.total.is_finite() {
+                    return Err(ModelError::Input {
+                        what: format!("{} iteration {iteration}", self.dir.display()),
+                        message: format!(
+                            "the loss is {} (not finite): training stopped without saving, so \
+                             last/ keeps the checkpoint before it (resuming repeats the same \
+                             steps); start a new run with a lower learning rate",
+                            loss.total
+                        ),
+                    });
+                }
                 self.state.steps.push(StepRecord {
                     iteration,
                     epoch,
