@@ -45,6 +45,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let evaluation = layout::evaluate_paths(&args.gt, &args.tracker, args.num_frames)?;
+    if args.gt.is_dir() {
+        for path in layout::unmatched_tracker_files(&args.gt, &args.tracker) {
+            eprintln!(
+                "warning: {}: {} has no such sequence (no {}/gt/gt.txt): not scored",
+                path.display(),
+                args.gt.display(),
+                path.file_stem().unwrap_or_default().to_string_lossy()
+            );
+        }
+    }
     let text = if args.table {
         table(&evaluation)
     } else {

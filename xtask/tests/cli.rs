@@ -415,3 +415,31 @@ fn huge_frame_numbers_are_refused_naming_file_line_or_flag() {
     );
     assert!(!d.join("out").exists(), "nothing is written");
 }
+
+/// A tracker file that names no ground-truth sequence is not scored (as in TrackEval), and
+/// `metrics` says so on stderr instead of passing over it in silence.
+#[test]
+fn metrics_warns_of_tracker_files_without_a_sequence() {
+    let d = tmp("stray-tracker");
+    let tr = d.join("tracker");
+    std::fs::create_dir_all(&tr).unwrap();
+    for e in std::fs::read_dir(root().join("assets/sample-mot/tracker")).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, tr.join(p.file_name().unwrap())).unwrap();
+    }
+    std::fs::copy(tr.join("SYN-000.txt"), tr.join("SYN-0000.txt")).unwrap();
+    let out = xtask(&[
+        "metrics",
+        "--gt",
+        "assets/sample-mot/gt",
+        "--tracker",
+        tr.to_str().unwrap(),
+    ]);
+    let v = stdout_json(&out);
+    assert_eq!(v["sequences"].as_object().unwrap().len(), 2);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("warning") && err.contains("SYN-0000.txt") && err.contains("not scored"),
+        "{err}"
+    );
+}

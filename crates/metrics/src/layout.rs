@@ -113,6 +113,26 @@ pub fn discover(gt_root: &Path, tracker_root: &Path) -> Result<Vec<SequenceFiles
         .collect()
 }
 
+/// The `.txt` files of a tracker folder that name no sequence of the GT folder, sorted.
+/// TrackEval scores the GT's sequences only and passes over these silently; a caller can
+/// say so (`xtask metrics` warns), as such a file is usually a misnamed or stray one.
+pub fn unmatched_tracker_files(gt_root: &Path, tracker_root: &Path) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(tracker_root) else {
+        return Vec::new();
+    };
+    let mut out: Vec<PathBuf> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.is_file() && p.extension().is_some_and(|x| x == "txt"))
+        .filter(|p| {
+            p.file_stem()
+                .is_some_and(|stem| !gt_root.join(stem).join("gt").join("gt.txt").is_file())
+        })
+        .collect();
+    out.sort();
+    out
+}
+
 /// Reads and evaluates one sequence. Errors are wrapped with the sequence's name.
 pub fn evaluate_files(
     files: &SequenceFiles,
@@ -197,6 +217,20 @@ mod tests {
     fn write(path: &Path, text: &str) {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         std::fs::write(path, text).unwrap();
+    }
+
+    #[test]
+    fn tracker_files_without_a_gt_sequence_are_listed() {
+        let dir = tempfile::tempdir().unwrap();
+        let (gt, tr) = (dir.path().join("gt"), dir.path().join("tr"));
+        write(&gt.join("a/gt/gt.txt"), "1,1,0,0,1,1\n");
+        write(&tr.join("a.txt"), "1,1,0,0,1,1\n");
+        write(&tr.join("b.txt"), "1,1,0,0,1,1\n");
+        write(&tr.join("notes.md"), "");
+        assert_eq!(unmatched_tracker_files(&gt, &tr), [tr.join("b.txt")]);
+        // Scoring is unchanged: the GT's sequences only.
+        let e = evaluate_paths(&gt, &tr, None).unwrap();
+        assert_eq!(e.sequences.len(), 1);
     }
 
     #[test]

@@ -298,6 +298,13 @@ impl MotDetrConfig {
             source,
         };
         let mut value: serde_json::Value = serde_json::from_str(&text).map_err(json)?;
+        let unknown = unknown_fields(&value);
+        if !unknown.is_empty() {
+            return Err(ModelError::Input {
+                what: path.display().to_string(),
+                message: unknown_message(&unknown),
+            });
+        }
         fill_added_fields(&mut value);
         let cfg: Self = serde_json::from_value(value).map_err(json)?;
         cfg.validate()?;
@@ -354,12 +361,59 @@ pub fn fill_added_fields(config: &mut serde_json::Value) {
     }
 }
 
+/// The keys of `config` (dotted for nested objects, `backbone.width`) that a
+/// [`MotDetrConfig`] does not have. Serde ignores them silently, so a misspelled
+/// `"dropuot": 0.3` in a hand-edited config.json would train or load with the preset's
+/// value without a word.
+pub fn unknown_fields(config: &serde_json::Value) -> Vec<String> {
+    fn walk(
+        got: &serde_json::Value,
+        known: &serde_json::Value,
+        prefix: &str,
+        out: &mut Vec<String>,
+    ) {
+        let (Some(got), Some(known)) = (got.as_object(), known.as_object()) else {
+            return;
+        };
+        for (key, value) in got {
+            let name = format!("{prefix}{key}");
+            match known.get(key) {
+                None => out.push(name),
+                Some(k) => walk(value, k, &format!("{name}."), out),
+            }
+        }
+    }
+    let known = serde_json::to_value(MotDetrConfig::preset("tiny-3d").expect("a preset"))
+        .expect("a config serialises");
+    let mut out = Vec::new();
+    walk(config, &known, "", &mut out);
+    out
+}
+
+fn unknown_message(unknown: &[String]) -> String {
+    format!(
+        "unknown field{} {} (misspelled? a model config has only the fields `cargo xtask train` \
+         writes)",
+        if unknown.len() == 1 { "" } else { "s" },
+        unknown
+            .iter()
+            .map(|u| format!("`{u}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )
+}
+
 /// `#[serde(deserialize_with)]` for a [`MotDetrConfig`] inside another file (`run.json`),
-/// with [`fill_added_fields`] applied.
+/// with [`fill_added_fields`] applied; unknown fields are refused as in
+/// [`MotDetrConfig::load_json`].
 pub fn deserialize_filled<'de, D: serde::Deserializer<'de>>(
     deserializer: D,
 ) -> Result<MotDetrConfig, D::Error> {
     let mut value = serde_json::Value::deserialize(deserializer)?;
+    let unknown = unknown_fields(&value);
+    if !unknown.is_empty() {
+        return Err(serde::de::Error::custom(unknown_message(&unknown)));
+    }
     fill_added_fields(&mut value);
     serde_json::from_value(value).map_err(serde::de::Error::custom)
 }
@@ -367,6 +421,27 @@ pub fn deserialize_filled<'de, D: serde::Deserializer<'de>>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A misspelled or unknown key (top level or nested) is an error naming it and the
+    /// file, not a silent fall back to the preset's value.
+    #[test]
+    fn unknown_fields_are_refused_naming_them() {
+        let mut v = serde_json::to_value(MotDetrConfig::preset("tiny-3d").unwrap()).unwrap();
+        assert!(unknown_fields(&v).is_empty());
+        v["dropuot"] = 0.3.into();
+        v["backbone"]["widht"] = 8.into();
+        assert_eq!(unknown_fields(&v), ["backbone.widht", "dropuot"]);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("config.json");
+        std::fs::write(&path, v.to_string()).unwrap();
+        let err = MotDetrConfig::load_json(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("config.json")
+                && err.contains("`dropuot`")
+                && err.contains("`backbone.widht`"),
+            "{err}"
+        );
+    }
 
     #[test]
     fn older_config_files_load_with_the_values_they_were_trained_with() {
