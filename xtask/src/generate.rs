@@ -11,7 +11,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use motdetr_geometry::Intrinsics;
 use motdetr_synth::DropRule;
@@ -103,6 +103,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     cfg.pcd = !args.no_pcd;
     cfg.render.shadows = args.shadows;
     cfg.overwrite = args.overwrite;
+    // Checked here too, to name the flag (the writer's own refusal names its option).
+    if !args.overwrite
+        && std::fs::read_dir(&args.out).is_ok_and(|mut entries| entries.next().is_some())
+    {
+        bail!(
+            "--out {} exists and is not empty: pass --overwrite to write the dataset into it, \
+             or choose another --out",
+            args.out.display()
+        );
+    }
 
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(t) = args.threads {

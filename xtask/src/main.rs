@@ -106,7 +106,25 @@ fn main() {
         Command::OverfitCheck(a) => overfit_check::run(a),
     };
     if let Err(e) = result {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", error_text(&e));
         std::process::exit(2);
     }
+}
+
+/// The error and its causes joined by ": ", each said once. Many library errors already
+/// end with their cause's text (`"{path}: {source}"`), so anyhow's `{:#}`, which appends
+/// every cause, printed those twice (`bad.txt:1: ... "abc": bad.txt:1: ... "abc"`).
+fn error_text(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let c = cause.to_string();
+        if text.ends_with(&c) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&c);
+    }
+    text
 }

@@ -443,3 +443,37 @@ fn metrics_warns_of_tracker_files_without_a_sequence() {
         "{err}"
     );
 }
+
+/// Error texts say each thing once (a library error that already ends with its cause is
+/// not followed by the cause again) and name flags as typed.
+#[test]
+fn errors_say_each_thing_once_and_name_flags() {
+    let d = tmp("messages");
+    let bad = d.join("bad.txt");
+    std::fs::write(&bad, "1,1,0,0,1,abc\n").unwrap();
+    let out = xtask(&[
+        "metrics",
+        "--gt",
+        bad.to_str().unwrap(),
+        "--tracker",
+        bad.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.matches("height must be a number").count(), 1, "{err}");
+    // generate into a non-empty folder names --overwrite.
+    std::fs::write(d.join("keep.txt"), b"mine").unwrap();
+    let out = xtask(&[
+        "generate",
+        "--plants",
+        "1",
+        "--views",
+        "1",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--overwrite"), "{err}");
+    assert_eq!(std::fs::read(d.join("keep.txt")).unwrap(), b"mine");
+}

@@ -144,10 +144,42 @@ pub fn evaluate_files(
             None => default_num_frames,
         };
         let (gt, tracker) = rayon::join(
-            || motchallenge::read_file(&files.gt),
-            || motchallenge::read_file(&files.tracker),
+            || motchallenge::read_file_with_lines(&files.gt),
+            || motchallenge::read_file_with_lines(&files.tracker),
         );
-        mot::evaluate_sequence(&gt?, &tracker?, num_frames)
+        let ((gt, gt_lines), (tracker, tracker_lines)) = (gt?, tracker?);
+        mot::evaluate_sequence(&gt, &tracker, num_frames).map_err(|e| match e {
+            // The rows came from files: name the file and its 1-based line, not the
+            // row's 0-based index.
+            MetricsError::FrameOutOfRange {
+                side,
+                index,
+                frame,
+                num_frames,
+                ..
+            } => {
+                let (path, lines) = match side {
+                    crate::error::Side::GroundTruth => (&files.gt, &gt_lines),
+                    crate::error::Side::Tracker => (&files.tracker, &tracker_lines),
+                };
+                MetricsError::Parse {
+                    source_name: path.display().to_string(),
+                    line: lines.get(index).map_or(index + 1, |&l| l as usize),
+                    message: format!(
+                        "frame {frame} is after the sequence's last frame {num_frames} \
+                         ({})",
+                        if files.seqinfo.is_some() {
+                            "seqLength in seqinfo.ini"
+                        } else if default_num_frames.is_some() {
+                            "--num-frames"
+                        } else {
+                            "the last frame with a box"
+                        }
+                    ),
+                }
+            }
+            other => other,
+        })
     };
     run().map_err(|e| MetricsError::Sequence {
         sequence: files.name.clone(),
@@ -217,6 +249,27 @@ mod tests {
     fn write(path: &Path, text: &str) {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         std::fs::write(path, text).unwrap();
+    }
+
+    /// A box after the sequence's last frame names its file and 1-based line (blank lines
+    /// counted), not the row's index.
+    #[test]
+    fn a_frame_after_the_sequence_names_file_and_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let (gt, tr) = (dir.path().join("gt"), dir.path().join("tr"));
+        write(&gt.join("a/gt/gt.txt"), "1,1,0,0,1,1\n");
+        write(&gt.join("a/seqinfo.ini"), "[Sequence]\nseqLength=2\n");
+        write(
+            &tr.join("a.txt"),
+            "1,1,0,0,1,1\n\n2,1,0,0,1,1\n3,1,0,0,1,1\n",
+        );
+        let e = evaluate_paths(&gt, &tr, None).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("{}:4:", tr.join("a.txt").display()))
+                && e.contains("frame 3")
+                && e.contains("seqLength"),
+            "{e}"
+        );
     }
 
     #[test]

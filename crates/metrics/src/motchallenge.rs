@@ -71,6 +71,15 @@ impl MotRow {
 /// Parses MOTChallenge text. `source` names the text in error messages (a path
 /// or any label).
 pub fn parse_str(text: &str, source: &str) -> Result<Vec<MotRow>, MetricsError> {
+    parse_str_with_lines(text, source).map(|(rows, _)| rows)
+}
+
+/// [`parse_str`] plus each row's 1-based line number, so that an error found later (a row
+/// after the sequence's last frame) can name the line too.
+pub fn parse_str_with_lines(
+    text: &str,
+    source: &str,
+) -> Result<(Vec<MotRow>, Vec<u32>), MetricsError> {
     let b = text.as_bytes();
     let mut rows = Vec::with_capacity(b.len() / 32);
     let mut lines: Vec<u32> = Vec::with_capacity(b.len() / 32);
@@ -106,7 +115,7 @@ pub fn parse_str(text: &str, source: &str) -> Result<Vec<MotRow>, MetricsError> 
         lines.push(line_no);
     }
     check_unique_ids(&rows, &lines, source)?;
-    Ok(rows)
+    Ok((rows, lines))
 }
 
 /// Reads and parses a MOTChallenge file.
@@ -117,6 +126,18 @@ pub fn read_file(path: impl AsRef<Path>) -> Result<Vec<MotRow>, MetricsError> {
         cause: source,
     })?;
     parse_str(&text, &path.display().to_string())
+}
+
+/// [`read_file`] plus each row's 1-based line number ([`parse_str_with_lines`]).
+pub fn read_file_with_lines(
+    path: impl AsRef<Path>,
+) -> Result<(Vec<MotRow>, Vec<u32>), MetricsError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
+        path: path.to_path_buf(),
+        cause: source,
+    })?;
+    parse_str_with_lines(&text, &path.display().to_string())
 }
 
 /// Rows as MOTChallenge text, one line each, in the given order.
