@@ -90,21 +90,42 @@ pub(crate) fn multi_head_attention(
         d,
         heads,
     };
-    let device = q.device();
+    let drop = dropout.map(|p| WeightDropout::draw(&q.device(), p));
+    attend_with(q, k, v, dims, drop)
+}
+
+impl WeightDropout {
+    /// Dropout `p` with a stream seeded from `device`'s generator.
+    fn draw(device: &Device, p: f64) -> Self {
+        Self::new(MaskStream::draw(device, p), p)
+    }
+
+    fn new(stream: MaskStream, p: f64) -> Self {
+        Self {
+            stream,
+            scale: (1.0 / (1.0 - p)) as f32,
+        }
+    }
+}
+
+/// The operation for given shapes and dropout (its stream chosen by the caller).
+fn attend_with(
+    q: &Tensor<3>,
+    k: &Tensor<3>,
+    v: &Tensor<3>,
+    dims: Dims,
+    drop: Option<WeightDropout>,
+) -> Option<Tensor<3>> {
     let qa = q.clone().try_into_primitive::<FlexAutodiff>().ok()?;
     let ka = k.clone().try_into_primitive::<FlexAutodiff>().ok()?;
     let va = v.clone().try_into_primitive::<FlexAutodiff>().ok()?;
-    let drop = dropout.map(|p| WeightDropout {
-        stream: MaskStream::draw(&device, p),
-        scale: (1.0 / (1.0 - p)) as f32,
-    });
     let (qi, ki, vi) = (
         made_contiguous(qa.primitive()),
         made_contiguous(ka.primitive()),
         made_contiguous(va.primitive()),
     );
     let (context, probs) = forward(&dims, f32_slice(&qi), f32_slice(&ki), f32_slice(&vi), drop);
-    let out = FlexTensor::from_data(TensorData::new(context, [batch, sq, d]));
+    let out = FlexTensor::from_data(TensorData::new(context, [dims.batch, dims.sq, dims.d]));
     let state = AttentionState {
         dims,
         q: qi,
@@ -440,38 +461,10 @@ mod tests {
     use burn::tensor::activation::softmax;
 
     use super::*;
-
-    fn values(n: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        (0..n)
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-            })
-            .collect()
-    }
-
-    fn tensor(dims: [usize; 3], seed: u64, device: &Device) -> Tensor<3> {
-        Tensor::from_data(
-            TensorData::new(values(dims.iter().product(), seed), dims),
-            device,
-        )
-    }
+    use crate::backend::testing::{relative_diff, signed as tensor};
 
     fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         t.into_data().try_to_vec::<f32>().unwrap()
-    }
-
-    fn relative_diff(a: &[f32], b: &[f32]) -> f32 {
-        assert_eq!(a.len(), b.len());
-        let scale = a
-            .iter()
-            .chain(b)
-            .fold(0f32, |m, v| m.max(v.abs()))
-            .max(1e-12);
-        a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs())) / scale
     }
 
     /// The same attention in Burn's ops, with the dropout mask of `stream` as a constant.
@@ -524,38 +517,8 @@ mod tests {
                 heads,
             };
             // The op itself with a given stream, so that the reference can use the same mask.
-            let drop = drop.map(|(stream, p)| WeightDropout {
-                stream,
-                scale: (1.0 / (1.0 - p)) as f32,
-            });
-            let qa = q.clone().try_into_primitive::<FlexAutodiff>().unwrap();
-            let ka = k.clone().try_into_primitive::<FlexAutodiff>().unwrap();
-            let va = v.clone().try_into_primitive::<FlexAutodiff>().unwrap();
-            let (qi, ki, vi) = (
-                made_contiguous(qa.primitive()),
-                made_contiguous(ka.primitive()),
-                made_contiguous(va.primitive()),
-            );
-            let (context, probs) =
-                forward(&dims, f32_slice(&qi), f32_slice(&ki), f32_slice(&vi), drop);
-            let out = FlexTensor::from_data(TensorData::new(context, [batch, sq, d]));
-            let state = AttentionState {
-                dims,
-                q: qi,
-                k: ki,
-                v: vi,
-                probs: Arc::new(probs),
-                dropout: drop,
-            };
-            let output = match AttentionBackward
-                .prepare::<NoCheckpointing>([qa.node(), ka.node(), va.node()])
-                .compute_bound()
-                .stateful()
-            {
-                OpsKind::Tracked(prep) => prep.finish(state, out),
-                OpsKind::UnTracked(prep) => prep.finish(out),
-            };
-            Tensor::from_primitive::<FlexAutodiff>(output)
+            let drop = drop.map(|(stream, p)| WeightDropout::new(stream, p));
+            attend_with(&q, &k, &v, dims, drop).expect("flex autodiff")
         } else {
             reference(q.clone(), k.clone(), v.clone(), heads, drop)
         };

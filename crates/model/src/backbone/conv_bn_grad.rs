@@ -635,25 +635,8 @@ mod tests {
 
     use super::super::conv_bn::composed;
     use super::*;
+    use crate::backend::testing::{relative_diff, signed as tensor};
     use crate::frozen_bn::FrozenBatchNormConfig;
-
-    /// Deterministic values in [-1, 1) from a fixed LCG (no shared RNG state).
-    fn values(n: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        (0..n)
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-            })
-            .collect()
-    }
-
-    fn tensor<const D: usize>(dims: [usize; D], seed: u64, device: &Device) -> Tensor<D> {
-        let n = dims.iter().product();
-        Tensor::from_data(TensorData::new(values(n, seed), dims), device)
-    }
 
     /// One convolution: channels, square kernel, stride, dilation, padding, batch, input size.
     #[derive(Debug, Clone, Copy)]
@@ -786,18 +769,6 @@ mod tests {
 
     fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap()
-    }
-
-    /// Largest difference relative to the larger of the two tensors' largest magnitude.
-    fn relative_diff(a: &[f32], b: &[f32]) -> f32 {
-        assert_eq!(a.len(), b.len());
-        let scale = a
-            .iter()
-            .chain(b)
-            .fold(0f32, |m, v| m.max(v.abs()))
-            .max(1e-12);
-        let diff = a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
-        diff / scale
     }
 
     /// Output, input gradient, weight gradient, residual gradient of `sum(y * probe)`.

@@ -24,6 +24,22 @@ pub(crate) fn uniform<const D: usize>(shape: [usize; D], seed: u64, device: &Dev
     Tensor::from_data(TensorData::new(values, shape), device)
 }
 
+/// `shape` values uniform in `[-1, 1)`, from `seed` (signed test inputs).
+pub(crate) fn signed<const D: usize>(shape: [usize; D], seed: u64, device: &Device) -> Tensor<D> {
+    uniform(shape, seed, device) * 2.0 - 1.0
+}
+
+/// The largest difference of `a` and `b` relative to the largest magnitude in either.
+pub(crate) fn relative_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len(), "compared tensors differ in size");
+    let scale = a
+        .iter()
+        .chain(b)
+        .fold(0f32, |m, v| m.max(v.abs()))
+        .max(1e-12);
+    a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs())) / scale
+}
+
 /// `module` with every randomly initialised float parameter drawn again from `seed`:
 ///
 /// * a parameter whose values are all equal (a constant initialiser: norms, frozen batch
