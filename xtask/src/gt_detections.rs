@@ -24,9 +24,12 @@ pub struct Args {
     /// Dataset folder (with `dataset.json`); every view is written.
     #[arg(long)]
     pub data: PathBuf,
-    /// Detections file to write (atomically).
+    /// Detections file to write (atomically); an existing file only with --overwrite.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace an existing --out file.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Label of the file's rows in the tables (`MOT-DETR-3D (<label>)`).
     #[arg(long, default_value = "gt")]
     pub label: String,
@@ -85,7 +88,27 @@ pub fn gt_detections(
     })
 }
 
+/// A detections file (`--out`) replaces an existing file only with `--overwrite`: it may be
+/// another detector's output that took hours to compute.
+pub fn refuse_existing(out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
+    if out.is_dir() {
+        anyhow::bail!(
+            "--out {} is a folder; expected a file to write",
+            out.display()
+        );
+    }
+    if out.exists() && !overwrite {
+        anyhow::bail!(
+            "--out {} already exists: nothing was written; pass --overwrite to replace it, or \
+             choose another --out",
+            out.display()
+        );
+    }
+    Ok(())
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
+    refuse_existing(&args.out, args.overwrite)?;
     let dataset = Dataset::open(&args.data)
         .with_context(|| format!("opening dataset {}", args.data.display()))?;
     let input = if args.input == "2d" {

@@ -137,9 +137,12 @@ pub struct Args {
     pub refine_boxes: bool,
     #[command(flatten)]
     pub box_refine: BoxRefineArgs,
-    /// Detections file to write (atomically).
+    /// Detections file to write (atomically); an existing file only with --overwrite.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace an existing --out file.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Label of the new file's rows [default: the file's label, `-` and the reducer], so
     /// that both files can be evaluated side by side.
     #[arg(long)]
@@ -295,6 +298,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let box_settings = args.box_refine.settings()?;
+    crate::gt_detections::refuse_existing(&args.out, args.overwrite)?;
     let (refined, boxes_changed) = if args.refine_boxes {
         let (mut r, n) = refine_boxes(&set, &dataset, &box_settings)?;
         r.source = set.source.clone();

@@ -635,6 +635,40 @@ fn gt_detections_are_the_perfect_detector() {
     ]);
     assert_eq!(run.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&run.stderr).contains("no-such-dataset"));
+
+    // An existing detections file is replaced only with --overwrite, by gt-detections and
+    // by locate (whose --out is often the name of another detector's file).
+    let before = std::fs::read(&file).unwrap();
+    let again = |cmd: &[&str], extra: &[&str]| {
+        let mut a: Vec<&str> = cmd.to_vec();
+        a.extend([
+            "--data",
+            data.to_str().unwrap(),
+            "--out",
+            file.to_str().unwrap(),
+        ]);
+        a.extend(extra);
+        xtask(&a)
+    };
+    let gt = ["gt-detections", "--label", "other"];
+    let source = dir.join("gt.json");
+    let locate = ["locate", "--detections", source.to_str().unwrap()];
+    for cmd in [&gt[..], &locate[..]] {
+        let out = again(cmd, &[]);
+        assert_eq!(out.status.code(), Some(2), "{cmd:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("--overwrite") && err.contains("gt.json"),
+            "{err}"
+        );
+        assert_eq!(
+            std::fs::read(&file).unwrap(),
+            before,
+            "{cmd:?} replaced the file"
+        );
+    }
+    ok(&again(&gt, &["--overwrite"]));
+    assert_ne!(std::fs::read(&file).unwrap(), before);
 }
 
 /// The same detections with a 1 prepended to every (one-hot) embedding: two identities are
