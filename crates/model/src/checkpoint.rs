@@ -117,15 +117,18 @@ pub fn verify_checksum(dir: &Path, name: &str, bytes: &[u8]) -> Result<bool, Mod
     Ok(true)
 }
 
-/// Writes `bytes` to `<path>.tmp`, then renames it over `path`.
+/// Writes `bytes` to `<path>.tmp`, then renames it over `path`. On error the temporary
+/// file is removed, so a full disk leaves no partial file beside the complete ones.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
     let tmp = tmp_path(path);
-    let io = |source| ModelError::Io {
+    let written = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, path));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written.map_err(|source| ModelError::Io {
         path: path.to_path_buf(),
         source,
-    };
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    })
 }
 
 fn tmp_path(path: &Path) -> PathBuf {
@@ -293,6 +296,19 @@ mod tests {
         let line = format!("{} *model.bpk\n", sha256_hex(&good).to_uppercase());
         std::fs::write(dir.path().join(CHECKSUMS_FILE), line).unwrap();
         load_checkpoint(dir.path(), &device).unwrap();
+    }
+
+    /// A write that fails leaves no temporary file behind.
+    #[test]
+    fn a_failed_write_leaves_no_temporary_file() {
+        let dir = tempfile::tempdir().unwrap();
+        // The rename fails: the target is a non-empty folder.
+        let target = dir.path().join("x");
+        std::fs::create_dir_all(target.join("inside")).unwrap();
+        assert!(write_atomically(&target, b"bytes").is_err());
+        assert!(!dir.path().join("x.tmp").exists());
+        write_atomically(&dir.path().join("y"), b"ok").unwrap();
+        assert_eq!(std::fs::read(dir.path().join("y")).unwrap(), b"ok");
     }
 
     /// Checkpoints written before checksums still load: the committed demo checkpoint has
