@@ -30,9 +30,14 @@ pub struct Args {
     /// Seed of the draws.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Output folder.
+    /// Output folder: one benchmark folder per repetition plus `<experiment>.json`; other
+    /// files in it are left alone, and an earlier output of the same names is replaced
+    /// only with --overwrite.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace the benchmark folders and index of an earlier run in --out.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 fn parse_experiment(s: &str) -> Result<Experiment, String> {
@@ -49,6 +54,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
     };
     let reps = build_sequences(&dataset, &options)?;
+    // Before anything is written: the names this run writes must be free, or --overwrite.
+    let mut taken: Vec<String> = reps
+        .iter()
+        .map(|r| r.bench_name(args.experiment))
+        .chain([format!("{}.json", args.experiment)])
+        .filter(|name| args.out.join(name).exists())
+        .collect();
+    if !taken.is_empty() && !args.overwrite {
+        taken.truncate(3);
+        anyhow::bail!(
+            "--out {} already holds {} of an earlier run: nothing was written; pass \
+             --overwrite to replace them, or choose another --out",
+            args.out.display(),
+            taken.join(", ")
+        );
+    }
     for rep in reps.iter().take(1) {
         for s in &rep.sequences {
             if s.views.len() < args.len {

@@ -477,3 +477,74 @@ fn errors_say_each_thing_once_and_name_flags() {
     assert!(err.contains("--overwrite"), "{err}");
     assert_eq!(std::fs::read(d.join("keep.txt")).unwrap(), b"mine");
 }
+
+/// `sequences --out` replaces an earlier run's benchmark folders only with `--overwrite`.
+#[test]
+fn sequences_refuses_to_overwrite_without_the_flag() {
+    let d = tmp("sequences-overwrite");
+    let data = d.join("data");
+    let generated = xtask(&[
+        "generate",
+        "--plants",
+        "1",
+        "--views",
+        "3",
+        "--out",
+        data.to_str().unwrap(),
+        "--width",
+        "48",
+        "--height",
+        "32",
+        "--test-plants",
+        "1",
+        "--no-pcd",
+        "--background-plants",
+        "0",
+    ]);
+    assert!(
+        generated.status.success(),
+        "{}",
+        String::from_utf8_lossy(&generated.stderr)
+    );
+    let out = d.join("seq");
+    let run = |extra: &[&str]| {
+        let mut a = vec![
+            "sequences",
+            "--data",
+            data.to_str().unwrap(),
+            "--experiment",
+            "synthetic-random",
+            "--reps",
+            "1",
+            "--len",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend(extra);
+        xtask(&a)
+    };
+    let first = run(&[]);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let index = out.join("synthetic-random.json");
+    let before = std::fs::read(&index).unwrap();
+    let again = run(&["--seed", "9"]);
+    assert_eq!(again.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        err.contains("--overwrite") && err.contains("synthetic-random.json"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&index).unwrap(), before);
+    let forced = run(&["--seed", "9", "--overwrite"]);
+    assert!(
+        forced.status.success(),
+        "{}",
+        String::from_utf8_lossy(&forced.stderr)
+    );
+    assert_ne!(std::fs::read(&index).unwrap(), before);
+}
