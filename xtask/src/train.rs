@@ -110,8 +110,9 @@ pub struct Args {
     /// Encoder and decoder layers (overrides the preset; the paper's text says 3).
     #[arg(long)]
     pub layers: Option<usize>,
-    /// Object queries N (overrides the preset; must exceed the most tomatoes in a view,
-    /// checked against the training and validation views).
+    /// Object queries N (overrides the preset; at least the most tomatoes in a view, so that
+    /// the matching can give each its own query; checked against the training and
+    /// validation views).
     #[arg(long)]
     pub queries: Option<usize>,
     /// Backbone depth 18, 34 or 50 (overrides the preset; paper Table 4 ablation).
@@ -724,9 +725,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.id_classes == IdClasses::Sequence,
         )?;
         model.num_ids = data.identities.len().max(1);
-        // DETR gives each object its own query: a view with as many objects as queries or
-        // more cannot be learnt whole. --queries states the rule, so it is enforced; a
-        // preset's count is only warned about (the presets' own recipes set it).
+        // DETR gives each object its own query: a view with more objects than queries cannot
+        // be learnt whole (as many is fine: every query then has one). --queries states the
+        // rule, so it is enforced; a preset's count is only warned about (the presets' own
+        // recipes set it).
         let most = data
             .set
             .sources
@@ -734,18 +736,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .flat_map(|s| s.views.iter())
             .chain(data.val.iter())
             .max_by_key(|v| v.boxes.len());
-        if let Some(view) = most.filter(|v| v.boxes.len() >= model.num_queries) {
+        if let Some(view) = most.filter(|v| v.boxes.len() > model.num_queries) {
             let problem = format!(
-                "view {} has {} tomatoes, not fewer than the model's {} queries",
+                "view {} has {} tomatoes, more than the model's {} queries",
                 view.name,
                 view.boxes.len(),
                 model.num_queries
             );
             if let Some(q) = args.queries {
-                bail!("--queries {q} must exceed the most tomatoes in one view: {problem}");
+                bail!("--queries {q} must be at least the most tomatoes in one view: {problem}");
             }
             println!(
-                "warning: {problem}; pass --queries above {}",
+                "warning: {problem}; pass --queries {} or more",
                 view.boxes.len()
             );
         }

@@ -235,11 +235,11 @@ fn train_resume_eval_and_demo_errors() {
         assert!(err.contains(&format!("{flag} {value}")), "{err}");
         assert!(!nan.exists(), "{flag} {value}: a folder was written");
     }
-    // --queries must exceed the most tomatoes in a view, as its help says.
+    // --queries must be at least the most tomatoes in a view, as its help says.
     let out = xtask(&train_args(&data, &dir.join("q"), &["--queries", "1"]));
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("--queries 1 must exceed"), "{err}");
+    assert!(err.contains("--queries 1 must be at least"), "{err}");
     assert!(!dir.join("q").join("run.json").exists());
     // A run killed before its first checkpoint (run.json and a half-saved last.tmp/ only):
     // --resume says how to go on, and starting it again reuses the folder.
