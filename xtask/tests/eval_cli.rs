@@ -669,6 +669,29 @@ fn gt_detections_are_the_perfect_detector() {
     }
     ok(&again(&gt, &["--overwrite"]));
     assert_ne!(std::fs::read(&file).unwrap(), before);
+
+    // eval writes into a user's non-empty folder only with --overwrite; an earlier eval
+    // output (the run above) is updated without it.
+    let user = dir.join("user");
+    std::fs::create_dir_all(&user).unwrap();
+    std::fs::write(user.join("table.md"), b"mine").unwrap();
+    let dets = file.to_str().unwrap();
+    let refused = xtask(&eval_args(dets, data, "real-random", &user, &[]));
+    assert_eq!(refused.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        err.contains("--overwrite") && err.contains("eval.json"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(user.join("table.md")).unwrap(), b"mine");
+    ok(&xtask(&eval_args(
+        dets,
+        data,
+        "real-random",
+        &user,
+        &["--overwrite"],
+    )));
+    ok(&xtask(&eval_args(dets, data, "real-random", &out, &[])));
 }
 
 /// The same detections with a 1 prepended to every (one-hot) embedding: two identities are

@@ -96,9 +96,14 @@ pub struct Args {
     /// Seed of the sequence draws and the pose noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Output folder (created; existing files in it are replaced).
+    /// Output folder (created). An earlier eval output in it (eval.json or detections/) is
+    /// updated, its detections reused; any other non-empty folder only with --overwrite.
     #[arg(long)]
     pub out: PathBuf,
+    /// Write into a non-empty --out that is not an earlier eval output (its files of the
+    /// same names are replaced).
+    #[arg(long)]
+    pub overwrite: bool,
     /// Camera-pose noise levels T_noise (rad and m), comma-separated, e.g. 0.001,0.01,0.05:
     /// adds the Table 6 study.
     #[arg(long, value_delimiter = ',')]
@@ -276,7 +281,28 @@ pub struct EvalReport {
 }
 
 /// `cargo xtask eval`: reads the detections files, then [`evaluate`].
+/// Refuses to write tables, plots and detections into a user's folder: `--out` must be
+/// missing, empty or an earlier eval output (its `eval.json` or `detections/`), unless
+/// `--overwrite`.
+fn check_out(out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
+    if out.exists() && !out.is_dir() {
+        anyhow::bail!("--out {} exists and is not a folder", out.display());
+    }
+    let empty = std::fs::read_dir(out).map_or(true, |mut e| e.next().is_none());
+    let earlier = out.join("eval.json").is_file() || out.join("detections").is_dir();
+    if !empty && !earlier && !overwrite {
+        anyhow::bail!(
+            "--out {} is not empty and is not an earlier eval output (no eval.json or \
+             detections/): nothing was written; pass --overwrite to write into it, or choose \
+             another --out",
+            out.display()
+        );
+    }
+    Ok(())
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
+    check_out(&args.out, args.overwrite)?;
     #[allow(unused_mut)]
     let mut sets = Vec::new();
     #[allow(unused_mut)]
