@@ -444,9 +444,9 @@ fn demo_runs_on_the_shipped_checkpoint() {
     ok(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("MOT-DETR-3D"), "{stdout}");
-    // The shipped checkpoint predates checksums: it loads, with a warning saying so.
+    // The shipped checkpoint lists its digest: it loads verified, without a warning.
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("loaded unverified"), "{stderr}");
+    assert!(!stderr.contains("loaded unverified"), "{stderr}");
     let overlays: Vec<_> = std::fs::read_dir(dir.join("overlays")).unwrap().collect();
     assert_eq!(overlays.len(), 2);
     let ply = std::fs::read(dir.join("motdetr-track/map.ply")).unwrap();

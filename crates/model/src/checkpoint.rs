@@ -7,8 +7,8 @@
 //! file damaged in place (a bad disk, a partial copy over an old file) loaded silently
 //! with other weights. Every file listed in `checksums.sha256` is verified on load, and a
 //! mismatch is an error naming the file. A training checkpoint lists its optimizer state
-//! too ([`record_checksums`]). Checkpoints written before checksums (no such file, as the
-//! shipped `assets/demo-model`) still load, with a warning.
+//! too ([`record_checksums`]). Checkpoints written before checksums (no such file) still
+//! load, with a warning.
 
 use std::path::{Path, PathBuf};
 
@@ -311,16 +311,24 @@ mod tests {
         assert_eq!(std::fs::read(dir.path().join("y")).unwrap(), b"ok");
     }
 
-    /// Checkpoints written before checksums still load: the committed demo checkpoint has
-    /// no checksums file (and must keep working as it is).
+    /// Checkpoints written before checksums still load: the committed demo checkpoint's
+    /// files without its checksums file (as it was shipped before them); and with it, the
+    /// shipped checkpoint verifies.
     #[test]
     fn a_checkpoint_without_checksums_still_loads() {
         let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/demo-model");
         assert!(
-            read_checksums(&demo).unwrap().is_none(),
-            "assets/demo-model gained a checksums file: this test then needs another old checkpoint"
+            read_checksums(&demo).unwrap().is_some(),
+            "the demo checkpoint lists its digest"
         );
         let (_, cfg) = load_checkpoint(&demo, &Device::flex()).unwrap();
+        assert!(cfg.num_ids > 0);
+        let old = tempfile::tempdir().unwrap();
+        for f in ["config.json", "best.json", "model.bpk"] {
+            std::fs::copy(demo.join(f), old.path().join(f)).unwrap();
+        }
+        assert!(read_checksums(old.path()).unwrap().is_none());
+        let (_, cfg) = load_checkpoint(old.path(), &Device::flex()).unwrap();
         assert!(cfg.num_ids > 0);
     }
 }
