@@ -29,7 +29,7 @@ use motdetr_metrics::coco::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::{record_checksums, save_checkpoint, verify_checksum, write_atomically};
+use crate::checkpoint::{save_checkpoint, write_atomically};
 use crate::config::MotDetrConfig;
 use crate::error::ModelError;
 use crate::inference::{Detector, ImageView};
@@ -148,7 +148,7 @@ pub const RUN_FILE: &str = "run.json";
 pub const STATE_FILE: &str = "fit_state.json";
 pub const BEST_FILE: &str = "best.json";
 /// The optimizer state in a `last/` checkpoint (written by [`Trainer::save_with`]).
-pub const OPTIMIZER_FILE: &str = "optimizer.bin";
+pub const OPTIMIZER_FILE: &str = crate::train::OPTIMIZER_FILE;
 
 /// A training run in a folder.
 pub struct Fit {
@@ -212,14 +212,7 @@ impl Fit {
                     .into(),
             });
         }
-        // Burn's record reader checks the optimizer file's structure, not its bytes.
-        let optimizer = last.join(OPTIMIZER_FILE);
-        let bytes = std::fs::read(&optimizer).map_err(|source| ModelError::Io {
-            path: optimizer.clone(),
-            source,
-        })?;
-        verify_checksum(&last, OPTIMIZER_FILE, &bytes)?;
-        drop(bytes);
+        // `Trainer::resume` verifies the weights' and the optimizer state's checksums.
         let trainer = Trainer::resume(&last, device)?;
         let state: FitState = read_json(&last.join(STATE_FILE))?;
         if state.steps.len() != trainer.iteration() {
@@ -405,10 +398,8 @@ impl Fit {
             source,
         })?;
         let last = self.dir.join("last");
+        // The checkpoint lists the weights' and the optimizer state's checksums.
         self.trainer.save_with(&last, &[(STATE_FILE, &state)])?;
-        // The weights' checksum comes with the checkpoint; the optimizer state's is added
-        // here (a save killed just before this line leaves it unverified, not refused).
-        record_checksums(&last, &[OPTIMIZER_FILE])?;
         self.write_logs()?;
         observer.saved(&self.dir, &self.state);
         Ok(())

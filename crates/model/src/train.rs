@@ -20,7 +20,9 @@ use burn::prelude::*;
 use burn::tensor::Bytes;
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::{load_checkpoint, save_checkpoint, write_atomically};
+use crate::checkpoint::{
+    load_checkpoint, record_checksums, save_checkpoint, verify_checksum, write_atomically,
+};
 use crate::config::MotDetrConfig;
 use crate::error::ModelError;
 use crate::loss::{ImageTargets, LossConfig, LossParts};
@@ -147,7 +149,8 @@ struct TrainState {
     train: TrainConfig,
 }
 
-const OPTIMIZER_FILE: &str = "optimizer.bin";
+/// The optimizer state's file in a checkpoint folder.
+pub(crate) const OPTIMIZER_FILE: &str = "optimizer.bin";
 const STATE_FILE: &str = "train_state.json";
 
 /// Model + optimiser + iteration counter.
@@ -298,6 +301,9 @@ impl Trainer {
                 message: e.to_string(),
             })?;
         write_atomically(&tmp.join(OPTIMIZER_FILE), &optim)?;
+        // Listed before the folder is swapped in, so a saved checkpoint never holds an
+        // unverified optimizer state (Burn's record reader checks its structure, not its bytes).
+        record_checksums(&tmp, &[OPTIMIZER_FILE])?;
         let state = TrainState {
             iteration: self.iteration,
             train: self.train.clone(),
@@ -343,6 +349,7 @@ impl Trainer {
             path: optim_path.clone(),
             source,
         })?;
+        verify_checksum(&dir, OPTIMIZER_FILE, &bytes)?;
         let record = OptimizerRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(|e| {
             ModelError::Weights {
                 path: optim_path,
