@@ -28,26 +28,11 @@ fn stdout_json(out: &Output) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("stdout is one JSON object")
 }
 
-/// A test's own scratch folder (a fresh temporary folder, removed when dropped), usable
-/// as a `Path`.
-struct Tmp(tempfile::TempDir);
-impl std::ops::Deref for Tmp {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        self.0.path()
-    }
-}
-impl AsRef<Path> for Tmp {
-    fn as_ref(&self) -> &Path {
-        self.0.path()
-    }
-}
+mod common;
+use common::Tmp;
 
 fn tmp(name: &str) -> Tmp {
-    Tmp(tempfile::Builder::new()
-        .prefix(&format!("motdetr-cli-{name}-"))
-        .tempdir()
-        .unwrap())
+    common::scratch("cli", name)
 }
 
 #[test]

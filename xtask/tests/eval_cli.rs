@@ -32,26 +32,11 @@ fn ok(out: &Output) {
     );
 }
 
-/// A test's own scratch folder (a fresh temporary folder, removed when dropped), usable
-/// as a `Path`.
-struct Tmp(tempfile::TempDir);
-impl std::ops::Deref for Tmp {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        self.0.path()
-    }
-}
-impl AsRef<Path> for Tmp {
-    fn as_ref(&self) -> &Path {
-        self.0.path()
-    }
-}
+mod common;
+use common::Tmp;
 
 fn tmp(name: &str) -> Tmp {
-    Tmp(tempfile::Builder::new()
-        .prefix(&format!("motdetr-eval-cli-{name}-"))
-        .tempdir()
-        .unwrap())
+    common::scratch("eval-cli", name)
 }
 
 /// A one-plant dataset whose plant is the test plant, 16 views of 160 x 90, in a fresh

@@ -31,26 +31,11 @@ fn ok(out: &Output) {
     );
 }
 
-/// A test's own scratch folder (a fresh temporary folder, removed when dropped), usable
-/// as a `Path`.
-struct Tmp(tempfile::TempDir);
-impl std::ops::Deref for Tmp {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        self.0.path()
-    }
-}
-impl AsRef<Path> for Tmp {
-    fn as_ref(&self) -> &Path {
-        self.0.path()
-    }
-}
+mod common;
+use common::Tmp;
 
 fn tmp(name: &str) -> Tmp {
-    Tmp(tempfile::Builder::new()
-        .prefix(&format!("motdetr-train-cli-{name}-"))
-        .tempdir()
-        .unwrap())
+    common::scratch("train-cli", name)
 }
 
 fn generate(dir: &Path, test_plants: &str) {

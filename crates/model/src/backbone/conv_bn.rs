@@ -449,26 +449,7 @@ pub(super) fn im2col(
 ) {
     let n = (y1 - y0) * g.out_w;
     let [sh, sw] = g.stride;
-    // Output columns `ox_lo..ox_hi` of tap column `j` read input columns inside the image,
-    // from input column `first` on.
-    let tap_columns = |j: usize| {
-        let dx = (j * g.dilation[1]) as isize - g.pad[1] as isize;
-        let ox_lo = if dx >= 0 {
-            0
-        } else {
-            (-dx as usize).div_ceil(sw)
-        };
-        let ox_hi = if g.w as isize - dx <= 0 {
-            0
-        } else {
-            (g.w as isize - dx) as usize
-        }
-        .div_ceil(sw)
-        .min(g.out_w);
-        let ox_lo = ox_lo.min(ox_hi);
-        let first = (ox_lo as isize * sw as isize + dx).max(0) as usize;
-        (ox_lo, ox_hi, first)
-    };
+    let tap_columns = |j: usize| tap_columns(g, j);
     let fill_rows = |(ci_i, dst): (usize, &mut [f32])| {
         let (ci, i) = (ci_i / g.kh, ci_i % g.kh);
         let plane = &x[ci * g.h * g.w..][..g.h * g.w];
@@ -517,6 +498,28 @@ pub(super) fn im2col(
     } else {
         col.chunks_mut(rows).enumerate().for_each(fill_rows);
     }
+}
+
+/// Output columns `ox_lo..ox_hi` of tap column `j` read (im2col) or write (col2im) input
+/// columns inside the image, from input column `first` on (`ox_lo == ox_hi`: none).
+pub(super) fn tap_columns(g: &ConvGeometry, j: usize) -> (usize, usize, usize) {
+    let sw = g.stride[1];
+    let dx = (j * g.dilation[1]) as isize - g.pad[1] as isize;
+    let ox_lo = if dx >= 0 {
+        0
+    } else {
+        (-dx as usize).div_ceil(sw)
+    };
+    let ox_hi = if g.w as isize - dx <= 0 {
+        0
+    } else {
+        (g.w as isize - dx) as usize
+    }
+    .div_ceil(sw)
+    .min(g.out_w);
+    let ox_lo = ox_lo.min(ox_hi);
+    let first = (ox_lo as isize * sw as isize + dx).max(0) as usize;
+    (ox_lo, ox_hi, first)
 }
 
 /// `halves` = the even elements of `src`, then the odd ones (`src.len()` values in all).

@@ -43,7 +43,7 @@ use burn_flex::{Flex, FlexTensor};
 use gemm::Parallelism;
 use rayon::prelude::*;
 
-use super::conv_bn::{ChannelAffine, ConvGeometry, conv_geometry, convolve, im2col};
+use super::conv_bn::{ChannelAffine, ConvGeometry, conv_geometry, convolve, im2col, tap_columns};
 use crate::flex_kernels::{f32_slice, is_flex_training, made_contiguous, with_scratch};
 use crate::frozen_bn::FrozenBatchNorm;
 
@@ -394,25 +394,10 @@ fn col2im_channel(g: &ConvGeometry, rows: &[f32], y0: usize, y1: usize, dst: &mu
     for i in 0..g.kh {
         for j in 0..g.kw {
             let row = &rows[(i * g.kw + j) * n..][..n];
-            // Output column `ox` adds to input column `ox * sw + dx`; the columns landing
-            // inside the image are `ox_lo..ox_hi` (as in `im2col`).
-            let dx = (j * g.dilation[1]) as isize - g.pad[1] as isize;
-            let ox_lo = if dx >= 0 {
-                0
-            } else {
-                (-dx as usize).div_ceil(sw)
-            };
-            let ox_hi = if g.w as isize - dx <= 0 {
-                0
-            } else {
-                (g.w as isize - dx) as usize
-            }
-            .div_ceil(sw)
-            .min(g.out_w);
+            let (ox_lo, ox_hi, first) = tap_columns(g, j);
             if ox_lo >= ox_hi {
                 continue;
             }
-            let first = (ox_lo as isize * sw as isize + dx) as usize;
             for (r, oy) in (y0..y1).enumerate() {
                 let iy = (oy * sh + i * g.dilation[0]) as isize - g.pad[0] as isize;
                 if iy < 0 || iy >= g.h as isize {
