@@ -8,7 +8,7 @@
 #   experiments/recipe/evaluate.sh [RUNS] [OUT]      # RUNS holds tiny-3d/ and tiny-2d/
 # Writes OUT (default runs/recipe-eval): tune/, test/, tuning.md (every grid, ranked),
 # chosen-synthetic.flags / chosen-real.flags (the chosen settings, one line of `eval` flags)
-# and demo-settings.json (for assets/demo-model/). Then copies the small files a reader needs
+# and eval-settings.json (for assets/demo-model/). Then copies the small files a reader needs
 # (tables, eval.json, tuning.md, flags) to experiments/recipe/results/.
 # Stages: 1. --min-score x --cosine-gate (MOT-DETR rows), 2. the 3D filter, centre shift and
 # Hybrid gate (Hybrid + 3D position rows), 3. --positions (same rows), 4. --boxes depth and its
@@ -146,7 +146,7 @@ mkdir -p "$out/gt"
 
 # The demo's settings: the synthetic tuning set's choice (the demo tracks one 100-view
 # Synthetic-Random sequence), as `eval` flags.
-python3 - "$five_s" "$out/demo-settings.json" <<'EOF'
+python3 - "$five_s" "$out/eval-settings.json" <<'EOF'
 import json, sys
 flags, path = sys.argv[1], sys.argv[2]
 json.dump({"eval_flags": flags.split(),

@@ -24,7 +24,7 @@ use motdetr_geometry::BoxXywh;
 use motdetr_model::{Backend, TrainedModel};
 use motdetr_track::{ColouredPoint, PlyOptions, Tracker, write_outputs};
 
-use crate::eval::{self, EvalOptions, ExperimentChoice, TrackerSettings};
+use crate::eval::{self, EvalOptions, ExperimentChoice};
 use crate::overlay::{OverlayBox, write_overlay_png};
 
 /// Where the shipped checkpoint lives, relative to the workspace root.
@@ -163,15 +163,115 @@ pub struct Args {
     /// Overlay PNGs written (the first frames of the sequence).
     #[arg(long, default_value_t = 12)]
     pub overlays: usize,
-    /// Detections scoring below this are dropped before tracking (as `eval --min-score`;
-    /// 0 is the paper's rule). The default is the recipe's choice on its tuning plants for
-    /// the half-trained shipped checkpoint (docs/RESULTS.md, session 7).
-    #[arg(long, default_value_t = 0.9)]
-    pub min_score: f64,
-    /// Cosine gate of MOT-DETR's and the Hybrid tracker's association (as `eval
-    /// --cosine-gate`; the paper's is 0.8). Default: chosen like --min-score.
-    #[arg(long, default_value_t = 0.2)]
-    pub cosine_gate: f64,
+    /// The evaluation settings (`eval` flags) of every row [default: the checkpoint's
+    /// `eval-settings.json`, written by experiments/recipe/evaluate.sh with the settings the
+    /// recipe chose on its tuning plants; the paper's settings when the checkpoint has
+    /// none]. A JSON object with `eval_flags`: a list of `cargo xtask eval` arguments.
+    #[arg(long)]
+    pub settings: Option<PathBuf>,
+    /// Ignore the settings file and use the paper's (every detection kept, cosine gate
+    /// 0.8, the files' boxes and positions).
+    #[arg(long, conflicts_with = "settings")]
+    pub paper_settings: bool,
+}
+
+/// The settings file's name inside a checkpoint folder.
+pub const SETTINGS_FILE: &str = "eval-settings.json";
+
+/// `eval-settings.json`: the `eval` flags of a pipeline, and who chose them.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SettingsFile {
+    eval_flags: Vec<String>,
+    #[serde(default)]
+    chosen_by: Option<String>,
+}
+
+/// Only `eval`'s flags, parsed as the command line parses them.
+#[derive(clap::Parser)]
+#[command(no_binary_name = true)]
+struct EvalFlags {
+    #[command(flatten)]
+    args: eval::Args,
+}
+
+/// The evaluation options for the demo's sequence: `flags` as `cargo xtask eval` reads
+/// them, on `data`, one repetition of one `views`-frame Synthetic-Random sequence into `out`.
+/// Flags that choose what is evaluated (`--data`, `--out`, `--experiment`, ...) are the
+/// demo's own and refused in the file; `source` names the file in errors.
+fn demo_options(
+    flags: &[String],
+    source: &str,
+    data: &Path,
+    out: &Path,
+    views: usize,
+    seed: u64,
+) -> anyhow::Result<EvalOptions> {
+    const OWN: [&str; 9] = [
+        "--data",
+        "--out",
+        "--experiment",
+        "--reps",
+        "--len",
+        "--seed",
+        "--pose-noise",
+        "--detections",
+        "--model",
+    ];
+    if let Some(f) = flags
+        .iter()
+        .find(|f| OWN.iter().any(|o| f.split('=').next() == Some(o)))
+    {
+        bail!("{source}: `{f}` is the demo's own choice; the file may hold only tracker settings");
+    }
+    let mut argv: Vec<std::ffi::OsString> = vec!["--data".into(), data.into(), "--out".into()];
+    argv.push(out.into());
+    argv.extend(flags.iter().map(Into::into));
+    let parsed = <EvalFlags as clap::Parser>::try_parse_from(argv)
+        .map_err(|e| anyhow::anyhow!("{source}: not valid `cargo xtask eval` flags: {e}"))?;
+    let mut options = EvalOptions::from_args(&parsed.args).with_context(|| source.to_string())?;
+    options.experiment = ExperimentChoice::SyntheticRandom;
+    options.reps = 1;
+    options.len = views;
+    options.seed = seed;
+    eval::check_options(&options).with_context(|| source.to_string())?;
+    Ok(options)
+}
+
+/// The flags of `--settings`, or of the checkpoint's settings file, or none (the paper's),
+/// and a line saying where they came from.
+fn settings_flags(args: &Args, model_dir: &Path) -> anyhow::Result<(Vec<String>, String)> {
+    if args.paper_settings {
+        return Ok((vec![], "the paper's settings (--paper-settings)".into()));
+    }
+    let path = match &args.settings {
+        Some(p) => p.clone(),
+        None => {
+            let p = model_dir.join(SETTINGS_FILE);
+            if !p.is_file() {
+                return Ok((
+                    vec![],
+                    format!(
+                        "the paper's settings ({} has no {SETTINGS_FILE})",
+                        model_dir.display()
+                    ),
+                ));
+            }
+            p
+        }
+    };
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("reading the settings file {}", path.display()))?;
+    let file: SettingsFile = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{}: expected {{\"eval_flags\": [\"--min-score\", \"0.9\", ...], \"chosen_by\": \"...\"}}",
+            path.display()
+        )
+    })?;
+    let by = file
+        .chosen_by
+        .map_or(String::new(), |b| format!(", chosen by {b}"));
+    Ok((file.eval_flags, format!("{}{by}", path.display())))
 }
 
 fn workspace_root() -> PathBuf {
@@ -218,10 +318,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         model_dir.display(),
         args.views
     );
+    let (flags, origin) = settings_flags(&args, &model_dir)?;
+    // Checked before any work: the data and output folders are placeholders here.
+    demo_options(
+        &flags,
+        &origin,
+        Path::new("."),
+        Path::new("."),
+        args.views,
+        args.seed,
+    )?;
+    println!("demo: evaluation settings from {origin}:");
     println!(
-        "demo: tracking detections scoring >= {} with cosine gate {} (the paper: 0 and 0.8; \
-         --min-score / --cosine-gate)",
-        args.min_score, args.cosine_gate
+        "demo:   {}",
+        if flags.is_empty() {
+            "(none: every default, the paper's)".to_string()
+        } else {
+            flags.join(" ")
+        }
     );
 
     std::fs::create_dir_all(&plan.tmp)
@@ -270,26 +384,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         1.0,
     )?;
     let t_detected = started.elapsed().as_secs_f64();
-    let options = EvalOptions {
-        data: data.clone(),
-        experiment: ExperimentChoice::SyntheticRandom,
-        reps: 1,
-        len: args.views,
-        seed: args.seed,
-        out: eval_out.clone(),
-        pose_noise: vec![],
-        match_radius: 0.05,
-        min_score: args.min_score,
-        tracker: TrackerSettings {
-            cosine_gate: args.cosine_gate,
-            hybrid_cosine_gate: args.cosine_gate,
-            ..TrackerSettings::default()
-        },
-        centre_shift: 0.0,
-        map_min_hits: 1,
-        positions: eval::Positions::File,
-        box_refine: None,
-    };
+    let options = demo_options(&flags, &origin, &data, &eval_out, args.views, args.seed)?;
     let report = eval::evaluate(&options, &sets)?;
     eval::print_summary(&report);
     let table = std::fs::read_to_string(eval_out.join("table.md"))
@@ -311,13 +406,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .first()
         .and_then(|r| r.sequences.first())
         .context("no sequence was drawn")?;
-    let kept: Vec<_> = sets
-        .iter()
-        .map(|s| s.with_min_score(args.min_score))
-        .collect();
-    let frames = eval::frames::sequence_frames(&dataset, seq, &kept, None, 0.0)?;
+    // The table's MOT-DETR row saw these detections (score floor, depth boxes, positions).
+    let kept = eval::prepare_detections(&options, &dataset, &sets)?;
+    let frames = eval::frames::sequence_frames(&dataset, seq, &kept, None, options.centre_shift)?;
     let mut tracker = motdetr_track::MotDetrTracker::new(motdetr_track::MotDetrConfig {
-        cosine_gate: args.cosine_gate,
+        cosine_gate: options.tracker.cosine_gate,
+        filter: options.tracker.filter,
         ..Default::default()
     })?;
     let mut rows = Vec::new();
@@ -374,7 +468,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!(
         "tracked {} frames: {} map objects; wrote {}, {}, {}/ and {}/",
         frames[0].len(),
-        map.located(1).len(),
+        map.located(options.map_min_hits).len(),
         moved(&paths.map_ply).display(),
         moved(&paths.tracker_txt).display(),
         moved(&overlay_dir).display(),
@@ -414,4 +508,84 @@ fn training_size(model_dir: &Path) -> anyhow::Result<(u32, u32)> {
         .get("demo_view_size")
         .and_then(|s| Some((s.get(0)?.as_u64()? as u32, s.get(1)?.as_u64()? as u32)));
     Ok(size.unwrap_or((480, 270)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn strings(flags: &str) -> Vec<String> {
+        flags.split_whitespace().map(String::from).collect()
+    }
+
+    #[test]
+    fn settings_flags_parse_as_eval_reads_them() {
+        let flags = strings(
+            "--min-score 0.9 --cosine-gate 0.1 --hybrid-cosine-gate 0.8 --centre-shift 1 \
+             --positions median --boxes depth --box-radius-factor 1.3 --map-min-hits 10",
+        );
+        let o = demo_options(&flags, "f.json", Path::new("d"), Path::new("o"), 40, 3).unwrap();
+        assert_eq!(o.min_score, 0.9);
+        assert_eq!(o.tracker.cosine_gate, 0.1);
+        assert_eq!(o.tracker.hybrid_cosine_gate, 0.8);
+        assert_eq!(o.centre_shift, 1.0);
+        assert_eq!(o.positions, eval::Positions::Median);
+        assert_eq!(o.box_refine.map(|b| b.radius_factor), Some(1.3));
+        assert_eq!(o.map_min_hits, 10);
+        assert_eq!((o.reps, o.len, o.seed), (1, 40, 3));
+        assert_eq!(o.experiment, ExperimentChoice::SyntheticRandom);
+        assert_eq!(o.data, Path::new("d"));
+        // No flags: the paper's settings, as `eval` with no flags.
+        let paper = demo_options(&[], "f.json", Path::new("d"), Path::new("o"), 40, 3).unwrap();
+        assert_eq!(paper.min_score, 0.0);
+        assert_eq!(paper.tracker.cosine_gate, motdetr_track::COSINE_GATE);
+        assert_eq!(paper.box_refine, None);
+    }
+
+    #[test]
+    fn settings_flags_that_choose_the_data_or_are_unknown_are_refused_naming_the_file() {
+        for bad in ["--data x", "--out=y", "--reps 5", "--len 3"] {
+            let e = demo_options(
+                &strings(bad),
+                "s.json",
+                Path::new("d"),
+                Path::new("o"),
+                4,
+                0,
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(
+                e.contains("s.json") && e.contains("demo's own"),
+                "{bad}: {e}"
+            );
+        }
+        for bad in ["--min-scor 0.9", "--min-score x", "--positions middle"] {
+            let e = demo_options(
+                &strings(bad),
+                "s.json",
+                Path::new("d"),
+                Path::new("o"),
+                4,
+                0,
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(
+                e.contains("s.json") && e.contains("not valid"),
+                "{bad}: {e}"
+            );
+        }
+        // A setting eval itself refuses is refused here too, naming the flag.
+        let e = demo_options(
+            &strings("--boxes depth --box-radius-factor -1"),
+            "s.json",
+            Path::new("d"),
+            Path::new("o"),
+            4,
+            0,
+        )
+        .unwrap_err();
+        assert!(format!("{e:#}").contains("s.json"), "{e:#}");
+    }
 }

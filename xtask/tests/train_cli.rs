@@ -429,6 +429,11 @@ fn demo_runs_on_the_shipped_checkpoint() {
     ok(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("MOT-DETR-3D"), "{stdout}");
+    // It says which evaluation settings it ran: the shipped checkpoint's chosen ones.
+    assert!(
+        stdout.contains("evaluation settings from") && stdout.contains("eval-settings.json"),
+        "{stdout}"
+    );
     // The shipped checkpoint lists its digest: it loads verified, without a warning.
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!stderr.contains("loaded unverified"), "{stderr}");
@@ -437,6 +442,60 @@ fn demo_runs_on_the_shipped_checkpoint() {
     let ply = std::fs::read(dir.join("motdetr-track/map.ply")).unwrap();
     assert!(ply.starts_with(b"ply\n"), "not a PLY file");
     assert!(dir.join(".motdetr-demo").is_file(), "no marker file");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A settings file that is not `eval`'s flags is refused before anything is written,
+/// naming the file; `--paper-settings` runs without it.
+#[test]
+fn demo_refuses_a_bad_settings_file_naming_it() {
+    let dir = tmp("demo-settings");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out_dir = dir.join("out");
+    let run = |settings: &Path, extra: &[&str]| {
+        let mut a = vec![
+            "demo",
+            "--out",
+            out_dir.to_str().unwrap(),
+            "--views",
+            "2",
+            "--overlays",
+            "1",
+            "--settings",
+            settings.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        xtask(&a)
+    };
+    for (name, text, says) in [
+        ("broken.json", "{\"eval_flags\": [", "expected"),
+        (
+            "unknown.json",
+            r#"{"eval_flags": ["--min-scor", "0.9"]}"#,
+            "not valid",
+        ),
+        (
+            "own.json",
+            r#"{"eval_flags": ["--reps", "3"]}"#,
+            "demo's own",
+        ),
+        (
+            "nan.json",
+            r#"{"eval_flags": ["--min-score", "NaN"]}"#,
+            "min-score",
+        ),
+    ] {
+        let f = dir.join(name);
+        std::fs::write(&f, text).unwrap();
+        let out = run(&f, &[]);
+        assert_eq!(out.status.code(), Some(2), "{name}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(name) && err.contains(says), "{name}: {err}");
+        assert!(!out_dir.exists(), "{name}: wrote {}", out_dir.display());
+    }
+    let missing = run(&dir.join("missing.json"), &[]);
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("missing.json"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -383,6 +383,48 @@ pub fn print_summary(report: &EvalReport) {
 /// `options.out` (see the module docs). Pose noise moves the detections' 3D positions
 /// (`noise.rs`); [`evaluate_with`] takes detections made from noisy inputs instead.
 #[cfg_attr(not(feature = "model"), allow(dead_code))] // the demo's entry point
+/// The detections the trackers get under `options`: those scoring at least `--min-score`,
+/// each 3D model's boxes tightened to the depth (`--boxes depth`), the positions recomputed
+/// (`--positions`). `evaluate` and the demo share it, so the demo's own MOT-DETR run sees
+/// exactly the table's detections.
+pub fn prepare_detections(
+    options: &EvalOptions,
+    dataset: &Dataset,
+    sets: &[ViewDetections],
+) -> anyhow::Result<Vec<ViewDetections>> {
+    // At 0 (the paper's rule) nothing is dropped, whatever a file's scores.
+    let keep = |s: &ViewDetections| match options.min_score > 0.0 {
+        true => s.with_min_score(options.min_score),
+        false => s.clone(),
+    };
+    let mut sets: Vec<ViewDetections> = sets.iter().map(keep).collect();
+    if let Some(settings) = &options.box_refine {
+        if options.positions == Positions::File {
+            bail!(
+                "--boxes depth changes the boxes, and the files' positions belong to the \
+                 old ones: give --positions mean|median|sphere"
+            );
+        }
+        for s in &mut sets {
+            // A 2D model's row stands for a system without depth: its boxes stay its own.
+            if s.input == view_detections::Input::TwoD {
+                continue;
+            }
+            let (mut out, _) = crate::locate::refine_boxes(s, dataset, settings)?;
+            out.source = s.source.clone();
+            *s = out;
+        }
+    }
+    if let Some(locator) = options.positions.locator() {
+        for s in &mut sets {
+            let (mut out, _) = crate::locate::locate(s, dataset, locator)?;
+            out.source = s.source.clone();
+            *s = out;
+        }
+    }
+    Ok(sets)
+}
+
 pub fn evaluate(
     options: &EvalOptions,
     detection_sets: &[ViewDetections],
@@ -399,80 +441,40 @@ pub fn evaluate_with(
     noisy_sets: &[(f64, Vec<ViewDetections>)],
 ) -> anyhow::Result<EvalReport> {
     check_options(options)?;
-    let (kept, kept_noisy);
-    let (detection_sets, noisy_sets) = if options.min_score > 0.0 {
-        kept = detection_sets
-            .iter()
-            .map(|s| s.with_min_score(options.min_score))
-            .collect::<Vec<_>>();
-        kept_noisy = noisy_sets
-            .iter()
-            .map(|(t, sets)| {
-                let sets = sets.iter().map(|s| s.with_min_score(options.min_score));
-                (*t, sets.collect::<Vec<_>>())
-            })
-            .collect::<Vec<_>>();
-        (kept.as_slice(), kept_noisy.as_slice())
-    } else {
-        (detection_sets, noisy_sets)
-    };
+    if !noisy_sets.is_empty() {
+        if options.box_refine.is_some() {
+            bail!(
+                "--boxes depth cannot be combined with --pose-noise through the network \
+                 (--model without --detections); give the files with --detections"
+            );
+        }
+        if options.positions.locator().is_some() {
+            // Those were detected from noisy poses; recomputing them from the clean
+            // depth would take the noise out again.
+            bail!(
+                "--positions {} cannot be combined with --pose-noise through the network \
+                 (--model without --detections); give the files with --detections",
+                options.positions.name()
+            );
+        }
+    }
+    let noisy_sets: Vec<(f64, Vec<ViewDetections>)> = noisy_sets
+        .iter()
+        .map(|(t, sets)| match options.min_score > 0.0 {
+            true => (
+                *t,
+                sets.iter()
+                    .map(|s| s.with_min_score(options.min_score))
+                    .collect(),
+            ),
+            false => (*t, sets.clone()),
+        })
+        .collect();
     let dataset = Dataset::open(&options.data)
         .with_context(|| format!("opening dataset {}", options.data.display()))?;
-    let refined;
-    let detection_sets = match &options.box_refine {
-        None => detection_sets,
-        Some(settings) => {
-            if options.positions == Positions::File {
-                bail!(
-                    "--boxes depth changes the boxes, and the files' positions belong to the \
-                     old ones: give --positions mean|median|sphere"
-                );
-            }
-            if !noisy_sets.is_empty() {
-                bail!(
-                    "--boxes depth cannot be combined with --pose-noise through the network \
-                     (--model without --detections); give the files with --detections"
-                );
-            }
-            // A 2D model's row stands for a system without depth: its boxes stay its own.
-            refined = detection_sets
-                .iter()
-                .map(|s| {
-                    if s.input == view_detections::Input::TwoD {
-                        return Ok(s.clone());
-                    }
-                    let (mut out, _) = crate::locate::refine_boxes(s, &dataset, settings)?;
-                    out.source = s.source.clone();
-                    Ok(out)
-                })
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            refined.as_slice()
-        }
-    };
-    let located;
-    let detection_sets = match options.positions.locator() {
-        None => detection_sets,
-        Some(locator) => {
-            if !noisy_sets.is_empty() {
-                // Those were detected from noisy poses; recomputing them from the clean
-                // depth would take the noise out again.
-                bail!(
-                    "--positions {} cannot be combined with --pose-noise through the network \
-                     (--model without --detections); give the files with --detections",
-                    options.positions.name()
-                );
-            }
-            located = detection_sets
-                .iter()
-                .map(|s| {
-                    let (mut out, _) = crate::locate::locate(s, &dataset, locator)?;
-                    out.source = s.source.clone();
-                    Ok(out)
-                })
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            located.as_slice()
-        }
-    };
+    let detection_sets = prepare_detections(options, &dataset, detection_sets)?;
+    let detection_sets = detection_sets.as_slice();
+    let noisy_sets = noisy_sets.as_slice();
     let methods = methods::methods(detection_sets, options.tracker)?;
     let experiments = selected_experiments(&dataset, options.experiment)?;
 
@@ -574,7 +576,7 @@ pub fn evaluate_with(
     })
 }
 
-fn check_options(options: &EvalOptions) -> anyhow::Result<()> {
+pub(crate) fn check_options(options: &EvalOptions) -> anyhow::Result<()> {
     if options.reps == 0 || options.len == 0 {
         bail!("--reps and --len must be at least 1");
     }
