@@ -1,7 +1,7 @@
 //! A detection's box tightened to the fruit the depth shows inside it.
 //!
 //! A half-trained detector puts its box around the right tomato but a little off (on the
-//! project's CPU recipe the median IoU with the true box is 0.70, RESULTS.md session 13),
+//! project's CPU recipe the median IoU with the true box is 0.70, docs/FINDINGS.md),
 //! and HOTA's localisation thresholds reach 0.95. The depth camera sees where the fruit is:
 //! the median point of the box's central half lies on its visible surface
 //! ([`detection_position`]), one box-implied radius behind it is the centre
@@ -11,8 +11,9 @@
 //! half is on a leaf in front, the "fruit" found is the leaf and usually another shape.
 //!
 //! A sphere fit ([`crate::detection_sphere`]) would give a better centre when the box is
-//! good, but with the detector's boxes it framed the wrong object for 10 % of them (session
-//! 12); the median is robust to that and needs no random draws.
+//! good, but with the detector's boxes it framed the wrong object for 10 % of them
+//! (docs/FINDINGS.md, "Where the 3D positions come from"); the median is robust to that and
+//! needs no random draws.
 
 use crate::boxes::{BoxXywh, iou_xywh};
 use crate::cloud::{OrganisedCloud, is_valid_point};
@@ -24,9 +25,9 @@ use serde::{Deserialize, Serialize};
 
 /// Settings of [`depth_refined_box`]. The defaults were chosen on the project's tuning
 /// plants (never its test plants) by the Hybrid tracker's HOTA over a grid (radius factor
-/// 1.1-1.45, growth 1.0-1.5, min IoU 0.1-0.5; RESULTS.md, session 13): 44.61 / 52.62 /
-/// 52.63 on Synthetic-Random / Real-Sort / Real-Random against 38.72 / 46.44 / 46.55
-/// unrefined.
+/// 1.1-1.45, growth 1.0-1.5, min IoU 0.1-0.5; docs/FINDINGS.md, "Boxes from the depth"):
+/// 44.61 / 52.62 / 52.63 on Synthetic-Random / Real-Sort / Real-Random against 38.72 /
+/// 46.44 / 46.55 unrefined.
 /// The factor matters most: at 1.0 the fruit's rim is lost, at 1.5 the leaf behind joins.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DepthBoxRefine {

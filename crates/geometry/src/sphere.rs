@@ -3,7 +3,7 @@
 //! The authors' position (the mean of the points in the box's central half, see
 //! `position.rs`) lies on the visible surface, and on whatever covers the fruit: for a
 //! tomato less than 40 % visible, half of those positions are more than two fruit radii from
-//! its centre, on the leaf or the neighbour in front (session 12, docs/RESULTS.md). A round
+//! its centre, on the leaf or the neighbour in front (docs/FINDINGS.md). A round
 //! fruit's visible points lie on a sphere; leaves (nearly flat), stems (radius below a fruit's)
 //! and the background do not fit one of a fruit's size. So: draw four points, take the sphere
 //! through them if its radius is a fruit's and its centre lies behind the points (a convex
@@ -11,7 +11,8 @@
 //! tolerance of it, keep the best, refine it on its inliers by linear least squares.
 //! [`detection_sphere`] adds what a detection box knows (see there).
 //!
-//! Measured (session 12, docs/RESULTS.md, synthetic tuning plants, `cargo xtask locate`):
+//! Measured (docs/FINDINGS.md, "Where the 3D positions come from"; synthetic tuning plants,
+//! `cargo xtask locate`):
 //! with the true boxes, positions more than two radii from the centre fell from 52 % to 5 %
 //! for tomatoes 20-40 % visible, and the Hybrid tracker's HOTA rose from 93.0 % (median of
 //! the central half, moved one radius back; filter `R = P0 = 0.0003 m²`) to 98.8 %. With a
@@ -257,7 +258,7 @@ fn ransac(
 /// inliers fills the detection box (IoU; inliers break ties), since a box is drawn around
 /// what is visible of its own fruit, while a neighbour in front fills only part of it.
 /// (Scoring by inliers times that IoU did better with tiny-3d's loose boxes and worse with
-/// the true ones, session 12.) Narrow the radius
+/// the true ones; docs/FINDINGS.md.) Narrow the radius
 /// range to the box first ([`SphereFit::for_box`]): a sphere through two neighbours
 /// fills a box too.
 pub fn detection_sphere(

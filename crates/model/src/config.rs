@@ -326,17 +326,19 @@ impl MotDetrConfig {
 /// reading JSON (its defaults apply to `new()` only), so without this an older `config.json`
 /// or `run.json` would no longer load.
 ///
-/// | field                      | added      | value for older files |
-/// |----------------------------|------------|-----------------------|
-/// | `backbone.output_stride`   | 2026-12-14 | 32                    |
-/// | `positions_every_layer`    | 2026-12-14 | false                 |
-/// | `reference_points`         | 2026-12-14 | false                 |
-/// | `reference_positions`      | 2026-12-15 | false                 |
-/// | `query_selection`          | 2026-12-15 | false                 |
-/// | `token_queries`            | session 7  | false                 |
-/// | `box_size_init`            | session 7  | null (default init)   |
-/// | `id_embedding_scale`       | session 8  | null (raw embedding)  |
-/// | `box_refine`               | session 12 | false                 |
+/// In the order they were added:
+///
+/// | field                      | value for older files |
+/// |----------------------------|-----------------------|
+/// | `backbone.output_stride`   | 32                    |
+/// | `positions_every_layer`    | false                 |
+/// | `reference_points`         | false                 |
+/// | `reference_positions`      | false                 |
+/// | `query_selection`          | false                 |
+/// | `token_queries`            | false                 |
+/// | `box_size_init`            | null (default init)   |
+/// | `id_embedding_scale`       | null (raw embedding)  |
+/// | `box_refine`               | false                 |
 pub fn fill_added_fields(config: &mut serde_json::Value) {
     if let Some(obj) = config.as_object_mut() {
         obj.entry("positions_every_layer")

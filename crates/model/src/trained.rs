@@ -84,7 +84,8 @@ impl TrainedModel {
     /// cloud. Above 1 small fruit cover more backbone tokens (a test-time zoom; the
     /// training's random crops already showed the network fruit at up to ~2.5 x their
     /// native size), for data whose resolution differs from the training's; on this
-    /// project's tiny-3d every scale but 1 lowered HOTA (docs/RESULTS.md, session 13).
+    /// project's tiny-3d every scale but 1 lowered HOTA (docs/FINDINGS.md, "A test-time input
+    /// scale").
     /// `input_scale` must be finite and in (0, 4].
     pub fn detect_view_scaled<R: Rng + ?Sized>(
         &self,
