@@ -7,7 +7,8 @@
 //! offset from its token's centre and its position carries the token's sine encoding, while
 //! the query's content stays the learnable embedding. The decoder then starts from places
 //! where objects are instead of having to discover them through the Hungarian matching,
-//! which on the full CPU data set did not happen in 3,500 iterations (docs/RESULTS.md).
+//! which on the full CPU data set did not happen in 3,500 iterations (docs/FINDINGS.md,
+//! "Reference points on the full data").
 //!
 //! The selection is not differentiable (DINO detaches it too): the objectness head learns
 //! from its own dense loss only.
