@@ -283,20 +283,27 @@ impl Fit {
                 let iteration = self.trainer.iteration();
                 device.seed(stream_seed(&[fit.seed, 4, iteration as u64]));
                 let lr = self.spec.train.lr_at(iteration);
-                let loss = self.trainer.step(&batch)?;
-                // A non-finite loss has already poisoned the weights in memory: stop before
-                // anything is saved, so `last/` and `best/` keep the last good checkpoint.
-                if !loss.total.is_finite() {
-                    return Err(ModelError::Input {
-                        what: format!("{} iteration {iteration}", self.dir.display()),
-                        message: format!(
-                            "the loss is {} (not finite): training stopped without saving, so \
-                             last/ keeps the checkpoint before it (resuming repeats the same \
-                             steps); start a new run with a lower learning rate",
-                            loss.total
-                        ),
-                    });
-                }
+                // A non-finite loss would poison the weights: the trainer refuses the step
+                // before its backward pass, and the run stops before anything is saved, so
+                // `last/` and `best/` keep the last good checkpoint.
+                let non_finite = |value: f64| ModelError::Input {
+                    what: format!("{} iteration {iteration}", self.dir.display()),
+                    message: format!(
+                        "the loss is {value} (not finite): training stopped without saving, so \
+                         last/ keeps the checkpoint before it (resuming repeats the same \
+                         steps); start a new run with a lower learning rate"
+                    ),
+                };
+                let loss = match self.trainer.step(&batch) {
+                    Ok(loss) if loss.total.is_finite() => loss,
+                    Ok(loss) => return Err(non_finite(loss.total)),
+                    Err(ModelError::NonFinite {
+                        what: "training loss",
+                        value,
+                        ..
+                    }) => return Err(non_finite(value.into())),
+                    Err(e) => return Err(e),
+                };
                 self.state.steps.push(StepRecord {
                     iteration,
                     epoch,
@@ -325,7 +332,25 @@ impl Fit {
             let val_map50 = if val.is_empty() {
                 None
             } else {
-                validation_map50(&self.trainer, &self.spec.normalisation, set.need_xyz, val)?
+                validation_map50(&self.trainer, &self.spec.normalisation, set.need_xyz, val)
+                    .map_err(|e| match e {
+                        ModelError::NonFinite {
+                            what: "validation detections",
+                            ..
+                        } => ModelError::Input {
+                            what: format!(
+                                "{} iteration {}",
+                                self.dir.display(),
+                                self.trainer.iteration()
+                            ),
+                            message: "the model's detections on the validation views are not \
+                                finite: the last update overflowed the weights; training stopped \
+                                without saving, so last/ keeps the checkpoint before it; start a \
+                                new run with a lower learning rate"
+                                .into(),
+                        },
+                        e => e,
+                    })?
             };
             let steps: Vec<&StepRecord> = self
                 .state
@@ -547,6 +572,19 @@ pub fn map50(
             ImageView::new(v.width, v.height, &v.rgb),
             xyz.as_deref().map(|x| ImageView::new(v.width, v.height, x)),
         )?;
+        // Weights thrown to overflow by the last update give NaN boxes: say so here, not as
+        // a malformed detection inside the metric.
+        let values = |d: &crate::inference::Detection| {
+            let b = d.bbox;
+            [d.score, b.x, b.y, b.w, b.h]
+        };
+        if let Some(bad) = found.iter().flat_map(values).find(|v: &f64| !v.is_finite()) {
+            return Err(ModelError::NonFinite {
+                what: "validation detections",
+                index: i,
+                value: bad as f32,
+            });
+        }
         dets.extend(found.iter().map(|d| CocoDetection {
             image_id,
             category_id: 1,
@@ -628,6 +666,11 @@ mod tests {
 
     /// A run in `dir` (inside a test's own temporary folder: the initial weights go beside it).
     fn setup(dir: &Path) -> (Fit, TrainingSet, Vec<TrainingView>) {
+        setup_with(dir, TrainConfig::new().with_lr(1e-3))
+    }
+
+    /// [`setup`] with its own training settings.
+    fn setup_with(dir: &Path, train: TrainConfig) -> (Fit, TrainingSet, Vec<TrainingView>) {
         let set = TrainingSet {
             sources: vec![TrainingSource {
                 name: "s".into(),
@@ -646,7 +689,6 @@ mod tests {
             .unwrap()
             .with_num_ids(2)
             .with_dropout(0.0);
-        let train = TrainConfig::new().with_lr(1e-3);
         let fit = FitConfig::new()
             .with_epochs(2)
             .with_batch_size(2)
@@ -764,6 +806,39 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    /// A step whose loss is not finite stops the run with an error naming the iteration,
+    /// before anything is saved: `last/` keeps the checkpoint before it, which resumes.
+    #[test]
+    fn a_non_finite_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("a");
+        // From iteration 2 the learning rate is 1e-3 * 1e32: that step's update throws the
+        // weights to ~1e29, and the next forward pass overflows f32.
+        let train = TrainConfig::new()
+            .with_lr(1e-3)
+            .with_lr_steps(vec![2])
+            .with_lr_gamma(1e32);
+        let (mut fit, set, val) = setup_with(&dir, train);
+        let err = fit
+            .run(&set, &val, StopAt::default(), &mut Quiet)
+            .err()
+            .expect("a run whose weights overflow finished");
+        let text = err.to_string();
+        assert!(
+            text.contains("not finite") && text.contains("iteration 3"),
+            "{text}"
+        );
+        assert!(text.contains("lower learning rate"), "{text}");
+        drop(fit);
+        // Checkpoints every 2 steps: last/ holds the state after iterations 0 and 1, with
+        // finite weights; nothing of the poisoned step 2 was written.
+        let fit = Fit::resume(&dir, Device::flex().autodiff()).unwrap();
+        assert_eq!(fit.state().steps.len(), 2);
+        assert!(fit.state().steps.iter().all(|s| s.loss.total.is_finite()));
+        let log = std::fs::read_to_string(dir.join("log.csv")).unwrap();
+        assert_eq!(log.lines().count(), 3, "header + 2 steps: {log}");
     }
 
     /// `last/` lists the SHA-256 of its weights and optimizer state; bytes damaged in place
