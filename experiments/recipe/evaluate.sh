@@ -23,14 +23,19 @@ mkdir -p "$out/tune" "$out/test"
 record=$out/tuning.md
 echo "# Evaluation settings chosen on the tuning plants ($runs)" > "$record"
 
-# Test and tuning plants (docs/RECIPE.md, section 1), generated when missing.
-gen() { [ -f "data/$1/dataset.json" ] || $X generate --plants 4 --views "$2" --out "data/$1" \
-  --seed "$3" --camera "$4" --width 480 --height 270 --test-plants 4 --no-pcd; }
-gen synth-test 100 101 random; gen real-test 60 102 robot
-gen synth-tune 100 103 random; gen real-tune 60 104 robot
+# Test and tuning plants (docs/RECIPE.md, section 1), generated when missing. Each test pool
+# holds several times the sequence length, so that every repetition is a fresh draw: 500
+# random views per synthetic plant, 300 robot-grid views per plant and distance (600 per
+# plant), for 100-view sequences. The tuning pools hold one sequence's worth (100 per
+# synthetic plant and per plant and distance): the choices need the sequence length, not
+# fresh draws.
+gen() { [ -f "data/$1/dataset.json" ] || nice -n 5 $X generate --plants 4 --views "$2" \
+  --out "data/$1" --seed "$3" --camera "$4" --width 480 --height 270 --test-plants 4 --no-pcd; }
+gen synth-test 500 101 random; gen real-test 600 102 robot
+gen synth-tune 100 103 random; gen real-tune 200 104 robot
 
 synth="--data data/synth-tune --experiment synthetic-random --reps 5 --len 100 --seed 0"
-real="--data data/real-tune --experiment all --reps 5 --len 30 --seed 0"
+real="--data data/real-tune --experiment all --reps 5 --len 100 --seed 0"
 M=$runs/tiny-3d,$runs/tiny-2d
 if [ ! -f "$out/tune/synth-0/table.csv" ]; then
   $X eval --model "$M" $synth --out "$out/tune/synth-0" > "$out/tune/synth-0.log"
@@ -120,7 +125,7 @@ echo "$five_r" > "$out/chosen-real.flags"
 # The test plants: the paper's settings (detecting once), the chosen ones, Table 6 through the
 # network at the chosen settings, and the trackers on true detections.
 st="--data data/synth-test --experiment synthetic-random --reps 5 --len 100 --seed 0"
-rt="--data data/real-test --experiment all --reps 5 --len 30 --seed 0"
+rt="--data data/real-test --experiment all --reps 5 --len 100 --seed 0"
 t=$out/test
 [ -f "$t/synthetic/table.csv" ] || $X eval --model "$M" $st --out "$t/synthetic" > "$t/synthetic.log"
 [ -f "$t/real/table.csv" ] || $X eval --model "$M" $rt --out "$t/real" > "$t/real.log"
@@ -137,7 +142,7 @@ nobox() { sed -E 's/ --boxes depth( --box-[a-z-]+ [0-9.]+)*//; s/ --positions [a
 [ -f "$t/noise-synthetic/pose_noise.csv" ] || $X eval --model "$runs/tiny-3d" $st \
   --pose-noise 0.001,0.01,0.05 --out "$t/noise-synthetic" $(nobox "$five_s") > "$t/noise-synthetic.log"
 [ -f "$t/noise-real/pose_noise.csv" ] || $X eval --model "$runs/tiny-3d" \
-  --data data/real-test --experiment real-random --reps 5 --len 30 --seed 0 \
+  --data data/real-test --experiment real-random --reps 5 --len 100 --seed 0 \
   --pose-noise 0.001,0.01,0.05 --out "$t/noise-real" $(nobox "$five_r") > "$t/noise-real.log"
 mkdir -p "$out/gt"
 [ -f "$out/gt/synth-test.json" ] || $X gt-detections --data data/synth-test --out "$out/gt/synth-test.json"

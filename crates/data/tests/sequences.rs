@@ -221,3 +221,55 @@ fn empty_experiment_is_an_error() {
     .unwrap_err();
     assert!(e.to_string().contains("no test views"), "{e}");
 }
+
+/// The paper draws each repetition's views afresh from a larger pool. At the recipe's test
+/// size (300 robot-grid views per plant and distance, 500 random views per synthetic plant,
+/// 100-view sequences) two repetitions share about a third (grid) or a fifth (random) of
+/// their views: well under half, so the repetitions are not reorderings of one draw.
+#[test]
+fn repetitions_of_a_recipe_sized_pool_are_fresh_draws() {
+    let dir = tempfile::tempdir().unwrap();
+    let views = common::all_views(300, 500, 9);
+    let mut o = WriterOptions::new("pooltest");
+    o.pcd = None;
+    common::write_dataset(dir.path(), &views, o);
+    let ds = Dataset::open(dir.path()).unwrap();
+    for (experiment, pool, expected) in [
+        (Experiment::RealRandom, 300, 1.0 / 3.0),
+        (Experiment::RealSort, 300, 1.0 / 3.0),
+        (Experiment::SyntheticRandom, 500, 1.0 / 5.0),
+    ] {
+        assert!(pools(&ds, experiment).values().all(|v| v.len() == pool));
+        let opts = SequenceOptions {
+            experiment,
+            reps: 5,
+            len: 100,
+            seed: 0,
+        };
+        let reps = build_sequences(&ds, &opts).unwrap();
+        let (mut sum, mut n) = (0.0, 0);
+        for a in 0..reps.len() {
+            for b in a + 1..reps.len() {
+                for (sa, sb) in reps[a].sequences.iter().zip(&reps[b].sequences) {
+                    assert_eq!(sa.pool, sb.pool);
+                    let shared = sa.views.iter().filter(|v| sb.views.contains(v)).count();
+                    let fraction = shared as f64 / sa.views.len() as f64;
+                    assert!(
+                        fraction < 0.45,
+                        "{experiment} {}: repetitions {} and {} share {shared} of 100 views",
+                        sa.pool,
+                        a + 1,
+                        b + 1
+                    );
+                    sum += fraction;
+                    n += 1;
+                }
+            }
+        }
+        let mean = sum / n as f64;
+        assert!(
+            (mean - expected).abs() < 0.05,
+            "{experiment}: mean shared fraction {mean:.3}, expected about {expected:.3}"
+        );
+    }
+}
