@@ -149,6 +149,10 @@ mkdir -p "$out/gt"
 [ -f "$t/gt-synthetic/table.csv" ] || $X eval --detections "$out/gt/synth-test.json" $st \
   --out "$t/gt-synthetic" > "$t/gt-synthetic.log"
 
+# How well the embeddings separate identities (FINDINGS.md, "What limits the score").
+[ -f "$out/embedding-check.txt" ] || $X embedding-check --detections "$ds/tiny-3d.json" \
+  --data data/synth-tune > "$out/embedding-check.txt"
+
 # The demo's settings: the synthetic tuning set's choice (the demo tracks one 100-view
 # Synthetic-Random sequence), as `eval` flags.
 python3 - "$five_s" "$out/eval-settings.json" <<'EOF'
@@ -163,7 +167,8 @@ EOF
 # What a reader needs, committed: tables and settings, not tracker files or detections.
 res=$here/results
 mkdir -p "$res"
-cp "$record" "$out/chosen-synthetic.flags" "$out/chosen-real.flags" "$res/"
+cp "$record" "$out/chosen-synthetic.flags" "$out/chosen-real.flags" "$out/embedding-check.txt" \
+  "$out/eval-settings.json" "$res/"
 for d in synthetic real synthetic-tuned real-tuned noise-synthetic noise-real gt-synthetic; do
   mkdir -p "$res/$d"
   for f in table.md table.csv eval.json pose_noise.md pose_noise.csv; do
