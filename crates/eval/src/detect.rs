@@ -1,0 +1,223 @@
+//! (feature `model`) A trained network as a detector: once over every test view of a
+//! dataset, into a per-view detections file ([`detect_test_views`]), or view by view in the
+//! online [`crate::Pipeline`] ([`ModelDetector`]).
+//!
+//! Detection is per view, not per sequence, so one pass serves all experiments and
+//! repetitions. With pose noise, each level gets its own pass: every view's camera pose is
+//! perturbed by the paper's 6-DoF Gaussian before the cloud is built, so the network sees the
+//! noisy XYZ image and the 3D positions come from the noisy cloud, as in the paper's Table 6.
+//! The draw for a view depends on the seed and the view's name only, not the level (common
+//! random numbers: the levels differ in scale only). An existing file for the same model
+//! label and dataset, newer than the checkpoint, is reused (delete it to force a new pass).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use motdetr_data::split::{mix_seed, stable_hash};
+use motdetr_data::{Dataset, Split, ViewRecord};
+use motdetr_geometry::PoseNoise;
+pub use motdetr_model::Backend;
+use motdetr_model::{LocatedDetection, TrainedModel};
+
+use crate::pipeline::ViewDetector;
+use crate::{EvalError, EvalObserver, Input, ViewDetection, ViewDetections};
+
+/// The label of a model in the tables: the run folder's name.
+pub fn label(run: &Path) -> String {
+    run.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| run.display().to_string())
+}
+
+/// The label of a model run at `input_scale`: the run's label, with `-x<scale>` unless the
+/// scale is 1, so that the rows and files of two scales differ.
+pub fn scaled_label(run: &Path, input_scale: f64) -> String {
+    if input_scale == 1.0 {
+        label(run)
+    } else {
+        format!("{}-x{input_scale}", label(run))
+    }
+}
+
+/// Camera-pose noise for a detection pass: the paper's level `t_noise` and the seed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PassNoise {
+    pub t_noise: f64,
+    pub seed: u64,
+}
+
+/// The file of a pass under `dir`: `<label>.json`, or
+/// `<label>-pose-noise-<t>-seed-<s>.json` with noise.
+pub fn detections_file(dir: &Path, label: &str, noise: Option<PassNoise>) -> PathBuf {
+    dir.join(match noise {
+        None => format!("{label}.json"),
+        Some(n) => format!("{label}-pose-noise-{}-seed-{}.json", n.t_noise, n.seed),
+    })
+}
+
+/// The network's variant as a detections file records it.
+fn input_of(model: &TrainedModel) -> Input {
+    if model.is_3d() {
+        Input::ThreeD
+    } else {
+        Input::TwoD
+    }
+}
+
+/// One view through `model` (input resized by `input_scale`, 1: native resolution), with
+/// `noise` on the camera pose (seeded by the view's name; `None`: the recorded pose).
+pub fn detect_view(
+    model: &TrainedModel,
+    view: &ViewRecord,
+    noise: Option<PassNoise>,
+    input_scale: f64,
+) -> Result<Vec<ViewDetection>, EvalError> {
+    let pose_noise = noise.map_or(PoseNoise::None, |n| PoseNoise::paper_experiment(n.t_noise));
+    let key = mix_seed(noise.map_or(0, |n| n.seed), stable_hash(&view.name));
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(key);
+    let found = model
+        .detect_view_scaled(view, &pose_noise, &mut rng, input_scale)
+        .map_err(|source| EvalError::Model {
+            at: format!("detecting in view `{}`", view.name),
+            source,
+        })?;
+    Ok(found.into_iter().filter_map(to_view_detection).collect())
+}
+
+/// A box clipped to nothing by the sigmoid's limits cannot be scored or tracked: `None`.
+fn to_view_detection(d: LocatedDetection) -> Option<ViewDetection> {
+    let b = d.detection.bbox;
+    (b.w > 0.0 && b.h > 0.0).then(|| ViewDetection {
+        bbox: [b.x, b.y, b.w, b.h],
+        score: d.detection.score,
+        embedding: d.detection.embedding,
+        position: d.position,
+    })
+}
+
+/// Detects in every test view of `data` with the model in `run` (a run folder or a
+/// checkpoint folder) on `backend`; writes (or reuses, see the module docs) the file
+/// [`detections_file`] names under `dir` and returns its contents.
+pub fn detect_test_views(
+    run: &Path,
+    data: &Path,
+    dir: &Path,
+    backend: Backend,
+    noise: Option<PassNoise>,
+    input_scale: f64,
+    observer: &mut dyn EvalObserver,
+) -> Result<ViewDetections, EvalError> {
+    let model_error = |at: String| move |source| EvalError::Model { at, source };
+    motdetr_model::check_input_scale(input_scale)
+        .map_err(model_error("input_scale".to_string()))?;
+    let label = scaled_label(run, input_scale);
+    let file = detections_file(dir, &label, noise);
+    let device = backend
+        .device()
+        .map_err(model_error(format!("backend {backend:?}")))?;
+    let model = TrainedModel::load(run, device).map_err(model_error(format!(
+        "loading the model of {}",
+        run.display()
+    )))?;
+    if let Ok(existing) = ViewDetections::read(&file)
+        && existing.dataset == data.display().to_string()
+        && existing.model == label
+    {
+        // Same label and dataset: reuse only if the checkpoint is older than the file.
+        let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+        if modified(&model.checkpoint.join("model.bpk")) <= modified(&file) {
+            observer.detected(&file, true);
+            return Ok(existing);
+        }
+    }
+    let ds = Dataset::open(data)
+        .map_err(|e| EvalError::data(format!("opening {}", data.display()), e))?;
+    let test: Vec<usize> = (0..ds.len())
+        .filter(|&i| ds.split(i) == Split::Test)
+        .collect();
+    if test.is_empty() {
+        return Err(EvalError::Dataset {
+            dir: data.to_path_buf(),
+            message: "no views in the `test` split".into(),
+        });
+    }
+    observer.detecting(
+        &match noise {
+            None => label.clone(),
+            Some(n) => format!("{label} (T_noise {})", n.t_noise),
+        },
+        test.len(),
+    );
+    let mut views = BTreeMap::new();
+    for &i in &test {
+        let view = ds
+            .view(i)
+            .map_err(|e| EvalError::data(format!("view {}", ds.name(i)), e))?;
+        let dets = detect_view(&model, &view, noise, input_scale).map_err(|e| match e {
+            EvalError::Model { at, source } => EvalError::Model {
+                at: format!("{}: {at}", data.display()),
+                source,
+            },
+            other => other,
+        })?;
+        views.insert(ds.name(i), dets);
+        observer.view_detected();
+    }
+    let set = ViewDetections {
+        model: label,
+        input: input_of(&model),
+        dataset: data.display().to_string(),
+        views,
+        source: Some(file.clone()),
+    };
+    set.write(&file)?;
+    observer.detected(&file, false);
+    Ok(set)
+}
+
+/// [`detect_test_views`] for every run of `runs`, in order.
+pub fn detect_all(
+    runs: &[PathBuf],
+    data: &Path,
+    dir: &Path,
+    backend: Backend,
+    noise: Option<PassNoise>,
+    input_scale: f64,
+    observer: &mut dyn EvalObserver,
+) -> Result<Vec<ViewDetections>, EvalError> {
+    runs.iter()
+        .map(|r| detect_test_views(r, data, dir, backend, noise, input_scale, observer))
+        .collect()
+}
+
+/// A trained MOT-DETR as the online [`crate::Pipeline`]'s detector: every view at the
+/// recorded pose, its input resized by `input_scale` (1: native resolution), positions the
+/// authors' mean of the box's central half, as [`detect_test_views`] writes them.
+pub struct ModelDetector {
+    pub model: TrainedModel,
+    pub input_scale: f64,
+}
+
+impl ModelDetector {
+    /// Loads `run` (a run folder or a checkpoint folder) on `backend`.
+    pub fn load(run: &Path, backend: Backend, input_scale: f64) -> Result<Self, EvalError> {
+        let at = |what: String| move |source| EvalError::Model { at: what, source };
+        motdetr_model::check_input_scale(input_scale).map_err(at("input_scale".into()))?;
+        let device = backend
+            .device()
+            .map_err(at(format!("backend {backend:?}")))?;
+        let model = TrainedModel::load(run, device)
+            .map_err(at(format!("loading the model of {}", run.display())))?;
+        Ok(Self { model, input_scale })
+    }
+}
+
+impl ViewDetector for ModelDetector {
+    fn input(&self) -> Input {
+        input_of(&self.model)
+    }
+
+    fn detect(&mut self, view: &ViewRecord) -> Result<Vec<ViewDetection>, EvalError> {
+        detect_view(&self.model, view, None, self.input_scale)
+    }
+}

@@ -1,0 +1,231 @@
+//! The table's rows: which tracker runs on which detections file.
+//!
+//! * every detections file gives one **MOT-DETR** row, the paper's tracker (cosine
+//!   distance of smoothed embeddings, Hungarian, gate 0.8, tracks kept for ever:
+//!   `MotDetrConfig::default()`), named `MOT-DETR-3D (<model>)` or `MOT-DETR-2D (<model>)`
+//!   after the file's `input`;
+//! * the **first 3D file** also feeds three baselines, so they see exactly the boxes,
+//!   embeddings and positions MOT-DETR-3D saw and the comparison isolates association:
+//!   `Hybrid (<model>)` (the authors' code: 0.5 x normalised Mahalanobis² + 0.5 x cosine,
+//!   `HybridConfig::default()`), `SORT (<model>)` (IoU + box Kalman filter, min IoU 0.3,
+//!   max age 3, `SortConfig::default()`) and `3D position (<model>)` (Mahalanobis on the
+//!   3D Kalman filter, gate 7.82, `Position3dConfig::default()`).
+//!
+//! Without a 3D file there are no baselines (the 2D network predicts no positions).
+//! [`TrackerSettings`] holds the association settings an evaluation may change.
+
+use crate::{EvalError, Input, ViewDetections};
+use motdetr_data::sequences::sanitise_name;
+use motdetr_track::{
+    COSINE_GATE, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
+    Position3dTracker, PositionFilterParams, PositionNormalisation, SortConfig, SortTracker,
+    Tracker, TrackerKind,
+};
+use serde::Serialize;
+
+/// The association settings an evaluation may change from the track crate's defaults (the
+/// paper's and the authors' values). A half-trained detector's embeddings and positions are
+/// noisier or sharper than the paper's, so the gates and filter variances that suit them
+/// differ; choose them on tuning plants, never on the test plants.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrackerSettings {
+    /// Largest admissible cosine distance of MOT-DETR (paper: 0.8).
+    pub cosine_gate: f64,
+    /// The same for Hybrid, whose position gate also keeps tomatoes apart, so it may want
+    /// a wider one than the appearance-only tracker.
+    pub hybrid_cosine_gate: f64,
+    /// Hybrid: weight `w` of the cosine term (1 = appearance only, with the position gate).
+    pub hybrid_weight: f64,
+    /// Hybrid: how the squared Mahalanobis term is scaled to `[0, 1]`.
+    #[serde(serialize_with = "serialize_normalisation")]
+    pub hybrid_normalisation: PositionNormalisation,
+    /// The 3D position filter of every track: Hybrid's and 3D position's association, and
+    /// every tracker's map (SORT associates on its own box filter).
+    pub filter: PositionFilterParams,
+}
+
+impl Default for TrackerSettings {
+    fn default() -> Self {
+        let hybrid = HybridConfig::default();
+        Self {
+            cosine_gate: COSINE_GATE,
+            hybrid_cosine_gate: COSINE_GATE,
+            hybrid_weight: hybrid.weight,
+            hybrid_normalisation: hybrid.normalisation,
+            filter: PositionFilterParams::default(),
+        }
+    }
+}
+
+fn serialize_normalisation<S: serde::Serializer>(
+    n: &PositionNormalisation,
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    s.serialize_str(match n {
+        PositionNormalisation::MatrixMax => "max",
+        PositionNormalisation::Gate => "gate",
+    })
+}
+
+/// One row of the tables.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Method {
+    /// Row name, e.g. `MOT-DETR-3D (tiny-3d)`.
+    pub name: String,
+    /// Folder name under `trackers/`, e.g. `motdetr-3d-tiny-3d`.
+    pub slug: String,
+    pub tracker: TrackerKind,
+    /// Index of the detections file it runs on.
+    pub detections: usize,
+    /// Gates, hybrid weight and filter variances: the track crate's defaults unless the
+    /// options say otherwise.
+    pub settings: TrackerSettings,
+}
+
+impl Method {
+    /// A fresh tracker (one per sequence): the track crate's defaults with this row's
+    /// settings. Errors on an invalid setting, naming it and the row.
+    pub fn build_tracker(&self) -> Result<Box<dyn Tracker>, EvalError> {
+        let at = |source| EvalError::TrackerConfig {
+            at: self.name.clone(),
+            source,
+        };
+        let s = self.settings;
+        Ok(match self.tracker {
+            TrackerKind::MotDetr => Box::new(
+                MotDetrTracker::new(MotDetrConfig {
+                    cosine_gate: s.cosine_gate,
+                    filter: s.filter,
+                    ..MotDetrConfig::default()
+                })
+                .map_err(at)?,
+            ),
+            TrackerKind::Hybrid => Box::new(
+                HybridTracker::new(HybridConfig {
+                    cosine_gate: s.hybrid_cosine_gate,
+                    weight: s.hybrid_weight,
+                    normalisation: s.hybrid_normalisation,
+                    filter: s.filter,
+                    ..HybridConfig::default()
+                })
+                .map_err(at)?,
+            ),
+            TrackerKind::Position3d => Box::new(
+                Position3dTracker::new(Position3dConfig {
+                    filter: s.filter,
+                    ..Position3dConfig::default()
+                })
+                .map_err(at)?,
+            ),
+            TrackerKind::Sort => Box::new(
+                SortTracker::new(SortConfig {
+                    filter: s.filter,
+                    ..SortConfig::default()
+                })
+                .map_err(at)?,
+            ),
+        })
+    }
+}
+
+/// The rows for these detection sets, in table order: the MOT-DETR rows in file order,
+/// then the baselines, all with `settings`. Errors (field `detections`) without sets, or
+/// when two sets share a model label (rows would collide).
+pub fn methods(
+    sets: &[ViewDetections],
+    settings: TrackerSettings,
+) -> Result<Vec<Method>, EvalError> {
+    if sets.is_empty() {
+        return Err(EvalError::option(
+            "detections",
+            "holds no detection sets: nothing to evaluate",
+        ));
+    }
+    let mut out = Vec::new();
+    for (i, s) in sets.iter().enumerate() {
+        if let Some(j) = sets[..i].iter().position(|o| o.model == s.model) {
+            return Err(EvalError::option(
+                "detections",
+                format!(
+                    "sets {} and {} both have model label `{}`; labels name the table rows and \
+                     must differ",
+                    j + 1,
+                    i + 1,
+                    s.model
+                ),
+            ));
+        }
+        let variant = s.input.label();
+        out.push(Method {
+            name: format!("MOT-DETR-{variant} ({})", s.model),
+            slug: slug(&format!("motdetr-{variant}-{}", s.model)),
+            tracker: TrackerKind::MotDetr,
+            detections: i,
+            settings,
+        });
+    }
+    if let Some(i) = sets.iter().position(|s| s.input == Input::ThreeD) {
+        let model = &sets[i].model;
+        for (tracker, name, prefix) in [
+            (TrackerKind::Hybrid, "Hybrid", "hybrid"),
+            (TrackerKind::Sort, "SORT", "sort"),
+            (TrackerKind::Position3d, "3D position", "position3d"),
+        ] {
+            out.push(Method {
+                name: format!("{name} ({model})"),
+                slug: slug(&format!("{prefix}-{model}")),
+                tracker,
+                detections: i,
+                settings,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Lower-case, path-safe.
+fn slug(s: &str) -> String {
+    sanitise_name(&s.to_lowercase())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeMap;
+
+    fn set(model: &str, input: Input) -> ViewDetections {
+        ViewDetections {
+            model: model.into(),
+            input,
+            dataset: String::new(),
+            views: BTreeMap::new(),
+            source: None,
+        }
+    }
+
+    #[test]
+    fn rows_names_and_baselines_on_the_first_3d_set() {
+        let d = TrackerSettings {
+            cosine_gate: 0.1,
+            ..TrackerSettings::default()
+        };
+        let m = methods(&[set("a 2d", Input::TwoD), set("b", Input::ThreeD)], d).unwrap();
+        let names: Vec<&str> = m.iter().map(|m| m.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "MOT-DETR-2D (a 2d)",
+                "MOT-DETR-3D (b)",
+                "Hybrid (b)",
+                "SORT (b)",
+                "3D position (b)"
+            ]
+        );
+        assert_eq!(m[0].slug, "motdetr-2d-a_2d");
+        assert!(m[2..].iter().all(|m| m.detections == 1));
+        assert!(m.iter().all(|m| m.settings == d));
+        assert_eq!(methods(&[set("a", Input::TwoD)], d).unwrap().len(), 1);
+        assert!(methods(&[set("a", Input::TwoD), set("a", Input::ThreeD)], d).is_err());
+        assert!(methods(&[], d).is_err());
+    }
+}

@@ -1,0 +1,422 @@
+//! The engine in-process, on small generated datasets: the oracle detector scores HOTA 1,
+//! the report is written in TrackEval's layout, the online pipeline gives the batch
+//! evaluation's tracker rows, the per-view rules act as documented, and bad input gives
+//! errors that name what is wrong.
+
+mod common;
+
+use motdetr_data::{Dataset, Experiment};
+use motdetr_eval::{
+    EvalError, EvalObserver, ExperimentChoice, Input, Options, Pipeline, Positions, Preparation,
+    Quiet, ViewDetection, ViewDetections, detector_fn, evaluate, oracle_detections,
+    prepare_detections, write_report,
+};
+use motdetr_geometry::DepthBoxRefine;
+use motdetr_synth::dataset::CameraMode;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// The generated datasets, shared by the tests of this binary (read only).
+fn data(camera: CameraMode) -> &'static Path {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    static ROBOT: OnceLock<PathBuf> = OnceLock::new();
+    static RANDOM: OnceLock<PathBuf> = OnceLock::new();
+    let dir = DIR.get_or_init(|| tempfile::tempdir().unwrap()).path();
+    match camera {
+        CameraMode::Robot => ROBOT.get_or_init(|| common::dataset(dir, "robot", camera, 16)),
+        _ => RANDOM.get_or_init(|| common::dataset(dir, "random", camera, 16)),
+    }
+}
+
+/// Counts the callbacks.
+#[derive(Default)]
+struct Counter {
+    announced: usize,
+    repetitions: usize,
+    sequences: usize,
+    warnings: Vec<String>,
+    finished: bool,
+}
+
+impl EvalObserver for Counter {
+    fn started(&mut self, sequences: usize) {
+        self.announced = sequences;
+    }
+    fn repetition(&mut self, _: Experiment, _: usize, _: Option<f64>) {
+        self.repetitions += 1;
+    }
+    fn sequence_done(&mut self, _: &str) {
+        self.sequences += 1;
+    }
+    fn warning(&mut self, message: &str) {
+        self.warnings.push(message.to_string());
+    }
+    fn finished(&mut self) {
+        self.finished = true;
+    }
+}
+
+fn options(data: &Path, experiment: ExperimentChoice, sets: Vec<ViewDetections>) -> Options {
+    let mut o = Options::new(data, sets);
+    o.experiment = experiment;
+    o.reps = 2;
+    o.len = 6;
+    o.seed = 11;
+    o
+}
+
+/// The oracle plus, in every view, a low-scoring false positive in the top-left corner
+/// with an embedding and a position of its own.
+fn oracle_with_junk(dataset: &Dataset) -> ViewDetections {
+    let mut set = oracle_detections(dataset, "oracle", Input::ThreeD).unwrap();
+    for (k, dets) in set.views.values_mut().enumerate() {
+        let dim = dets.first().map_or(0, |d| d.embedding.len());
+        if dim == 0 {
+            continue;
+        }
+        let mut embedding = vec![0.0f32; dim];
+        embedding[k % dim] = 0.5;
+        dets.push(ViewDetection {
+            bbox: [1.0, 1.0, 6.0, 6.0],
+            score: 0.2,
+            embedding,
+            position: Some([5.0, 5.0, 5.0 + k as f64]),
+        });
+    }
+    set
+}
+
+#[test]
+fn the_oracle_scores_hota_one_and_the_report_is_written_as_trackeval_folders() {
+    let data = data(CameraMode::Robot);
+    let dataset = Dataset::open(data).unwrap();
+    let oracle = oracle_detections(&dataset, "oracle", Input::ThreeD).unwrap();
+    let mut o = options(data, ExperimentChoice::All, vec![oracle]);
+    o.pose_noise = vec![0.01];
+    let mut counter = Counter::default();
+    let report = evaluate(&o, &mut counter).unwrap();
+
+    // Robot views serve Real-Sort and Real-Random; Synthetic-Random is skipped, said once.
+    assert_eq!(report.skipped, [Experiment::SyntheticRandom]);
+    assert_eq!(counter.warnings.len(), 1);
+    assert!(
+        counter.warnings[0].contains("synthetic-random"),
+        "{:?}",
+        counter.warnings
+    );
+    let sequences: usize = report
+        .drawn
+        .iter()
+        .flat_map(|d| d.repetitions.iter().map(|r| r.sequences.len()))
+        .sum();
+    assert_eq!(
+        counter.announced,
+        2 * sequences,
+        "clean and one noise level"
+    );
+    assert_eq!(counter.sequences, counter.announced);
+    assert_eq!(counter.repetitions, 2 * 2 * 2);
+    assert!(counter.finished);
+
+    let names: Vec<&str> = report.methods.iter().map(|m| m.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "MOT-DETR-3D (oracle)",
+            "Hybrid (oracle)",
+            "SORT (oracle)",
+            "3D position (oracle)"
+        ]
+    );
+    for (experiment, method, hota) in report.mean_hota() {
+        if method.starts_with("MOT-DETR") {
+            assert!(hota > 99.999, "{experiment} {method}: {hota}");
+        }
+    }
+    let first = &report.clean[0].reps[0].methods[0];
+    assert!(first.map.mean_error_m < 1e-9, "{:?}", first.map);
+    assert_eq!(
+        first.tracks.len(),
+        report.drawn[0].repetitions[0].sequences.len()
+    );
+    assert!(report.detections[0].views.len() == dataset.len());
+    assert!(!report.network_rerun);
+
+    let out = tempfile::tempdir().unwrap();
+    let files = write_report(&report, out.path()).unwrap();
+    let written: Vec<String> = files
+        .iter()
+        .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        written,
+        [
+            "table.md",
+            "table.csv",
+            "hota_alpha.json",
+            "pose_noise.md",
+            "pose_noise.csv",
+            "eval.json"
+        ]
+    );
+    // Each method's rows, per sequence, in TrackEval's layout; metrics.json as measured.
+    let rep = &report.drawn[0].repetitions[0];
+    let bench = out.path().join(rep.bench_name(report.clean[0].experiment));
+    for m in &report.clean[0].reps[0].methods {
+        for t in &m.tracks {
+            let file = bench
+                .join("trackers")
+                .join(&m.slug)
+                .join("data")
+                .join(format!("{}.txt", t.sequence));
+            let text = std::fs::read_to_string(&file).unwrap();
+            assert_eq!(
+                text,
+                motdetr_track::to_mot_text(&t.rows),
+                "{}",
+                file.display()
+            );
+        }
+    }
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(bench.join("metrics.json")).unwrap())
+            .unwrap();
+    assert_eq!(metrics["methods"][0]["method"], "MOT-DETR-3D (oracle)");
+    assert!(metrics["methods"][0].get("tracks").is_none());
+    assert!(bench.join("gt").is_dir() && bench.join("sequences.json").is_file());
+    assert!(
+        out.path()
+            .join("pose-noise-0.01")
+            .join(rep.bench_name(report.clean[0].experiment))
+            .join("metrics.json")
+            .is_file()
+    );
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("eval.json")).unwrap())
+            .unwrap();
+    assert_eq!(eval["options"]["reps"], 2);
+    assert_eq!(eval["options"]["positions"], "file");
+    assert!(eval["options"].get("detections").is_none());
+    assert_eq!(
+        eval["experiments"],
+        serde_json::json!(["real-sort", "real-random"])
+    );
+}
+
+/// The online pipeline, fed the same detections view by view with the same rules (score
+/// floor, depth boxes, median positions, centre shift), gives every row the batch
+/// evaluation's tracker rows, frame for frame.
+#[test]
+fn the_pipeline_gives_the_batch_evaluations_rows() {
+    let data = data(CameraMode::Random);
+    let dataset = Dataset::open(data).unwrap();
+    let set = oracle_with_junk(&dataset);
+    let mut o = options(data, ExperimentChoice::SyntheticRandom, vec![set.clone()]);
+    o.min_score = 0.5;
+    o.positions = Positions::Median;
+    o.centre_shift = 1.0;
+    o.box_refine = Some(DepthBoxRefine::default());
+    let report = evaluate(&o, &mut Quiet).unwrap();
+    let mut compared = 0;
+    for (rep, result) in report.drawn[0]
+        .repetitions
+        .iter()
+        .zip(&report.clean[0].reps)
+    {
+        for (s, seq) in rep.sequences.iter().enumerate() {
+            for (method, measured) in report.methods.iter().zip(&result.methods) {
+                let raw = set.clone();
+                let detector = detector_fn(Input::ThreeD, move |view| {
+                    Ok(raw.view(&view.name)?.to_vec())
+                });
+                let mut pipeline =
+                    Pipeline::new(Box::new(detector), method.build_tracker().unwrap())
+                        .with_rules(Preparation::of(&o), o.centre_shift)
+                        .unwrap();
+                let mut rows = Vec::new();
+                for &v in &seq.views {
+                    let frame = pipeline.process(&dataset.view(v).unwrap()).unwrap();
+                    assert!(frame.detections.iter().all(|d| d.score >= 0.5));
+                    rows.extend(frame.rows);
+                }
+                assert_eq!(pipeline.frames() as usize, seq.views.len());
+                assert!(!rows.is_empty());
+                assert_eq!(
+                    rows, measured.tracks[s].rows,
+                    "{} on {}",
+                    method.name, seq.name
+                );
+                if method.name.starts_with("MOT-DETR") {
+                    assert!(!pipeline.map().objects.is_empty());
+                }
+                compared += 1;
+            }
+        }
+    }
+    assert_eq!(
+        compared,
+        2 * 4 * report.drawn[0].repetitions[0].sequences.len()
+    );
+}
+
+#[test]
+fn preparation_drops_low_scores_refines_3d_boxes_only_and_recomputes_positions() {
+    let data = data(CameraMode::Robot);
+    let dataset = Dataset::open(data).unwrap();
+    let mut three = oracle_with_junk(&dataset);
+    let mut two = three.clone();
+    two.model = "two".into();
+    two.input = Input::TwoD;
+    // Boxes grown by 40 %: the refinement has something to do.
+    let grow = |s: &mut ViewDetections| {
+        for d in s.views.values_mut().flatten() {
+            let [x, y, w, h] = d.bbox;
+            d.bbox = [x - 0.2 * w, y - 0.2 * h, 1.4 * w, 1.4 * h];
+        }
+    };
+    grow(&mut three);
+    grow(&mut two);
+    let mut o = options(data, ExperimentChoice::RealSort, Vec::new());
+    o.min_score = 0.5;
+    o.positions = Positions::Median;
+    o.box_refine = Some(DepthBoxRefine::default());
+    let out = prepare_detections(&o, &dataset, &[three.clone(), two.clone()]).unwrap();
+    assert_eq!(out[0].source, three.source);
+    let (mut refined, mut kept, mut moved) = (0, 0, 0);
+    for (view, dets) in &out[0].views {
+        let before: Vec<&ViewDetection> = three.views[view]
+            .iter()
+            .filter(|d| d.score >= 0.5)
+            .collect();
+        assert_eq!(dets.len(), before.len(), "{view}: the junk is dropped");
+        for (after, before) in dets.iter().zip(before) {
+            refined += usize::from(after.bbox != before.bbox);
+            moved += usize::from(after.position != before.position);
+        }
+        for (a, b) in out[1].views[view].iter().zip(&two.views[view]) {
+            kept += usize::from(a.bbox == b.bbox);
+        }
+    }
+    assert!(
+        refined > 10 && moved > 10,
+        "{refined} boxes, {moved} positions"
+    );
+    let boxes_2d: usize = out[1].views.values().map(Vec::len).sum();
+    assert_eq!(kept, boxes_2d, "a 2D set keeps its boxes");
+
+    // The files' positions with new boxes are refused, naming both fields.
+    o.positions = Positions::File;
+    match prepare_detections(&o, &dataset, &[three]).unwrap_err() {
+        EvalError::Conflict { field, other, .. } => {
+            assert_eq!((field, other), ("box_refine", "positions"))
+        }
+        e => panic!("{e}"),
+    }
+}
+
+#[test]
+fn bad_input_gives_errors_that_name_the_set_the_view_or_the_field() {
+    let data = data(CameraMode::Robot);
+    let dataset = Dataset::open(data).unwrap();
+    let oracle = oracle_detections(&dataset, "oracle", Input::ThreeD).unwrap();
+
+    let mut missing = oracle.clone();
+    missing.views.clear();
+    let e = evaluate(
+        &options(data, ExperimentChoice::RealSort, vec![missing]),
+        &mut Quiet,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("model `oracle`") && e.contains("lacks"), "{e}");
+
+    let e = evaluate(
+        &options(
+            data,
+            ExperimentChoice::SyntheticRandom,
+            vec![oracle.clone()],
+        ),
+        &mut Quiet,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("synthetic-random"), "{e}");
+
+    let e = evaluate(
+        &options(data, ExperimentChoice::RealSort, Vec::new()),
+        &mut Quiet,
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            EvalError::Option {
+                field: "detections",
+                ..
+            }
+        ),
+        "{e}"
+    );
+
+    let twice = vec![oracle.clone(), oracle.clone()];
+    let e = evaluate(
+        &options(data, ExperimentChoice::RealSort, twice),
+        &mut Quiet,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("label `oracle`"), "{e}");
+
+    let mut o = options(data, ExperimentChoice::RealSort, vec![oracle.clone()]);
+    o.tracker.cosine_gate = 0.0;
+    let e = evaluate(&o, &mut Quiet).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            EvalError::Option {
+                field: "tracker.cosine_gate",
+                ..
+            }
+        ),
+        "{e}"
+    );
+
+    let o = options(
+        &data.join("no-such-dataset"),
+        ExperimentChoice::RealSort,
+        vec![oracle.clone()],
+    );
+    let e = evaluate(&o, &mut Quiet).unwrap_err().to_string();
+    assert!(e.contains("no-such-dataset"), "{e}");
+
+    // The pipeline names the frame and view of a detector's failure and stays at its frame.
+    let mut pipeline = Pipeline::new(
+        Box::new(detector_fn(Input::ThreeD, |view| {
+            Err(EvalError::Detector {
+                at: String::new(),
+                message: format!("camera unplugged before {}", view.name),
+            })
+        })),
+        Box::new(motdetr_track::MotDetrTracker::new(Default::default()).unwrap()),
+    );
+    let view = dataset.view(0).unwrap();
+    let e = pipeline.process(&view).unwrap_err().to_string();
+    assert!(
+        e.contains("frame 1") && e.contains(&view.name) && e.contains("unplugged"),
+        "{e}"
+    );
+    assert_eq!(pipeline.frames(), 0);
+    let bad = Preparation {
+        min_score: 1.5,
+        box_refine: None,
+        positions: Positions::File,
+    };
+    let tracker = Box::new(motdetr_track::SortTracker::new(Default::default()).unwrap());
+    let detector = Box::new(detector_fn(Input::TwoD, |_| Ok(Vec::new())));
+    assert!(matches!(
+        Pipeline::new(detector, tracker).with_rules(bad, 0.0),
+        Err(EvalError::Option {
+            field: "min_score",
+            ..
+        })
+    ));
+}
