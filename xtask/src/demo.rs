@@ -18,13 +18,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use motdetr_data::Dataset;
-use motdetr_data::sequences::{Experiment, SequenceOptions, build_sequences};
+use motdetr_eval::detect::{Backend, detect_all};
+use motdetr_eval::{ExperimentChoice, Options, Pipeline, Preparation, detector_fn};
 use motdetr_geometry::BoxXywh;
-use motdetr_model::{Backend, TrainedModel};
-use motdetr_track::{ColouredPoint, PlyOptions, Tracker, write_outputs};
+use motdetr_model::TrainedModel;
+use motdetr_track::{ColouredPoint, PlyOptions, write_outputs};
 
-use crate::eval::{self, EvalOptions, ExperimentChoice};
+use crate::eval::{self, cli_error, progress::Progress};
 use crate::overlay::{OverlayBox, write_overlay_png};
 
 /// Where the shipped checkpoint lives, relative to the workspace root.
@@ -206,7 +206,7 @@ fn demo_options(
     out: &Path,
     views: usize,
     seed: u64,
-) -> anyhow::Result<EvalOptions> {
+) -> anyhow::Result<Options> {
     const OWN: [&str; 9] = [
         "--data",
         "--out",
@@ -229,12 +229,15 @@ fn demo_options(
     argv.extend(flags.iter().map(Into::into));
     let parsed = <EvalFlags as clap::Parser>::try_parse_from(argv)
         .map_err(|e| anyhow::anyhow!("{source}: not valid `cargo xtask eval` flags: {e}"))?;
-    let mut options = EvalOptions::from_args(&parsed.args).with_context(|| source.to_string())?;
+    let mut options = eval::options_from_args(&parsed.args).with_context(|| source.to_string())?;
     options.experiment = ExperimentChoice::SyntheticRandom;
     options.reps = 1;
     options.len = views;
     options.seed = seed;
-    eval::check_options(&options).with_context(|| source.to_string())?;
+    options
+        .check()
+        .map_err(cli_error)
+        .with_context(|| source.to_string())?;
     Ok(options)
 }
 
@@ -375,52 +378,52 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let t_generated = started.elapsed().as_secs_f64();
 
     let eval_out = work.join("eval");
-    let sets = eval::detect::detect_all(
+    let mut progress = Progress::default();
+    let sets = detect_all(
         &[model_dir.clone()],
         &data,
-        &eval_out,
+        &eval_out.join("detections"),
         Backend::Flex,
         None,
         1.0,
-    )?;
+        &mut progress,
+    )
+    .map_err(cli_error)?;
     let t_detected = started.elapsed().as_secs_f64();
-    let options = demo_options(&flags, &origin, &data, &eval_out, args.views, args.seed)?;
-    let report = eval::evaluate(&options, &sets)?;
-    eval::print_summary(&report);
+    let mut options = demo_options(&flags, &origin, &data, &eval_out, args.views, args.seed)?;
+    options.detections = sets;
+    let report = motdetr_eval::evaluate(&options, &mut progress).map_err(cli_error)?;
+    let files = eval::write(&report, &eval_out)?;
+    eval::print_summary(&report, &files);
     let table = std::fs::read_to_string(eval_out.join("table.md"))
         .with_context(|| format!("reading {}", eval_out.join("table.md").display()))?;
     println!("\n{table}");
 
-    // MOT-DETR's own run on the sequence again, for the overlays and the map.
-    let dataset = Dataset::open(&data)?;
-    let reps = build_sequences(
-        &dataset,
-        &SequenceOptions {
-            experiment: Experiment::SyntheticRandom,
-            reps: 1,
-            len: args.views,
-            seed: args.seed,
-        },
-    )?;
-    let seq = reps
+    // MOT-DETR's row again, online, view by view: for the overlays and the map. The
+    // pipeline applies the table's rules (score floor, depth boxes, positions), so it
+    // gives the row's own tracks.
+    let dataset = &report.dataset;
+    let seq = report
+        .drawn
         .first()
+        .and_then(|d| d.repetitions.first())
         .and_then(|r| r.sequences.first())
         .context("no sequence was drawn")?;
-    // The table's MOT-DETR row saw these detections (score floor, depth boxes, positions).
-    let kept = eval::prepare_detections(&options, &dataset, &sets)?;
-    let frames = eval::frames::sequence_frames(&dataset, seq, &kept, None, options.centre_shift)?;
-    let mut tracker = motdetr_track::MotDetrTracker::new(motdetr_track::MotDetrConfig {
-        cosine_gate: options.tracker.cosine_gate,
-        filter: options.tracker.filter,
-        ..Default::default()
-    })?;
+    let raw = options.detections[0].clone();
+    let detector = detector_fn(raw.input, move |view| Ok(raw.view(&view.name)?.to_vec()));
+    let mut pipeline = Pipeline::new(Box::new(detector), report.methods[0].build_tracker()?)
+        .with_rules(Preparation::of(&options), options.centre_shift)
+        .map_err(cli_error)?;
     let mut rows = Vec::new();
-    for (f, dets) in frames[0].iter().enumerate() {
-        let frame = f as u32 + 1;
-        let result = tracker.step(frame, dets)?;
-        rows.extend(result.mot_rows(dets));
+    let mut views = Vec::with_capacity(seq.views.len());
+    for &v in &seq.views {
+        let view = dataset.view(v)?;
+        rows.extend(pipeline.process(&view).map_err(cli_error)?.rows);
+        if views.len() < args.overlays {
+            views.push(view);
+        }
     }
-    let map = tracker.map();
+    let map = pipeline.map();
     // The first view's cloud gives the map some context in a PLY viewer.
     let first = dataset.view(seq.views[0])?;
     let cloud: Vec<ColouredPoint> = first
@@ -442,9 +445,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let paths = write_outputs(&track_dir, &rows, &map, &cloud, &PlyOptions::default())
         .with_context(|| format!("writing {}", track_dir.display()))?;
     let overlay_dir = work.join("overlays");
-    for (f, &view) in seq.views.iter().enumerate().take(args.overlays) {
+    for (f, v) in views.iter().enumerate() {
         let frame = f as u32 + 1;
-        let v = dataset.view(view)?;
         let boxes: Vec<OverlayBox> = rows
             .iter()
             .filter(|r| r.frame == frame)
@@ -467,7 +469,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let moved = |p: &Path| plan.out.join(p.strip_prefix(&work).unwrap_or(p));
     println!(
         "tracked {} frames: {} map objects; wrote {}, {}, {}/ and {}/",
-        frames[0].len(),
+        pipeline.frames(),
         map.located(options.map_min_hits).len(),
         moved(&paths.map_ply).display(),
         moved(&paths.tracker_txt).display(),
@@ -529,7 +531,7 @@ mod tests {
         assert_eq!(o.tracker.cosine_gate, 0.1);
         assert_eq!(o.tracker.hybrid_cosine_gate, 0.8);
         assert_eq!(o.centre_shift, 1.0);
-        assert_eq!(o.positions, eval::Positions::Median);
+        assert_eq!(o.positions, motdetr_eval::Positions::Median);
         assert_eq!(o.box_refine.map(|b| b.radius_factor), Some(1.3));
         assert_eq!(o.map_min_hits, 10);
         assert_eq!((o.reps, o.len, o.seed), (1, 40, 3));

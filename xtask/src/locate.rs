@@ -1,39 +1,24 @@
 //! `cargo xtask locate`: recomputes the 3D position of every detection of a per-view
-//! detections file from the dataset's depth, with a chosen reducer
-//! ([`motdetr_geometry::detection_position`]).
-//!
-//! A detector writes each position as it sees fit (`eval --model` uses the authors' mean of
-//! the points in the box's central half); this puts the positions of any file, a model's or
-//! another detector's, on one rule, so trackers can be compared on the rule alone. The
-//! mean is pulled far back by background points that leak into the box of a tomato at a
-//! leaf's edge or behind a box that is a little off; the median stays on the fruit while
-//! more than half the points are on it. Both give a point on the visible surface (evaluate
-//! with `--centre-shift 1` to move it to the centre). `sphere` fits a fruit-sized sphere to
-//! the points of the whole box ([`motdetr_geometry::detection_sphere`]) and writes its
-//! centre; where no sphere fits (a few points, a fruit mostly hidden), the median moved one
-//! box radius along the viewing ray, so every position of the file is a centre estimate
-//! (evaluate with `--centre-shift 0`). Boxes, scores and embeddings are copied unchanged,
-//! unless `--refine-boxes` first tightens every box to the fruit the depth shows in it
-//! ([`motdetr_geometry::depth_refined_box`]; `eval --boxes depth` does the same).
+//! detections file from the dataset's depth, with a chosen rule (`motdetr_eval::locate`:
+//! `mean` is the authors', `median` resists leaves and background in the box, `sphere`
+//! writes fitted centres), so trackers can be compared on the rule alone. Boxes, scores and
+//! embeddings are copied unchanged, unless `--refine-boxes` first tightens every box to the
+//! fruit the depth shows in it (`eval --boxes depth` does the same).
 //!
 //! ```text
 //! cargo xtask locate --detections F --data DATASET --reducer median|mean|sphere --out F2 [--label L]
 //!     [--refine-boxes [--box-radius-factor 1.25] [--box-window-growth 1.1] [--box-min-iou 0.3]]
 //! ```
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use motdetr_data::Dataset;
-use motdetr_data::ViewRecord;
-use motdetr_geometry::{
-    BoxXywh, DepthBoxRefine, OrganisedCloud, PositionReducer, SphereFit, depth_refined_box,
-    detection_position, detection_sphere, towards_centre,
-};
-use motdetr_track::nalgebra::Point3;
+use motdetr_eval::locate::{Locator, locate, refine_boxes};
+use motdetr_eval::{Input, ViewDetections};
+use motdetr_geometry::{DepthBoxRefine, PositionReducer, SphereFit};
 
-use crate::eval::view_detections::{Input, ViewDetection, ViewDetections};
+use crate::eval::cli_error;
 
 /// `--reducer`: how the points of the box's central half become one position.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -54,25 +39,6 @@ impl ReducerChoice {
             Self::Sphere => "sphere",
         }
     }
-}
-
-/// How [`locate`] computes a position.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Locator {
-    /// A point of the box's central half (on the visible surface).
-    Surface(PositionReducer),
-    /// The centre of a sphere fitted to the box, else the median moved to the centre.
-    Sphere(SphereFit),
-}
-
-/// What [`locate`] did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct LocateCounts {
-    pub detections: usize,
-    /// Detections given a position.
-    pub located: usize,
-    /// Of those, sphere centres (`Locator::Sphere` only).
-    pub spheres: usize,
 }
 
 /// The settings of the depth box refinement (`locate --refine-boxes`, `eval --boxes depth`).
@@ -149,122 +115,8 @@ pub struct Args {
     pub label: Option<String>,
 }
 
-/// `set` with each view's detections replaced by `f(view, world cloud, camera centre,
-/// detections)`: the loop that `locate` and `refine_boxes` share. A view the dataset lacks,
-/// or one without depth, is an error naming it.
-fn map_views(
-    set: &ViewDetections,
-    dataset: &Dataset,
-    what: &str,
-    mut f: impl FnMut(&ViewRecord, &OrganisedCloud, Point3<f64>, &[ViewDetection]) -> Vec<ViewDetection>,
-) -> anyhow::Result<ViewDetections> {
-    let file = set
-        .source
-        .as_ref()
-        .map_or_else(|| "detections".to_string(), |p| p.display().to_string());
-    let mut views = BTreeMap::new();
-    for (name, dets) in &set.views {
-        let index = dataset.index_of(name).with_context(|| {
-            format!(
-                "{file}: view `{name}` is not in {}",
-                dataset.dir().display()
-            )
-        })?;
-        let view = dataset
-            .view(index)
-            .with_context(|| format!("{}: view `{name}`", dataset.dir().display()))?;
-        let Some(cloud) = view.cloud_camera().map(|c| c.to_world(&view.pose)) else {
-            bail!(
-                "{}: view `{name}` has no depth, so its detections cannot be {what}",
-                dataset.dir().display()
-            );
-        };
-        views.insert(name.clone(), f(&view, &cloud, view.pose.centre(), dets));
-    }
-    Ok(ViewDetections {
-        model: set.model.clone(),
-        input: set.input,
-        dataset: set.dataset.clone(),
-        views,
-        source: None,
-    })
-}
-
-/// `set` with every position recomputed from `dataset`'s depth by `locator` (`None` where
-/// the box's central half holds no valid point, as the detector does).
-pub fn locate(
-    set: &ViewDetections,
-    dataset: &Dataset,
-    locator: Locator,
-) -> anyhow::Result<(ViewDetections, LocateCounts)> {
-    let mut counts = LocateCounts::default();
-    let out = map_views(set, dataset, "located", |view, cloud, camera, dets| {
-        dets.iter()
-            .map(|d| {
-                let [x, y, w, h] = d.bbox;
-                let bbox = BoxXywh::new(x, y, w, h);
-                let mut d = d.clone();
-                d.position = match locator {
-                    Locator::Surface(reducer) => detection_position(cloud, bbox, reducer),
-                    Locator::Sphere(fit) => {
-                        // The median surface point gives the distance for the box's
-                        // radius range, and the fallback.
-                        let fx = view.intrinsics.fx();
-                        detection_position(cloud, bbox, PositionReducer::Median).map(|p| {
-                            let surface = Point3::from(p);
-                            let fit = fit.for_box(bbox, (surface - camera).norm(), fx);
-                            match detection_sphere(cloud, bbox, &fit, Some(&camera)) {
-                                Some(s) => {
-                                    counts.spheres += 1;
-                                    s.centre.coords.into()
-                                }
-                                None => {
-                                    towards_centre(surface, camera, bbox, fx, 1.0).coords.into()
-                                }
-                            }
-                        })
-                    }
-                };
-                counts.detections += 1;
-                counts.located += usize::from(d.position.is_some());
-                d
-            })
-            .collect()
-    })?;
-    Ok((out, counts))
-}
-
-/// `set` with every box tightened to the fruit the depth shows in it
-/// ([`motdetr_geometry::depth_refined_box`]; a box it cannot refine is kept), and the number
-/// of boxes changed. Positions, scores and embeddings are copied: the positions belong to
-/// the old boxes, so [`locate`] them again.
-pub fn refine_boxes(
-    set: &ViewDetections,
-    dataset: &Dataset,
-    settings: &DepthBoxRefine,
-) -> anyhow::Result<(ViewDetections, usize)> {
-    let mut refined = 0;
-    let out = map_views(set, dataset, "refined", |view, cloud, camera, dets| {
-        let fx = view.intrinsics.fx();
-        dets.iter()
-            .map(|d| {
-                let [x, y, w, h] = d.bbox;
-                let mut d = d.clone();
-                if let Some(b) =
-                    depth_refined_box(cloud, BoxXywh::new(x, y, w, h), camera, fx, settings)
-                {
-                    d.bbox = [b.x, b.y, b.w, b.h];
-                    refined += 1;
-                }
-                d
-            })
-            .collect()
-    })?;
-    Ok((out, refined))
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let set = ViewDetections::read(&args.detections)?;
+    let set = ViewDetections::read(&args.detections).map_err(cli_error)?;
     if set.input != Input::ThreeD {
         eprintln!(
             "note: {} is a 2D model's file; its rows do not use positions, but the maps do",
@@ -300,18 +152,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let box_settings = args.box_refine.settings()?;
     crate::gt_detections::refuse_existing(&args.out, args.overwrite)?;
     let (refined, boxes_changed) = if args.refine_boxes {
-        let (mut r, n) = refine_boxes(&set, &dataset, &box_settings)?;
-        r.source = set.source.clone();
+        let (r, n) = refine_boxes(&set, &dataset, &box_settings).map_err(cli_error)?;
         (Some(r), n)
     } else {
         (None, 0)
     };
-    let (mut out, counts) = locate(refined.as_ref().unwrap_or(&set), &dataset, locator)?;
+    let (mut out, counts) =
+        locate(refined.as_ref().unwrap_or(&set), &dataset, locator).map_err(cli_error)?;
     out.model = args
         .label
         .clone()
         .unwrap_or_else(|| format!("{}-{}", set.model, args.reducer.name()));
-    out.write(&args.out)?;
+    out.write(&args.out).map_err(cli_error)?;
     let how = match locator {
         Locator::Surface(_) => format!("the {} of the box's central half", args.reducer.name()),
         Locator::Sphere(_) => format!(

@@ -55,6 +55,17 @@ pub fn detections_file(dir: &Path, label: &str, noise: Option<PassNoise>) -> Pat
     })
 }
 
+/// `input_scale` finite and in `(0, MAX_INPUT_SCALE]`, else an error naming the field.
+fn check_input_scale(input_scale: f64) -> Result<(), EvalError> {
+    motdetr_model::check_input_scale(input_scale).map_err(|_| EvalError::Option {
+        field: "input_scale",
+        message: format!(
+            "{input_scale} is not a number in (0, {}]",
+            motdetr_model::MAX_INPUT_SCALE
+        ),
+    })
+}
+
 /// The network's variant as a detections file records it.
 fn input_of(model: &TrainedModel) -> Input {
     if model.is_3d() {
@@ -108,8 +119,7 @@ pub fn detect_test_views(
     observer: &mut dyn EvalObserver,
 ) -> Result<ViewDetections, EvalError> {
     let model_error = |at: String| move |source| EvalError::Model { at, source };
-    motdetr_model::check_input_scale(input_scale)
-        .map_err(model_error("input_scale".to_string()))?;
+    check_input_scale(input_scale)?;
     let label = scaled_label(run, input_scale);
     let file = detections_file(dir, &label, noise);
     let device = backend
@@ -202,7 +212,7 @@ impl ModelDetector {
     /// Loads `run` (a run folder or a checkpoint folder) on `backend`.
     pub fn load(run: &Path, backend: Backend, input_scale: f64) -> Result<Self, EvalError> {
         let at = |what: String| move |source| EvalError::Model { at: what, source };
-        motdetr_model::check_input_scale(input_scale).map_err(at("input_scale".into()))?;
+        check_input_scale(input_scale)?;
         let device = backend
             .device()
             .map_err(at(format!("backend {backend:?}")))?;

@@ -23,11 +23,16 @@ pub enum EvalError {
         field: &'static str,
         message: String,
     },
-    /// Two options that cannot be combined (both [`crate::Options`] fields).
-    #[error("option `{field}` conflicts with `{other}`: {message}")]
+    /// Two options that cannot be combined (both [`crate::Options`] fields); `value` is the
+    /// other field's value as its name says it (`median`), empty where the name suffices.
+    #[error(
+        "option `{field}` conflicts with `{other}`{}: {message}",
+        prefixed(value)
+    )]
     Conflict {
         field: &'static str,
         other: &'static str,
+        value: String,
         message: String,
     },
     /// A detections file or set that breaks the format, or lacks a view. `file` describes it
@@ -106,6 +111,14 @@ pub enum EvalError {
     },
 }
 
+fn prefixed(value: &str) -> String {
+    if value.is_empty() {
+        String::new()
+    } else {
+        format!(" {value}")
+    }
+}
+
 fn prefix(at: &str) -> String {
     if at.is_empty() {
         String::new()
@@ -144,11 +157,13 @@ impl EvalError {
             Self::Conflict {
                 field,
                 other,
+                value,
                 message,
             } => format!(
-                "{} cannot be combined with {}: {message}",
+                "{} cannot be combined with {}{}: {message}",
                 name(field),
-                name(other)
+                name(other),
+                prefixed(value)
             ),
             other => other.to_string(),
         }
@@ -168,11 +183,16 @@ mod tests {
         let e = EvalError::Conflict {
             field: "box_refine",
             other: "positions",
+            value: "file".into(),
             message: "why".into(),
         };
         assert_eq!(
+            e.to_string(),
+            "option `box_refine` conflicts with `positions` file: why"
+        );
+        assert_eq!(
             e.render(&flag),
-            "--box-refine cannot be combined with --positions: why"
+            "--box-refine cannot be combined with --positions file: why"
         );
         let e = EvalError::Dataset {
             dir: "d".into(),

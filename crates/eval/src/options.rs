@@ -211,9 +211,10 @@ impl Options {
                 return Err(EvalError::Conflict {
                     field: "noisy_detections",
                     other: "box_refine",
-                    message: "refining boxes from the clean depth would mix clean and noisy \
-                              inputs; give detections without noise (pose noise then moves \
-                              their positions)"
+                    value: String::new(),
+                    message: "boxes refined from the clean depth would mix clean and noisy \
+                              inputs; evaluate detections made without noise (the noise then \
+                              moves their positions)"
                         .into(),
                 });
             }
@@ -223,11 +224,11 @@ impl Options {
                 return Err(EvalError::Conflict {
                     field: "noisy_detections",
                     other: "positions",
-                    message: format!(
-                        "positions recomputed ({}) from the clean depth would take the noise \
-                         out again; give detections without noise",
-                        self.positions.name()
-                    ),
+                    value: self.positions.name().into(),
+                    message: "positions recomputed from the clean depth would take the noise \
+                              out again; evaluate detections made without noise (the noise \
+                              then moves their positions)"
+                        .into(),
                 });
             }
             for (t, sets) in &self.noisy_detections {

@@ -107,6 +107,7 @@ impl Preparation {
                 return Err(EvalError::Conflict {
                     field: "box_refine",
                     other: "positions",
+                    value: "file".into(),
                     message: "the boxes change, and the detections' own positions belong to \
                               the old ones: recompute the positions (mean, median or sphere)"
                         .into(),

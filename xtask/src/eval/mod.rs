@@ -1,54 +1,29 @@
 //! `cargo xtask eval`: the paper's tracking experiments (Table 3) and pose-noise study
-//! (Table 6) from per-view detections files.
+//! (Table 6) from per-view detections files, through the `motdetr-eval` library.
 //!
 //! ```text
 //! cargo xtask eval --detections det3d.json[,det2d.json] --data TEST_DATASET --experiment all \
 //!     --reps 5 --len 100 --seed 0 --out OUT [--pose-noise 0.001,0.01,0.05]
 //! ```
-//! For each experiment and repetition the sequences are drawn by `motdetr_data::sequences`
-//! (same seed, same sequences as `cargo xtask sequences`), every frame's detections are
-//! looked up by view name in each file ([`view_detections`]), and every method
-//! ([`methods`]) tracks every sequence. Outputs (all deterministic given `--seed`):
-//! ```text
-//! OUT/<experiment>-r<k>/gt/<seq>/gt/gt.txt, seqinfo.ini, seqmaps/, sequences.json   (data crate)
-//! OUT/<experiment>-r<k>/trackers/<method-slug>/data/<seq>.txt                       (MOTChallenge)
-//! OUT/<experiment>-r<k>/metrics.json      combined + per-sequence metrics, map scores, per method
-//! OUT/table.md, OUT/table.csv             Table 3 with letter groups
-//! OUT/hota_alpha.json                     HOTA per alpha per method per experiment
-//! OUT/pose-noise-<t>/<experiment>-r<k>/   the same per noise level (with --pose-noise)
-//! OUT/pose_noise.md, OUT/pose_noise.csv   Table 6: deltas against no noise, `*` significant
-//! OUT/eval.json                           the options and the rows
-//! ```
-//! The detections files come from the model (the `--model` path, `detect.rs`) or any other
-//! detector; [`evaluate`] is the entry point both use. See docs/EVALUATION.md.
+//! This module parses the flags into [`motdetr_eval::Options`], runs the trained models
+//! (`--model`, `motdetr_eval::detect`) into `OUT/detections/`, calls
+//! [`motdetr_eval::evaluate`] with a progress bar ([`progress`]), writes the report
+//! ([`motdetr_eval::write_report`]: tables, `eval.json`, TrackEval folders) and the
+//! HOTA-vs-alpha plots (`OUT/hota_alpha_<experiment>.png`). Errors name the flags: the
+//! library's option fields are mapped by [`flag`]. See docs/EVALUATION.md.
 
-pub mod columns;
-#[cfg(feature = "model")]
-pub mod detect;
-pub mod frames;
-pub mod hota_alpha;
-pub mod methods;
-pub mod noise;
-pub mod pose_noise_table;
-pub mod repetition;
-pub mod table;
-pub mod view_detections;
+pub mod progress;
 
-use anyhow::{Context, bail};
-use columns::ExperimentResults;
-use indicatif::{ProgressBar, ProgressStyle};
-pub use methods::{Method, TrackerSettings};
-use motdetr_data::sequences::{SequenceOptions, build_sequences, pools, write_sequences};
-use motdetr_data::{Dataset, Experiment};
-use repetition::{RepContext, run_repetition};
-use serde::Serialize;
+use anyhow::bail;
+use motdetr_eval::{
+    EvalError, ExperimentChoice, Options, Positions, Report, TrackerSettings, ViewDetections,
+};
+use progress::Progress;
 use std::path::{Path, PathBuf};
-use view_detections::ViewDetections;
 
-/// Which experiments to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ExperimentChoice {
+/// `--experiment`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExperimentArg {
     RealSort,
     RealRandom,
     SyntheticRandom,
@@ -85,7 +60,7 @@ pub struct Args {
     #[arg(long)]
     pub data: PathBuf,
     #[arg(long, value_enum, default_value = "all")]
-    pub experiment: ExperimentChoice,
+    pub experiment: ExperimentArg,
     /// Repetitions (independent draws of the sequences); the paper uses 5. Letter groups
     /// need at least 2.
     #[arg(long, default_value_t = 5)]
@@ -152,7 +127,7 @@ pub struct Args {
     /// `mean` is the authors', `median` resists leaves and background in the box, `sphere`
     /// writes fitted centres, so use it with --centre-shift 0).
     #[arg(long, value_enum, default_value = "file")]
-    pub positions: Positions,
+    pub positions: PositionsArg,
     /// The boxes: the detections files' as they are (`file`), or each 3D model's box
     /// tightened to the fruit the dataset's depth shows in it (`depth`, `cargo xtask locate
     /// --refine-boxes`) before anything else (a 2D model's boxes are kept: its row stands
@@ -171,127 +146,104 @@ pub enum Boxes {
     Depth,
 }
 
-/// `--positions`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-pub enum Positions {
+/// `--positions` (see [`motdetr_eval::Positions`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PositionsArg {
     File,
     Mean,
     Median,
     Sphere,
 }
 
-impl Positions {
-    /// As on the command line.
-    fn name(self) -> &'static str {
-        match self {
-            Self::File => "file",
-            Self::Mean => "mean",
-            Self::Median => "median",
-            Self::Sphere => "sphere",
-        }
-    }
-
-    /// The rule that recomputes positions, `None` for `file`.
-    fn locator(self) -> Option<crate::locate::Locator> {
-        use crate::locate::Locator;
-        use motdetr_geometry::{PositionReducer, SphereFit};
-        match self {
-            Self::File => None,
-            Self::Mean => Some(Locator::Surface(PositionReducer::Mean)),
-            Self::Median => Some(Locator::Surface(PositionReducer::Median)),
-            Self::Sphere => Some(Locator::Sphere(SphereFit::default())),
-        }
-    }
+/// The options of `args`, without the detection sets; an error names the flag of a bad
+/// box-refinement setting (the others are checked by [`Options::check`]).
+pub fn options_from_args(args: &Args) -> anyhow::Result<Options> {
+    let box_refine = match args.boxes {
+        Boxes::File => None,
+        Boxes::Depth => Some(args.box_refine.settings()?),
+    };
+    let mut o = Options::new(&args.data, Vec::new());
+    o.experiment = match args.experiment {
+        ExperimentArg::RealSort => ExperimentChoice::RealSort,
+        ExperimentArg::RealRandom => ExperimentChoice::RealRandom,
+        ExperimentArg::SyntheticRandom => ExperimentChoice::SyntheticRandom,
+        ExperimentArg::All => ExperimentChoice::All,
+    };
+    o.reps = args.reps;
+    o.len = args.len;
+    o.seed = args.seed;
+    o.pose_noise = args.pose_noise.clone();
+    o.match_radius = args.match_radius;
+    o.min_score = args.min_score;
+    o.tracker = TrackerSettings {
+        cosine_gate: args.cosine_gate,
+        hybrid_cosine_gate: args.hybrid_cosine_gate.unwrap_or(args.cosine_gate),
+        hybrid_weight: args.hybrid_weight,
+        hybrid_normalisation: args.hybrid_normalise.to_track(),
+        filter: args.filter.params(),
+    };
+    o.centre_shift = args.centre_shift;
+    o.map_min_hits = args.map_min_hits;
+    o.positions = match args.positions {
+        PositionsArg::File => Positions::File,
+        PositionsArg::Mean => Positions::Mean,
+        PositionsArg::Median => Positions::Median,
+        PositionsArg::Sphere => Positions::Sphere,
+    };
+    o.box_refine = box_refine;
+    Ok(o)
 }
 
-/// Everything [`evaluate`] needs besides the detections.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EvalOptions {
-    pub data: PathBuf,
-    pub experiment: ExperimentChoice,
-    pub reps: usize,
-    pub len: usize,
-    pub seed: u64,
-    /// Not in `eval.json` (the file lies in it), so two runs into different folders
-    /// write identical files.
-    #[serde(skip)]
-    pub out: PathBuf,
-    pub pose_noise: Vec<f64>,
-    pub match_radius: f64,
-    /// Detections scoring below this are dropped before tracking (`--min-score`).
-    pub min_score: f64,
-    /// Gates, hybrid weight and 3D filter of the trackers (`--cosine-gate`,
-    /// `--hybrid-weight`, `--hybrid-normalise`, `--*-variance`), flattened into `eval.json`.
-    #[serde(flatten)]
-    pub tracker: TrackerSettings,
-    /// `--centre-shift`: box radii from the surface towards the fruit's centre.
-    pub centre_shift: f64,
-    /// `--map-min-hits`: detections a map object needs to count in the map columns.
-    pub map_min_hits: u32,
-    /// `--positions`: the files' positions, or recomputed from the depth.
-    pub positions: Positions,
-    /// `--boxes depth`: the settings of the depth box refinement; `None` (`--boxes file`)
-    /// keeps the files' boxes.
-    pub box_refine: Option<motdetr_geometry::DepthBoxRefine>,
+/// The command-line flag of a library field (`EvalError`'s option fields).
+pub fn flag(field: &'static str) -> String {
+    let flag = match field {
+        "reps" => "--reps",
+        "len" => "--len",
+        "match_radius" => "--match-radius",
+        "min_score" => "--min-score",
+        "tracker.cosine_gate" => "--cosine-gate",
+        "tracker.hybrid_cosine_gate" => "--hybrid-cosine-gate",
+        "tracker.hybrid_weight" => "--hybrid-weight",
+        "tracker.filter.initial_variance" => "--initial-variance",
+        "tracker.filter.measurement_variance" => "--measurement-variance",
+        "tracker.filter.process_variance" => "--process-variance",
+        "centre_shift" => "--centre-shift",
+        "map_min_hits" => "--map-min-hits",
+        "pose_noise" => "--pose-noise",
+        "positions" => "--positions",
+        "box_refine" => "--boxes depth",
+        "box_refine.radius_factor" => "--box-radius-factor",
+        "box_refine.window_growth" => "--box-window-growth",
+        "box_refine.min_iou" => "--box-min-iou",
+        "detections" => "--detections / --model",
+        "noisy_detections" => "--pose-noise through the network (--model without --detections)",
+        "input_scale" => "--input-scale",
+        "gates" => "--gates",
+        "min_iou" => "--min-iou",
+        other => return format!("`{other}`"),
+    };
+    flag.to_string()
 }
 
-impl EvalOptions {
-    /// The options of `args`; an error names the flag of a bad box-refinement setting.
-    pub fn from_args(args: &Args) -> anyhow::Result<Self> {
-        let box_refine = match args.boxes {
-            Boxes::File => None,
-            Boxes::Depth => Some(args.box_refine.settings()?),
-        };
-        Ok(Self {
-            data: args.data.clone(),
-            experiment: args.experiment,
-            reps: args.reps,
-            len: args.len,
-            seed: args.seed,
-            out: args.out.clone(),
-            pose_noise: args.pose_noise.clone(),
-            match_radius: args.match_radius,
-            min_score: args.min_score,
-            tracker: TrackerSettings {
-                cosine_gate: args.cosine_gate,
-                hybrid_cosine_gate: args.hybrid_cosine_gate.unwrap_or(args.cosine_gate),
-                hybrid_weight: args.hybrid_weight,
-                hybrid_normalisation: args.hybrid_normalise.to_track(),
-                filter: args.filter.params(),
-            },
-            centre_shift: args.centre_shift,
-            map_min_hits: args.map_min_hits,
-            positions: args.positions,
-            box_refine,
-        })
+/// A library error as the command line says it: option fields as flags.
+pub fn cli_error(e: EvalError) -> anyhow::Error {
+    match e {
+        EvalError::Option { .. } | EvalError::Conflict { .. } => anyhow::anyhow!(e.render(&flag)),
+        other => other.into(),
     }
 }
 
-/// What [`evaluate`] measured and wrote.
-#[derive(Debug, Clone)]
-pub struct EvalReport {
-    pub methods: Vec<Method>,
-    /// One entry per experiment run, in `Experiment::ALL` order.
-    pub clean: Vec<ExperimentResults>,
-    /// `(T_noise, results per experiment)` per `--pose-noise` level.
-    pub noisy: Vec<(f64, Vec<ExperimentResults>)>,
-    /// The table files written (table.md, table.csv, hota_alpha.json, ...).
-    pub files: Vec<PathBuf>,
-}
-
-/// `cargo xtask eval`: reads the detections files, then [`evaluate`].
 /// Refuses to write tables, plots and detections into a user's folder: `--out` must be
 /// missing, empty or an earlier eval output (its `eval.json` or `detections/`), unless
 /// `--overwrite`.
-fn check_out(out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
+fn check_out(out: &Path, overwrite: bool) -> anyhow::Result<()> {
     if out.exists() && !out.is_dir() {
-        anyhow::bail!("--out {} exists and is not a folder", out.display());
+        bail!("--out {} exists and is not a folder", out.display());
     }
     let empty = std::fs::read_dir(out).map_or(true, |mut e| e.next().is_none());
     let earlier = out.join("eval.json").is_file() || out.join("detections").is_dir();
     if !empty && !earlier && !overwrite {
-        anyhow::bail!(
+        bail!(
             "--out {} is not empty and is not an earlier eval output (no eval.json or \
              detections/): nothing was written; pass --overwrite to write into it, or choose \
              another --out",
@@ -301,504 +253,92 @@ fn check_out(out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `cargo xtask eval`: runs the models, reads the detections files, evaluates, writes.
 pub fn run(args: Args) -> anyhow::Result<()> {
     check_out(&args.out, args.overwrite)?;
-    #[allow(unused_mut)]
-    let mut sets = Vec::new();
-    #[allow(unused_mut)]
-    let mut noisy_sets = Vec::new();
+    let mut options = options_from_args(&args)?;
+    let mut progress = Progress::default();
     #[cfg(feature = "model")]
     {
-        let backend = motdetr_model::Backend::parse(&args.backend)?;
-        sets.extend(detect::detect_all(
-            &args.model,
-            &args.data,
-            &args.out,
-            backend,
-            None,
-            args.input_scale,
-        )?);
+        use motdetr_eval::detect::{Backend, PassNoise, detect_all};
+        let backend = Backend::parse(&args.backend)?;
+        let dir = args.out.join("detections");
+        let detect = |noise, progress: &mut Progress| {
+            detect_all(
+                &args.model,
+                &args.data,
+                &dir,
+                backend,
+                noise,
+                args.input_scale,
+                progress,
+            )
+            .map_err(cli_error)
+        };
+        options.detections = detect(None, &mut progress)?;
         // Pose noise through the network needs every row's network: only without
         // --detections files (whose inputs are not known); otherwise the positions-only
-        // fallback of `noise.rs` applies to all rows alike.
+        // fallback of `motdetr_eval::noise` applies to all rows alike.
         if !args.model.is_empty() && args.detections.is_empty() {
-            check_options(&EvalOptions::from_args(&args)?)?;
+            options.check().map_err(cli_error)?;
             for &t_noise in &args.pose_noise {
-                let noise = detect::PassNoise {
+                let noise = PassNoise {
                     t_noise,
                     seed: args.seed,
                 };
-                let level = detect::detect_all(
-                    &args.model,
-                    &args.data,
-                    &args.out,
-                    backend,
-                    Some(noise),
-                    args.input_scale,
-                )?;
-                noisy_sets.push((t_noise, level));
+                let level = detect(Some(noise), &mut progress)?;
+                options.noisy_detections.push((t_noise, level));
             }
         }
     }
-    if sets.is_empty() && args.detections.is_empty() {
+    if options.detections.is_empty() && args.detections.is_empty() {
         bail!("give --model RUN[,RUN...] and/or --detections FILE[,FILE...]");
     }
     for p in &args.detections {
-        sets.push(ViewDetections::read(p)?);
+        options
+            .detections
+            .push(ViewDetections::read(p).map_err(cli_error)?);
     }
-    let report = evaluate_with(&EvalOptions::from_args(&args)?, &sets, &noisy_sets)?;
-    print_summary(&report);
+    let report = motdetr_eval::evaluate(&options, &mut progress).map_err(cli_error)?;
+    let files = write(&report, &args.out)?;
+    print_summary(&report, &files);
     Ok(())
+}
+
+/// The report's files and the HOTA-vs-alpha plots (after `hota_alpha.json`, whose data
+/// they draw); returns the table files and plots written.
+pub fn write(report: &Report, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let mut files = motdetr_eval::write_report(report, out).map_err(cli_error)?;
+    let mut plots = Vec::new();
+    for r in &report.clean {
+        let curves = motdetr_eval::hota_alpha::curves(r, &report.methods);
+        let name = r.experiment.as_str();
+        let png = out.join(format!("hota_alpha_{name}.png"));
+        crate::plot::hota_alpha_png(&png, &format!("HOTA vs alpha, {name}"), &curves)?;
+        plots.push(png);
+    }
+    let after = files
+        .iter()
+        .position(|f| f.ends_with("hota_alpha.json"))
+        .map_or(files.len(), |k| k + 1);
+    files.splice(after..after, plots);
+    Ok(files)
 }
 
 /// Mean HOTA per experiment and method, then the files written. A closed stdout
 /// (`| head`) must not fail a finished run.
-pub fn print_summary(report: &EvalReport) {
+pub fn print_summary(report: &Report, files: &[PathBuf]) {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
-    let hota = &columns::COLUMNS[0];
-    for r in &report.clean {
-        for (m, method) in report.methods.iter().enumerate() {
-            let (mean, _) = columns::mean_sd(&columns::samples(&r.reps, m, hota));
-            let _ = writeln!(
-                out,
-                "{}: {} HOTA {}",
-                r.experiment,
-                method.name,
-                hota.format(mean)
-            );
-        }
+    let hota = &motdetr_eval::columns::COLUMNS[0];
+    for (experiment, method, mean) in report.mean_hota() {
+        let _ = writeln!(out, "{experiment}: {method} HOTA {}", hota.format(mean));
     }
     if !report.noisy.is_empty() {
         let levels: Vec<String> = report.noisy.iter().map(|(t, _)| t.to_string()).collect();
         let _ = writeln!(out, "pose noise levels: {}", levels.join(", "));
     }
-    for f in &report.files {
+    for f in files {
         let _ = writeln!(out, "wrote {}", f.display());
     }
-}
-
-/// Runs every selected experiment, repetition and noise level on `detection_sets` (one
-/// table row per set, plus the baselines on the first 3D set) and writes everything under
-/// `options.out` (see the module docs). Pose noise moves the detections' 3D positions
-/// (`noise.rs`); [`evaluate_with`] takes detections made from noisy inputs instead.
-#[cfg_attr(not(feature = "model"), allow(dead_code))] // the demo's entry point
-/// The detections the trackers get under `options`: those scoring at least `--min-score`,
-/// each 3D model's boxes tightened to the depth (`--boxes depth`), the positions recomputed
-/// (`--positions`). `evaluate` and the demo share it, so the demo's own MOT-DETR run sees
-/// exactly the table's detections.
-pub fn prepare_detections(
-    options: &EvalOptions,
-    dataset: &Dataset,
-    sets: &[ViewDetections],
-) -> anyhow::Result<Vec<ViewDetections>> {
-    // At 0 (the paper's rule) nothing is dropped, whatever a file's scores.
-    let keep = |s: &ViewDetections| match options.min_score > 0.0 {
-        true => s.with_min_score(options.min_score),
-        false => s.clone(),
-    };
-    let mut sets: Vec<ViewDetections> = sets.iter().map(keep).collect();
-    if let Some(settings) = &options.box_refine {
-        if options.positions == Positions::File {
-            bail!(
-                "--boxes depth changes the boxes, and the files' positions belong to the \
-                 old ones: give --positions mean|median|sphere"
-            );
-        }
-        for s in &mut sets {
-            // A 2D model's row stands for a system without depth: its boxes stay its own.
-            if s.input == view_detections::Input::TwoD {
-                continue;
-            }
-            let (mut out, _) = crate::locate::refine_boxes(s, dataset, settings)?;
-            out.source = s.source.clone();
-            *s = out;
-        }
-    }
-    if let Some(locator) = options.positions.locator() {
-        for s in &mut sets {
-            let (mut out, _) = crate::locate::locate(s, dataset, locator)?;
-            out.source = s.source.clone();
-            *s = out;
-        }
-    }
-    Ok(sets)
-}
-
-pub fn evaluate(
-    options: &EvalOptions,
-    detection_sets: &[ViewDetections],
-) -> anyhow::Result<EvalReport> {
-    evaluate_with(options, detection_sets, &[])
-}
-
-/// [`evaluate`], where `noisy_sets` holds, for some `--pose-noise` levels, the same rows
-/// detected by the network from noisy camera poses (`detect.rs`); those levels use them as
-/// they are, the others fall back to moving the clean detections' positions.
-pub fn evaluate_with(
-    options: &EvalOptions,
-    detection_sets: &[ViewDetections],
-    noisy_sets: &[(f64, Vec<ViewDetections>)],
-) -> anyhow::Result<EvalReport> {
-    check_options(options)?;
-    if !noisy_sets.is_empty() {
-        if options.box_refine.is_some() {
-            bail!(
-                "--boxes depth cannot be combined with --pose-noise through the network \
-                 (--model without --detections); give the files with --detections"
-            );
-        }
-        if options.positions.locator().is_some() {
-            // Those were detected from noisy poses; recomputing them from the clean
-            // depth would take the noise out again.
-            bail!(
-                "--positions {} cannot be combined with --pose-noise through the network \
-                 (--model without --detections); give the files with --detections",
-                options.positions.name()
-            );
-        }
-    }
-    let noisy_sets: Vec<(f64, Vec<ViewDetections>)> = noisy_sets
-        .iter()
-        .map(|(t, sets)| match options.min_score > 0.0 {
-            true => (
-                *t,
-                sets.iter()
-                    .map(|s| s.with_min_score(options.min_score))
-                    .collect(),
-            ),
-            false => (*t, sets.clone()),
-        })
-        .collect();
-    let dataset = Dataset::open(&options.data)
-        .with_context(|| format!("opening dataset {}", options.data.display()))?;
-    let detection_sets = prepare_detections(options, &dataset, detection_sets)?;
-    let detection_sets = detection_sets.as_slice();
-    let noisy_sets = noisy_sets.as_slice();
-    let methods = methods::methods(detection_sets, options.tracker)?;
-    let experiments = selected_experiments(&dataset, options.experiment)?;
-
-    // Draw every experiment's sequences first, so a view missing from a file fails fast.
-    let mut drawn = Vec::new();
-    for &experiment in &experiments {
-        let seq_options = SequenceOptions {
-            experiment,
-            reps: options.reps,
-            len: options.len,
-            seed: options.seed,
-        };
-        let reps = build_sequences(&dataset, &seq_options)?;
-        check_views(&dataset, &reps, detection_sets)?;
-        for (_, level) in noisy_sets {
-            check_views(&dataset, &reps, level)?;
-        }
-        drawn.push((seq_options, reps));
-    }
-
-    let conditions: Vec<Option<f64>> = std::iter::once(None)
-        .chain(options.pose_noise.iter().copied().map(Some))
-        .collect();
-    let sequences_per_condition: usize = drawn
-        .iter()
-        .flat_map(|(_, reps)| reps.iter().map(|r| r.sequences.len()))
-        .sum();
-    let progress = ProgressBar::new((sequences_per_condition * conditions.len()) as u64);
-    progress.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} sequences {msg}",
-        )
-        .expect("valid template"),
-    );
-
-    let mut clean = Vec::new();
-    let mut noisy = Vec::new();
-    for t_noise in conditions {
-        let root = match t_noise {
-            None => options.out.clone(),
-            Some(t) => options.out.join(format!("pose-noise-{t}")),
-        };
-        let detected_noisy = t_noise.and_then(|t| {
-            noisy_sets
-                .iter()
-                .find(|(level, sets)| *level == t && sets.len() == detection_sets.len())
-                .map(|(_, sets)| sets.as_slice())
-        });
-        let ctx = RepContext {
-            dataset: &dataset,
-            sets: detected_noisy.unwrap_or(detection_sets),
-            methods: &methods,
-            seed: options.seed,
-            match_radius: options.match_radius,
-            t_noise,
-            noise_in_detections: detected_noisy.is_some(),
-            centre_shift: options.centre_shift,
-            map_min_hits: options.map_min_hits,
-        };
-        let mut results = Vec::new();
-        for (seq_options, reps) in &drawn {
-            let experiment = seq_options.experiment;
-            write_sequences(&dataset, reps, seq_options, &root)
-                .with_context(|| format!("writing ground truth under {}", root.display()))?;
-            let mut rep_results = Vec::with_capacity(reps.len());
-            for rep in reps {
-                progress.set_message(format!(
-                    "{experiment} r{}{}",
-                    rep.index,
-                    t_noise.map_or(String::new(), |t| format!(" T_noise {t}"))
-                ));
-                let bench = root.join(rep.bench_name(experiment));
-                rep_results.push(run_repetition(&ctx, experiment, rep, &bench, &progress)?);
-            }
-            results.push(ExperimentResults {
-                experiment,
-                reps: rep_results,
-            });
-        }
-        match t_noise {
-            None => clean = results,
-            Some(t) => noisy.push((t, results)),
-        }
-    }
-    progress.finish_and_clear();
-
-    let network_rerun = !options.pose_noise.is_empty()
-        && options.pose_noise.iter().all(|t| {
-            noisy_sets
-                .iter()
-                .any(|(level, sets)| level == t && sets.len() == detection_sets.len())
-        });
-    let files = write_tables(options, &methods, &clean, &noisy, network_rerun)?;
-    Ok(EvalReport {
-        methods,
-        clean,
-        noisy,
-        files,
-    })
-}
-
-pub(crate) fn check_options(options: &EvalOptions) -> anyhow::Result<()> {
-    if options.reps == 0 || options.len == 0 {
-        bail!("--reps and --len must be at least 1");
-    }
-    if !(options.match_radius.is_finite() && options.match_radius > 0.0) {
-        bail!(
-            "--match-radius {} must be finite and > 0",
-            options.match_radius
-        );
-    }
-    if !(options.min_score.is_finite() && (0.0..1.0).contains(&options.min_score)) {
-        bail!(
-            "--min-score {} must be in [0, 1) (scores are class probabilities)",
-            options.min_score
-        );
-    }
-    let t = &options.tracker;
-    if !(t.cosine_gate.is_finite() && t.cosine_gate > 0.0) {
-        bail!(
-            "--cosine-gate {} must be finite and > 0 (cosine distances lie in [0, 2])",
-            t.cosine_gate
-        );
-    }
-    if !(t.hybrid_cosine_gate.is_finite() && t.hybrid_cosine_gate > 0.0) {
-        bail!(
-            "--hybrid-cosine-gate {} must be finite and > 0 (cosine distances lie in [0, 2])",
-            t.hybrid_cosine_gate
-        );
-    }
-    if !(t.hybrid_weight.is_finite() && (0.0..=1.0).contains(&t.hybrid_weight)) {
-        bail!("--hybrid-weight {} must be in [0, 1]", t.hybrid_weight);
-    }
-    for (flag, v) in [
-        ("--initial-variance", t.filter.initial_variance),
-        ("--measurement-variance", t.filter.measurement_variance),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            bail!("{flag} {v} must be finite and > 0 (m^2)");
-        }
-    }
-    if !(options.centre_shift.is_finite() && (0.0..=3.0).contains(&options.centre_shift)) {
-        bail!(
-            "--centre-shift {} must be in [0, 3] (box radii; about 1 reaches the centre)",
-            options.centre_shift
-        );
-    }
-    if options.map_min_hits == 0 {
-        bail!("--map-min-hits must be at least 1 (1 keeps every map object)");
-    }
-    if !(t.filter.process_variance.is_finite() && t.filter.process_variance >= 0.0) {
-        bail!(
-            "--process-variance {} must be finite and >= 0 (m^2)",
-            t.filter.process_variance
-        );
-    }
-    for &t in &options.pose_noise {
-        if !(t.is_finite() && t > 0.0) {
-            bail!(
-                "--pose-noise level {t} must be finite and > 0 (0 is the clean run, always done)"
-            );
-        }
-    }
-    for (k, &t) in options.pose_noise.iter().enumerate() {
-        if options.pose_noise[..k].contains(&t) {
-            bail!("--pose-noise level {t} given twice");
-        }
-    }
-    Ok(())
-}
-
-/// The experiments to run: a named one must have test views (the data crate's error says
-/// which); `all` keeps those that do and warns about the rest.
-fn selected_experiments(
-    dataset: &Dataset,
-    choice: ExperimentChoice,
-) -> anyhow::Result<Vec<Experiment>> {
-    let one = match choice {
-        ExperimentChoice::RealSort => Some(Experiment::RealSort),
-        ExperimentChoice::RealRandom => Some(Experiment::RealRandom),
-        ExperimentChoice::SyntheticRandom => Some(Experiment::SyntheticRandom),
-        ExperimentChoice::All => None,
-    };
-    if let Some(e) = one {
-        return Ok(vec![e]);
-    }
-    let mut out = Vec::new();
-    for e in Experiment::ALL {
-        if pools(dataset, e).is_empty() {
-            eprintln!(
-                "warning: {} has no test views for {e} (split test, capture {}); skipped",
-                dataset.dir().display(),
-                match e.capture() {
-                    motdetr_data::CaptureKind::RobotPath => "robot_path",
-                    motdetr_data::CaptureKind::Random5Dof => "random_5dof",
-                }
-            );
-        } else {
-            out.push(e);
-        }
-    }
-    if out.is_empty() {
-        bail!(
-            "{} has no test views for any experiment (needs images with split `test`)",
-            dataset.dir().display()
-        );
-    }
-    Ok(out)
-}
-
-/// Every view a drawn sequence uses must be in every detections file.
-fn check_views(
-    dataset: &Dataset,
-    reps: &[motdetr_data::Repetition],
-    sets: &[ViewDetections],
-) -> anyhow::Result<()> {
-    let mut needed: Vec<usize> = reps
-        .iter()
-        .flat_map(|r| r.sequences.iter().flat_map(|s| s.views.iter().copied()))
-        .collect();
-    needed.sort_unstable();
-    needed.dedup();
-    for set in sets {
-        let missing: Vec<String> = needed
-            .iter()
-            .map(|&i| dataset.name(i))
-            .filter(|n| !set.views.contains_key(n))
-            .collect();
-        if !missing.is_empty() {
-            let shown: Vec<&str> = missing.iter().take(5).map(String::as_str).collect();
-            bail!(
-                "{} lacks {} of the {} views the sequences need (e.g. {}); every view must be \
-                 present, with [] when nothing was detected",
-                set.describe(),
-                missing.len(),
-                needed.len(),
-                shown.join(", ")
-            );
-        }
-    }
-    Ok(())
-}
-
-/// The run's options and rows.
-#[derive(Serialize)]
-struct EvalSummary<'a> {
-    options: &'a EvalOptions,
-    methods: Vec<MethodSummary<'a>>,
-    experiments: Vec<String>,
-}
-
-#[derive(Serialize)]
-struct MethodSummary<'a> {
-    name: &'a str,
-    slug: &'a str,
-    tracker: &'static str,
-    detections: usize,
-}
-
-fn write_tables(
-    options: &EvalOptions,
-    methods: &[Method],
-    clean: &[ExperimentResults],
-    noisy: &[(f64, Vec<ExperimentResults>)],
-    network_rerun: bool,
-) -> anyhow::Result<Vec<PathBuf>> {
-    let out = &options.out;
-    let mut files = Vec::new();
-    let (md, csv) = table::render(clean, methods);
-    for (name, text) in [("table.md", md), ("table.csv", csv)] {
-        write_text(&out.join(name), &text)?;
-        files.push(out.join(name));
-    }
-    let alpha_path = out.join("hota_alpha.json");
-    write_json(&alpha_path, &hota_alpha::to_json(clean, methods))?;
-    files.push(alpha_path);
-    for r in clean {
-        let curves = hota_alpha::curves(r, methods);
-        let name = r.experiment.as_str();
-        let png = out.join(format!("hota_alpha_{name}.png"));
-        crate::plot::hota_alpha_png(&png, &format!("HOTA vs alpha, {name}"), &curves)?;
-        files.push(png);
-    }
-    if !noisy.is_empty() {
-        let levels: Vec<f64> = noisy.iter().map(|(t, _)| *t).collect();
-        let runs: Vec<Vec<ExperimentResults>> = noisy.iter().map(|(_, r)| r.clone()).collect();
-        let (md, csv) = pose_noise_table::render(clean, &levels, &runs, methods, network_rerun);
-        for (name, text) in [("pose_noise.md", md), ("pose_noise.csv", csv)] {
-            write_text(&out.join(name), &text)?;
-            files.push(out.join(name));
-        }
-    }
-    let summary = EvalSummary {
-        options,
-        methods: methods
-            .iter()
-            .map(|m| MethodSummary {
-                name: &m.name,
-                slug: &m.slug,
-                tracker: m.tracker.name(),
-                detections: m.detections,
-            })
-            .collect(),
-        experiments: clean.iter().map(|r| r.experiment.to_string()).collect(),
-    };
-    let summary_path = out.join("eval.json");
-    write_json(&summary_path, &summary)?;
-    files.push(summary_path);
-    Ok(files)
-}
-
-/// Writes `text` atomically, creating the parent folders.
-pub(crate) fn write_text(path: &Path, text: &str) -> anyhow::Result<()> {
-    if let Some(parent) = path.parent() {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("creating {}", parent.display()))?;
-    }
-    motdetr_track::io::write_atomic(path, text.as_bytes())
-        .with_context(|| format!("writing {}", path.display()))
-}
-
-/// Pretty JSON (NaN written as null), atomically.
-pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
-    let mut text = serde_json::to_string_pretty(value)?;
-    text.push('\n');
-    write_text(path, &text)
 }
