@@ -380,7 +380,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let eval_out = work.join("eval");
     let mut progress = Progress::default();
     let sets = detect_all(
-        &[model_dir.clone()],
+        std::slice::from_ref(&model_dir),
         &data,
         &eval_out.join("detections"),
         Backend::Flex,

@@ -98,7 +98,7 @@ pub fn detect_view(
 /// A box clipped to nothing by the sigmoid's limits cannot be scored or tracked: `None`.
 fn to_view_detection(d: LocatedDetection) -> Option<ViewDetection> {
     let b = d.detection.bbox;
-    (b.w > 0.0 && b.h > 0.0).then(|| ViewDetection {
+    (b.w > 0.0 && b.h > 0.0).then_some(ViewDetection {
         bbox: [b.x, b.y, b.w, b.h],
         score: d.detection.score,
         embedding: d.detection.embedding,

@@ -280,11 +280,14 @@ mod tests {
         }
     }
 
+    /// A field and a change that makes it bad.
+    type BadValue = (&'static str, fn(&mut Options));
+
     #[test]
     fn the_papers_settings_pass_and_each_bad_value_names_its_field() {
         let ok = Options::new("d", Vec::new());
         ok.check().unwrap();
-        let cases: [(&str, fn(&mut Options)); 14] = [
+        let cases: [BadValue; 14] = [
             ("reps", |o| o.reps = 0),
             ("len", |o| o.len = 0),
             ("match_radius", |o| o.match_radius = 0.0),
