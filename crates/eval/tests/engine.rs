@@ -420,3 +420,80 @@ fn bad_input_gives_errors_that_name_the_set_the_view_or_the_field() {
         })
     ));
 }
+
+/// The same options give the same report; pose noise moves the maps of every row and the
+/// tracks of the position rows only (from detections files the network is not re-run), and
+/// `map_min_hits` leaves one-off false positives out of the map without touching a track.
+#[test]
+fn pose_noise_moves_the_maps_and_map_min_hits_drops_one_off_objects() {
+    let data = data(CameraMode::Random);
+    let dataset = Dataset::open(data).unwrap();
+    let mut junk = oracle_detections(&dataset, "oracle", Input::ThreeD).unwrap();
+    for (k, dets) in junk.views.values_mut().enumerate() {
+        let Some(dim) = dets.first().map(|d| d.embedding.len()) else {
+            continue;
+        };
+        // Seen once, far from the plant, with an embedding of its own (64 extra entries,
+        // zero in the true detections): a new object for every tracker.
+        let mut embedding = vec![0.0f32; dim + 64];
+        embedding[dim + k % 64] = 1.0;
+        for d in dets.iter_mut() {
+            d.embedding.resize(dim + 64, 0.0);
+        }
+        dets.push(ViewDetection {
+            bbox: [1.0, 1.0, 6.0, 6.0],
+            score: 0.9,
+            embedding,
+            position: Some([5.0 + k as f64, 5.0, 5.0]),
+        });
+    }
+    let mut o = options(data, ExperimentChoice::SyntheticRandom, vec![junk]);
+    o.pose_noise = vec![0.05];
+    let a = evaluate(&o, &mut Quiet).unwrap();
+    let b = evaluate(&o, &mut Quiet).unwrap();
+    assert_eq!(a.clean[0].reps, b.clean[0].reps);
+    assert_eq!(a.noisy[0].1[0].reps, b.noisy[0].1[0].reps);
+    let (clean, noisy) = (&a.clean[0].reps[0], &a.noisy[0].1[0].reps[0]);
+    let motdetr = |r: &motdetr_eval::RepResult| r.methods[0].clone();
+    assert_eq!(motdetr(clean).combined, motdetr(noisy).combined);
+    assert!(motdetr(noisy).map.mean_error_m > motdetr(clean).map.mean_error_m);
+    assert_eq!(noisy.t_noise, 0.05);
+
+    o.pose_noise.clear();
+    o.map_min_hits = 2;
+    let twice = evaluate(&o, &mut Quiet).unwrap();
+    let (all, kept) = (&a.clean[0].reps[0], &twice.clean[0].reps[0]);
+    for (m, method) in a.methods.iter().enumerate() {
+        if method.name.starts_with("SORT") {
+            // SORT deletes a track unseen for 3 frames: its final map holds no one-off object.
+            continue;
+        }
+        assert!(all.methods[m].map.spurious > 0, "{}", method.name);
+        assert!(
+            kept.methods[m].map.spurious < all.methods[m].map.spurious,
+            "{}",
+            method.name
+        );
+        assert_eq!(
+            all.methods[m].combined, kept.methods[m].combined,
+            "{}",
+            method.name
+        );
+    }
+}
+
+#[test]
+fn the_embedding_check_of_the_oracle_separates_every_identity() {
+    let data = data(CameraMode::Robot);
+    let dataset = Dataset::open(data).unwrap();
+    let oracle = oracle_detections(&dataset, "oracle", Input::ThreeD).unwrap();
+    let r = motdetr_eval::embedding::check(&oracle, &dataset, &[0.3, 0.8], 0.5).unwrap();
+    assert_eq!(r.matched, r.detections);
+    assert!(r.same_pairs > 0 && r.different_pairs > 0);
+    assert!(r.same_quartiles[2] < 1e-9 && (r.different_quartiles[1] - 1.0).abs() < 1e-9);
+    assert_eq!(r.gates, [(0.3, 1.0, 0.0), (0.8, 1.0, 0.0)]);
+    assert_eq!(r.nearest.appearance_top1, 1.0);
+    assert_eq!(r.nearest.position_top1, 1.0);
+    let e = motdetr_eval::embedding::check(&oracle, &dataset, &[0.0], 0.5).unwrap_err();
+    assert!(matches!(e, EvalError::Option { field: "gates", .. }), "{e}");
+}
