@@ -1,7 +1,7 @@
 //! The metric columns of the tables: which number, which direction is better, and how it
 //! is shown. Shared by the Table 3 and Table 6 writers so both read the same values.
 
-use super::repetition::{MethodResult, RepResult};
+use crate::repetition::{MethodResult, RepResult};
 use motdetr_metrics::stats::Better;
 
 /// One metric column.

@@ -1,8 +1,8 @@
 //! The per-view detections file: what a detector (the trained model, or anything else)
 //! saw in every view of a dataset, independent of how views are later strung into
-//! sequences. `cargo xtask eval` builds its sequences from the dataset and looks each
-//! frame's detections up here by view name, so one detector run serves every
-//! experiment, repetition and pose-noise level.
+//! sequences. The evaluation draws its sequences from the dataset and looks each frame's
+//! detections up here by view name, so one detector run serves every experiment,
+//! repetition and pose-noise level.
 //!
 //! ```json
 //! {"model": "tiny-3d", "input": "3d", "dataset": "data/test",
@@ -26,11 +26,26 @@
 //!
 //! Errors name the file, the view and the detection index, so a detector bug is found at
 //! once rather than as a tracker error deep in a sequence.
+//!
+//! # Why not the track crate's detections file
+//! `motdetr_track::detections_file` (JSON Lines, `cargo xtask track`) holds one *sequence*:
+//! detections keyed by frame number, embedding and position optional (each tracker says
+//! what it needs), read line by line. This file holds one *dataset*: keyed by view name,
+//! because frame numbers only exist once a seeded draw has strung views into sequences, and
+//! a detector pass must serve every draw; it names the model and input variant (the table
+//! rows), and every detection carries an embedding of one length (every file gets a
+//! MOT-DETR row). Turning one into the other needs the drawn sequence
+//! ([`crate::frames::sequence_frames`]), which the track crate, a layer below the data
+//! crate's sequence draws, cannot know. The record itself is shared: both become a
+//! [`motdetr_track::Detection`] ([`ViewDetection::to_detection`]).
 
-use anyhow::{Context, bail};
+use crate::EvalError;
+use motdetr_geometry::BoxXywh;
+use motdetr_track::Detection;
+use motdetr_track::nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Which network variant produced the detections.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -59,9 +74,28 @@ pub struct ViewDetection {
     /// `[x, y, w, h]`, pixels.
     pub bbox: [f64; 4],
     pub score: f64,
+    /// Re-ID embedding, shape `[D]` (D = 128 for MOT-DETR; one-hot for the oracle).
     pub embedding: Vec<f32>,
     /// World frame, metres; `None` when the detection has no 3D point.
     pub position: Option<[f64; 3]>,
+}
+
+impl ViewDetection {
+    /// The box as the geometry crate's type (pixels).
+    pub fn bbox_xywh(&self) -> BoxXywh {
+        let [x, y, w, h] = self.bbox;
+        BoxXywh::new(x, y, w, h)
+    }
+
+    /// What a tracker takes: box, score, embedding and position as they are.
+    pub fn to_detection(&self) -> Detection {
+        let det =
+            Detection::boxed(self.bbox_xywh(), self.score).with_embedding(self.embedding.clone());
+        match self.position {
+            Some(p) => det.with_position(Vector3::from(p)),
+            None => det,
+        }
+    }
 }
 
 /// A whole detections file (see the module docs).
@@ -74,12 +108,12 @@ pub struct ViewDetections {
     pub views: BTreeMap<String, Vec<ViewDetection>>,
     /// The file it was read from (not part of the format), so later errors can name it.
     #[serde(skip)]
-    pub source: Option<std::path::PathBuf>,
+    pub source: Option<PathBuf>,
 }
 
 impl ViewDetections {
-    /// The same file without the detections scoring below `min_score` (the eval's
-    /// `--min-score`); 0 keeps every detection.
+    /// The same file without the detections scoring below `min_score`; 0 keeps every
+    /// detection.
     pub fn with_min_score(&self, min_score: f64) -> Self {
         let mut out = self.clone();
         for dets in out.views.values_mut() {
@@ -88,71 +122,87 @@ impl ViewDetections {
         out
     }
 
-    /// Reads and validates `path`; errors name the file.
-    pub fn read(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading detections file {}", path.display()))?;
-        let mut this: Self = serde_json::from_str(&text)
-            .with_context(|| format!("detections file {}: invalid JSON", path.display()))?;
+    /// Reads and validates `path`; errors name the file (and view, index and field).
+    pub fn read(path: &Path) -> Result<Self, EvalError> {
+        let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
+        let mut this: Self = serde_json::from_str(&text).map_err(|source| EvalError::Json {
+            path: path.to_path_buf(),
+            source,
+        })?;
         this.source = Some(path.to_path_buf());
-        this.validate()
-            .with_context(|| format!("detections file {}", path.display()))?;
+        this.validate()?;
         Ok(this)
     }
 
     /// Validates, then writes `path` atomically (a temporary file renamed into place, parent
     /// folders created), so a reader never sees half a file and an interrupted run leaves
     /// the old one.
-    pub fn write(&self, path: &Path) -> anyhow::Result<()> {
-        self.validate()
-            .with_context(|| format!("refusing to write {}", path.display()))?;
-        let mut text = serde_json::to_string(self)?;
+    pub fn write(&self, path: &Path) -> Result<(), EvalError> {
+        self.check().map_err(|message| EvalError::Detections {
+            file: format!("refusing to write {}", path.display()),
+            message,
+        })?;
+        let mut text = serde_json::to_string(self).map_err(|source| EvalError::Json {
+            path: path.to_path_buf(),
+            source,
+        })?;
         text.push('\n');
-        super::write_text(path, &text)
+        crate::io::write_text(path, &text)
     }
 
-    /// The checks of the module docs (the error names view, index and field).
-    pub fn validate(&self) -> anyhow::Result<()> {
+    /// The checks of the module docs; the error names the file, view, index and field.
+    pub fn validate(&self) -> Result<(), EvalError> {
+        self.check().map_err(|message| self.error(message))
+    }
+
+    /// An error about this set, naming it.
+    pub(crate) fn error(&self, message: impl Into<String>) -> EvalError {
+        EvalError::Detections {
+            file: self.describe(),
+            message: message.into(),
+        }
+    }
+
+    fn check(&self) -> Result<(), String> {
         if self.model.trim().is_empty() {
-            bail!("`model` is empty");
+            return Err("`model` is empty".into());
         }
         let mut dim: Option<(usize, &str)> = None;
         for (view, detections) in &self.views {
             for (k, d) in detections.iter().enumerate() {
-                let at = || format!("view `{view}`, detection {k}");
+                let at = format!("view `{view}`, detection {k}");
                 let [_, _, w, h] = d.bbox;
                 if !d.bbox.iter().all(|v| v.is_finite()) || w <= 0.0 || h <= 0.0 {
-                    bail!(
-                        "{}: `bbox` {:?} must be finite with width and height > 0",
-                        at(),
+                    return Err(format!(
+                        "{at}: `bbox` {:?} must be finite with width and height > 0",
                         d.bbox
-                    );
+                    ));
                 }
                 if !d.score.is_finite() {
-                    bail!("{}: `score` {} is not finite", at(), d.score);
+                    return Err(format!("{at}: `score` {} is not finite", d.score));
                 }
                 if d.embedding.is_empty() {
-                    bail!("{}: `embedding` is empty", at());
+                    return Err(format!("{at}: `embedding` is empty"));
                 }
                 if let Some(i) = d.embedding.iter().position(|v| !v.is_finite()) {
-                    bail!("{}: `embedding[{i}]` is {}", at(), d.embedding[i]);
+                    return Err(format!("{at}: `embedding[{i}]` is {}", d.embedding[i]));
                 }
                 match dim {
                     None => dim = Some((d.embedding.len(), view)),
-                    Some((n, first)) if n != d.embedding.len() => bail!(
-                        "{}: `embedding` has length {}, but view `{first}` has length {n}",
-                        at(),
-                        d.embedding.len()
-                    ),
+                    Some((n, first)) if n != d.embedding.len() => {
+                        return Err(format!(
+                            "{at}: `embedding` has length {}, but view `{first}` has length {n}",
+                            d.embedding.len()
+                        ));
+                    }
                     _ => {}
                 }
                 if let Some(p) = d.position
                     && !p.iter().all(|v| v.is_finite())
                 {
-                    bail!(
-                        "{}: `position` {p:?} is not finite (use null for no 3D point)",
-                        at()
-                    );
+                    return Err(format!(
+                        "{at}: `position` {p:?} is not finite (use null for no 3D point)"
+                    ));
                 }
             }
         }
@@ -168,13 +218,12 @@ impl ViewDetections {
     }
 
     /// The detections of `view`, or an error naming the file, its model and the view.
-    pub fn view(&self, view: &str) -> anyhow::Result<&[ViewDetection]> {
-        self.views.get(view).map(Vec::as_slice).with_context(|| {
-            format!(
-                "{} has no entry for view `{view}` (a view with no detections must be \
-                 present with an empty list)",
-                self.describe()
-            )
+    pub fn view(&self, view: &str) -> Result<&[ViewDetection], EvalError> {
+        self.views.get(view).map(Vec::as_slice).ok_or_else(|| {
+            self.error(format!(
+                "no entry for view `{view}` (a view with no detections must be present with an \
+                 empty list)"
+            ))
         })
     }
 }
@@ -216,10 +265,14 @@ mod tests {
             },
             s
         );
+        let d = s.views["a"][0].to_detection();
+        assert_eq!(d.bbox, BoxXywh::new(1.0, 2.0, 3.0, 4.0));
+        assert_eq!(d.position, Some(Vector3::new(0.1, 0.2, 0.3)));
+        assert_eq!(d.embedding.as_deref(), Some(&[1.0f32, 0.0][..]));
     }
 
     #[test]
-    fn refusals_name_view_and_field() {
+    fn refusals_name_file_view_and_field() {
         let mut s = sample();
         s.views.get_mut("a").unwrap()[0].embedding = vec![1.0];
         let longer = ViewDetection {
@@ -227,22 +280,44 @@ mod tests {
             ..s.views["a"][0].clone()
         };
         s.views.get_mut("b").unwrap().push(longer);
-        let e = format!("{:#}", s.validate().unwrap_err());
+        let e = s.validate().unwrap_err().to_string();
         assert!(
-            e.contains("view `b`, detection 0") && e.contains("length 2"),
+            e.contains("model `m`")
+                && e.contains("view `b`, detection 0")
+                && e.contains("length 2"),
             "{e}"
         );
 
         let mut s = sample();
         s.views.get_mut("a").unwrap()[0].bbox[2] = 0.0;
-        assert!(format!("{}", s.validate().unwrap_err()).contains("`bbox`"));
+        assert!(s.validate().unwrap_err().to_string().contains("`bbox`"));
         let mut s = sample();
         s.views.get_mut("a").unwrap()[0].position = Some([f64::NAN, 0.0, 0.0]);
-        assert!(format!("{}", s.validate().unwrap_err()).contains("`position`"));
+        assert!(s.validate().unwrap_err().to_string().contains("`position`"));
         let mut s = sample();
         s.views.get_mut("a").unwrap()[0].embedding[1] = f32::INFINITY;
-        assert!(format!("{}", s.validate().unwrap_err()).contains("embedding[1]"));
-        let e = format!("{}", sample().view("zz").unwrap_err());
+        assert!(
+            s.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("embedding[1]")
+        );
+        let e = sample().view("zz").unwrap_err().to_string();
         assert!(e.contains("`zz`") && e.contains("`m`"), "{e}");
+
+        let dir = tempfile::tempdir().unwrap();
+        let bad = dir.path().join("bad.json");
+        std::fs::write(&bad, "{\"model\": \"m\", \"input\": \"4d\"}").unwrap();
+        let e = ViewDetections::read(&bad).unwrap_err().to_string();
+        assert!(e.contains("bad.json") && e.contains("invalid JSON"), "{e}");
+        let e = ViewDetections::read(&dir.path().join("none.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("none.json"), "{e}");
+        let mut s = sample();
+        s.model = " ".into();
+        let e = s.write(&dir.path().join("w.json")).unwrap_err().to_string();
+        assert!(e.contains("w.json") && e.contains("`model`"), "{e}");
+        assert!(!dir.path().join("w.json").exists());
     }
 }

@@ -12,8 +12,9 @@
 //!   3D Kalman filter, gate 7.82, `Position3dConfig::default()`).
 //!
 //! Without a 3D file there are no baselines (the 2D network predicts no positions).
+//! [`TrackerSettings`] holds the association settings an evaluation may change.
 
-use super::view_detections::{Input, ViewDetections};
+use crate::{EvalError, Input, ViewDetections};
 use motdetr_data::sequences::sanitise_name;
 use motdetr_track::{
     COSINE_GATE, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
@@ -22,7 +23,7 @@ use motdetr_track::{
 };
 use serde::Serialize;
 
-/// The association settings `eval` lets a user change from the track crate's defaults (the
+/// The association settings an evaluation may change from the track crate's defaults (the
 /// paper's and the authors' values). A half-trained detector's embeddings and positions are
 /// noisier or sharper than the paper's, so the gates and filter variances that suit them
 /// differ; choose them on tuning plants, never on the test plants.
@@ -76,58 +77,83 @@ pub struct Method {
     pub tracker: TrackerKind,
     /// Index of the detections file it runs on.
     pub detections: usize,
-    /// Gates, hybrid weight and filter variances: the track crate's defaults unless `eval`'s
+    /// Gates, hybrid weight and filter variances: the track crate's defaults unless the
     /// options say otherwise.
     pub settings: TrackerSettings,
 }
 
 impl Method {
     /// A fresh tracker (one per sequence): the track crate's defaults with this row's
-    /// settings. Errors on an invalid setting, naming it.
-    pub fn build_tracker(&self) -> anyhow::Result<Box<dyn Tracker>> {
+    /// settings. Errors on an invalid setting, naming it and the row.
+    pub fn build_tracker(&self) -> Result<Box<dyn Tracker>, EvalError> {
+        let at = |source| EvalError::TrackerConfig {
+            at: self.name.clone(),
+            source,
+        };
         let s = self.settings;
         Ok(match self.tracker {
-            TrackerKind::MotDetr => Box::new(MotDetrTracker::new(MotDetrConfig {
-                cosine_gate: s.cosine_gate,
-                filter: s.filter,
-                ..MotDetrConfig::default()
-            })?),
-            TrackerKind::Hybrid => Box::new(HybridTracker::new(HybridConfig {
-                cosine_gate: s.hybrid_cosine_gate,
-                weight: s.hybrid_weight,
-                normalisation: s.hybrid_normalisation,
-                filter: s.filter,
-                ..HybridConfig::default()
-            })?),
-            TrackerKind::Position3d => Box::new(Position3dTracker::new(Position3dConfig {
-                filter: s.filter,
-                ..Position3dConfig::default()
-            })?),
-            TrackerKind::Sort => Box::new(SortTracker::new(SortConfig {
-                filter: s.filter,
-                ..SortConfig::default()
-            })?),
+            TrackerKind::MotDetr => Box::new(
+                MotDetrTracker::new(MotDetrConfig {
+                    cosine_gate: s.cosine_gate,
+                    filter: s.filter,
+                    ..MotDetrConfig::default()
+                })
+                .map_err(at)?,
+            ),
+            TrackerKind::Hybrid => Box::new(
+                HybridTracker::new(HybridConfig {
+                    cosine_gate: s.hybrid_cosine_gate,
+                    weight: s.hybrid_weight,
+                    normalisation: s.hybrid_normalisation,
+                    filter: s.filter,
+                    ..HybridConfig::default()
+                })
+                .map_err(at)?,
+            ),
+            TrackerKind::Position3d => Box::new(
+                Position3dTracker::new(Position3dConfig {
+                    filter: s.filter,
+                    ..Position3dConfig::default()
+                })
+                .map_err(at)?,
+            ),
+            TrackerKind::Sort => Box::new(
+                SortTracker::new(SortConfig {
+                    filter: s.filter,
+                    ..SortConfig::default()
+                })
+                .map_err(at)?,
+            ),
         })
     }
 }
 
 /// The rows for these detection sets, in table order: the MOT-DETR rows in file order,
-/// then the baselines, all with `settings`. Errors when two files share a model label (rows
-/// would collide).
-pub fn methods(sets: &[ViewDetections], settings: TrackerSettings) -> anyhow::Result<Vec<Method>> {
+/// then the baselines, all with `settings`. Errors (field `detections`) without sets, or
+/// when two sets share a model label (rows would collide).
+pub fn methods(
+    sets: &[ViewDetections],
+    settings: TrackerSettings,
+) -> Result<Vec<Method>, EvalError> {
     if sets.is_empty() {
-        anyhow::bail!("no detections to evaluate (give --detections FILE[,FILE...])");
+        return Err(EvalError::option(
+            "detections",
+            "holds no detection sets: nothing to evaluate",
+        ));
     }
     let mut out = Vec::new();
     for (i, s) in sets.iter().enumerate() {
         if let Some(j) = sets[..i].iter().position(|o| o.model == s.model) {
-            anyhow::bail!(
-                "detection sets {} and {} both have model label `{}`; labels name the table rows \
-                 and must differ",
-                j + 1,
-                i + 1,
-                s.model
-            );
+            return Err(EvalError::option(
+                "detections",
+                format!(
+                    "sets {} and {} both have model label `{}`; labels name the table rows and \
+                     must differ",
+                    j + 1,
+                    i + 1,
+                    s.model
+                ),
+            ));
         }
         let variant = s.input.label();
         out.push(Method {

@@ -9,7 +9,7 @@
 //! the view moves by the same rigid transform `P' P⁻¹`. That is what [`ViewNoise`] applies
 //! (to every detection set alike: one camera, one error per view).
 //!
-//! Consequences, documented in docs/EVALUATION.md: the appearance-only MOT-DETR tracker is
+//! Consequences (docs/EVALUATION.md): the appearance-only MOT-DETR tracker is
 //! unaffected when working from files (its embeddings were computed on clean clouds);
 //! the position-using trackers and every tracker's 3D map are affected.
 //!
@@ -18,7 +18,7 @@
 //! the levels differ only in scale (common random numbers: cleaner deltas).
 
 use motdetr_data::split::{mix_seed, stable_hash};
-use motdetr_geometry::{CameraPose, PoseNoise};
+use motdetr_geometry::{CameraPose, NoiseError, PoseNoise};
 use motdetr_track::nalgebra::{Isometry3, Point3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -37,7 +37,7 @@ impl ViewNoise {
         rep: usize,
         sequence: &str,
         frame: u32,
-    ) -> anyhow::Result<Self> {
+    ) -> Result<Self, NoiseError> {
         let key = mix_seed(
             mix_seed(mix_seed(seed, rep as u64), stable_hash(sequence)),
             frame as u64,

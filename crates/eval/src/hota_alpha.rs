@@ -8,13 +8,13 @@
 //!  "experiments": {"real-sort": {"MOT-DETR-3D (tiny-3d)": [0.98, ...], ...}}}
 //! ```
 
-use super::columns::ExperimentResults;
-use super::methods::Method;
+use crate::Method;
+use crate::columns::ExperimentResults;
 use motdetr_metrics::hota::ALPHAS;
 use serde_json::{Map, Value, json};
 
-/// One curve per method: `(row name, alphas, mean HOTA per alpha)`, the argument shape
-/// of `plot::hota_alpha_png`.
+/// One curve per method, in table order: `(row name, alphas, mean HOTA per alpha)`, what a
+/// HOTA-vs-alpha plot draws (19 alphas, HOTA as a fraction).
 pub fn curves(
     results: &ExperimentResults,
     methods: &[Method],

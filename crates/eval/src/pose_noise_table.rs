@@ -7,15 +7,15 @@
 //! From detections files the noise moves the detections' 3D positions only (see
 //! `noise.rs`), so the appearance-only MOT-DETR rows change in their map columns alone.
 
-use super::columns::{COLUMNS, ExperimentResults, mean_sd, samples};
-use super::methods::Method;
-use super::table::{csv_field, csv_number};
+use crate::Method;
+use crate::columns::{COLUMNS, ExperimentResults, mean_sd, samples};
+use crate::table::{csv_field, csv_number};
 use motdetr_metrics::stats::{PAPER_ALPHA, welch_t_test};
 use std::fmt::Write as _;
 
 /// Renders the Markdown and CSV texts; `noisy[k]` holds level `levels[k]`, experiments in
 /// the order of `clean`. `network_rerun`: the noisy levels were detected by the network from
-/// noisy inputs (`eval --model`), rather than made by moving clean detections' positions.
+/// noisy inputs, rather than made by moving clean detections' positions.
 pub fn render(
     clean: &[ExperimentResults],
     levels: &[f64],
