@@ -8,7 +8,7 @@
 #   experiments/recipe/evaluate.sh [RUNS] [OUT]      # RUNS holds tiny-3d/ and tiny-2d/
 # Writes OUT (default runs/recipe-eval): tune/, test/, tuning.md (every grid, ranked),
 # chosen-synthetic.flags / chosen-real.flags (the chosen settings, one line of `eval` flags)
-# and eval-settings.json (for assets/demo-model/). Then copies the small files a reader needs
+# and eval-settings.json (for assets/tiny-3d/). Then copies the small files a reader needs
 # (tables, eval.json, tuning.md, flags) to experiments/recipe/results/.
 # Stages: 1. --min-score x --cosine-gate (MOT-DETR rows), 2. the 3D filter, centre shift and
 # Hybrid gate (Hybrid + 3D position rows), 3. --positions (same rows), 4. --boxes depth and its

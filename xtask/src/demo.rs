@@ -2,7 +2,7 @@
 //!
 //! 1. generates one synthetic test plant and 100 random views of it (the checkpoint's
 //!    training resolution), in the real data's format;
-//! 2. runs the small MOT-DETR-3D checkpoint shipped in `assets/demo-model/` (trained by
+//! 2. runs the small MOT-DETR-3D checkpoint shipped in `assets/tiny-3d/` (trained by
 //!    `cargo xtask train`, see docs/RECIPE.md) on every view;
 //! 3. tracks the 100-view Synthetic-Random sequence with MOT-DETR's tracker and the
 //!    baselines, scores them (HOTA, CLEAR, Identity, 3D map) and prints the table;
@@ -28,7 +28,7 @@ use crate::eval::{self, cli_error, progress::Progress};
 use crate::overlay::{OverlayBox, write_overlay_png};
 
 /// Where the shipped checkpoint lives, relative to the workspace root.
-pub const DEMO_MODEL: &str = "assets/demo-model";
+pub const DEMO_MODEL: &str = "assets/tiny-3d";
 
 /// The file that marks a folder as the demo's own output: only such a folder (or an empty
 /// one) is ever replaced.
@@ -286,7 +286,7 @@ fn workspace_root() -> PathBuf {
 }
 
 const REGENERATE: &str = "regenerate it with the recipe in docs/RECIPE.md \
-    (`cargo xtask train ...`, then copy RUN/best to assets/demo-model), or pass --model DIR";
+    (`cargo xtask train ...`, then copy RUN/best to assets/tiny-3d), or pass --model DIR";
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let started = Instant::now();

@@ -6,7 +6,7 @@
 //! cargo run --release -p motdetr-eval --example online [-- CHECKPOINT_DIR]
 //! ```
 //! Without an argument the detector is the oracle (the ground truth as detections, so
-//! every track is right); with a checkpoint folder (e.g. `assets/demo-model`, needs the
+//! every track is right); with a checkpoint folder (e.g. `assets/tiny-3d`, needs the
 //! default `model` feature) the trained network detects, at the checkpoint's resolution.
 
 use motdetr_data::Dataset;

@@ -67,7 +67,7 @@ Synthetic targets of the tiny cases (`synthetic_targets`; same numbers in Rust):
 
 Parameter counts (`--params`, the same as the Rust networks'): paper-3d 60,433,136 (CNN
 42,569,344; params.rs's test), tiny-3d 1,411,746 (CNN 964,680; the recipe-trained
-assets/demo-model checkpoint holds exactly these tensors), tiny-2d 929,406 (CNN 482,340).
+assets/tiny-3d checkpoint holds exactly these tensors), tiny-2d 929,406 (CNN 482,340).
 `cargo xtask params --preset tiny-3d --num-ids 1873` reports 5,633 fewer: it cannot set the
 recipe's flags, and 20 more queries (1,280), the objectness head (65) and the token-content
 LayerNorm + Linear (4,288) are those: built with the preset's 10 queries and without those

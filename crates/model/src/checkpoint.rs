@@ -316,7 +316,7 @@ mod tests {
     /// shipped checkpoint verifies.
     #[test]
     fn a_checkpoint_without_checksums_still_loads() {
-        let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/demo-model");
+        let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/tiny-3d");
         assert!(
             read_checksums(&demo).unwrap().is_some(),
             "the demo checkpoint lists its digest"

@@ -449,7 +449,7 @@ mod tests {
     fn older_config_files_load_with_the_values_they_were_trained_with() {
         // The shipped demo checkpoint predates both fields.
         let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../assets/demo-model/config.json");
+            .join("../../assets/tiny-3d/config.json");
         let text = std::fs::read_to_string(&shipped).unwrap();
         let cfg = MotDetrConfig::load_json(&shipped).unwrap();
         if !text.contains("output_stride") {
