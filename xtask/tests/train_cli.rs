@@ -431,7 +431,9 @@ fn demo_runs_on_the_shipped_checkpoint() {
     assert!(stdout.contains("MOT-DETR-3D"), "{stdout}");
     // It says which evaluation settings it ran: the shipped checkpoint's chosen ones.
     assert!(
-        stdout.contains("evaluation settings from") && stdout.contains("eval-settings.json"),
+        stdout.contains("evaluation settings from")
+            && stdout.contains("eval-settings.json, chosen by")
+            && stdout.contains("--min-score"),
         "{stdout}"
     );
     // The shipped checkpoint lists its digest: it loads verified, without a warning.
