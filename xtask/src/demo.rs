@@ -546,48 +546,31 @@ mod tests {
 
     #[test]
     fn settings_flags_that_choose_the_data_or_are_unknown_are_refused_naming_the_file() {
-        for bad in ["--data x", "--out=y", "--reps 5", "--len 3"] {
-            let e = demo_options(
-                &strings(bad),
+        // The whole error chain, as the runner prints it.
+        let refusal = |flags: &str| {
+            let o = demo_options(
+                &strings(flags),
                 "s.json",
                 Path::new("d"),
                 Path::new("o"),
                 4,
                 0,
-            )
-            .unwrap_err()
-            .to_string();
-            assert!(
-                e.contains("s.json") && e.contains("demo's own"),
-                "{bad}: {e}"
             );
+            format!("{:#}", o.unwrap_err())
+        };
+        for (bad, says) in [
+            ("--data x", "demo's own"),
+            ("--out=y", "demo's own"),
+            ("--reps 5", "demo's own"),
+            ("--len 3", "demo's own"),
+            ("--min-scor 0.9", "not valid"),
+            ("--min-score x", "not valid"),
+            ("--positions middle", "not valid"),
+            // A setting eval itself refuses is refused here too.
+            ("--boxes depth --box-radius-factor=-1", "box-radius-factor"),
+        ] {
+            let e = refusal(bad);
+            assert!(e.contains("s.json") && e.contains(says), "{bad}: {e}");
         }
-        for bad in ["--min-scor 0.9", "--min-score x", "--positions middle"] {
-            let e = demo_options(
-                &strings(bad),
-                "s.json",
-                Path::new("d"),
-                Path::new("o"),
-                4,
-                0,
-            )
-            .unwrap_err()
-            .to_string();
-            assert!(
-                e.contains("s.json") && e.contains("not valid"),
-                "{bad}: {e}"
-            );
-        }
-        // A setting eval itself refuses is refused here too, naming the flag.
-        let e = demo_options(
-            &strings("--boxes depth --box-radius-factor -1"),
-            "s.json",
-            Path::new("d"),
-            Path::new("o"),
-            4,
-            0,
-        )
-        .unwrap_err();
-        assert!(format!("{e:#}").contains("s.json"), "{e:#}");
     }
 }
