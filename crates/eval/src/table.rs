@@ -211,32 +211,18 @@ mod tests {
     #[test]
     fn pose_noise_deltas_are_marked_where_significant() {
         let methods = [method("A")];
-        let clean = [ExperimentResults {
+        // Three repetitions whose second value starts at `base` (the first stays put).
+        let results = |t_noise: f64, base: f64| ExperimentResults {
             experiment: Experiment::RealSort,
             reps: (1..=3)
                 .map(|k| {
-                    rep(
-                        k,
-                        0.0,
-                        &[0.90 + 0.001 * k as f64],
-                        &[0.010 + 0.001 * k as f64],
-                    )
+                    let step = 0.001 * k as f64;
+                    rep(k, t_noise, &[0.90 + step], &[base + step])
                 })
                 .collect(),
-        }];
-        let noisy = [vec![ExperimentResults {
-            experiment: Experiment::RealSort,
-            reps: (1..=3)
-                .map(|k| {
-                    rep(
-                        k,
-                        0.05,
-                        &[0.90 + 0.001 * k as f64],
-                        &[0.030 + 0.001 * k as f64],
-                    )
-                })
-                .collect(),
-        }]];
+        };
+        let clean = [results(0.0, 0.010)];
+        let noisy = [vec![results(0.05, 0.030)]];
         let (md, csv) = pose_noise_table::render(&clean, &[0.05], &noisy, &methods, false);
         assert!(md.contains("| real-sort | A | 0.05 | +0.00 |"), "{md}");
         assert!(md.contains("+0.0200*"), "the map error moved: {md}");
