@@ -20,7 +20,7 @@
 //! Open3D's threads are not limited (TBB takes every core): run on a machine with
 //! `--threads` cores, as the 2-core development machines are.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
@@ -54,9 +54,52 @@ pub struct Args {
     /// `--python "$VENV/bin/python"`); the Open3D rows are skipped when it fails.
     #[arg(long, default_value = "python3")]
     pub python: String,
-    /// Scratch folder for the mesh, cameras and Open3D depth maps.
+    /// Scratch folder for the mesh, cameras and Open3D depth maps: created, or reused when
+    /// it is empty or an earlier bench-render's (it holds the marker file
+    /// `.motdetr-bench-render`); any other folder is refused unless `--overwrite` is given.
     #[arg(long, default_value = "target/bench-render")]
     pub out: PathBuf,
+    /// Write the scratch files into a non-empty `--out` that is not an earlier
+    /// bench-render's, replacing files of the same names (scene.ply, cameras.json, ...).
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+/// Marks a folder as bench-render's scratch folder, which a later run may write into.
+const MARKER: &str = ".motdetr-bench-render";
+
+/// Creates `out`, or accepts it when it is empty, an earlier bench-render's or
+/// `overwrite` is set; refuses any other folder before anything is written.
+fn prepare_out(out: &Path, overwrite: bool) -> anyhow::Result<()> {
+    let mut ours = true;
+    if out.exists() {
+        if !out.is_dir() {
+            anyhow::bail!("--out {} exists and is not a folder", out.display());
+        }
+        let empty = std::fs::read_dir(out)
+            .with_context(|| format!("--out {}", out.display()))?
+            .next()
+            .is_none();
+        if !empty && !out.join(MARKER).is_file() && !overwrite {
+            anyhow::bail!(
+                "--out {} is not empty and is not an earlier bench-render folder (no {MARKER} \
+                 file): nothing was written; choose another --out, or pass --overwrite to \
+                 write the scratch files into it",
+                out.display()
+            );
+        }
+        ours = empty || out.join(MARKER).is_file();
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    if !ours {
+        // `--overwrite` into someone else's folder: it does not become ours.
+        return Ok(());
+    }
+    std::fs::write(
+        out.join(MARKER),
+        "Scratch folder of `cargo xtask bench-render`, which rewrites its files.\n",
+    )
+    .with_context(|| format!("writing {}", out.join(MARKER).display()))
 }
 
 /// CPU time of all threads of this process (ns), from `/proc/self/task/*/schedstat`
@@ -93,8 +136,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.width,
         args.height,
     )?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
+    prepare_out(&args.out, args.overwrite)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.max(1))
         .build()?;

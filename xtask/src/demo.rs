@@ -12,7 +12,9 @@
 //! write: it builds everything in a temporary sibling (`.<name>.demo-tmp`), marks it with
 //! [`MARKER`] from the start, and only at the end swaps it in for `--out`, which must be
 //! missing, empty, or an earlier demo output (holding the marker). Any other folder is
-//! refused, so a mistyped `--out .` or `--out ~` cannot empty a user's folder.
+//! refused, so a mistyped `--out .` or `--out ~` cannot empty a user's folder; with
+//! `--overwrite` the demo's files are moved into it one by one instead, replacing only
+//! entries of the same names and leaving everything else (and no marker) there.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -45,13 +47,16 @@ struct OutPlan {
     replaces: bool,
     /// `--out` is an earlier demo output (not merely empty).
     earlier: bool,
+    /// `--out` is someone else's folder and `--overwrite` was given: the demo's entries
+    /// are moved into it, replacing only entries of the same names.
+    merge: bool,
 }
 
 /// Checks `out` before anything is written: missing, an empty folder or an earlier demo
 /// output (marker file) are fine; a file or any other folder is refused. A temporary
 /// sibling left by a killed demo (it holds the marker) is removed; one without the marker
-/// is not ours and is refused.
-fn plan_out(out: &Path) -> anyhow::Result<OutPlan> {
+/// is not ours and is refused. With `overwrite`, any other folder is merged into instead.
+fn plan_out(out: &Path, overwrite: bool) -> anyhow::Result<OutPlan> {
     // `.` or `..` have no file name to build a sibling from: work on the absolute path.
     let abs = if out.exists() {
         std::fs::canonicalize(out).with_context(|| format!("--out {}", out.display()))?
@@ -62,6 +67,7 @@ fn plan_out(out: &Path) -> anyhow::Result<OutPlan> {
         bail!("--out {}: not a folder the demo can replace", out.display());
     };
     let earlier = abs.join(MARKER).is_file();
+    let mut merge = false;
     let replaces = match std::fs::symlink_metadata(&abs) {
         Err(_) => false,
         Ok(m) if !m.is_dir() => bail!(
@@ -73,15 +79,17 @@ fn plan_out(out: &Path) -> anyhow::Result<OutPlan> {
                 .with_context(|| format!("--out {}", out.display()))?
                 .next()
                 .is_none();
-            if !empty && !earlier {
+            if !empty && !earlier && !overwrite {
                 bail!(
                     "--out {} is not empty and is not an earlier demo output (it has no {MARKER} \
-                     file): nothing was written or removed; choose another --out, or an empty \
-                     or missing folder",
+                     file): nothing was written or removed; choose another --out, an empty or \
+                     missing folder, or pass --overwrite to add the demo's files to it \
+                     (replacing only files of the same names)",
                     out.display()
                 );
             }
-            true
+            merge = !empty && !earlier;
+            !merge
         }
     };
     let mut tmp_name = std::ffi::OsString::from(".");
@@ -104,6 +112,7 @@ fn plan_out(out: &Path) -> anyhow::Result<OutPlan> {
         tmp,
         replaces,
         earlier,
+        merge,
     })
 }
 
@@ -120,6 +129,9 @@ impl Drop for TmpGuard<'_> {
 /// Swaps the finished temporary folder in for `--out`: the old output (empty, or the
 /// demo's own) is renamed aside first and removed only once the new one is in place.
 fn swap_in(plan: &OutPlan) -> anyhow::Result<()> {
+    if plan.merge {
+        return merge_into(&plan.tmp, &plan.out);
+    }
     if plan.replaces {
         let mut old = plan.tmp.clone().into_os_string();
         old.push("-old");
@@ -145,12 +157,43 @@ fn swap_in(plan: &OutPlan) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `--overwrite` into someone else's folder: each of the demo's entries (not its marker)
+/// replaces the entry of the same name in `out`, if any; nothing else there is touched.
+fn merge_into(tmp: &Path, out: &Path) -> anyhow::Result<()> {
+    let mut entries: Vec<_> = std::fs::read_dir(tmp)
+        .with_context(|| format!("reading {}", tmp.display()))?
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("reading {}", tmp.display()))?;
+    entries.sort_by_key(|e| e.file_name());
+    for entry in entries {
+        let name = entry.file_name();
+        if name == MARKER {
+            continue;
+        }
+        let dest = out.join(&name);
+        match std::fs::symlink_metadata(&dest) {
+            Ok(m) if m.is_dir() => std::fs::remove_dir_all(&dest),
+            Ok(_) => std::fs::remove_file(&dest),
+            Err(_) => Ok(()),
+        }
+        .with_context(|| format!("replacing {}", dest.display()))?;
+        std::fs::rename(entry.path(), &dest)
+            .with_context(|| format!("moving the new {} in", dest.display()))?;
+    }
+    std::fs::remove_dir_all(tmp).with_context(|| format!("removing {}", tmp.display()))
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// Output folder: created, or replaced when it is empty or an earlier demo output
-    /// (it holds the marker file `.motdetr-demo`); any other folder is refused.
+    /// (it holds the marker file `.motdetr-demo`); any other folder is refused unless
+    /// `--overwrite` is given.
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
+    /// Write into a non-empty `--out` that is not an earlier demo output: the demo's files
+    /// and folders replace those of the same names; nothing else in it is removed.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Checkpoint folder (model.bpk + config.json + best.json).
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -294,7 +337,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("--views must be at least 2");
     }
     // Before anything else, so that a refused --out costs nothing and touches nothing.
-    let plan = plan_out(&args.out)?;
+    let plan = plan_out(&args.out, args.overwrite)?;
     let model_dir = args
         .model
         .clone()

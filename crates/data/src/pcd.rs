@@ -341,8 +341,15 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<(Header, usize)> {
                 }
                 let width = width.ok_or_else(|| DataError::pcd(path, "WIDTH", "missing"))?;
                 let height = height.unwrap_or(1);
-                let points = points.unwrap_or(width * height);
-                if points != width * height {
+                let cells = width.checked_mul(height).ok_or_else(|| {
+                    DataError::pcd(
+                        path,
+                        "WIDTH",
+                        format!("WIDTH x HEIGHT = {width} x {height} overflows"),
+                    )
+                })?;
+                let points = points.unwrap_or(cells);
+                if points != cells {
                     return Err(DataError::pcd(
                         path,
                         "POINTS",
@@ -406,7 +413,7 @@ struct FieldSlots {
 }
 
 fn locate_fields(h: &Header, path: &Path) -> Result<FieldSlots> {
-    let (mut off, mut idx) = (0, 0);
+    let (mut off, mut idx) = (0usize, 0usize);
     let mut xyz = [None; 3];
     let mut rgb = None;
     for f in &h.fields {
@@ -440,8 +447,22 @@ fn locate_fields(h: &Header, path: &Path) -> Result<FieldSlots> {
                 format!("SIZE {} is not 1, 2, 4 or 8", f.size),
             ));
         }
-        off += f.size * f.count;
-        idx += f.count;
+        // Checked: SIZE and COUNT come from the file, and a wrapped record size would make
+        // the body-size checks below pass for a body that is far too short.
+        off = f
+            .size
+            .checked_mul(f.count)
+            .and_then(|b| b.checked_add(off))
+            .ok_or_else(|| {
+                DataError::pcd(
+                    path,
+                    format!("field {}", f.name),
+                    format!("COUNT {} makes the point record overflow", f.count),
+                )
+            })?;
+        idx = idx
+            .checked_add(f.count)
+            .ok_or_else(|| DataError::pcd(path, format!("field {}", f.name), "COUNT overflows"))?;
     }
     let get = |k: usize| {
         xyz[k].ok_or_else(|| {
@@ -461,22 +482,14 @@ pub fn parse_pcd(bytes: &[u8], path: &Path, hint: LayoutHint) -> Result<PcdCloud
     let (h, data_start) = parse_header(bytes, path)?;
     let slots = locate_fields(&h, path)?;
     let n = h.points;
+    let body = &bytes[data_start..];
+    // Memory follows the file's size, not the numbers in its header: POINTS is checked
+    // against the body before anything is allocated for it.
+    check_body_holds_points(&h, &slots, body, path)?;
     let mut pts = vec![NO_RETURN; n];
     let mut cols: Option<Vec<u32>> = slots.rgb.map(|_| vec![0u32; n]);
-    let body = &bytes[data_start..];
     match h.data.as_str() {
         "binary" => {
-            let need = slots.record_bytes * n;
-            if body.len() < need {
-                return Err(DataError::pcd(
-                    path,
-                    "DATA",
-                    format!(
-                        "binary body has {} bytes, {n} points need {need}",
-                        body.len()
-                    ),
-                ));
-            }
             for i in 0..n {
                 let rec = &body[i * slots.record_bytes..(i + 1) * slots.record_bytes];
                 for (k, &(off, _, size)) in slots.xyz.iter().enumerate() {
@@ -490,7 +503,7 @@ pub fn parse_pcd(bytes: &[u8], path: &Path, hint: LayoutHint) -> Result<PcdCloud
         "binary_compressed" => {
             let raw = decompress_pcl_lzf(body, path)?;
             // Structure of arrays: each field's n values (times COUNT) one after another.
-            let need = slots.record_bytes * n;
+            let need = slots.record_bytes * n; // checked in check_body_holds_points
             if raw.len() != need {
                 return Err(DataError::pcd(
                     path,
@@ -631,6 +644,79 @@ pub fn parse_pcd(bytes: &[u8], path: &Path, hint: LayoutHint) -> Result<PcdCloud
         viewpoint: h.viewpoint,
         layout,
     })
+}
+
+/// The largest output of LZF per input byte: a back-reference of 3 bytes copies at most
+/// 264 (liblzf's format), so `88 x` the compressed size bounds any honest body.
+const LZF_MAX_EXPANSION: usize = 88;
+
+/// Refuses a header whose POINTS the body cannot hold, before the points are allocated.
+fn check_body_holds_points(h: &Header, slots: &FieldSlots, body: &[u8], path: &Path) -> Result<()> {
+    let n = h.points;
+    let overflow = || {
+        DataError::pcd(
+            path,
+            "POINTS",
+            format!("{n} points of {} bytes overflow", slots.record_bytes),
+        )
+    };
+    let need = slots.record_bytes.checked_mul(n).ok_or_else(overflow)?;
+    match h.data.as_str() {
+        "binary" if body.len() < need => Err(DataError::pcd(
+            path,
+            "DATA",
+            format!(
+                "binary body has {} bytes, {n} points need {need}",
+                body.len()
+            ),
+        )),
+        "binary_compressed" => {
+            let sizes = |at: usize| {
+                body.get(at..at + 4)
+                    .map(|b| u32::from_le_bytes(b.try_into().unwrap()) as usize)
+            };
+            let (Some(csize), Some(usize_)) = (sizes(0), sizes(4)) else {
+                return Err(DataError::pcd(
+                    path,
+                    "DATA",
+                    "binary_compressed: body shorter than its 8-byte size header",
+                ));
+            };
+            if usize_ != need {
+                return Err(DataError::pcd(
+                    path,
+                    "DATA",
+                    format!(
+                        "binary_compressed: uncompressed size {usize_}, {n} points need {need}"
+                    ),
+                ));
+            }
+            if need > csize.min(body.len()).saturating_mul(LZF_MAX_EXPANSION) {
+                return Err(DataError::pcd(
+                    path,
+                    "DATA",
+                    format!(
+                        "binary_compressed: {} compressed bytes cannot hold {n} points                          ({need} bytes)",
+                        csize.min(body.len() - 8)
+                    ),
+                ));
+            }
+            Ok(())
+        }
+        // An ASCII point is at least one character and one separator per value.
+        "ascii" if n.saturating_mul(slots.record_values.saturating_mul(2)) > body.len() + 1 => {
+            Err(DataError::pcd(
+                path,
+                "DATA",
+                format!(
+                    "ASCII body has {} bytes, too few for POINTS = {n} lines of {} values",
+                    body.len(),
+                    slots.record_values
+                ),
+            ))
+        }
+        _ => Ok(()),
+    }
 }
 
 fn read_float(b: &[u8]) -> f32 {

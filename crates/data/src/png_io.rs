@@ -29,10 +29,23 @@ where
     Ok(buf.into_inner())
 }
 
+/// Deflate's largest compression ratio (1032:1): no honest PNG decodes to more than this
+/// many bytes per byte of file.
+const DEFLATE_MAX_RATIO: u64 = 1032;
+
 fn decode_png(path: &Path) -> Result<image::DynamicImage> {
     let bytes = read_bytes(path)?;
-    image::load_from_memory_with_format(&bytes, ImageFormat::Png)
-        .map_err(|e| DataError::png(path, e))
+    let mut reader = image::ImageReader::with_format(Cursor::new(&bytes), ImageFormat::Png);
+    // The decoder allocates the whole image from the header's width and height before it
+    // reads a pixel; bounding that by the file's own size keeps a 60-byte file claiming
+    // 16384 x 16384 from allocating a gigabyte (image's default limit is 512 MiB).
+    let mut limits = image::Limits::default();
+    let by_size = (bytes.len() as u64)
+        .saturating_mul(DEFLATE_MAX_RATIO)
+        .saturating_add(1 << 16);
+    limits.max_alloc = Some(limits.max_alloc.map_or(by_size, |m| m.min(by_size)));
+    reader.limits(limits);
+    reader.decode().map_err(|e| DataError::png(path, e))
 }
 
 /// Writes an 8-bit RGB PNG atomically.
