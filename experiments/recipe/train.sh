@@ -13,7 +13,7 @@ cargo build --release -p xtask
 common="--data data/synth-train --real data/real-train --real-repeat 1 --size-scale 0.5 \
   --queries 30 --lr 5e-4 --backbone-lr-factor 1 --aux-loss --background-weight 0.1 --epochs 100 \
   --batch-size 4 --val-views 40 --seed 0 --max-minutes 120 --checkpoint-every 100 \
-  --query-selection true --token-queries true --box-size-init 0.05 --id-classes sequence \
+  --query-source selected-with-content --box-size-init 0.05 --id-classes sequence \
   --lr-steps 9000,12000 --stop-after 15000"
 RAYON_NUM_THREADS=1 target/release/xtask train --preset tiny-3d --out "$out/tiny-3d" $common &
 RAYON_NUM_THREADS=1 target/release/xtask train --preset tiny-2d --out "$out/tiny-2d" $common &

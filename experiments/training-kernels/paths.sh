@@ -18,7 +18,7 @@ xtask=target/release/xtask
 common="--preset tiny-3d --data data/synth-train --real data/real-train --real-repeat 1 \
   --size-scale 0.5 --queries 30 --lr 5e-4 --backbone-lr-factor 1 --aux-loss \
   --background-weight 0.1 --epochs 100 --batch-size 4 --val-views 40 --seed 0 \
-  --checkpoint-every 100 --query-selection true --token-queries true --box-size-init 0.05 \
+  --checkpoint-every 100 --query-source selected-with-content --box-size-init 0.05 \
   --id-classes sequence --lr-steps 5500,7000"
 rm -rf runs/paths
 mkdir -p runs/paths

@@ -190,8 +190,7 @@ fn training_case(
         "tiny-3d" | "tiny-2d" => {
             let mut model = MotDetrConfig::preset(case)?.with_num_ids(RECIPE_IDENTITIES);
             model.num_queries = 30;
-            model.query_selection = true;
-            model.token_queries = true;
+            model.queries = motdetr_model::QuerySource::SelectedWithContent;
             model.box_size_init = Some(0.05);
             model.aux_loss = true;
             let mut train = TrainConfig::new()

@@ -15,6 +15,7 @@ mod embedding_check;
 mod eval;
 mod generate;
 mod gt_detections;
+mod import;
 mod locate;
 mod metrics;
 #[cfg(feature = "model")]
@@ -50,6 +51,8 @@ enum Command {
     Generate(generate::Args),
     /// Time the synthetic renderer against Open3D's RaycastingScene on the same scene.
     BenchRender(bench_render::Args),
+    /// Import the authors' real-data folder (COCO with seq / track_id, PCD with VIEWPOINT).
+    Import(import::Args),
     /// Build Real-Sort / Real-Random / Synthetic-Random sequences from a dataset.
     Sequences(sequences::Args),
     /// Run a tracker on a JSON Lines detections file.
@@ -88,6 +91,7 @@ fn main() {
         Command::Cocoeval(a) => cocoeval::run(a),
         Command::Generate(a) => generate::run(a),
         Command::BenchRender(a) => bench_render::run(a),
+        Command::Import(a) => import::run(a),
         Command::Sequences(a) => sequences::run(a),
         Command::Track(a) => track::run(a),
         Command::Eval(a) => eval::run(a),

@@ -158,7 +158,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "--preset tiny-3d --real-repeat 5 --no-augment --sizes 270x480 --queries 30 --lr 1e-3 \
          --backbone-lr-factor 1 --aux-loss --background-weight 0.1 --dropout 0 \
          --output-stride 16 --epochs 1000 --batch-size 4 --validate-on-train \
-         --checkpoint-every 0 --query-selection true --token-queries true --box-size-init 0.05",
+         --checkpoint-every 0 --query-source selected-with-content --box-size-init 0.05",
     ));
     argv.extend([
         "--seed".to_string(),

@@ -24,7 +24,7 @@ use motdetr_model::input::{
     TrainingView, load_training_views,
 };
 use motdetr_model::train::{TrainConfig, Trainer};
-use motdetr_model::{Backend, InputKind, LossConfig, MotDetrConfig};
+use motdetr_model::{Backend, InputKind, LossConfig, MotDetrConfig, QuerySource};
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum LimitsArg {
@@ -41,6 +41,29 @@ pub enum PoseNoiseArg {
     /// The paper's 6-DoF Gaussian, std 0.005.
     Paper,
     None,
+}
+
+/// `--query-source`: where the decoder's queries come from ([`QuerySource`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum QuerySourceArg {
+    /// Learnable queries, the same for every image (the paper presets).
+    Learned,
+    /// Two-stage query selection: an objectness head on the encoder tokens picks each
+    /// image's reference points.
+    Selected,
+    /// Query selection, and each query's content also carries its selected token's encoder
+    /// feature (Deformable DETR's two-stage; the CPU recipe's).
+    SelectedWithContent,
+}
+
+impl From<QuerySourceArg> for QuerySource {
+    fn from(arg: QuerySourceArg) -> Self {
+        match arg {
+            QuerySourceArg::Learned => Self::Learned,
+            QuerySourceArg::Selected => Self::Selected,
+            QuerySourceArg::SelectedWithContent => Self::SelectedWithContent,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -104,9 +127,17 @@ pub struct Args {
     pub no_augment: bool,
     #[arg(long, value_enum, default_value = "code")]
     pub pose_noise: PoseNoiseArg,
-    /// Workspace limits for the XYZ normalisation.
-    #[arg(long, value_enum, default_value = "synthetic")]
-    pub limits: LimitsArg,
+    /// Hue jitter: a shift drawn from ±H turns of the hue circle, in [0, 0.5]. Off (0) by
+    /// default because ripeness is a hue; the paper jitters hue, and its presets' recipe
+    /// passes 0.05 (docs/RECIPE.md).
+    #[arg(long, default_value_t = 0.0)]
+    pub hue: f64,
+    /// Workspace limits for the XYZ normalisation of a dataset whose dataset.json records no
+    /// world frame (written before datasets did; default synthetic). A dataset that records
+    /// its frame is normalised by its own limits; --limits naming other limits than such a
+    /// dataset's is refused.
+    #[arg(long, value_enum)]
+    pub limits: Option<LimitsArg>,
     /// Encoder and decoder layers (overrides the preset; the paper's text says 3).
     #[arg(long)]
     pub layers: Option<usize>,
@@ -118,44 +149,17 @@ pub struct Args {
     /// Backbone depth 18, 34 or 50 (overrides the preset; paper Table 4 ablation).
     #[arg(long)]
     pub backbone: Option<usize>,
-    /// DETR's positional placement: sine positions and query positions in every attention
-    /// layer (default: the preset's; the paper presets add them once at the input).
-    #[arg(long)]
-    pub positions_every_layer: Option<bool>,
     /// Backbone output stride: 32 (torchvision) or 16 (DETR's DC5, last stage dilated).
     #[arg(long)]
     pub output_stride: Option<usize>,
-    /// A learnable reference point per query, box centres predicted as offsets from it
-    /// (Deformable / Anchor DETR; default: the preset's, off everywhere).
-    #[arg(long)]
-    pub reference_points: Option<bool>,
-    /// With reference points: add the sine encoding of each query's reference point to its
-    /// positional embedding (a light DAB-DETR; default: the preset's, off everywhere).
-    #[arg(long)]
-    pub reference_positions: Option<bool>,
-    /// Two-stage query selection: an objectness head on the encoder tokens picks each image's
-    /// reference points (default: the preset's, off everywhere).
-    #[arg(long)]
-    pub query_selection: Option<bool>,
-    /// With --query-selection: each query's content also carries its selected token's encoder
-    /// feature (Deformable DETR's two-stage; default: the preset's, off everywhere).
-    #[arg(long)]
-    pub token_queries: Option<bool>,
-    /// Iterative box refinement: each decoder layer after the first corrects the previous
-    /// layer's box, and the query's position moves with it (needs --query-selection;
-    /// default: the preset's, off everywhere).
-    #[arg(long)]
-    pub box_refine: Option<bool>,
+    /// Where the decoder's queries come from (default: the preset's, learned everywhere).
+    #[arg(long, value_enum)]
+    pub query_source: Option<QuerySourceArg>,
     /// Initial box width and height as a fraction of the image (the box head's size bias
     /// starts at logit(P); default: the standard initialisation, boxes near half the image).
     #[arg(long)]
     pub box_size_init: Option<f64>,
-    /// The ID classifier sees S times the L2-normalised embedding (FairMOT's head; FairMOT
-    /// takes S = sqrt(2) ln(identities - 1), 10.6 for 1,873 identities; default: the raw
-    /// embedding, as the MOT-DETR code).
-    #[arg(long)]
-    pub id_embedding_scale: Option<f64>,
-    /// Weight of the dense objectness focal loss in L_det (with --query-selection).
+    /// Weight of the dense objectness focal loss in L_det (with selected queries).
     #[arg(long)]
     pub objectness_weight: Option<f64>,
     /// Classes of the ID loss's softmax: every training identity (the reference's) or only
@@ -236,10 +240,58 @@ fn evenly(indices: Vec<usize>, max: Option<usize>) -> Vec<usize> {
     }
 }
 
+/// How the XYZ images of the datasets are normalised.
+struct Limits {
+    /// For a dataset that records no world frame.
+    fallback: InputNormalisation,
+    /// `--limits` was typed (a dataset recording other limits is then refused).
+    explicit: bool,
+    /// The sources of the run being resumed (each dataset must still record what it did).
+    recorded: Option<Vec<SourceSpec>>,
+}
+
+/// The normalisation of dataset `k` (see [`Limits`]).
+fn dataset_normalisation(
+    ds: &Dataset,
+    k: usize,
+    limits: &Limits,
+) -> anyhow::Result<InputNormalisation> {
+    let (normalisation, own) = InputNormalisation::of_dataset(ds, limits.fallback);
+    let path = ds.dir().display();
+    if !own {
+        println!(
+            "warning: {path}: dataset.json records no world frame (written before datasets did); \
+             its clouds are normalised by --limits ({:?})",
+            limits.fallback.limits
+        );
+    } else if limits.explicit && normalisation != limits.fallback {
+        bail!(
+            "--limits: {path} records its own world frame ({:?}) with other limits than \
+             --limits; drop --limits (it is for datasets that record no frame)",
+            ds.world_frame().map(|w| w.frame)
+        );
+    }
+    if let Some(recorded) = limits
+        .recorded
+        .as_ref()
+        .and_then(|r| r.get(k))
+        .map(|s| s.normalisation.unwrap_or(limits.fallback))
+        && recorded != normalisation
+    {
+        bail!(
+            "{path}: the run was trained with the limits {:?} for this dataset, it now records \
+             {:?}; resume on the data the run started with",
+            recorded.limits,
+            normalisation.limits
+        );
+    }
+    Ok(normalisation)
+}
+
 fn load_data(
     datasets: &[(PathBuf, usize)],
     need_xyz: bool,
-    normalisation: InputNormalisation,
+    limits: &Limits,
     augment: AugmentConfig,
     val_views: Option<usize>,
     validate_on_train: bool,
@@ -253,6 +305,7 @@ fn load_data(
     for (k, (path, repeat)) in datasets.iter().enumerate() {
         let ds =
             Dataset::open(path).with_context(|| format!("opening dataset {}", path.display()))?;
+        let normalisation = dataset_normalisation(&ds, k, limits)?;
         let train: Vec<usize> = (0..ds.len())
             .filter(|&i| ds.split(i) == Split::Train)
             .collect();
@@ -265,6 +318,7 @@ fn load_data(
             &train,
             &name,
             need_xyz,
+            normalisation,
             IdentityMode::Allocate(&mut identities),
         )
         .with_context(|| format!("loading training views of {}", path.display()))?;
@@ -272,6 +326,7 @@ fn load_data(
             path: path.clone(),
             repeat: *repeat,
             views: views.len(),
+            normalisation: Some(normalisation),
         });
         sources.push(TrainingSource {
             name,
@@ -287,7 +342,7 @@ fn load_data(
             .filter(|&i| ds.split(i) == val_split)
             .collect();
         val_indices.push(val);
-        opened.push(ds);
+        opened.push((ds, normalisation));
     }
     // Validation views: evenly spaced over all datasets' val splits.
     let all: Vec<(usize, usize)> = val_indices
@@ -299,17 +354,24 @@ fn load_data(
     let mut val = Vec::new();
     for p in picked {
         let (d, i) = all[p];
+        let (ds, normalisation) = &opened[d];
         val.extend(
-            load_training_views(&opened[d], &[i], "val", need_xyz, IdentityMode::Ignore)
-                .with_context(|| {
-                    format!("loading validation view {i} of {}", datasets[d].0.display())
-                })?,
+            load_training_views(
+                ds,
+                &[i],
+                "val",
+                need_xyz,
+                *normalisation,
+                IdentityMode::Ignore,
+            )
+            .with_context(|| {
+                format!("loading validation view {i} of {}", datasets[d].0.display())
+            })?,
         );
     }
     Ok(RunData {
         set: TrainingSet {
             sources,
-            normalisation,
             augment,
             need_xyz,
             id_groups: id_within_sequence.then(|| identities.groups()),
@@ -437,6 +499,12 @@ fn check_settings(args: &Args) -> anyhow::Result<()> {
         "finite and >= 0",
     )?;
     rule(
+        "hue",
+        Some(args.hue),
+        |v| (0.0..=0.5).contains(&v),
+        "in [0, 0.5]",
+    )?;
+    rule(
         "size-scale",
         Some(args.size_scale),
         |v| v > 0.0,
@@ -447,12 +515,6 @@ fn check_settings(args: &Args) -> anyhow::Result<()> {
         args.box_size_init,
         |v| v > 0.0 && v < 1.0,
         "in (0, 1)",
-    )?;
-    rule(
-        "id-embedding-scale",
-        args.id_embedding_scale,
-        |v| v > 0.0,
-        "finite and > 0",
     )?;
     rule(
         "objectness-weight",
@@ -612,10 +674,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .iter()
             .map(|s| (s.path.clone(), s.repeat))
             .collect();
+        let limits = Limits {
+            fallback: spec.normalisation,
+            explicit: false,
+            recorded: Some(spec.sources.clone()),
+        };
         let data = load_data(
             &datasets,
             spec.model.input == InputKind::RgbXyz,
-            spec.normalisation,
+            &limits,
             spec.augment.clone(),
             Some(spec.validation_views),
             spec.validate_on_train,
@@ -649,32 +716,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .with_context(|| format!("--backbone {depth}: known depths are 18, 34, 50"))?
                 .with_output_stride(model.backbone.output_stride);
         }
-        if let Some(p) = args.positions_every_layer {
-            model.positions_every_layer = p;
-        }
         if let Some(s) = args.output_stride {
             model.backbone.output_stride = s;
         }
-        if let Some(r) = args.reference_points {
-            model.reference_points = r;
-        }
-        if let Some(r) = args.reference_positions {
-            model.reference_positions = r;
-        }
-        if let Some(q) = args.query_selection {
-            model.query_selection = q;
-        }
-        if let Some(t) = args.token_queries {
-            model.token_queries = t;
-        }
-        if let Some(r) = args.box_refine {
-            model.box_refine = r;
+        if let Some(q) = args.query_source {
+            model.queries = q.into();
         }
         if let Some(p) = args.box_size_init {
             model.box_size_init = Some(p);
-        }
-        if let Some(s) = args.id_embedding_scale {
-            model.id_embedding_scale = Some(s);
         }
         if let Some(w) = args.backbone_width {
             model.backbone.width = w;
@@ -694,13 +743,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 PoseNoiseArg::Paper => PoseNoise::PAPER_TRAINING,
                 PoseNoiseArg::None => PoseNoise::None,
             };
+            augment.hue = args.hue;
         }
         augment.validate()?;
         let normalisation = InputNormalisation {
-            limits: match args.limits {
+            limits: match args.limits.unwrap_or(LimitsArg::Synthetic) {
                 LimitsArg::Synthetic => WorkspaceLimits::SYNTHETIC_PLANT,
                 LimitsArg::Real => WorkspaceLimits::REAL_ROBOT,
             },
+        };
+        let limits = Limits {
+            fallback: normalisation,
+            explicit: args.limits.is_some(),
+            recorded: None,
         };
         let mut datasets = Vec::new();
         if let Some(d) = &args.data {
@@ -718,7 +773,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let data = load_data(
             &datasets,
             model.input == InputKind::RgbXyz,
-            normalisation,
+            &limits,
             augment.clone(),
             args.val_views,
             args.validate_on_train,

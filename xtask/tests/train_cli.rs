@@ -165,29 +165,36 @@ fn train_resume_eval_and_demo_errors() {
         id_loss(&a, 0)
     );
 
-    // Box refinement: recorded in run.json and trains; without query positions it is
-    // refused, naming the field, before any folder is written.
-    let r = dir.join("refine");
+    // The query source (with the paper recipe's hue jitter): recorded in run.json in
+    // today's shape, and a value that is not one of the choices is refused by the parser,
+    // naming them, before any folder is written.
+    let r = dir.join("selected");
     let flags = [
-        "--query-selection",
-        "true",
-        "--box-refine",
-        "true",
+        "--query-source",
+        "selected-with-content",
+        "--hue",
+        "0.05",
         "--stop-after",
         "1",
     ];
     ok(&xtask(&train_args(&data, &r, &flags)));
     let run: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(r.join("run.json")).unwrap()).unwrap();
-    assert_eq!(run["model"]["box_refine"], true, "{run}");
+    assert_eq!(run["model"]["queries"], "SelectedWithContent", "{run}");
+    assert!(run["model"].get("token_queries").is_none(), "{run}");
+    assert_eq!(run["augment"]["hue"], 0.05, "{run}");
+    let plain: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("run.json")).unwrap()).unwrap();
+    assert_eq!(plain["augment"]["hue"], 0.0, "hue is off by default");
     let bad = xtask(&train_args(
         &data,
-        &dir.join("refine-bad"),
-        &["--box-refine", "true"],
+        &dir.join("selected-bad"),
+        &["--query-source", "tokens"],
     ));
     assert_eq!(bad.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("box_refine"));
-    assert!(!dir.join("refine-bad").join("run.json").exists());
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(stderr.contains("selected-with-content"), "{stderr}");
+    assert!(!dir.join("selected-bad").join("run.json").exists());
 
     // A second start into the same folder is refused.
     let again = xtask(&train_args(&data, &a, &[]));
@@ -212,6 +219,7 @@ fn train_resume_eval_and_demo_errors() {
         ("--lr", "0"),
         ("--dropout", "1.5"),
         ("--ce-weight", "inf"),
+        ("--hue", "0.7"),
     ] {
         let nan = dir.join("nan");
         let out = xtask(&train_args(&data, &nan, &[flag, value]));
@@ -527,7 +535,9 @@ fn demo_out_refuses_a_users_folder_and_replaces_only_its_own() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("not an earlier demo output") && err.contains(".motdetr-demo"),
+        err.contains("not an earlier demo output")
+            && err.contains(".motdetr-demo")
+            && err.contains("--overwrite"),
         "{err}"
     );
     assert_eq!(std::fs::read(user.join("keep.txt")).unwrap(), b"mine");
@@ -583,6 +593,35 @@ fn demo_out_refuses_a_users_folder_and_replaces_only_its_own() {
     let out = demo(&fresh);
     assert_eq!(out.status.code(), Some(2));
     assert!(killed.join("theirs.txt").is_file());
+    std::fs::remove_dir_all(&killed).unwrap();
+
+    // `--overwrite` into the user's folder adds the demo's files beside theirs, replaces
+    // only an entry of the same name (their own `eval` folder) and leaves no marker, so a
+    // later plain demo still refuses the folder.
+    std::fs::create_dir_all(user.join("eval")).unwrap();
+    std::fs::write(user.join("eval/theirs.txt"), b"x").unwrap();
+    let u = user.to_str().unwrap();
+    ok(&xtask(&[
+        "demo",
+        "--out",
+        u,
+        "--views",
+        "2",
+        "--overlays",
+        "1",
+        "--overwrite",
+    ]));
+    assert_eq!(std::fs::read(user.join("keep.txt")).unwrap(), b"mine");
+    assert!(user.join("sub").is_dir());
+    assert!(user.join("motdetr-track/map.ply").is_file());
+    assert!(!user.join("eval/theirs.txt").exists());
+    assert!(!user.join(".motdetr-demo").exists());
+    assert_eq!(demo(&user).status.code(), Some(2));
+    assert!(
+        names(&dir).iter().all(|n| !n.starts_with('.')),
+        "{:?}",
+        names(&dir)
+    );
 }
 
 /// `overfit-check` runs the documented command end to end (one epoch, 10 iterations and a

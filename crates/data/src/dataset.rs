@@ -11,6 +11,7 @@ use crate::manifest::{MANIFEST_FILE, Manifest};
 use crate::pcd::{LayoutHint, read_pcd};
 use crate::png_io::{read_depth_png, read_rgb_png};
 use crate::view::{Split, ViewAnnotation, ViewRecord};
+use crate::world_frame::WorldFrame;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -100,6 +101,11 @@ impl Dataset {
     }
     pub fn manifest(&self) -> &Manifest {
         &self.manifest
+    }
+    /// The frame of the poses and the limits of the clouds, as `dataset.json` records them
+    /// (`None` for a dataset written before the field existed).
+    pub fn world_frame(&self) -> Option<&WorldFrame> {
+        self.manifest.world_frame.as_ref()
     }
     pub fn coco(&self) -> &CocoFile {
         &self.coco

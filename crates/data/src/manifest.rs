@@ -6,7 +6,8 @@
 //!  "pcd": {"encoding": "binary", "layout": "standard"}, "depth_png": true,
 //!  "splits": {"train": 1, "val": 1, "test": 1},
 //!  "plants": [{"name": "plant_000", "split": "train", "num_views": 2}, ...],
-//!  "description": null}
+//!  "description": null,
+//!  "world_frame": {"frame": "plant", "limits": {"x": [-0.33775, 0.34639], ...}}}
 //! ```
 //! `plants[].split` is `train` for a plant of the train/val pool (its views are `train` or
 //! `val`) and `test` for a test plant.
@@ -15,6 +16,7 @@ use crate::atomic::{read_bytes, write_atomic_durable};
 use crate::error::{DataError, Result};
 use crate::pcd::{PcdEncoding, PcdLayout};
 use crate::view::Split;
+use crate::world_frame::WorldFrame;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -56,6 +58,11 @@ pub struct Manifest {
     pub plants: Vec<PlantEntry>,
     #[serde(default)]
     pub description: Option<String>,
+    /// The frame of the poses and the workspace limits of the clouds
+    /// ([`crate::world_frame`]); `None` in datasets written before the field existed (their
+    /// readers supply the limits).
+    #[serde(default)]
+    pub world_frame: Option<WorldFrame>,
 }
 
 impl Manifest {
@@ -78,6 +85,11 @@ impl Manifest {
                     m.version
                 ),
             ));
+        }
+        if let Some(w) = &m.world_frame {
+            w.limits
+                .validate()
+                .map_err(|e| DataError::invalid(path, "world_frame.limits", e.to_string()))?;
         }
         Ok(m)
     }

@@ -25,6 +25,7 @@ use crate::manifest::{
 use crate::pcd::{PcdEncoding, PcdLayout, write_pcd};
 use crate::png_io::{write_depth_png, write_rgb_png};
 use crate::view::{Split, ViewRecord};
+use crate::world_frame::WorldFrame;
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -47,6 +48,9 @@ pub struct WriterOptions {
     /// folder reads as incomplete while it is rewritten) and files of the same names are
     /// replaced. Without it a non-empty folder is an error.
     pub overwrite: bool,
+    /// The frame of the poses and the limits of the clouds, recorded in the manifest
+    /// (`None`: not recorded; readers then supply the limits).
+    pub world_frame: Option<WorldFrame>,
 }
 
 impl WriterOptions {
@@ -61,6 +65,7 @@ impl WriterOptions {
             }),
             depth_png: true,
             overwrite: false,
+            world_frame: None,
         }
     }
 }
@@ -99,6 +104,11 @@ impl DatasetWriter {
     /// Creates (or, with `overwrite`, reopens) the folder `dir`.
     pub fn create(dir: impl AsRef<Path>, options: WriterOptions) -> Result<Self> {
         let dir = dir.as_ref().to_path_buf();
+        if let Some(w) = &options.world_frame {
+            w.limits
+                .validate()
+                .map_err(|e| DataError::invalid(&dir, "world_frame.limits", e.to_string()))?;
+        }
         if dir.exists() {
             let mut entries = std::fs::read_dir(&dir).map_err(|e| DataError::io(&dir, e))?;
             if entries.next().is_some() {
@@ -390,6 +400,7 @@ impl DatasetWriter {
                 })
                 .collect(),
             description: self.options.description.clone(),
+            world_frame: self.options.world_frame,
         };
         manifest.write(&self.dir.join(MANIFEST_FILE))?;
         Ok(manifest)

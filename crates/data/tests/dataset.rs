@@ -254,3 +254,37 @@ fn rgb_falls_back_to_the_pcd_colours() {
     let v = ds.view(0).unwrap();
     assert_eq!(v.rgb, views.iter().find(|x| x.name == v.name).unwrap().rgb);
 }
+
+/// `dataset.json` records the world frame and limits; a manifest written before the field
+/// existed reads as "none recorded"; impossible limits are refused naming the field.
+#[test]
+fn the_world_frame_is_recorded_and_older_manifests_read_without_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let views = common::all_views(2, 1, 5);
+    let mut o = WriterOptions::new("x");
+    o.world_frame = Some(motdetr_data::WorldFrame::REAL_ROBOT_BASE);
+    common::write_dataset(dir.path(), &views, o);
+    let ds = Dataset::open(dir.path()).unwrap();
+    assert_eq!(
+        ds.world_frame(),
+        Some(&motdetr_data::WorldFrame::REAL_ROBOT_BASE)
+    );
+    let path = dir.path().join(motdetr_data::MANIFEST_FILE);
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(m["world_frame"]["frame"], "robot_base", "{m}");
+    assert_eq!(m["world_frame"]["limits"]["abs_y"], true, "{m}");
+    // An older manifest: no field.
+    let mut old = m.clone();
+    old.as_object_mut().unwrap().remove("world_frame");
+    std::fs::write(&path, old.to_string()).unwrap();
+    assert_eq!(Dataset::open(dir.path()).unwrap().world_frame(), None);
+    // Limits with min >= max.
+    m["world_frame"]["limits"]["z"] = serde_json::json!([1.5, 0.2]);
+    std::fs::write(&path, m.to_string()).unwrap();
+    let err = Dataset::open(dir.path()).unwrap_err().to_string();
+    assert!(
+        err.contains("dataset.json") && err.contains("world_frame.limits"),
+        "{err}"
+    );
+}

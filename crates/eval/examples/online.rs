@@ -55,7 +55,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 Ok(oracle.view(&view.name)?.to_vec())
             }))
         }
-        Some(run) => model_detector(&run)?,
+        Some(run) => model_detector(&run, &dataset)?,
     };
     let tracker = Box::new(MotDetrTracker::new(MotDetrConfig::default())?);
     // Positions as the evaluation's `--positions median --centre-shift 1`: the median of
@@ -103,17 +103,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 }
 
 #[cfg(feature = "model")]
-fn model_detector(run: &str) -> Result<Box<dyn ViewDetector>, EvalError> {
+fn model_detector(run: &str, dataset: &Dataset) -> Result<Box<dyn ViewDetector>, EvalError> {
     let d = motdetr_eval::detect::ModelDetector::load(
         std::path::Path::new(run),
         motdetr_eval::detect::Backend::Flex,
         1.0,
-    )?;
+    )?
+    .for_dataset(dataset);
     Ok(Box::new(d))
 }
 
 #[cfg(not(feature = "model"))]
-fn model_detector(_run: &str) -> Result<Box<dyn ViewDetector>, EvalError> {
+fn model_detector(_run: &str, _dataset: &Dataset) -> Result<Box<dyn ViewDetector>, EvalError> {
     Err(EvalError::Option {
         field: "checkpoint",
         message: format!("{_run}: needs the `model` feature (build without --no-default-features)"),

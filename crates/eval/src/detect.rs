@@ -9,6 +9,10 @@
 //! The draw for a view depends on the seed and the view's name only, not the level (common
 //! random numbers: the levels differ in scale only). An existing file for the same model
 //! label and dataset, newer than the checkpoint, is reused (delete it to force a new pass).
+//!
+//! Each dataset's clouds are normalised by the limits of its own world frame (its
+//! `dataset.json`'s `world_frame`; the model's training limits for a dataset that records
+//! none), as the training normalised them; positions come out in that dataset's world frame.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -17,6 +21,7 @@ use motdetr_data::split::{mix_seed, stable_hash};
 use motdetr_data::{Dataset, Split, ViewRecord};
 use motdetr_geometry::PoseNoise;
 pub use motdetr_model::Backend;
+use motdetr_model::input::InputNormalisation;
 use motdetr_model::{LocatedDetection, TrainedModel};
 
 use crate::pipeline::ViewDetector;
@@ -75,11 +80,13 @@ fn input_of(model: &TrainedModel) -> Input {
     }
 }
 
-/// One view through `model` (input resized by `input_scale`, 1: native resolution), with
-/// `noise` on the camera pose (seeded by the view's name; `None`: the recorded pose).
+/// One view through `model` (input resized by `input_scale`, 1: native resolution), its
+/// cloud normalised by `normalisation` (its dataset's, [`TrainedModel::normalisation_for`]),
+/// with `noise` on the camera pose (seeded by the view's name; `None`: the recorded pose).
 pub fn detect_view(
     model: &TrainedModel,
     view: &ViewRecord,
+    normalisation: &InputNormalisation,
     noise: Option<PassNoise>,
     input_scale: f64,
 ) -> Result<Vec<ViewDetection>, EvalError> {
@@ -87,7 +94,7 @@ pub fn detect_view(
     let key = mix_seed(noise.map_or(0, |n| n.seed), stable_hash(&view.name));
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(key);
     let found = model
-        .detect_view_scaled(view, &pose_noise, &mut rng, input_scale)
+        .detect_view_normalised(view, normalisation, &pose_noise, &mut rng, input_scale)
         .map_err(|source| EvalError::Model {
             at: format!("detecting in view `{}`", view.name),
             source,
@@ -158,18 +165,22 @@ pub fn detect_test_views(
         },
         test.len(),
     );
+    let normalisation = model.normalisation_for(&ds);
     let mut views = BTreeMap::new();
     for &i in &test {
         let view = ds
             .view(i)
             .map_err(|e| EvalError::data(format!("view {}", ds.name(i)), e))?;
-        let dets = detect_view(&model, &view, noise, input_scale).map_err(|e| match e {
-            EvalError::Model { at, source } => EvalError::Model {
-                at: format!("{}: {at}", data.display()),
-                source,
-            },
-            other => other,
-        })?;
+        let dets =
+            detect_view(&model, &view, &normalisation, noise, input_scale).map_err(
+                |e| match e {
+                    EvalError::Model { at, source } => EvalError::Model {
+                        at: format!("{}: {at}", data.display()),
+                        source,
+                    },
+                    other => other,
+                },
+            )?;
         views.insert(ds.name(i), dets);
         observer.view_detected();
     }
@@ -206,6 +217,9 @@ pub fn detect_all(
 pub struct ModelDetector {
     pub model: TrainedModel,
     pub input_scale: f64,
+    /// How the views' clouds are normalised: the model's default until
+    /// [`Self::for_dataset`] sets the views' dataset's own.
+    pub normalisation: InputNormalisation,
 }
 
 impl ModelDetector {
@@ -218,7 +232,19 @@ impl ModelDetector {
             .map_err(at(format!("backend {backend:?}")))?;
         let model = TrainedModel::load(run, device)
             .map_err(at(format!("loading the model of {}", run.display())))?;
-        Ok(Self { model, input_scale })
+        let normalisation = model.normalisation;
+        Ok(Self {
+            model,
+            input_scale,
+            normalisation,
+        })
+    }
+
+    /// Normalises the views by the limits of `dataset`'s world frame (the dataset the
+    /// pipeline's views come from).
+    pub fn for_dataset(mut self, dataset: &Dataset) -> Self {
+        self.normalisation = self.model.normalisation_for(dataset);
+        self
     }
 }
 
@@ -228,6 +254,12 @@ impl ViewDetector for ModelDetector {
     }
 
     fn detect(&mut self, view: &ViewRecord) -> Result<Vec<ViewDetection>, EvalError> {
-        detect_view(&self.model, view, None, self.input_scale)
+        detect_view(
+            &self.model,
+            view,
+            &self.normalisation,
+            None,
+            self.input_scale,
+        )
     }
 }

@@ -31,8 +31,8 @@ Cases (the networks of crates/model/src, same layers and parameter shapes, same 
   tensor; each image's targets are the boxes (cx, cy, w, h) = (0.4, 0.4, 0.1, 0.1) and
   (0.7, 0.6, 0.2, 0.1), class 0, ids 3 and 10.
 * `tiny-3d` / `tiny-2d`: batch 4, 480 x 270 (tensors [4, 3, 270, 480]), as docs/RECIPE.md
-  section 2 trains them (`--queries 30 --aux-loss --background-weight 0.1 --query-selection
-  true --token-queries true --box-size-init 0.05 --id-classes sequence --lr 5e-4
+  section 2 trains them (`--queries 30 --aux-loss --background-weight 0.1 --query-source
+  selected-with-content --box-size-init 0.05 --id-classes sequence --lr 5e-4
   --backbone-lr-factor 1`, dropout 0.1). ResNet-10 (basic blocks [1, 1, 1, 1]) at width 20,
   output stride 16 (the last stage at stride 1: with one block per stage DC5 changes its
   stride only, its dilation stays 1, as torchvision's `replace_stride_with_dilation`), one per

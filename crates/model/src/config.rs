@@ -57,6 +57,28 @@ impl InputKind {
     }
 }
 
+/// Where the decoder's `N` object queries come from. One choice among three: the two
+/// switches it replaces (`query_selection`, `token_queries`, still read from older config
+/// files by [`migrate_older_fields`]) allowed a fourth combination that did not exist.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum QuerySource {
+    /// `N` learnable queries, the same for every image, as the decoder's input (the paper
+    /// and the authors' code; the paper presets).
+    Learned,
+    /// Two-stage query selection (`query_selection.rs`): an objectness head on the encoder
+    /// tokens, trained densely, picks each image's `N` best tokens; their centres are the
+    /// queries' reference points (box centres are predicted as offsets from them) and the
+    /// sine encoding of those points is added to the learnable queries. An aid for short
+    /// CPU training (docs/FINDINGS.md, "Two-stage query selection").
+    Selected,
+    /// As [`QuerySource::Selected`], and each query's content also carries its selected
+    /// token's encoder feature (LayerNorm + linear, added to the learnable content), as in
+    /// Deformable DETR's two-stage variant, so the decoder starts from what is at the
+    /// place, not only where it is. The CPU recipe's choice (docs/FINDINGS.md,
+    /// "Token-content queries and the box-size init").
+    SelectedWithContent,
+}
+
 /// Everything needed to build a [`crate::MotDetr`]. Saved as JSON next to every checkpoint.
 #[derive(Config, Debug)]
 pub struct MotDetrConfig {
@@ -89,51 +111,15 @@ pub struct MotDetrConfig {
     /// Heads on every decoder layer and DETR's auxiliary losses (off in the paper presets).
     #[config(default = false)]
     pub aux_loss: bool,
-    /// DETR's positional placement (every attention layer) instead of the MOT-DETR code's
-    /// (once at the encoder input); see `transformer.rs`. Off in the paper presets.
-    #[config(default = false)]
-    pub positions_every_layer: bool,
-    /// A learnable reference point per query: box centres are predicted as offsets from it
-    /// (in logit space), as in Deformable / Anchor DETR, so each query owns a region of the
-    /// image from the first iteration and the Hungarian matching stops reshuffling the
-    /// queries. An aid for short CPU training; off in the paper presets.
-    #[config(default = false)]
-    pub reference_points: bool,
-    /// With `reference_points`: each query's positional embedding also carries the sine
-    /// encoding of its reference point, in the units of the image tokens' encoding, so that
-    /// cross-attention can find the query's region from the start (a light DAB-DETR).
-    #[config(default = false)]
-    pub reference_positions: bool,
-    /// Two-stage query selection (`query_selection.rs`): an objectness head on the encoder
-    /// tokens, trained densely, picks each image's reference points and query positions.
-    /// Replaces `reference_points`; an aid for short CPU training, off in the paper presets.
-    #[config(default = false)]
-    pub query_selection: bool,
-    /// With `query_selection`: each query's content also carries its selected token's encoder
-    /// feature (LayerNorm + linear, added to the learnable content), as in Deformable DETR's
-    /// two-stage variant, so the decoder starts from what is at the place, not only where it
-    /// is. Off in the paper presets.
-    #[config(default = false)]
-    pub token_queries: bool,
-    /// Iterative box refinement (Deformable DETR's `with_box_refine`, with DAB-DETR's moving
-    /// query positions): decoder layer `l > 1` predicts its box as a correction of layer
-    /// `l - 1`'s (logits, the earlier box detached), with its own box MLP whose last layer
-    /// starts at zero, and between layers the query's positional part moves to the refined
-    /// centre. Needs query positions from reference points (`query_selection`, or
-    /// `reference_points` with `reference_positions`). Off in the paper presets.
-    #[config(default = false)]
-    pub box_refine: bool,
+    /// Where the decoder's queries come from (learned, as in the paper presets, or selected
+    /// from the encoder tokens).
+    #[config(default = "QuerySource::Learned")]
+    pub queries: QuerySource,
     /// Initial box width and height as a fraction of the image: the bias of the box head's
     /// `(w, h)` outputs starts at `logit(p)` (Deformable DETR starts it at -2, p = 0.12).
     /// `None`: the default initialisation, boxes start near half the image (the reference).
     #[config(default = "None")]
     pub box_size_init: Option<f64>,
-    /// `s`: the ID classifier sees `s * e / |e|`, the L2-normalised embedding scaled, as in
-    /// FairMOT (`s = sqrt(2) ln(num_ids - 1)` there), so the ID loss trains the embedding's
-    /// direction, the only thing the tracker's cosine distance reads. `None`: the raw
-    /// embedding, as the MOT-DETR code (and the paper presets).
-    #[config(default = "None")]
-    pub id_embedding_scale: Option<f64>,
     /// Initial `s_det` of the uncertainty weighting (FairMOT: -1.85).
     #[config(default = -1.85)]
     pub s_det_init: f64,
@@ -190,7 +176,6 @@ impl MotDetrConfig {
             self.layers,
         )
         .with_dropout(self.dropout)
-        .with_positions_every_layer(self.positions_every_layer)
     }
 
     /// Checks the sizes that Burn would otherwise reject with a panic.
@@ -237,49 +222,10 @@ impl MotDetrConfig {
         if self.num_classes == 0 || self.reid_dim == 0 || self.num_ids == 0 {
             return bad("num_classes/reid_dim/num_ids", "must be positive".into());
         }
-        if self.reference_positions && !self.reference_points {
-            return bad(
-                "reference_positions",
-                "needs reference_points (it encodes the reference points)".into(),
-            );
-        }
-        if self.query_selection && self.reference_points {
-            return bad(
-                "query_selection",
-                "replaces reference_points: switch one of them off".into(),
-            );
-        }
-        if self.token_queries && !self.query_selection {
-            return bad(
-                "token_queries",
-                "needs query_selection (it reads the selected tokens)".into(),
-            );
-        }
-        if self.box_refine && !(self.query_selection || self.reference_positions) {
-            return bad(
-                "box_refine",
-                "needs query positions from reference points: query_selection, or \
-                 reference_points with reference_positions"
-                    .into(),
-            );
-        }
-        if self.box_refine && self.positions_every_layer {
-            return bad(
-                "box_refine",
-                "moves the positions the queries carry from the input, which \
-                 positions_every_layer does not do: switch one of them off"
-                    .into(),
-            );
-        }
         if let Some(p) = self.box_size_init
             && !(p > 0.0 && p < 1.0)
         {
             return bad("box_size_init", format!("{p} is not in (0, 1)"));
-        }
-        if let Some(s) = self.id_embedding_scale
-            && !(s.is_finite() && s > 0.0)
-        {
-            return bad("id_embedding_scale", format!("{s} is not finite and > 0"));
         }
         if !(0.0..1.0).contains(&self.dropout) {
             return bad("dropout", format!("{} is not in [0, 1)", self.dropout));
@@ -298,12 +244,14 @@ impl MotDetrConfig {
             source,
         };
         let mut value: serde_json::Value = serde_json::from_str(&text).map_err(json)?;
+        let input = |message| ModelError::Input {
+            what: path.display().to_string(),
+            message,
+        };
+        migrate_older_fields(&mut value).map_err(input)?;
         let unknown = unknown_fields(&value);
         if !unknown.is_empty() {
-            return Err(ModelError::Input {
-                what: path.display().to_string(),
-                message: unknown_message(&unknown),
-            });
+            return Err(input(unknown_message(&unknown)));
         }
         fill_added_fields(&mut value);
         let cfg: Self = serde_json::from_value(value).map_err(json)?;
@@ -324,43 +272,109 @@ impl MotDetrConfig {
 /// Fills the fields added after the first checkpoints were written with the value those
 /// checkpoints were trained with. Burn's `Config` derive makes every field required when
 /// reading JSON (its defaults apply to `new()` only), so without this an older `config.json`
-/// or `run.json` would no longer load.
-///
-/// In the order they were added:
+/// or `run.json` would no longer load. Run after [`migrate_older_fields`].
 ///
 /// | field                      | value for older files |
 /// |----------------------------|-----------------------|
 /// | `backbone.output_stride`   | 32                    |
-/// | `positions_every_layer`    | false                 |
-/// | `reference_points`         | false                 |
-/// | `reference_positions`      | false                 |
-/// | `query_selection`          | false                 |
-/// | `token_queries`            | false                 |
+/// | `queries`                  | `Learned`             |
 /// | `box_size_init`            | null (default init)   |
-/// | `id_embedding_scale`       | null (raw embedding)  |
-/// | `box_refine`               | false                 |
 pub fn fill_added_fields(config: &mut serde_json::Value) {
     if let Some(obj) = config.as_object_mut() {
-        obj.entry("positions_every_layer")
-            .or_insert(serde_json::Value::Bool(false));
-        obj.entry("reference_points")
-            .or_insert(serde_json::Value::Bool(false));
-        obj.entry("reference_positions")
-            .or_insert(serde_json::Value::Bool(false));
-        obj.entry("query_selection")
-            .or_insert(serde_json::Value::Bool(false));
-        obj.entry("token_queries")
-            .or_insert(serde_json::Value::Bool(false));
+        obj.entry("queries")
+            .or_insert(serde_json::Value::from("Learned"));
         obj.entry("box_size_init")
             .or_insert(serde_json::Value::Null);
-        obj.entry("id_embedding_scale")
-            .or_insert(serde_json::Value::Null);
-        obj.entry("box_refine")
-            .or_insert(serde_json::Value::Bool(false));
         if let Some(backbone) = obj.get_mut("backbone").and_then(|b| b.as_object_mut()) {
             backbone.entry("output_stride").or_insert(32.into());
         }
     }
+}
+
+/// Switches that older config files carry and that were removed after they were measured
+/// and not adopted, with the docs/FINDINGS.md section that holds the measurement. A file
+/// that has one at its off value (`false` / `null`, what every network trained without it
+/// holds) loads without it; one that switched it on built a network this version no longer
+/// has, and is refused naming the field.
+pub const REMOVED_FIELDS: [(&str, &str); 5] = [
+    (
+        "positions_every_layer",
+        "The overfitting check, variant by variant",
+    ),
+    ("reference_points", "Reference points on the full data"),
+    (
+        "reference_positions",
+        "The overfitting check, variant by variant",
+    ),
+    ("box_refine", "Iterative box refinement (not adopted)"),
+    (
+        "id_embedding_scale",
+        "FairMOT's normalised ID head (not adopted)",
+    ),
+];
+
+/// Rewrites an older config file's fields into today's shape, in place: the removed
+/// switches ([`REMOVED_FIELDS`]) are dropped at their off value and refused otherwise, and
+/// the two booleans `query_selection` and `token_queries` become [`QuerySource`]:
+///
+/// | `query_selection` | `token_queries` | `queries`             |
+/// |-------------------|-----------------|-----------------------|
+/// | false / absent    | false / absent  | `Learned`             |
+/// | true              | false / absent  | `Selected`            |
+/// | true              | true            | `SelectedWithContent` |
+/// | false / absent    | true            | refused (it read the selected tokens) |
+///
+/// A file in today's shape passes unchanged. The error is a sentence naming the field.
+pub fn migrate_older_fields(config: &mut serde_json::Value) -> Result<(), String> {
+    use serde_json::Value;
+    let Some(obj) = config.as_object_mut() else {
+        return Ok(());
+    };
+    for (field, finding) in REMOVED_FIELDS {
+        match obj.remove(field) {
+            None | Some(Value::Null) | Some(Value::Bool(false)) => {}
+            Some(value) => {
+                return Err(format!(
+                    "`{field}` = {value}: this switch was removed (measured and not adopted: \
+                     docs/FINDINGS.md, \"{finding}\"); a network trained with it loads only in \
+                     a version that still has it"
+                ));
+            }
+        }
+    }
+    let flag = |value: Option<Value>, field: &str| match value {
+        None => Ok(None),
+        Some(Value::Bool(b)) => Ok(Some(b)),
+        Some(other) => Err(format!("`{field}` = {other} is not true or false")),
+    };
+    let selection = flag(obj.remove("query_selection"), "query_selection")?;
+    let content = flag(obj.remove("token_queries"), "token_queries")?;
+    if selection.is_none() && content.is_none() {
+        return Ok(());
+    }
+    if obj.contains_key("queries") {
+        return Err(
+            "both `queries` and the older `query_selection` / `token_queries`: keep `queries`"
+                .into(),
+        );
+    }
+    let queries = match (selection.unwrap_or(false), content.unwrap_or(false)) {
+        (false, false) => QuerySource::Learned,
+        (true, false) => QuerySource::Selected,
+        (true, true) => QuerySource::SelectedWithContent,
+        (false, true) => {
+            return Err(
+                "`token_queries` = true without `query_selection` (it reads the selected \
+                 tokens): not a network that can be built"
+                    .into(),
+            );
+        }
+    };
+    obj.insert(
+        "queries".into(),
+        serde_json::to_value(queries).expect("an enum serialises"),
+    );
+    Ok(())
 }
 
 /// The keys of `config` (dotted for nested objects, `backbone.width`) that a
@@ -406,12 +420,13 @@ fn unknown_message(unknown: &[String]) -> String {
 }
 
 /// `#[serde(deserialize_with)]` for a [`MotDetrConfig`] inside another file (`run.json`),
-/// with [`fill_added_fields`] applied; unknown fields are refused as in
-/// [`MotDetrConfig::load_json`].
+/// with [`migrate_older_fields`] and [`fill_added_fields`] applied; unknown fields are
+/// refused as in [`MotDetrConfig::load_json`].
 pub fn deserialize_filled<'de, D: serde::Deserializer<'de>>(
     deserializer: D,
 ) -> Result<MotDetrConfig, D::Error> {
     let mut value = serde_json::Value::deserialize(deserializer)?;
+    migrate_older_fields(&mut value).map_err(serde::de::Error::custom)?;
     let unknown = unknown_fields(&value);
     if !unknown.is_empty() {
         return Err(serde::de::Error::custom(unknown_message(&unknown)));
@@ -445,47 +460,35 @@ mod tests {
         );
     }
 
-    #[test]
-    fn older_config_files_load_with_the_values_they_were_trained_with() {
-        // The shipped demo checkpoint predates both fields.
-        let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../assets/tiny-3d/config.json");
-        let text = std::fs::read_to_string(&shipped).unwrap();
-        let cfg = MotDetrConfig::load_json(&shipped).unwrap();
-        if !text.contains("output_stride") {
-            assert_eq!(cfg.backbone.output_stride, 32);
-        }
-        if !text.contains("positions_every_layer") {
-            assert!(!cfg.positions_every_layer);
-        }
-        // A file without the fields, built from today's config.
+    /// `config` written to a temporary `config.json` and read back with `load_json`.
+    fn load_value(config: &serde_json::Value) -> Result<MotDetrConfig, ModelError> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("config.json");
+        std::fs::write(&path, config.to_string()).unwrap();
+        MotDetrConfig::load_json(&path)
+    }
+
+    /// Today's tiny-3d config in the shape of the oldest files: without any field added
+    /// since (`queries`, `box_size_init`, `backbone.output_stride`).
+    fn oldest_shape() -> serde_json::Value {
         let mut v = serde_json::to_value(MotDetrConfig::preset("tiny-3d").unwrap()).unwrap();
-        v.as_object_mut().unwrap().remove("positions_every_layer");
-        v.as_object_mut().unwrap().remove("reference_points");
-        v.as_object_mut().unwrap().remove("reference_positions");
-        v.as_object_mut().unwrap().remove("query_selection");
-        v.as_object_mut().unwrap().remove("token_queries");
+        v.as_object_mut().unwrap().remove("queries");
         v.as_object_mut().unwrap().remove("box_size_init");
-        v.as_object_mut().unwrap().remove("id_embedding_scale");
-        v.as_object_mut().unwrap().remove("box_refine");
         v["backbone"]
             .as_object_mut()
             .unwrap()
             .remove("output_stride");
+        v
+    }
+
+    #[test]
+    fn older_config_files_load_with_the_values_they_were_trained_with() {
+        let v = oldest_shape();
         assert!(serde_json::from_value::<MotDetrConfig>(v.clone()).is_err());
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("config.json");
-        std::fs::write(&path, v.to_string()).unwrap();
-        let old = MotDetrConfig::load_json(&path).unwrap();
+        let old = load_value(&v).unwrap();
         assert_eq!(old.backbone.output_stride, 32);
-        assert!(!old.positions_every_layer);
-        assert!(!old.reference_points);
-        assert!(!old.reference_positions);
-        assert!(!old.query_selection);
-        assert!(!old.token_queries);
-        assert!(!old.box_refine);
+        assert_eq!(old.queries, QuerySource::Learned);
         assert_eq!(old.box_size_init, None);
-        assert_eq!(old.id_embedding_scale, None);
         // Inside another struct (run.json's `model`).
         #[derive(Deserialize)]
         struct Outer {
@@ -494,6 +497,119 @@ mod tests {
         }
         let outer: Outer = serde_json::from_value(serde_json::json!({ "model": v })).unwrap();
         assert_eq!(outer.model.backbone.output_stride, 32);
+        assert_eq!(outer.model.queries, QuerySource::Learned);
+    }
+
+    /// Every combination of the older booleans: the two query switches map to the
+    /// [`QuerySource`] they built, the removed switches load at their off value and are
+    /// refused, naming the field, when on; `run.json`'s path does the same.
+    #[test]
+    fn older_switches_map_to_the_query_source_or_are_refused_naming_the_field() {
+        let with = |fields: &[(&str, serde_json::Value)]| {
+            let mut v = oldest_shape();
+            for (k, value) in fields {
+                v[*k] = value.clone();
+            }
+            v
+        };
+        let all_off: Vec<(&str, serde_json::Value)> = REMOVED_FIELDS
+            .iter()
+            .map(|(f, _)| (*f, serde_json::Value::Bool(false)))
+            .chain([("id_embedding_scale", serde_json::Value::Null)])
+            .collect();
+        for (selection, content, want) in [
+            (false, false, Some(QuerySource::Learned)),
+            (true, false, Some(QuerySource::Selected)),
+            (true, true, Some(QuerySource::SelectedWithContent)),
+            (false, true, None),
+        ] {
+            let mut fields = all_off.clone();
+            fields.push(("query_selection", selection.into()));
+            fields.push(("token_queries", content.into()));
+            let got = load_value(&with(&fields));
+            match want {
+                Some(q) => assert_eq!(got.unwrap().queries, q, "{selection} {content}"),
+                None => {
+                    let err = got.unwrap_err().to_string();
+                    assert!(err.contains("`token_queries`") && err.contains("config.json"));
+                }
+            }
+        }
+        for (field, finding) in REMOVED_FIELDS {
+            let on = if field == "id_embedding_scale" {
+                serde_json::Value::from(10.66)
+            } else {
+                serde_json::Value::Bool(true)
+            };
+            let err = load_value(&with(&[(field, on.clone())]))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains(&format!("`{field}`")) && err.contains(finding),
+                "{err}"
+            );
+            let mut v = with(&[(field, on)]);
+            assert!(deserialize_filled(v.take()).is_err());
+        }
+        // Not a boolean, and the old and new shapes at once: refused naming the field.
+        let err = load_value(&with(&[("query_selection", 1.into())]))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("`query_selection` = 1"), "{err}");
+        let mut both = with(&[("query_selection", true.into())]);
+        both["queries"] = "Selected".into();
+        let err = load_value(&both).unwrap_err().to_string();
+        assert!(err.contains("`queries`"), "{err}");
+        // An unknown field is still refused after the migration.
+        let err = load_value(&with(&[("query_selektion", true.into())]))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("`query_selektion`"), "{err}");
+    }
+
+    /// The committed checkpoints' config files (the older boolean shape, as trained: query
+    /// selection with token content, box size init 0.05, every removed switch off) load as
+    /// what they were trained with, save in today's shape and load back the same.
+    #[test]
+    fn the_committed_checkpoints_config_files_load_and_save_in_todays_shape() {
+        for name in ["tiny-3d", "tiny-2d"] {
+            let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../assets")
+                .join(name)
+                .join("config.json");
+            let text = std::fs::read_to_string(&shipped).unwrap();
+            let file: serde_json::Value = serde_json::from_str(&text).unwrap();
+            let cfg = MotDetrConfig::load_json(&shipped).unwrap();
+            // What the file says, read by hand.
+            assert_eq!(file["query_selection"], true, "{name}");
+            assert_eq!(file["token_queries"], true, "{name}");
+            assert_eq!(cfg.queries, QuerySource::SelectedWithContent, "{name}");
+            assert_eq!(cfg.box_size_init, file["box_size_init"].as_f64(), "{name}");
+            assert_eq!(cfg.aux_loss, file["aux_loss"] == true, "{name}");
+            assert_eq!(
+                cfg.backbone.output_stride as u64,
+                file["backbone"]["output_stride"].as_u64().unwrap()
+            );
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("config.json");
+            cfg.save_json(&path).unwrap();
+            let saved: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            assert_eq!(saved["queries"], "SelectedWithContent");
+            for old in [
+                "query_selection",
+                "token_queries",
+                "reference_points",
+                "box_refine",
+            ] {
+                assert!(saved.get(old).is_none(), "{name}: {old} saved");
+            }
+            let back = MotDetrConfig::load_json(&path).unwrap();
+            assert_eq!(
+                serde_json::to_string(&back).unwrap(),
+                serde_json::to_string(&cfg).unwrap()
+            );
+        }
     }
 
     #[test]

@@ -61,6 +61,10 @@ pub struct SourceSpec {
     pub path: PathBuf,
     pub repeat: usize,
     pub views: usize,
+    /// The normalisation of this dataset's views (its own world frame's limits); `None` in
+    /// runs written before sources had their own: [`RunSpec::normalisation`] then.
+    #[serde(default)]
+    pub normalisation: Option<InputNormalisation>,
 }
 
 /// What a run was started with (`run.json`). Resuming checks the data against it.
@@ -73,7 +77,11 @@ pub struct RunSpec {
     #[serde(deserialize_with = "crate::train::deserialize_train_filled")]
     pub train: TrainConfig,
     pub fit: FitConfig,
+    #[serde(deserialize_with = "crate::input::augment::deserialize_augment_filled")]
     pub augment: AugmentConfig,
+    /// The normalisation of a dataset that records no world frame (written before datasets
+    /// did): `train --limits`. Inference uses it for such datasets too; a dataset that
+    /// records its frame is normalised by its own limits, in training and at inference.
     pub normalisation: InputNormalisation,
     pub sources: Vec<SourceSpec>,
     pub validation_views: usize,
@@ -332,25 +340,24 @@ impl Fit {
             let val_map50 = if val.is_empty() {
                 None
             } else {
-                validation_map50(&self.trainer, &self.spec.normalisation, set.need_xyz, val)
-                    .map_err(|e| match e {
-                        ModelError::NonFinite {
-                            what: "validation detections",
-                            ..
-                        } => ModelError::Input {
-                            what: format!(
-                                "{} iteration {}",
-                                self.dir.display(),
-                                self.trainer.iteration()
-                            ),
-                            message: "the model's detections on the validation views are not \
+                validation_map50(&self.trainer, set.need_xyz, val).map_err(|e| match e {
+                    ModelError::NonFinite {
+                        what: "validation detections",
+                        ..
+                    } => ModelError::Input {
+                        what: format!(
+                            "{} iteration {}",
+                            self.dir.display(),
+                            self.trainer.iteration()
+                        ),
+                        message: "the model's detections on the validation views are not \
                                 finite: the last update overflowed the weights; training stopped \
                                 without saving, so last/ keeps the checkpoint before it; start a \
                                 new run with a lower learning rate"
-                                .into(),
-                        },
-                        e => e,
-                    })?
+                            .into(),
+                    },
+                    e => e,
+                })?
             };
             let steps: Vec<&StepRecord> = self
                 .state
@@ -535,22 +542,21 @@ fn mean_parts(steps: &[&StepRecord]) -> LossParts {
 }
 
 /// COCO mAP@0.5 of the trainer's current model on `views` (native resolution, NMS as at
-/// inference). `None` when the views hold no ground truth.
+/// inference, each view normalised by its own limits). `None` when the views hold no ground
+/// truth.
 pub fn validation_map50(
     trainer: &Trainer,
-    normalisation: &InputNormalisation,
     need_xyz: bool,
     views: &[TrainingView],
 ) -> Result<Option<f64>, ModelError> {
     let device = trainer.device().clone().inner();
     let detector = Detector::new(trainer.model().clone(), trainer.config(), device);
-    map50(&detector, normalisation, need_xyz, views)
+    map50(&detector, need_xyz, views)
 }
 
-/// COCO mAP@0.5 of `detector` on `views`.
+/// COCO mAP@0.5 of `detector` on `views` (each normalised by its own limits).
 pub fn map50(
     detector: &Detector,
-    normalisation: &InputNormalisation,
     need_xyz: bool,
     views: &[TrainingView],
 ) -> Result<Option<f64>, ModelError> {
@@ -565,7 +571,7 @@ pub fn map50(
             gts.push(CocoAnnotation::new(gts.len() as i64 + 1, image_id, 1, *b));
         }
         let xyz = match (&v.cloud_camera, need_xyz) {
-            (Some(c), true) => Some(normalisation.limits.normalise_hwc(&c.to_world(&v.pose))),
+            (Some(c), true) => Some(v.normalisation.limits.normalise_hwc(&c.to_world(&v.pose))),
             _ => None,
         };
         let found = detector.detect(
@@ -657,6 +663,7 @@ mod tests {
                     rgb,
                     cloud_camera: Some(OrganisedCloud::new(w, h, points).unwrap()),
                     pose: CameraPose::identity(),
+                    normalisation: InputNormalisation::default(),
                     boxes: vec![b],
                     ids: vec![Some(i % 2)],
                 }
@@ -677,7 +684,6 @@ mod tests {
                 views: views(5),
                 repeat: 1,
             }],
-            normalisation: InputNormalisation::default(),
             augment: AugmentConfig::new().with_sizes(vec![[48, 64], [32, 64]]),
             need_xyz: true,
             id_groups: None,
@@ -699,11 +705,12 @@ mod tests {
             train: train.clone(),
             fit,
             augment: set.augment.clone(),
-            normalisation: set.normalisation,
+            normalisation: InputNormalisation::default(),
             sources: vec![SourceSpec {
                 path: "mem".into(),
                 repeat: 1,
                 views: 5,
+                normalisation: Some(InputNormalisation::default()),
             }],
             validation_views: 2,
             validate_on_train: false,

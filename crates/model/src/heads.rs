@@ -7,9 +7,9 @@
 //! * re-ID: MLP `d-d-128`, ReLU between layers: the appearance embedding used by the tracker
 //!   (not L2-normalised; the tracker's cosine distance normalises);
 //! * ID classifier: `Linear(128, num_ids)` on the embedding, a training-time-only head over
-//!   the training set's identities (FairMOT's re-ID loss). With `id_embedding_scale = s` it
-//!   sees `s * e / |e|` instead of `e`, as FairMOT's own head does: the loss then depends on
-//!   the embedding's direction only, which is all the tracker's cosine distance reads.
+//!   the training set's identities (FairMOT's re-ID loss), on the raw embedding as in the
+//!   MOT-DETR code (FairMOT's normalised variant was measured and not adopted:
+//!   docs/FINDINGS.md, "FairMOT's normalised ID head").
 
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
@@ -58,10 +58,6 @@ pub struct HeadsConfig {
     pub reid_dim: usize,
     /// Training identities for the ID classifier.
     pub num_ids: usize,
-    /// `s`: the ID classifier sees `s * e / |e|` (FairMOT); `None`: the raw embedding
-    /// (the MOT-DETR code).
-    #[config(default = "None")]
-    pub id_embedding_scale: Option<f64>,
 }
 
 impl HeadsConfig {
@@ -72,7 +68,6 @@ impl HeadsConfig {
             bbox: Mlp::new(&[d, d, d, 4], device),
             reid: Mlp::new(&[d, d, self.reid_dim], device),
             id_classifier: LinearConfig::new(self.reid_dim, self.num_ids.max(1)).init(device),
-            id_embedding_scale: self.id_embedding_scale,
         }
     }
 }
@@ -84,8 +79,6 @@ pub struct Heads {
     pub bbox: Mlp,
     pub reid: Mlp,
     pub id_classifier: Linear,
-    /// See [`HeadsConfig::id_embedding_scale`].
-    pub id_embedding_scale: Option<f64>,
 }
 
 /// Per-query outputs of the heads for one decoder layer.
@@ -124,14 +117,6 @@ impl Heads {
 
     /// `[B, N, reid_dim]` -> `[B, N, num_ids]` identity logits.
     pub fn classify_ids(&self, embeddings: Tensor<3>) -> Tensor<3> {
-        let input = match self.id_embedding_scale {
-            Some(s) => {
-                // [B, N, 1]; the epsilon keeps the gradient of the norm finite at e = 0.
-                let norm = (embeddings.clone().powi_scalar(2).sum_dim(2) + 1e-12).sqrt();
-                embeddings / norm * s
-            }
-            None => embeddings,
-        };
-        self.id_classifier.forward(input)
+        self.id_classifier.forward(embeddings)
     }
 }

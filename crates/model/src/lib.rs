@@ -50,7 +50,7 @@ pub mod transformer;
 pub use backend::Backend;
 /// Burn itself, so that callers (xtask) use exactly this crate's version and features.
 pub use burn;
-pub use config::{InputKind, MotDetrConfig, PRESETS};
+pub use config::{InputKind, MotDetrConfig, PRESETS, QuerySource};
 pub use error::ModelError;
 pub use inference::{Detection, Detector, ImageView};
 pub use loss::{ImageTargets, LossConfig, LossOutput, LossParts};

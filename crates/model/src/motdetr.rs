@@ -7,8 +7,8 @@
 //!   (2D variant: one branch, 1x1 conv to 2C)
 //! flatten -> [B, h*w, 2C] + sine positions -> encoder -> memory
 //! queries [N, 2C] -> decoder(memory) -> [B, N, 2C] -> class / box / re-ID (/ ID) heads
-//!   (with `positions_every_layer`, DETR's placement: see `transformer.rs`; with
-//!   `reference_points`, box centres are offsets from a learnable point per query)
+//!   (with `QuerySource::Selected*`, the queries start at the encoder tokens an objectness
+//!   head picks, and box centres are offsets from those tokens)
 //! ```
 //! `h = ceil(H / s)`, `w = ceil(W / s)` for the backbone's output stride `s` (32, or 16 with DC5).
 
@@ -18,8 +18,8 @@ use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 
 use crate::backbone::ResNet;
-use crate::config::{InputKind, MotDetrConfig};
-use crate::heads::{HeadOutputs, Heads, HeadsConfig, Mlp};
+use crate::config::{InputKind, MotDetrConfig, QuerySource};
+use crate::heads::{HeadOutputs, Heads, HeadsConfig};
 use crate::position::SinePositionConfig;
 use crate::query_selection::{TokenContent, best_tokens, gather_tokens, token_references};
 use crate::transformer::Transformer;
@@ -46,23 +46,18 @@ pub struct MotDetr {
     pub transformer: Transformer,
     /// `[N, 2C]` learnable object queries, the decoder's input.
     pub queries: Param<Tensor<2>>,
-    /// `[N, 2]` reference points `(cx, cy)` as logits, with `reference_points` only.
-    pub reference: Option<Param<Tensor<2>>>,
     pub heads: Heads,
     pub uncertainty: TaskUncertainty,
     /// `2C`.
     pub d_model: usize,
     /// Whether every decoder layer gets heads (auxiliary losses).
     pub aux_loss: bool,
-    /// Whether the queries' positions carry the sine encoding of their reference points.
-    pub reference_positions: bool,
-    /// `d -> 1` objectness of every encoder token, with `query_selection` only.
+    /// `d -> 1` objectness of every encoder token, with selected queries only
+    /// ([`QuerySource::Selected`], [`QuerySource::SelectedWithContent`]).
     pub objectness: Option<Linear>,
-    /// The selected tokens' share of the query content, with `token_queries` only.
+    /// The selected tokens' share of the query content, with
+    /// [`QuerySource::SelectedWithContent`] only.
     pub token_content: Option<TokenContent>,
-    /// With `box_refine`: the box MLP of decoder layers 2, 3, ... (layer 1 uses the heads'),
-    /// each predicting a correction of the previous layer's box logits; empty otherwise.
-    pub refine: Vec<Mlp>,
 }
 
 /// Network outputs for a batch.
@@ -78,7 +73,7 @@ pub struct MotDetrOutput {
     pub id_logits: Tensor<3>,
     /// Class and box predictions of the earlier decoder layers (empty without `aux_loss`).
     pub aux: Vec<HeadOutputs>,
-    /// `[B, h * w]` objectness logits of the encoder tokens (with `query_selection`).
+    /// `[B, h * w]` objectness logits of the encoder tokens (with selected queries).
     pub objectness: Option<Tensor<2>>,
     /// `[h, w]`, the token grid.
     pub token_grid: [usize; 2],
@@ -119,15 +114,6 @@ impl MotDetrConfig {
 
     /// The parts of the initial network set after the random draw.
     fn after_draw(&self, model: &mut MotDetr, device: &Device) {
-        // After the draw: the refinement heads' last layers start at zero, so at
-        // initialisation every layer's box is the first layer's.
-        for mlp in &mut model.refine {
-            let last = mlp.layers.last_mut().expect("refinement MLP layers");
-            last.weight = Param::from_tensor(last.weight.val().zeros_like());
-            if let Some(bias) = last.bias.take() {
-                last.bias = Some(Param::from_tensor(bias.val().zeros_like()));
-            }
-        }
         if let Some(p) = self.box_size_init {
             // After the draw, so the other weights are the same with and without it.
             let last = model.heads.bbox.layers.last_mut().expect("box MLP layers");
@@ -167,18 +153,7 @@ impl MotDetrConfig {
                 std: 1.0,
             }
             .init([self.num_queries, d], device),
-            // Uniform in logit space over [-2.5, 2.5]: centres between 0.08 and 0.92 of the
-            // image, denser in the middle where the plant is.
-            reference: self.reference_points.then(|| {
-                Initializer::Uniform {
-                    min: -2.5,
-                    max: 2.5,
-                }
-                .init([self.num_queries, 2], device)
-            }),
-            heads: HeadsConfig::new(d, self.num_classes, self.reid_dim, self.num_ids)
-                .with_id_embedding_scale(self.id_embedding_scale)
-                .init(device),
+            heads: HeadsConfig::new(d, self.num_classes, self.reid_dim, self.num_ids).init(device),
             uncertainty: TaskUncertainty {
                 s_det: Initializer::Constant {
                     value: self.s_det_init,
@@ -191,18 +166,10 @@ impl MotDetrConfig {
             },
             d_model: d,
             aux_loss: self.aux_loss,
-            reference_positions: self.reference_positions,
-            objectness: self
-                .query_selection
+            objectness: (self.queries != QuerySource::Learned)
                 .then(|| LinearConfig::new(d, 1).init(device)),
-            token_content: self.token_queries.then(|| TokenContent::new(d, device)),
-            refine: if self.box_refine {
-                (1..self.layers)
-                    .map(|_| Mlp::new(&[d, d, d, 4], device))
-                    .collect()
-            } else {
-                Vec::new()
-            },
+            token_content: (self.queries == QuerySource::SelectedWithContent)
+                .then(|| TokenContent::new(d, device)),
         }
     }
 }
@@ -261,7 +228,7 @@ impl MotDetr {
         let pos = sine.tensor(h, w, &device).squeeze_dim::<2>(0);
         let b = tokens.dims()[0];
         let n = self.queries.dims()[0];
-        let memory = self.transformer.encode(tokens, pos.clone());
+        let memory = self.transformer.encode(tokens, pos);
         // Normalised centre -> 1-based token units of the sine table: x * w + 0.5.
         let scale = Tensor::<3>::from_data(
             TensorData::new(vec![w as f32, h as f32], [1, 1, 2]),
@@ -289,37 +256,16 @@ impl MotDetr {
                 let queries = content + encode(reference.clone());
                 (Some(reference), queries, Some(scores))
             }
-            None => {
-                let reference = self
-                    .reference
-                    .as_ref()
-                    .map(|r| r.val().unsqueeze_dim::<3>(0));
-                // Each query also carries the sine encoding of its reference point, in the
-                // units of the image tokens' encoding, so the decoder knows where its box
-                // starts.
-                let queries = match reference.as_ref().filter(|_| self.reference_positions) {
-                    Some(r) => content + encode(r.clone()),
-                    None => content,
-                };
-                (reference, queries, None)
-            }
+            None => (None, content, None),
         };
         let queries = queries.expand([b, n, d]);
-        let (hs, aux, HeadOutputs { logits, boxes }) = match reference {
-            Some(reference) if !self.refine.is_empty() => {
-                self.decode_refined(memory, queries, reference, &encode)
-            }
-            reference => {
-                let mut layers = self.transformer.decode(memory, pos, queries, self.aux_loss);
-                let hs = layers.pop().expect("at least one decoder layer");
-                let aux = layers
-                    .into_iter()
-                    .map(|l| self.heads.detect(l, reference.clone()))
-                    .collect();
-                let last = self.heads.detect(hs.clone(), reference);
-                (hs, aux, last)
-            }
-        };
+        let mut layers = self.transformer.decode(memory, queries, self.aux_loss);
+        let hs = layers.pop().expect("at least one decoder layer");
+        let aux = layers
+            .into_iter()
+            .map(|l| self.heads.detect(l, reference.clone()))
+            .collect();
+        let HeadOutputs { logits, boxes } = self.heads.detect(hs.clone(), reference);
         let embeddings = self.heads.embed(hs);
         let id_logits = self.heads.classify_ids(embeddings.clone());
         MotDetrOutput {
@@ -331,62 +277,6 @@ impl MotDetr {
             objectness,
             token_grid: [h, w],
         }
-    }
-
-    /// The decoder with box refinement (`box_refine`): layer 1's box is the heads' offset from
-    /// the reference point, layer `l > 1`'s is `sigmoid(refine[l - 2](hs_l) + raw_{l-1})`
-    /// with layer `l - 1`'s raw (pre-sigmoid) box detached, as Deformable DETR's
-    /// `with_box_refine`; between layers the query's positional part, the sine encoding of
-    /// its centre that it received at the input, moves to the refined centre (DAB-DETR's
-    /// moving anchors, here on the residual stream since positions enter once). Returns the
-    /// last layer's normed output, the earlier layers' heads (empty without `aux_loss`) and
-    /// the last layer's heads.
-    ///
-    /// * `queries`: `[B, N, d]`, already carrying `encode(reference)`;
-    /// * `reference`: `[1 or B, N, 2]` centre logits; `encode`: logits -> `[., N, d]`.
-    fn decode_refined(
-        &self,
-        memory: Tensor<3>,
-        queries: Tensor<3>,
-        reference: Tensor<3>,
-        encode: &dyn Fn(Tensor<3>) -> Tensor<3>,
-    ) -> (Tensor<3>, Vec<HeadOutputs>, HeadOutputs) {
-        let [b, n, _] = queries.dims();
-        let layers = self.transformer.decoder.len();
-        let reference = reference.expand([b, n, 2]);
-        let mut x = queries;
-        let mut centre = reference.clone();
-        let mut raw_prev: Option<Tensor<3>> = None;
-        let mut outputs = Vec::with_capacity(layers);
-        let mut hs = None;
-        for i in 0..layers {
-            x = self
-                .transformer
-                .decode_layer(i, x, memory.clone(), None, None);
-            let h = self.transformer.decoder_norm.forward(x.clone());
-            let raw = match &raw_prev {
-                None => {
-                    let offset = Tensor::cat(vec![reference.clone(), reference.zeros_like()], 2);
-                    self.heads.bbox.forward(h.clone()) + offset
-                }
-                Some(prev) => self.refine[i - 1].forward(h.clone()) + prev.clone().detach(),
-            };
-            if i + 1 < layers {
-                let moved = raw.clone().detach().slice([0..b, 0..n, 0..2]);
-                x = x + encode(moved.clone()) - encode(centre);
-                centre = moved;
-            }
-            if self.aux_loss || i + 1 == layers {
-                outputs.push(HeadOutputs {
-                    logits: self.heads.class.forward(h.clone()),
-                    boxes: burn::tensor::activation::sigmoid(raw.clone()),
-                });
-            }
-            raw_prev = Some(raw);
-            hs = Some(h);
-        }
-        let last = outputs.pop().expect("at least one decoder layer");
-        (hs.expect("at least one decoder layer"), outputs, last)
     }
 
     /// The backbones, the part counted as "CNN" in the paper's parameter table.
@@ -437,93 +327,6 @@ mod tests {
             .map(|b| Param::from_tensor(b.val().zeros_like()));
     }
 
-    #[test]
-    fn reference_points_are_the_box_centres_when_the_offsets_are_zero() {
-        let device = Device::flex();
-        let cfg = MotDetrConfig::preset("tiny-2d")
-            .unwrap()
-            .with_num_ids(3)
-            .with_aux_loss(true)
-            .with_reference_points(true);
-        let mut model = cfg.init_seeded(&device, 102);
-        zero_box_offsets(&mut model);
-        let reference: Vec<f32> = model
-            .reference
-            .as_ref()
-            .unwrap()
-            .val()
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        let distinct = reference
-            .iter()
-            .map(|v| v.to_bits())
-            .collect::<std::collections::HashSet<_>>();
-        assert!(
-            distinct.len() > reference.len() / 2,
-            "references not spread"
-        );
-        let rgb = uniform([2, 3, 64, 96], 2, &device);
-        let out = model.forward(rgb, None);
-        let sig = |v: f32| 1.0 / (1.0 + (-v).exp());
-        for boxes in std::iter::once(out.boxes).chain(out.aux.into_iter().map(|a| a.boxes)) {
-            let b = boxes.into_data().try_to_vec::<f32>().unwrap();
-            for img in 0..2 {
-                for q in 0..10 {
-                    let bx = &b[(img * 10 + q) * 4..(img * 10 + q + 1) * 4];
-                    assert!((bx[0] - sig(reference[q * 2])).abs() < 1e-6);
-                    assert!((bx[1] - sig(reference[q * 2 + 1])).abs() < 1e-6);
-                    assert!((bx[2] - 0.5).abs() < 1e-6 && (bx[3] - 0.5).abs() < 1e-6);
-                }
-            }
-        }
-        // Without the switch there is no reference parameter.
-        assert!(
-            MotDetrConfig::preset("tiny-2d")
-                .unwrap()
-                .init(&device)
-                .reference
-                .is_none()
-        );
-    }
-
-    #[test]
-    fn reference_positions_feed_the_reference_points_to_the_decoder() {
-        let device = Device::flex();
-        let cfg = MotDetrConfig::preset("tiny-2d")
-            .unwrap()
-            .with_num_ids(3)
-            .with_dropout(0.0)
-            .with_reference_points(true)
-            .with_reference_positions(true);
-        let mut model = cfg.init_seeded(&device, 103);
-        let rgb = uniform([1, 3, 64, 96], 3, &device);
-        let logits = |m: &MotDetr| {
-            m.forward(rgb.clone(), None)
-                .logits
-                .into_data()
-                .try_to_vec::<f32>()
-                .unwrap()
-        };
-        let with = logits(&model);
-        // Only the reference points move: with positions the class logits follow them.
-        let r = model.reference.take().unwrap();
-        model.reference = Some(Param::from_tensor(r.val() + 1.0));
-        let moved = logits(&model);
-        assert!(with.iter().zip(&moved).any(|(a, b)| (a - b).abs() > 1e-4));
-        model.reference_positions = false;
-        let off = logits(&model);
-        model.reference = Some(Param::from_tensor(r.val()));
-        assert_eq!(
-            off,
-            logits(&model),
-            "without positions the logits ignore the points"
-        );
-        // The switch without reference points is a configuration error naming the field.
-        let err = cfg.with_reference_points(false).validate().unwrap_err();
-        assert!(err.to_string().contains("reference_positions"), "{err}");
-    }
-
     /// A forward of `model` (on an autodiff device) on a random 1 x 3 x 64 x 96 image, its
     /// loss against one box, and that loss's gradients.
     fn loss_on_one_box(model: &MotDetr) -> (crate::loss::LossOutput, burn::tensor::Gradients) {
@@ -551,19 +354,20 @@ mod tests {
         }
     }
 
-    /// tiny-2d with query selection, 3 identities, no dropout.
-    fn query_selection_config() -> MotDetrConfig {
+    /// tiny-2d with selected queries (`content`: with or without the tokens' features), 3
+    /// identities, no dropout.
+    fn query_selection_config(queries: QuerySource) -> MotDetrConfig {
         MotDetrConfig::preset("tiny-2d")
             .unwrap()
             .with_num_ids(3)
             .with_dropout(0.0)
-            .with_query_selection(true)
+            .with_queries(queries)
     }
 
     #[test]
     fn query_selection_starts_boxes_at_the_best_tokens_and_trains_the_objectness_head() {
         let device = Device::flex();
-        let cfg = query_selection_config();
+        let cfg = query_selection_config(QuerySource::Selected);
         let mut model = cfg.init_seeded(&device, 104);
         zero_box_offsets(&mut model);
         let rgb = uniform([2, 3, 64, 96], 5, &device);
@@ -601,8 +405,8 @@ mod tests {
     #[test]
     fn token_queries_carry_the_selected_tokens_features_and_learn() {
         let device = Device::flex();
-        let cfg = query_selection_config();
-        let with = cfg.clone().with_token_queries(true);
+        let cfg = query_selection_config(QuerySource::Selected);
+        let with = query_selection_config(QuerySource::SelectedWithContent);
         // (That the other weights of a seed stay the same: tests/init_seed.rs.)
         let plain = cfg.init_seeded(&device, 106);
         let model = with.init_seeded(&device, 107);
@@ -633,67 +437,6 @@ mod tests {
             .grad(&grads)
             .expect("token projection gets a gradient");
         assert!(crate::loss::matcher::to_f32(g).iter().any(|v| *v != 0.0));
-        // Without query selection the switch is a configuration error naming the field.
-        let err = MotDetrConfig::preset("tiny-2d")
-            .unwrap()
-            .with_token_queries(true)
-            .validate()
-            .unwrap_err();
-        assert!(err.to_string().contains("token_queries"), "{err}");
-    }
-
-    #[test]
-    fn box_refine_starts_as_the_first_layers_box_and_moves_the_next_layers_position() {
-        let device = Device::flex();
-        let cfg = query_selection_config()
-            .with_aux_loss(true)
-            .with_box_size_init(Some(0.05));
-        let refined = cfg.clone().with_box_refine(true);
-        let plain = cfg.init_seeded(&device, 109);
-        let model = refined.init_seeded(&device, 110);
-        assert!(plain.refine.is_empty());
-        assert_eq!(model.refine.len(), 1, "tiny presets: 2 decoder layers");
-        let rgb = uniform([2, 3, 64, 96], 7, &device);
-        let f = crate::loss::matcher::to_f32;
-        let out = model.forward(rgb.clone(), None);
-        // At initialisation the correction is zero: layer 2's box is layer 1's.
-        let (first, last) = (f(out.aux[0].boxes.clone()), f(out.boxes.clone()));
-        assert!(first.iter().zip(&last).all(|(a, b)| (a - b).abs() < 1e-6));
-        // Layer 2 reads layer 1's box: moving that box (the first box head's last bias)
-        // changes layer 2's class logits, which in the plain model it cannot.
-        let shift = |m: &MotDetr| {
-            let mut m = m.clone();
-            let last = m.heads.bbox.layers.last_mut().unwrap();
-            last.bias = last.bias.take().map(|b| Param::from_tensor(b.val() + 0.5));
-            f(m.forward(rgb.clone(), None).logits)
-        };
-        let moved = |m: &MotDetr| {
-            let before = f(m.forward(rgb.clone(), None).logits);
-            before
-                .iter()
-                .zip(&shift(m))
-                .any(|(a, b)| (a - b).abs() > 1e-4)
-        };
-        assert!(moved(&model));
-        assert!(!moved(&plain));
-        // The refinement head learns.
-        let model = refined.init_seeded(&device.clone().autodiff(), 111);
-        let (_, grads) = loss_on_one_box(&model);
-        let g = model.refine[0].layers[2]
-            .weight
-            .grad(&grads)
-            .expect("refinement head gets a gradient");
-        assert!(crate::loss::matcher::to_f32(g).iter().any(|v| *v != 0.0));
-        // Needs query positions from reference points, and positions entering once.
-        for bad in [
-            MotDetrConfig::preset("tiny-2d")
-                .unwrap()
-                .with_box_refine(true),
-            refined.clone().with_positions_every_layer(true),
-        ] {
-            let err = bad.validate().unwrap_err();
-            assert!(err.to_string().contains("box_refine"), "{err}");
-        }
     }
 
     #[test]
@@ -718,55 +461,6 @@ mod tests {
         rejects_values(&[0.0, 1.0, f64::NAN], "box_size_init", |v| {
             cfg.clone().with_box_size_init(Some(v))
         });
-    }
-
-    #[test]
-    fn id_embedding_scale_gives_the_classifier_the_scaled_unit_embedding() {
-        let device = Device::flex();
-        let s = 8.0;
-        let cfg = MotDetrConfig::preset("tiny-2d")
-            .unwrap()
-            .with_num_ids(4)
-            .with_dropout(0.0)
-            .with_id_embedding_scale(Some(s));
-        let model = cfg.init_seeded(&device, 113);
-        let rgb = uniform([1, 3, 64, 96], 9, &device);
-        let out = model.forward(rgb, None);
-        // By hand: Linear(s * e / |e|), from the embeddings the network returned.
-        let e = out.embeddings.clone();
-        let unit = e.clone() / e.clone().powi_scalar(2).sum_dim(2).sqrt();
-        let want = crate::loss::matcher::to_f32(model.heads.id_classifier.forward(unit * s));
-        let got = crate::loss::matcher::to_f32(out.id_logits.clone());
-        assert_eq!(got.len(), 10 * 4);
-        for (g, w) in got.iter().zip(&want) {
-            assert!((g - w).abs() < 1e-4 * w.abs().max(1.0), "{g} vs {w}");
-        }
-        // Only the direction counts: a 3x longer embedding gives the same logits, where the
-        // raw classifier's (minus its bias) would triple.
-        let again = crate::loss::matcher::to_f32(model.heads.classify_ids(e.clone() * 3.0));
-        for (a, g) in again.iter().zip(&got) {
-            assert!((a - g).abs() < 1e-4 * g.abs().max(1.0), "{a} vs {g}");
-        }
-        let mut raw = model.clone();
-        raw.heads.id_embedding_scale = None;
-        let raw1 = crate::loss::matcher::to_f32(raw.heads.classify_ids(e.clone()));
-        let raw3 = crate::loss::matcher::to_f32(raw.heads.classify_ids(e * 3.0));
-        assert!(raw1.iter().zip(&raw3).any(|(a, b)| (a - b).abs() > 1e-3));
-        // The ID loss trains the re-ID head through the normalisation.
-        let model = cfg.init_seeded(&device.clone().autodiff(), 114);
-        let (loss, grads) = loss_on_one_box(&model);
-        assert!(loss.parts.id.is_finite() && loss.parts.id > 0.0);
-        let g = model.heads.reid.layers[0]
-            .weight
-            .grad(&grads)
-            .expect("re-ID head gets a gradient");
-        let g = crate::loss::matcher::to_f32(g);
-        assert!(g.iter().all(|v| v.is_finite()) && g.iter().any(|v| *v != 0.0));
-        rejects_values(
-            &[0.0, -1.0, f64::NAN, f64::INFINITY],
-            "id_embedding_scale",
-            |v| cfg.clone().with_id_embedding_scale(Some(v)),
-        );
     }
 
     #[test]

@@ -28,6 +28,9 @@ pub struct LocatedDetection {
 pub struct TrainedModel {
     pub detector: Detector,
     pub config: MotDetrConfig,
+    /// The normalisation of a dataset that records no world frame (the run's `--limits`);
+    /// a dataset that records one is normalised by its own limits
+    /// ([`Self::normalisation_for`]), as in training.
     pub normalisation: InputNormalisation,
     /// The checkpoint folder the weights came from.
     pub checkpoint: PathBuf,
@@ -67,6 +70,13 @@ impl TrainedModel {
         self.config.input == InputKind::RgbXyz
     }
 
+    /// How `dataset`'s views are normalised for this model: by the limits of the dataset's
+    /// own world frame, or, for a dataset written before datasets recorded one, by the
+    /// model's [`Self::normalisation`] (what it was trained with for such data).
+    pub fn normalisation_for(&self, dataset: &motdetr_data::Dataset) -> InputNormalisation {
+        InputNormalisation::of_dataset(dataset, self.normalisation).0
+    }
+
     /// Detects in one dataset view at its native resolution, with 3D positions from the
     /// view's cloud (moved by `pose_noise`, as a wrong robot pose would move it).
     pub fn detect_view<R: Rng + ?Sized>(
@@ -94,6 +104,19 @@ impl TrainedModel {
         rng: &mut R,
         input_scale: f64,
     ) -> Result<Vec<LocatedDetection>, ModelError> {
+        self.detect_view_normalised(view, &self.normalisation, pose_noise, rng, input_scale)
+    }
+
+    /// [`Self::detect_view_scaled`] with the view's cloud normalised by `normalisation` (that
+    /// of the view's dataset, [`Self::normalisation_for`]) instead of the model's default.
+    pub fn detect_view_normalised<R: Rng + ?Sized>(
+        &self,
+        view: &ViewRecord,
+        normalisation: &InputNormalisation,
+        pose_noise: &PoseNoise,
+        rng: &mut R,
+        input_scale: f64,
+    ) -> Result<Vec<LocatedDetection>, ModelError> {
         check_input_scale(input_scale)?;
         let NetworkInput {
             width: w,
@@ -101,7 +124,7 @@ impl TrainedModel {
             rgb,
             xyz,
             cloud_world,
-        } = NetworkInput::from_view(view, &self.normalisation, self.is_3d(), pose_noise, rng)?;
+        } = NetworkInput::from_view(view, normalisation, self.is_3d(), pose_noise, rng)?;
         let native = Sample {
             width: w,
             height: h,

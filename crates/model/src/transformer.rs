@@ -10,20 +10,13 @@
 //!   stack returns only the last layer's output and the optional auxiliary losses need each
 //!   layer's (DETR's `return_intermediate`).
 //!
-//! Two placements of the positional information, chosen by [`TransformerConfig::positions_every_layer`]:
+//! The positional information is placed as in the MOT-DETR code: the sine encoding is added
+//! once to the encoder input (`src = features + pos`) and the queries are the decoder input
+//! itself, exactly Burn's (and PyTorch's) layer. (DETR's own placement, positions on the
+//! queries and keys of every attention layer, was measured on the overfitting check, did not
+//! help and was removed: docs/FINDINGS.md, "The overfitting check, variant by variant".)
 //!
-//! * `false` (the MOT-DETR code, the paper presets): the positional encoding is added once to
-//!   the encoder input (`src = features + pos`) and the learnable queries are the decoder
-//!   input itself. This is exactly Burn's (and PyTorch's) layer;
-//! * `true` (DETR's own code): the decoder starts from zeros, the sine encoding is added to
-//!   the queries and keys of every encoder self-attention and to the keys of every decoder
-//!   cross-attention, and the learnable queries (as query positions) to the queries and keys
-//!   of every decoder self-attention and the queries of every cross-attention; values never
-//!   carry positions. Same modules and parameters (Burn's layers, run by [`Transformer`]'s own
-//!   forward), so it is a switch, not another network. It lets queries bind to places from
-//!   the first iterations, which the small CPU presets need (see `config.rs`).
-//!
-//! Without autodiff (inference, validation) both placements run through this module's own
+//! Without autodiff (inference, validation) the layers run through this module's own
 //! layer functions, whose attention is one fused kernel (scores, softmax, weighted sum):
 //! `crate::attention` on flex, Burn's `attention` op on other devices. Training keeps Burn's
 //! `MultiHeadAttention`, whose dropout on the attention weights a fused kernel does not have.
@@ -61,9 +54,6 @@ pub struct TransformerConfig {
     /// Dropout in attention, FFN and residual branches (paper: 0.1).
     #[config(default = 0.1)]
     pub dropout: f64,
-    /// DETR's positions in every attention layer instead of once at the input (module docs).
-    #[config(default = false)]
-    pub positions_every_layer: bool,
 }
 
 impl TransformerConfig {
@@ -92,7 +82,6 @@ impl TransformerConfig {
                 .map(|_| self.decoder_config().init(device))
                 .collect(),
             decoder_norm: LayerNormConfig::new(self.d_model).init(device),
-            positions_every_layer: self.positions_every_layer,
         }
     }
 }
@@ -105,8 +94,6 @@ pub struct Transformer {
     /// One single-layer decoder per layer (see the module docs).
     pub decoder: Vec<TransformerDecoder>,
     pub decoder_norm: LayerNorm,
-    /// See [`TransformerConfig::positions_every_layer`].
-    pub positions_every_layer: bool,
 }
 
 impl Transformer {
@@ -129,7 +116,6 @@ impl Transformer {
         let memory = self.encode(tokens, pos.clone());
         self.decode(
             memory,
-            pos,
             queries.unsqueeze_dim::<3>(0).expand([b, n, d]),
             all_layers,
         )
@@ -140,14 +126,10 @@ impl Transformer {
     pub fn encode(&self, tokens: Tensor<3>, pos: Tensor<2>) -> Tensor<3> {
         let [b, s, d] = tokens.dims();
         let pos = pos.unsqueeze_dim::<3>(0).expand([b, s, d]);
-        if self.positions_every_layer || own_layers(&tokens.device()) {
-            let (mut x, layer_pos) = if self.positions_every_layer {
-                (tokens, Some(pos))
-            } else {
-                (tokens + pos, None)
-            };
+        if own_layers(&tokens.device()) {
+            let mut x = tokens + pos;
             for layer in &self.encoder.layers {
-                x = encoder_layer(layer, x, layer_pos.clone());
+                x = encoder_layer(layer, x);
             }
             self.encoder_norm.forward(x)
         } else {
@@ -158,26 +140,20 @@ impl Transformer {
         }
     }
 
-    /// The decoder: `memory: [B, S, d]`, `pos: [S, d]`, `queries: [B, N, d]` (per image, so
-    /// that they can carry per-image positions) -> the outputs of [`Self::forward`].
+    /// The decoder: `memory: [B, S, d]`, `queries: [B, N, d]` (per image, so that they can
+    /// carry per-image positions) -> the outputs of [`Self::forward`]. The image positions
+    /// entered with the encoder input, so the decoder does not take them.
     pub fn decode(
         &self,
         memory: Tensor<3>,
-        pos: Tensor<2>,
         queries: Tensor<3>,
         all_layers: bool,
     ) -> Vec<Tensor<3>> {
-        let [b, s, d] = memory.dims();
-        let (mut x, query_pos, pos) = if self.positions_every_layer {
-            let pos = pos.unsqueeze_dim::<3>(0).expand([b, s, d]);
-            (queries.zeros_like(), Some(queries), Some(pos))
-        } else {
-            (queries, None, None)
-        };
+        let mut x = queries;
         let mut outputs = Vec::new();
         let last = self.decoder.len().saturating_sub(1);
         for i in 0..self.decoder.len() {
-            x = self.decode_layer(i, x, memory.clone(), query_pos.clone(), pos.clone());
+            x = self.decode_layer(i, x, memory.clone());
             if all_layers || i == last {
                 outputs.push(self.decoder_norm.forward(x.clone()));
             }
@@ -191,20 +167,11 @@ impl Transformer {
 
 impl Transformer {
     /// Decoder layer `i` alone: `x: [B, N, d]` (its input, before the final norm) ->
-    /// `[B, N, d]`. `query_pos` / `pos` as in [`Self::decode`] with `positions_every_layer`
-    /// (`[B, N, d]` / `[B, S, d]`), `None` otherwise. What [`Self::decode`] runs per layer, for
-    /// callers that act between layers (box refinement, `motdetr.rs`).
-    pub fn decode_layer(
-        &self,
-        i: usize,
-        x: Tensor<3>,
-        memory: Tensor<3>,
-        query_pos: Option<Tensor<3>>,
-        pos: Option<Tensor<3>>,
-    ) -> Tensor<3> {
+    /// `[B, N, d]`. What [`Self::decode`] runs per layer.
+    pub fn decode_layer(&self, i: usize, x: Tensor<3>, memory: Tensor<3>) -> Tensor<3> {
         let layer = &self.decoder[i];
-        if self.positions_every_layer || own_layers(&memory.device()) {
-            decoder_layer(&layer.layers[0], x, memory, query_pos, pos)
+        if own_layers(&memory.device()) {
+            decoder_layer(&layer.layers[0], x, memory)
         } else {
             layer.forward(TransformerDecoderInput::new(x, memory))
         }
@@ -268,20 +235,11 @@ fn attend(mha: &MultiHeadAttention, q: Tensor<3>, k: Tensor<3>, v: Tensor<3>) ->
     mha.output.forward(context)
 }
 
-/// A pre-norm encoder layer (Burn's / PyTorch's `norm_first` layer), with DETR's positions
-/// (`forward_pre`: on queries and keys only) when `pos` is given. Burn's layer names its
+/// A pre-norm encoder layer (Burn's / PyTorch's `norm_first` layer). Burn's layer names its
 /// norms `norm_2` (before attention) and `norm_1` (before the FFN).
-fn encoder_layer(
-    layer: &TransformerEncoderLayer,
-    x: Tensor<3>,
-    pos: Option<Tensor<3>>,
-) -> Tensor<3> {
+fn encoder_layer(layer: &TransformerEncoderLayer, x: Tensor<3>) -> Tensor<3> {
     let r = layer.norm_2.forward(x.clone());
-    let qk = match pos {
-        Some(pos) => r.clone() + pos,
-        None => r.clone(),
-    };
-    let attn = attend(&layer.mha, qk.clone(), qk, r);
+    let attn = attend(&layer.mha, r.clone(), r.clone(), r);
     let x = x + dropout(&layer.dropout, attn);
     let r = layer.norm_1.forward(x.clone());
     x + dropout(&layer.dropout, feed_forward(&layer.pwff, r))
@@ -294,31 +252,14 @@ fn feed_forward(pwff: &PositionWiseFeedForward, x: Tensor<3>) -> Tensor<3> {
     pwff.linear_outer.forward(dropout(&pwff.dropout, x))
 }
 
-/// A pre-norm decoder layer: `[B, N, d]` target, `[B, S, d]` memory, and, in DETR's
-/// placement, `[B, N, d]` query positions and `[B, S, d]` memory positions. Burn's norms:
-/// `norm_3` before self-attention, `norm_1` before cross-attention, `norm_2` before the FFN.
-fn decoder_layer(
-    layer: &TransformerDecoderLayer,
-    tgt: Tensor<3>,
-    memory: Tensor<3>,
-    query_pos: Option<Tensor<3>>,
-    pos: Option<Tensor<3>>,
-) -> Tensor<3> {
-    let with = |x: Tensor<3>, p: &Option<Tensor<3>>| match p {
-        Some(p) => x + p.clone(),
-        None => x,
-    };
+/// A pre-norm decoder layer: `[B, N, d]` target, `[B, S, d]` memory. Burn's norms: `norm_3`
+/// before self-attention, `norm_1` before cross-attention, `norm_2` before the FFN.
+fn decoder_layer(layer: &TransformerDecoderLayer, tgt: Tensor<3>, memory: Tensor<3>) -> Tensor<3> {
     let r = layer.norm_3.forward(tgt.clone());
-    let qk = with(r.clone(), &query_pos);
-    let attn = attend(&layer.self_attn, qk.clone(), qk, r);
+    let attn = attend(&layer.self_attn, r.clone(), r.clone(), r);
     let tgt = tgt + dropout(&layer.dropout, attn);
     let r = layer.norm_1.forward(tgt.clone());
-    let attn = attend(
-        &layer.cross_attn,
-        with(r, &query_pos),
-        with(memory.clone(), &pos),
-        memory,
-    );
+    let attn = attend(&layer.cross_attn, r, memory.clone(), memory);
     let tgt = tgt + dropout(&layer.dropout, attn);
     let r = layer.norm_2.forward(tgt.clone());
     tgt + dropout(&layer.dropout, feed_forward(&layer.pwff, r))
@@ -330,11 +271,11 @@ mod tests {
     use crate::backend::testing::{reseeded, uniform};
     use burn::tensor::Tolerance;
 
-    /// With zero or no positions this module's layers must be Burn's layers: this pins which
-    /// of Burn's norms sits where, and (on flex, without autodiff) that the fused attention
-    /// equals Burn's `MultiHeadAttention`.
+    /// This module's layers must be Burn's layers: this pins which of Burn's norms sits
+    /// where, and (on flex, without autodiff) that the fused attention equals Burn's
+    /// `MultiHeadAttention`.
     #[test]
-    fn own_layers_equal_burns_layers_without_positions() {
+    fn own_layers_equal_burns_layers() {
         let device = Device::flex();
         let cfg = TransformerConfig::new(16, 4, 32, 1, 1).with_dropout(0.0);
         let t = reseeded(cfg.init(&device), 1);
@@ -342,91 +283,43 @@ mod tests {
         let tgt = uniform([2, 3, 16], 2, &device);
         let enc = &t.encoder.layers[0];
         let burn = enc.forward(x.clone(), None, None).into_data();
-        for pos in [Some(x.zeros_like()), None] {
-            let ours = encoder_layer(enc, x.clone(), pos);
-            ours.into_data()
-                .assert_approx_eq::<f32>(&burn, Tolerance::absolute(1e-5));
-        }
+        encoder_layer(enc, x.clone())
+            .into_data()
+            .assert_approx_eq::<f32>(&burn, Tolerance::absolute(1e-5));
         let dec = &t.decoder[0].layers[0];
         let burn = t.decoder[0]
             .forward(TransformerDecoderInput::new(tgt.clone(), x.clone()))
             .into_data();
-        for zero in [true, false] {
-            let ours = decoder_layer(
-                dec,
-                tgt.clone(),
-                x.clone(),
-                zero.then(|| tgt.zeros_like()),
-                zero.then(|| x.zeros_like()),
-            );
-            ours.into_data()
-                .assert_approx_eq::<f32>(&burn, Tolerance::absolute(1e-5));
-        }
+        decoder_layer(dec, tgt, x)
+            .into_data()
+            .assert_approx_eq::<f32>(&burn, Tolerance::absolute(1e-5));
     }
 
     /// Inference (own layers, fused attention) and training devices (Burn's layers and
-    /// `MultiHeadAttention`) compute the same transformer, in both placements.
+    /// `MultiHeadAttention`) compute the same transformer.
     #[test]
     fn inference_and_autodiff_paths_agree() {
-        for every_layer in [false, true] {
-            let cfg = TransformerConfig::new(16, 4, 32, 2, 2)
-                .with_dropout(0.0)
-                .with_positions_every_layer(every_layer);
-            let device = Device::flex();
-            let t = reseeded(cfg.init(&device), 2);
-            let tokens = uniform([2, 7, 16], 3, &device);
-            let pos = uniform([7, 16], 4, &device);
-            let queries = uniform([3, 16], 5, &device);
-            let inference = t.forward(tokens.clone(), pos.clone(), queries.clone(), true);
-            let ad = Device::flex().autodiff();
-            let t_ad = t.clone().fork(&ad);
-            let training = t_ad.forward(
-                tokens.to_device(&ad),
-                pos.to_device(&ad),
-                queries.to_device(&ad),
-                true,
-            );
-            assert_eq!(inference.len(), training.len());
-            for (a, b) in inference.into_iter().zip(training) {
-                a.into_data().assert_approx_eq::<f32>(
-                    &b.to_device(&device).into_data(),
-                    Tolerance::absolute(1e-5),
-                );
-            }
-        }
-    }
-
-    /// The two placements differ, and in the DETR one the queries are positions only: with
-    /// zero image positions and zero queries every query gives the same output.
-    #[test]
-    fn the_placements_differ_and_queries_act_as_positions() {
+        let cfg = TransformerConfig::new(16, 4, 32, 2, 2).with_dropout(0.0);
         let device = Device::flex();
-        let base = TransformerConfig::new(16, 4, 32, 2, 2).with_dropout(0.0);
-        let input = reseeded(base.init(&device), 3);
-        let mut every = input.clone();
-        every.positions_every_layer = true;
-        let tokens = uniform([1, 6, 16], 6, &device);
-        let pos = uniform([6, 16], 7, &device);
-        let queries = uniform([3, 16], 8, &device);
-        let a = input.forward(tokens.clone(), pos.clone(), queries.clone(), false);
-        let b = every.forward(tokens.clone(), pos.clone(), queries, false);
-        let diff = (a[0].clone() - b[0].clone())
-            .abs()
-            .max()
-            .into_scalar::<f32>();
-        assert!(diff > 1e-3, "placements gave the same output ({diff})");
-        let out = every.forward(
-            tokens,
-            pos.zeros_like(),
-            Tensor::zeros([3, 16], &device),
+        let t = reseeded(cfg.init(&device), 2);
+        let tokens = uniform([2, 7, 16], 3, &device);
+        let pos = uniform([7, 16], 4, &device);
+        let queries = uniform([3, 16], 5, &device);
+        let inference = t.forward(tokens.clone(), pos.clone(), queries.clone(), true);
+        let ad = Device::flex().autodiff();
+        let t_ad = t.clone().fork(&ad);
+        let training = t_ad.forward(
+            tokens.to_device(&ad),
+            pos.to_device(&ad),
+            queries.to_device(&ad),
             true,
         );
-        assert_eq!(out.len(), 2);
-        let rows = out[1].clone().into_data().try_to_vec::<f32>().unwrap();
-        for q in 1..3 {
-            for k in 0..16 {
-                assert!((rows[q * 16 + k] - rows[k]).abs() < 1e-5);
-            }
+        assert_eq!(inference.len(), training.len());
+        for (a, b) in inference.into_iter().zip(training) {
+            a.into_data().assert_approx_eq::<f32>(
+                &b.to_device(&device).into_data(),
+                Tolerance::absolute(1e-5),
+            );
         }
     }
 }

@@ -4,7 +4,7 @@
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::prelude::*;
-use motdetr_model::{MotDetr, MotDetrConfig};
+use motdetr_model::{MotDetr, MotDetrConfig, QuerySource};
 
 fn flat(m: &MotDetr) -> Vec<f32> {
     struct Flat(Vec<f32>);
@@ -46,21 +46,20 @@ fn initial_weights_follow_the_seed_not_the_first_forward() {
 }
 
 fn the_init_only_switches_leave_the_other_weights_of_a_seed_alone(device: &Device) {
-    // token_queries adds a module at the end of the field order, box_size_init changes one
-    // bias after the draw and id_embedding_scale adds no weight: every weight drawn before
-    // stays what it was without them.
+    // The token content of `SelectedWithContent` adds a module at the end of the field order
+    // and box_size_init changes one bias after the draw: every weight drawn before stays
+    // what it was without them.
     let cfg = MotDetrConfig::preset("tiny-2d")
         .unwrap()
         .with_num_ids(3)
-        .with_query_selection(true);
+        .with_queries(QuerySource::Selected);
     device.seed(7);
     let a = flat(&cfg.init(device));
     device.seed(7);
     let with = cfg
         .clone()
-        .with_token_queries(true)
-        .with_box_size_init(Some(0.05))
-        .with_id_embedding_scale(Some(10.0));
+        .with_queries(QuerySource::SelectedWithContent)
+        .with_box_size_init(Some(0.05));
     let b = flat(&with.init(device));
     assert!(b.len() > a.len());
     let differing = a.iter().zip(&b).filter(|(x, y)| x != y).count();

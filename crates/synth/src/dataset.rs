@@ -3,6 +3,11 @@
 //! PCD in the camera frame with the pose as `VIEWPOINT`, camera JSON, COCO with `seq` =
 //! plant name and `track_id`).
 //!
+//! Frames: random views are written in the plant frame (stem base at the origin, z up) and
+//! the manifest records it with the synthetic workspace limits; robot grids are rendered in
+//! the plant frame too, but their poses and `center_3d` are written in the robot-base frame
+//! of [`crate::robot_base`], recorded with the real data's limits, as the real data is.
+//!
 //! Seeds: plant `p` is generated from `mix_seed(seed, p)`; its views, lights and background
 //! plants from seeds derived from that, so a dataset is reproducible byte for byte and a
 //! plant's views do not change when more plants are added.
@@ -20,9 +25,10 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use motdetr_data::split::{SplitPlan, mix_seed};
 use motdetr_data::{
     CaptureKind, DataError, DatasetWriter, DepthMap, Manifest, RgbImage, SeqId, Split,
-    ViewAnnotation, ViewRecord, WriterOptions,
+    ViewAnnotation, ViewRecord, WorldFrame, WriterOptions,
 };
-use motdetr_geometry::{Intrinsics, PoseError};
+use motdetr_geometry::{CameraPose, Intrinsics, PoseError};
+use nalgebra::{Isometry3, Point3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -40,8 +46,19 @@ use crate::viewpoints::{RandomViews, RobotPath, Viewpoint};
 pub enum CameraMode {
     /// The paper's random 5-DoF views ([`RandomViews`]).
     Random,
-    /// Robot-like planar grids at 0.4 m and 0.6 m ([`RobotPath`]).
+    /// Robot-like planar grids at 0.4 m and 0.6 m ([`RobotPath`]), written in the
+    /// robot-base frame ([`crate::robot_base`]).
     Robot,
+}
+
+impl CameraMode {
+    /// The frame and limits a dataset of this mode is written in.
+    pub fn world_frame(self) -> WorldFrame {
+        match self {
+            Self::Random => WorldFrame::SYNTHETIC_PLANT,
+            Self::Robot => WorldFrame::REAL_ROBOT_BASE,
+        }
+    }
 }
 
 /// Why generation failed.
@@ -188,10 +205,19 @@ pub struct RenderedView {
     pub truths: Vec<TomatoTruth>,
 }
 
-/// The views of plant `p` of the config (poses only).
-pub fn plant_viewpoints(cfg: &GenerateConfig, p: usize) -> Result<Vec<Viewpoint>, SynthError> {
+fn viewpoint_rng(cfg: &GenerateConfig, p: usize) -> ChaCha8Rng {
     let seed = mix_seed(cfg.seed, p as u64);
-    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 0x7669_6577));
+    ChaCha8Rng::seed_from_u64(mix_seed(seed, 0x7669_6577))
+}
+
+/// The azimuth of plant `p`'s robot grid (the first draw of its viewpoint stream).
+fn robot_azimuth(rng: &mut ChaCha8Rng) -> f64 {
+    rng.random::<f64>() * std::f64::consts::TAU
+}
+
+/// The views of plant `p` of the config (poses only, in the plant frame, as rendered).
+pub fn plant_viewpoints(cfg: &GenerateConfig, p: usize) -> Result<Vec<Viewpoint>, SynthError> {
+    let mut rng = viewpoint_rng(cfg, p);
     let err = |source| SynthError::Pose {
         plant: plant_name(p),
         source,
@@ -203,8 +229,19 @@ pub fn plant_viewpoints(cfg: &GenerateConfig, p: usize) -> Result<Vec<Viewpoint>
             .map_err(err),
         CameraMode::Robot => {
             let mut path = cfg.robot_path.clone();
-            path.azimuth = rng.random::<f64>() * std::f64::consts::TAU;
+            path.azimuth = robot_azimuth(&mut rng);
             path.views(cfg.views_per_plant).map_err(err)
+        }
+    }
+}
+
+/// Plant frame -> the dataset's world frame for plant `p`: the identity for random views,
+/// [`crate::robot_base::plant_to_robot_base`] of the plant's grid azimuth for robot grids.
+pub fn plant_to_world(cfg: &GenerateConfig, p: usize) -> Isometry3<f64> {
+    match cfg.camera {
+        CameraMode::Random => Isometry3::identity(),
+        CameraMode::Robot => {
+            crate::robot_base::plant_to_robot_base(robot_azimuth(&mut viewpoint_rng(cfg, p)))
         }
     }
 }
@@ -253,7 +290,7 @@ pub fn generate(
         cfg.views_per_plant,
         match cfg.camera {
             CameraMode::Random => "random 5-DoF",
-            CameraMode::Robot => "robot-path",
+            CameraMode::Robot => "robot-path (robot-base frame)",
         },
         cfg.intrinsics.width(),
         cfg.intrinsics.height(),
@@ -263,6 +300,7 @@ pub fn generate(
         options.pcd = None;
     }
     options.overwrite = cfg.overwrite;
+    options.world_frame = Some(cfg.camera.world_frame());
     let writer = DatasetWriter::create(dir, options)?;
     let total = cfg.plants * cfg.views_per_plant;
     let done = AtomicUsize::new(0);
@@ -273,12 +311,13 @@ pub fn generate(
         tomatoes += plant.num_tomatoes();
         let scene = Scene::greenhouse(&plant, &cfg.params, cfg.background_plants);
         let splits = plan.splits_for_plant(&names[p], cfg.views_per_plant);
+        let to_world = plant_to_world(cfg, p);
         viewpoints[p]
             .par_iter()
             .enumerate()
             .try_for_each(|(v, vp)| -> Result<(), SynthError> {
                 let rendered = render_view(cfg, &scene, p, v, vp);
-                let record = view_record(cfg, &names[p], v, splits[v], rendered)?;
+                let record = view_record(cfg, &names[p], v, splits[v], &to_world, rendered)?;
                 annotations.fetch_add(record.annotations.len(), Ordering::Relaxed);
                 writer.add_view(&record)?;
                 progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
@@ -296,12 +335,14 @@ pub fn generate(
     })
 }
 
-/// The data crate's record of a rendered view.
+/// The data crate's record of a rendered view, its pose and 3D centres moved from the plant
+/// frame by `to_world`.
 fn view_record(
     cfg: &GenerateConfig,
     plant: &str,
     v: usize,
     split: Split,
+    to_world: &Isometry3<f64>,
     r: RenderedView,
 ) -> Result<ViewRecord, SynthError> {
     let (w, h) = (cfg.intrinsics.width(), cfg.intrinsics.height());
@@ -316,7 +357,8 @@ fn view_record(
             let mut a = ViewAnnotation::tomato(t.track_id as i64, t.bbox);
             a.area = Some(t.visible_pixels as f64);
             a.visible_fraction = Some(t.visible_fraction.clamp(0.0, 1.0));
-            a.center_3d = Some(t.centre);
+            let c = to_world * Point3::from(t.centre);
+            a.center_3d = Some([c.x, c.y, c.z]);
             a.radius = Some(t.radius);
             a
         })
@@ -339,7 +381,7 @@ fn view_record(
         frame: Some(r.viewpoint.frame),
         capture: Some(capture),
         intrinsics: cfg.intrinsics,
-        pose: r.viewpoint.pose,
+        pose: CameraPose::from_isometry(to_world * r.viewpoint.pose.camera_to_world),
         rgb,
         depth: Some(depth),
         cloud: None,

@@ -7,7 +7,8 @@
 //!   as analytic primitives (spheroid tomatoes, capsule stems, triangle leaflets) in a BVH.
 //! * [`render`], [`shading`], [`label`]: the multi-threaded ray caster: RGB, z-depth and
 //!   instance labels per pixel.
-//! * [`viewpoints`]: the paper's random 5-DoF views and a robot-like planar path.
+//! * [`viewpoints`]: the paper's random 5-DoF views and a robot-like planar path;
+//!   [`robot_base`]: the robot-base frame the planar path's datasets are written in.
 //! * [`ground_truth`]: tight boxes, visible fractions and the drop rule.
 //! * [`mesh`]: triangulation of the scene and PLY export (what Open3D ray-casts).
 //! * [`preview`]: depth colour maps and box overlays for people.
@@ -24,6 +25,7 @@ pub mod plant;
 pub mod preview;
 pub mod primitive;
 pub mod render;
+pub mod robot_base;
 pub mod scene;
 pub mod shading;
 pub mod truss;

@@ -43,7 +43,7 @@ pub(crate) fn relative_diff(a: &[f32], b: &[f32]) -> f32 {
 /// `module` with every randomly initialised float parameter drawn again from `seed`:
 ///
 /// * a parameter whose values are all equal (a constant initialiser: norms, frozen batch
-///   norm, zeroed layers, the task uncertainties) is kept;
+///   norm, zeroed layers, the task uncertainties) is kept, except a one-value `bias`;
 /// * a top-level `queries` parameter is N(0, 1) and a top-level `reference` U(-2.5, 2.5),
 ///   as [`MotDetrConfig::init`](crate::MotDetrConfig::init) draws them;
 /// * any other weight is Kaiming-uniform as Burn's `Linear` and `Conv2d` draw it,
@@ -69,7 +69,10 @@ pub(crate) fn reseeded<M: Module>(module: M, seed: u64) -> M {
         fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
             let (id, tensor, mapper) = param.consume();
             let values = to_f32(tensor.clone());
-            if values.iter().all(|v| *v == values[0]) {
+            // A `d -> 1` layer's bias (the objectness head's) is one value, "all equal" like
+            // a constant, but Burn drew it from its global RNG: it is redrawn too.
+            let single_bias = values.len() == 1 && self.path.last().is_some_and(|n| n == "bias");
+            if !single_bias && values.iter().all(|v| *v == values[0]) {
                 return Param::from_mapped_value(id, tensor, mapper);
             }
             let dims = tensor.dims();
@@ -140,7 +143,7 @@ mod tests {
         let cfg = MotDetrConfig::preset("tiny-2d")
             .unwrap()
             .with_num_ids(3)
-            .with_reference_points(true);
+            .with_queries(crate::config::QuerySource::SelectedWithContent);
         let a = flat(&cfg.init_seeded(&device, 5));
         // Draws from the global RNG between the two, as a test beside this one would.
         let _ = Tensor::<1>::random([1000], burn::tensor::Distribution::Default, &device);

@@ -4,20 +4,23 @@
 //!    world translation U(±0.005 m) per axis; paper: 6-DoF Gaussian, std 0.005);
 //! 2. with probability 0.5 a random crop, centre U(0.3, 0.7) and size U(0.4, 0.9) of the
 //!    image per axis, the same on RGB and XYZ, boxes clipped and empty ones dropped;
-//! 3. colour jitter on RGB (brightness, contrast, saturation; the reference's strengths are
-//!    not published, ours are below);
+//! 3. colour jitter on RGB (brightness, contrast, saturation, and hue when asked for; the
+//!    reference's strengths are not published, ours are below);
 //! 4. the batch is resized to one size drawn from [`AugmentConfig::sizes`] (multi-scale;
 //!    aspect not kept): RGB bilinear, XYZ nearest-neighbour (blending would mix the 0 of
 //!    "no return" into real coordinates and invent points between surfaces).
 //!
-//! Hue is not jittered by default: ripeness is a hue, and the tracker should not learn that
-//! green and red tomatoes look alike.
+//! Hue is not jittered by default ([`AugmentConfig::hue`] = 0): ripeness is a hue (a green
+//! and a red tomato differ in little else), so a hue shift blurs the colour cue that tells
+//! fruit of different ripeness apart, for detection and for the re-ID embeddings alike. The
+//! paper lists hue among its colour augmentations, so its presets' recipe turns it on
+//! (`cargo xtask train --hue 0.05`, docs/RECIPE.md).
 
 use burn::prelude::*;
 use motdetr_geometry::{BoxXywh, PoseNoise};
 use rand::{Rng, RngExt};
 
-use super::view::{InputNormalisation, TrainingView};
+use super::view::TrainingView;
 use crate::error::ModelError;
 
 /// Augmentation and multi-scale settings (saved with the run).
@@ -41,6 +44,13 @@ pub struct AugmentConfig {
     /// Saturation factor drawn from `1 ± saturation` (blend with the grey image).
     #[config(default = 0.2)]
     pub saturation: f64,
+    /// Hue shift drawn from `± hue` turns of the hue circle (torchvision's `ColorJitter`
+    /// convention, at most 0.5), applied after saturation; value and saturation of every
+    /// pixel are kept. 0 (the default) draws nothing and leaves the image as it was: ripeness
+    /// is a hue, and shifting it mixes up the ripeness signal of the tomatoes' colour. The
+    /// paper jitters hue (strength not published; its presets' recipe uses 0.05).
+    #[config(default = 0.0)]
+    pub hue: f64,
     /// Camera-pose noise before the world transform.
     #[config(default = "PoseNoise::CODE_TRAINING")]
     pub pose_noise: PoseNoise,
@@ -92,6 +102,7 @@ impl AugmentConfig {
             .with_brightness(0.0)
             .with_contrast(0.0)
             .with_saturation(0.0)
+            .with_hue(0.0)
             .with_pose_noise(PoseNoise::None)
             .with_sizes(vec![size])
     }
@@ -125,6 +136,9 @@ impl AugmentConfig {
                 return bad(field, format!("{v} not in [0, 1)"));
             }
         }
+        if !(self.hue.is_finite() && (0.0..=0.5).contains(&self.hue)) {
+            return bad("hue", format!("{} not in [0, 0.5]", self.hue));
+        }
         if self.sizes.is_empty() || self.sizes.iter().any(|&[h, w]| h < 32 || w < 32) {
             return bad(
                 "sizes",
@@ -137,12 +151,12 @@ impl AugmentConfig {
         })
     }
 
-    /// Augments `view` (pose noise, crop, jitter) at the view's resolution; the resize to
-    /// the batch size is [`resize`].
+    /// Augments `view` (pose noise, crop, jitter) at the view's resolution, its cloud
+    /// normalised by the view's own [`TrainingView::normalisation`]; the resize to the batch
+    /// size is [`resize`].
     pub fn sample<R: Rng + ?Sized>(
         &self,
         view: &TrainingView,
-        normalisation: &InputNormalisation,
         need_xyz: bool,
         rng: &mut R,
     ) -> Result<Sample, ModelError> {
@@ -162,7 +176,11 @@ impl AugmentConfig {
                     field: "pose_noise",
                     message: e.to_string(),
                 })?;
-            Some(normalisation.limits.normalise_hwc(&cloud.to_world(&pose)))
+            Some(
+                view.normalisation
+                    .limits
+                    .normalise_hwc(&cloud.to_world(&pose)),
+            )
         } else {
             None
         };
@@ -228,7 +246,9 @@ pub fn crop(s: Sample, x0: usize, y0: usize, cw: usize, ch: usize) -> Sample {
 }
 
 /// Brightness, contrast, saturation, in that order, each factor from `1 ± strength`;
-/// results clamped to `[0, 1]`.
+/// results clamped to `[0, 1]`; then the hue shift (drawn after the three factors, and only
+/// when [`AugmentConfig::hue`] > 0, so that without it the draws and the output are those
+/// of the jitter without hue).
 fn jitter<R: Rng + ?Sized>(rgb: &mut [f32], cfg: &AugmentConfig, rng: &mut R) {
     let mut factor = |s: f64| {
         if s > 0.0 {
@@ -242,24 +262,84 @@ fn jitter<R: Rng + ?Sized>(rgb: &mut [f32], cfg: &AugmentConfig, rng: &mut R) {
         factor(cfg.contrast),
         factor(cfg.saturation),
     );
-    if b == 1.0 && c == 1.0 && sat == 1.0 {
+    let shift = if cfg.hue > 0.0 {
+        rng.random_range(-cfg.hue..=cfg.hue) as f32
+    } else {
+        0.0
+    };
+    if !(b == 1.0 && c == 1.0 && sat == 1.0) {
+        let grey = |p: &[f32]| 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2];
+        for v in rgb.iter_mut() {
+            *v = (*v * b).clamp(0.0, 1.0);
+        }
+        let n = (rgb.len() / 3).max(1) as f32;
+        let mean = rgb.chunks_exact(3).map(grey).sum::<f32>() / n;
+        for p in rgb.chunks_exact_mut(3) {
+            for v in p.iter_mut() {
+                *v = (mean + (*v - mean) * c).clamp(0.0, 1.0);
+            }
+            let g = grey(p);
+            for v in p.iter_mut() {
+                *v = (g + (*v - g) * sat).clamp(0.0, 1.0);
+            }
+        }
+    }
+    if shift != 0.0 {
+        for p in rgb.chunks_exact_mut(3) {
+            shift_hue(p, shift);
+        }
+    }
+}
+
+/// Turns the hue of one RGB pixel (`[0, 1]` each) by `turns` of the hue circle through HSV:
+/// value (the largest channel) and saturation (chroma / value) stay, up to float rounding;
+/// a grey pixel has no hue and is left alone.
+pub fn shift_hue(p: &mut [f32], turns: f32) {
+    let (r, g, b) = (p[0], p[1], p[2]);
+    let max = r.max(g).max(b);
+    let min = r.min(g).min(b);
+    let chroma = max - min;
+    if chroma <= 0.0 {
         return;
     }
-    let grey = |p: &[f32]| 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2];
-    for v in rgb.iter_mut() {
-        *v = (*v * b).clamp(0.0, 1.0);
+    // Hue in sextants, [0, 6).
+    let h = if max == r {
+        ((g - b) / chroma).rem_euclid(6.0)
+    } else if max == g {
+        (b - r) / chroma + 2.0
+    } else {
+        (r - g) / chroma + 4.0
+    };
+    let h = (h + 6.0 * turns).rem_euclid(6.0);
+    let x = chroma * (1.0 - (h.rem_euclid(2.0) - 1.0).abs());
+    let (r1, g1, b1) = match h as u32 {
+        0 => (chroma, x, 0.0),
+        1 => (x, chroma, 0.0),
+        2 => (0.0, chroma, x),
+        3 => (0.0, x, chroma),
+        4 => (x, 0.0, chroma),
+        _ => (chroma, 0.0, x),
+    };
+    p[0] = (r1 + min).clamp(0.0, 1.0);
+    p[1] = (g1 + min).clamp(0.0, 1.0);
+    p[2] = (b1 + min).clamp(0.0, 1.0);
+}
+
+/// `#[serde(deserialize_with)]` for an [`AugmentConfig`] inside `run.json`, filling the
+/// fields added after the first runs were written, so that older runs still resume:
+///
+/// | field | value for older files |
+/// |-------|-----------------------|
+/// | `hue` | 0 (no hue jitter, as they trained) |
+pub fn deserialize_augment_filled<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<AugmentConfig, D::Error> {
+    use serde::Deserialize;
+    let mut value = serde_json::Value::deserialize(deserializer)?;
+    if let Some(map) = value.as_object_mut() {
+        map.entry("hue").or_insert(0.0.into());
     }
-    let n = (rgb.len() / 3).max(1) as f32;
-    let mean = rgb.chunks_exact(3).map(grey).sum::<f32>() / n;
-    for p in rgb.chunks_exact_mut(3) {
-        for v in p.iter_mut() {
-            *v = (mean + (*v - mean) * c).clamp(0.0, 1.0);
-        }
-        let g = grey(p);
-        for v in p.iter_mut() {
-            *v = (g + (*v - g) * sat).clamp(0.0, 1.0);
-        }
-    }
+    serde_json::from_value(value).map_err(serde::de::Error::custom)
 }
 
 /// Resizes a sample to `width x height`: RGB bilinear (pixel centres aligned, as
@@ -381,14 +461,14 @@ mod tests {
             rgb: sample(40, 30).rgb,
             cloud_camera: None,
             pose: motdetr_geometry::CameraPose::identity(),
+            normalisation: super::super::InputNormalisation::default(),
             boxes: sample(40, 30).boxes,
             ids: vec![Some(0), Some(1)],
         };
         let cfg = AugmentConfig::new().with_crop_probability(1.0);
-        let norm = InputNormalisation::default();
         let draw = |seed| {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            cfg.sample(&view, &norm, false, &mut rng).unwrap()
+            cfg.sample(&view, false, &mut rng).unwrap()
         };
         let (a, b, c) = (draw(3), draw(3), draw(4));
         assert_eq!(
@@ -399,10 +479,169 @@ mod tests {
         assert!(a.width <= 36 && a.width >= 16);
         // A 3D sample without a cloud is an error, not a panic.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-        assert!(cfg.sample(&view, &norm, true, &mut rng).is_err());
+        assert!(cfg.sample(&view, true, &mut rng).is_err());
         assert!(matches!(
             AugmentConfig::new().with_sizes(vec![]).validate(),
             Err(ModelError::Config { field: "sizes", .. })
         ));
+    }
+
+    /// Hue, saturation and value of an RGB pixel (hue in turns, [0, 1)).
+    fn hsv(p: &[f32]) -> (f32, f32, f32) {
+        let max = p[0].max(p[1]).max(p[2]);
+        let min = p[0].min(p[1]).min(p[2]);
+        let c = max - min;
+        let h = if c == 0.0 {
+            0.0
+        } else if max == p[0] {
+            ((p[1] - p[2]) / c).rem_euclid(6.0)
+        } else if max == p[1] {
+            (p[2] - p[0]) / c + 2.0
+        } else {
+            (p[0] - p[1]) / c + 4.0
+        };
+        (h / 6.0, if max > 0.0 { c / max } else { 0.0 }, max)
+    }
+
+    #[test]
+    fn hue_shift_turns_the_hue_and_keeps_value_and_saturation() {
+        let mut red = [1.0f32, 0.0, 0.0];
+        shift_hue(&mut red, 1.0 / 3.0);
+        assert!(
+            (red[0] - 0.0).abs() < 1e-6 && (red[1] - 1.0).abs() < 1e-6 && red[2].abs() < 1e-6,
+            "red + 1/3 turn is green: {red:?}"
+        );
+        let mut grey = [0.4f32, 0.4, 0.4];
+        shift_hue(&mut grey, 0.2);
+        assert_eq!(grey, [0.4, 0.4, 0.4]);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for turns in [0.05f32, -0.3, 0.5, 0.013] {
+            for _ in 0..500 {
+                let p: [f32; 3] = std::array::from_fn(|_| rng.random::<f32>());
+                let (h0, s0, v0) = hsv(&p);
+                if s0 < 0.05 {
+                    continue; // the hue of a nearly grey pixel is ill-defined
+                }
+                let mut q = p;
+                shift_hue(&mut q, turns);
+                let (h1, s1, v1) = hsv(&q);
+                let dh = (h1 - h0 - turns).rem_euclid(1.0);
+                let dh = dh.min(1.0 - dh);
+                assert!(dh < 1e-4, "{p:?} by {turns}: hue {h0} -> {h1}");
+                assert!((v1 - v0).abs() < 1e-6, "{p:?}: value {v0} -> {v1}");
+                assert!((s1 - s0).abs() < 1e-5, "{p:?}: saturation {s0} -> {s1}");
+            }
+        }
+    }
+
+    /// The jitter as it was before the hue option, kept verbatim to show that `hue = 0`
+    /// changes neither the output nor the random stream.
+    fn jitter_before_hue<R: Rng + ?Sized>(rgb: &mut [f32], cfg: &AugmentConfig, rng: &mut R) {
+        let mut factor = |s: f64| {
+            if s > 0.0 {
+                rng.random_range(1.0 - s..=1.0 + s) as f32
+            } else {
+                1.0
+            }
+        };
+        let (b, c, sat) = (
+            factor(cfg.brightness),
+            factor(cfg.contrast),
+            factor(cfg.saturation),
+        );
+        if b == 1.0 && c == 1.0 && sat == 1.0 {
+            return;
+        }
+        let grey = |p: &[f32]| 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2];
+        for v in rgb.iter_mut() {
+            *v = (*v * b).clamp(0.0, 1.0);
+        }
+        let n = (rgb.len() / 3).max(1) as f32;
+        let mean = rgb.chunks_exact(3).map(grey).sum::<f32>() / n;
+        for p in rgb.chunks_exact_mut(3) {
+            for v in p.iter_mut() {
+                *v = (mean + (*v - mean) * c).clamp(0.0, 1.0);
+            }
+            let g = grey(p);
+            for v in p.iter_mut() {
+                *v = (g + (*v - g) * sat).clamp(0.0, 1.0);
+            }
+        }
+    }
+
+    #[test]
+    fn hue_off_is_bit_identical_to_the_jitter_without_hue() {
+        let image = sample(40, 30).rgb;
+        for cfg in [
+            AugmentConfig::new(),
+            AugmentConfig::new().with_contrast(0.0).with_saturation(0.5),
+            AugmentConfig::none([32, 32]),
+        ] {
+            assert_eq!(cfg.hue, 0.0);
+            for seed in 0..6 {
+                let (mut a, mut b) = (image.clone(), image.clone());
+                let mut ra = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+                let mut rb = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+                jitter(&mut a, &cfg, &mut ra);
+                jitter_before_hue(&mut b, &cfg, &mut rb);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&a), bits(&b), "seed {seed}");
+                assert_eq!(ra.random::<u64>(), rb.random::<u64>(), "same draws");
+            }
+        }
+    }
+
+    #[test]
+    fn hue_jitter_is_seeded_and_changes_only_the_hue() {
+        let image = sample(40, 30).rgb;
+        let on = AugmentConfig::new().with_hue(0.1);
+        let run = |cfg: &AugmentConfig, seed| {
+            let mut out = image.clone();
+            jitter(
+                &mut out,
+                cfg,
+                &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+            );
+            out
+        };
+        assert_eq!(run(&on, 5), run(&on, 5));
+        assert_ne!(run(&on, 5), run(&on, 6));
+        // Same seed without hue: the same brightness / contrast / saturation factors, so the
+        // two images differ by the hue turn alone: same value and saturation per pixel.
+        let (with, without) = (run(&on, 5), run(&AugmentConfig::new(), 5));
+        assert_ne!(with, without);
+        let mut hue_moved = 0;
+        for (p, q) in with.chunks_exact(3).zip(without.chunks_exact(3)) {
+            let ((h1, s1, v1), (h0, s0, v0)) = (hsv(p), hsv(q));
+            assert!(
+                (v1 - v0).abs() < 1e-6 && (s1 - s0).abs() < 1e-5,
+                "{p:?} vs {q:?}"
+            );
+            if s0 > 0.05 && (h1 - h0).abs() > 1e-3 {
+                hue_moved += 1;
+            }
+        }
+        assert!(hue_moved > 100, "{hue_moved} pixels changed hue");
+        for bad in [0.6, -0.1, f64::NAN] {
+            assert!(matches!(
+                AugmentConfig::new().with_hue(bad).validate(),
+                Err(ModelError::Config { field: "hue", .. })
+            ));
+        }
+    }
+
+    /// A `run.json` written before the hue option reads with hue off.
+    #[test]
+    fn older_run_files_read_without_hue() {
+        #[derive(serde::Deserialize)]
+        struct Outer {
+            #[serde(deserialize_with = "deserialize_augment_filled")]
+            augment: AugmentConfig,
+        }
+        let mut v = serde_json::to_value(AugmentConfig::new().with_hue(0.2)).unwrap();
+        v.as_object_mut().unwrap().remove("hue");
+        let outer: Outer = serde_json::from_value(serde_json::json!({ "augment": v })).unwrap();
+        assert_eq!(outer.augment.hue, 0.0);
+        assert_eq!(outer.augment.brightness, 0.2);
     }
 }

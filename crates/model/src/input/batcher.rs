@@ -13,7 +13,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::augment::{AugmentConfig, Sample, resize};
-use super::view::{IdGroups, InputNormalisation, TrainingView};
+use super::view::{IdGroups, TrainingView};
 use crate::error::ModelError;
 use crate::loss::ImageTargets;
 use crate::train::Batch;
@@ -32,7 +32,6 @@ pub struct TrainingSource {
 #[derive(Debug, Clone)]
 pub struct TrainingSet {
     pub sources: Vec<TrainingSource>,
-    pub normalisation: InputNormalisation,
     pub augment: AugmentConfig,
     pub need_xyz: bool,
     /// With the ID loss restricted to each box's own sequence: the identities' groups, from
@@ -108,9 +107,7 @@ impl TrainingSet {
                     slot as u64,
                 ]));
                 let view = &self.sources[s].views[v];
-                let sample =
-                    self.augment
-                        .sample(view, &self.normalisation, self.need_xyz, &mut rng)?;
+                let sample = self.augment.sample(view, self.need_xyz, &mut rng)?;
                 Ok(resize(&sample, w, h))
             })
             .collect::<Result<_, ModelError>>()?;
@@ -197,6 +194,7 @@ mod tests {
             rgb: vec![i as f32 / 10.0; 64 * 48 * 3],
             cloud_camera: None,
             pose: CameraPose::identity(),
+            normalisation: crate::input::InputNormalisation::default(),
             boxes: vec![BoxXywh::new(8.0, 8.0, 16.0, 12.0)],
             ids: vec![Some(i)],
         };
@@ -213,7 +211,6 @@ mod tests {
                     repeat,
                 },
             ],
-            normalisation: InputNormalisation::default(),
             augment: AugmentConfig::new().with_sizes(vec![[32, 48], [48, 64]]),
             need_xyz: false,
             id_groups: None,

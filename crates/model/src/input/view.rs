@@ -4,20 +4,41 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use motdetr_data::{Dataset, RgbImage, ViewRecord};
+use motdetr_data::{Dataset, RgbImage, ViewRecord, WorldFrame};
 use motdetr_geometry::{BoxXywh, CameraPose, OrganisedCloud, PoseNoise, WorkspaceLimits};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ModelError;
 
-/// How a view's point cloud becomes the XYZ image. Saved with every training run, because
-/// inference must normalise exactly as training did.
+/// How a view's point cloud becomes the XYZ image. Each dataset has its own: the limits of
+/// its world frame, as its `dataset.json` records them ([`Self::of_dataset`]); a training
+/// run saves each source's, and inference normalises a dataset's views by that dataset's
+/// limits, exactly as training did.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct InputNormalisation {
     /// Workspace limits of the world frame of the data (synthetic plant frame or the real
     /// robot-base frame).
     pub limits: WorkspaceLimits,
+}
+
+impl InputNormalisation {
+    /// The normalisation of a frame: its limits.
+    pub fn of_frame(frame: &WorldFrame) -> Self {
+        Self {
+            limits: frame.limits,
+        }
+    }
+
+    /// The normalisation of `dataset`'s views: the limits its `dataset.json` records, or
+    /// `fallback` for a dataset written before datasets recorded their frame (the second
+    /// value is then `false`, for the caller to say so).
+    pub fn of_dataset(dataset: &Dataset, fallback: InputNormalisation) -> (Self, bool) {
+        match dataset.world_frame() {
+            Some(frame) => (Self::of_frame(frame), true),
+            None => (fallback, false),
+        }
+    }
 }
 
 impl Default for InputNormalisation {
@@ -203,6 +224,8 @@ pub struct TrainingView {
     /// sample before the world transform); `None` for a 2D-only training set.
     pub cloud_camera: Option<OrganisedCloud>,
     pub pose: CameraPose,
+    /// How its cloud becomes the XYZ image: its own dataset's limits.
+    pub normalisation: InputNormalisation,
     /// Pixel boxes (top-left, size).
     pub boxes: Vec<BoxXywh>,
     /// Identity index per box (`None`: not in the ID loss, e.g. validation views).
@@ -218,12 +241,15 @@ pub enum IdentityMode<'a> {
 }
 
 /// Loads the views `indices` of `dataset` (in that order), `source` naming the dataset in
-/// identity keys. With `need_xyz`, each view must have a depth map or a point cloud.
+/// identity keys, each to be normalised by `normalisation` (the dataset's own,
+/// [`InputNormalisation::of_dataset`]). With `need_xyz`, each view must have a depth map or
+/// a point cloud.
 pub fn load_training_views(
     dataset: &Dataset,
     indices: &[usize],
     source: &str,
     need_xyz: bool,
+    normalisation: InputNormalisation,
     mut ids: IdentityMode<'_>,
 ) -> Result<Vec<TrainingView>, ModelError> {
     use rayon::prelude::*;
@@ -276,6 +302,7 @@ pub fn load_training_views(
             rgb: rgb_to_f32(&view.rgb),
             cloud_camera,
             pose: view.pose,
+            normalisation,
             boxes,
             ids: box_ids,
         });
