@@ -76,6 +76,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.height
         );
     }
+    if u64::from(args.width) * u64::from(args.height) > motdetr_synth::dataset::MAX_IMAGE_PIXELS {
+        anyhow::bail!(
+            "--width {} --height {}: more than the {} pixels a view may have",
+            args.width,
+            args.height,
+            motdetr_synth::dataset::MAX_IMAGE_PIXELS
+        );
+    }
     let intrinsics = Intrinsics::realsense_l515_960x540()
         .scaled(args.width as f64 / 960.0, args.height as f64 / 540.0)
         .context("camera for --width/--height")?;

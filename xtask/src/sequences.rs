@@ -53,6 +53,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         len: args.len,
         seed: args.seed,
     };
+    if args.len == 0 {
+        anyhow::bail!("--len must be at least 1");
+    }
+    if !(1..=motdetr_data::sequences::MAX_REPETITIONS).contains(&args.reps) {
+        anyhow::bail!(
+            "--reps {} must be in [1, {}]",
+            args.reps,
+            motdetr_data::sequences::MAX_REPETITIONS
+        );
+    }
     let reps = build_sequences(&dataset, &options)?;
     // Before anything is written: the names this run writes must be free, or --overwrite.
     let mut taken: Vec<String> = reps

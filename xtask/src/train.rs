@@ -541,6 +541,21 @@ fn check_settings(args: &Args) -> anyhow::Result<()> {
         |v| v > 0.0,
         "finite and > 0",
     )?;
+    let max_queries = motdetr_model::config::MAX_QUERIES;
+    if let Some(q) = args.queries
+        && !(1..=max_queries).contains(&q)
+    {
+        bail!("--queries {q} must be in [1, {max_queries}]");
+    }
+    let max_side = motdetr_model::input::augment::MAX_INPUT_SIDE;
+    for size in &args.sizes {
+        let sides: Vec<Option<usize>> = size.split('x').map(|v| v.parse().ok()).collect();
+        if let [Some(h), Some(w)] = sides[..]
+            && !((32..=max_side).contains(&h) && (32..=max_side).contains(&w))
+        {
+            bail!("--sizes {size}: each side must be in [32, {max_side}]");
+        }
+    }
     Ok(())
 }
 

@@ -461,6 +461,26 @@ fn errors_say_each_thing_once_and_name_flags() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--overwrite"), "{err}");
     assert_eq!(std::fs::read(d.join("keep.txt")).unwrap(), b"mine");
+    // An image size whose buffers cannot exist is refused, naming the flags, instead of
+    // aborting on allocation.
+    let huge = d.join("huge");
+    let out = xtask(&[
+        "generate",
+        "--plants",
+        "1",
+        "--views",
+        "1",
+        "--width",
+        "100000000",
+        "--height",
+        "100000",
+        "--out",
+        huge.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--width") && err.contains("pixels"), "{err}");
+    assert!(!huge.exists());
 }
 
 /// `sequences --out` replaces an earlier run's benchmark folders only with `--overwrite`.
@@ -532,4 +552,93 @@ fn sequences_refuses_to_overwrite_without_the_flag() {
         String::from_utf8_lossy(&forced.stderr)
     );
     assert_ne!(std::fs::read(&index).unwrap(), before);
+    // A repetition count beyond the limit is refused, naming the flag, before any work.
+    let many = d.join("many");
+    let huge = xtask(&[
+        "sequences",
+        "--data",
+        data.to_str().unwrap(),
+        "--experiment",
+        "synthetic-random",
+        "--reps",
+        "100000000",
+        "--len",
+        "3",
+        "--out",
+        many.to_str().unwrap(),
+    ]);
+    assert_eq!(huge.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&huge.stderr);
+    assert!(err.contains("--reps 100000000"), "{err}");
+    assert!(!many.exists());
+}
+
+#[test]
+fn bench_render_writes_only_into_its_own_scratch_folder() {
+    let dir = tmp("bench-render");
+    let run = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "bench-render",
+            "--views",
+            "1",
+            "--reps",
+            "1",
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "--background-plants",
+            "0",
+            // No Open3D here: its rows are skipped, the synth rows and the scratch files stay.
+            "--python",
+            "motdetr-no-such-python",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        xtask(&args)
+    };
+    let marker = ".motdetr-bench-render";
+    // A user's folder: refused, naming the flag, and left exactly as it was.
+    let user = dir.join("user");
+    std::fs::create_dir_all(&user).unwrap();
+    std::fs::write(user.join("keep.txt"), b"mine").unwrap();
+    let out = run(&user, &[]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--overwrite") && err.contains("--out"),
+        "{err}"
+    );
+    let names = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(&user), ["keep.txt"]);
+    // A new folder becomes bench-render's (marked) and is reused by the next run.
+    let own = dir.join("own");
+    for _ in 0..2 {
+        let out = run(&own, &[]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(own.join(marker).is_file());
+    }
+    // With --overwrite the user's folder is written into, its own file kept, and it is not
+    // marked as bench-render's.
+    let out = run(&user, &["--overwrite"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(std::fs::read(user.join("keep.txt")).unwrap(), b"mine");
+    assert!(!user.join(marker).exists());
+    assert!(names(&user).len() > 1, "{:?}", names(&user));
 }

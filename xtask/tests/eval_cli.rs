@@ -1241,6 +1241,23 @@ fn eval_boxes_depth_refines_3d_boxes_only() {
     let dets = format!("{},{}", p3.display(), p2.display());
     let median = ["--positions", "median", "--centre-shift", "1"];
     let (file, file_opts) = real_random_r1(&dets, data, &dir.join("file"), &median);
+    // A refinement setting is checked even where it is unused (`--boxes file`).
+    let nan = dir.join("nan");
+    let bad = xtask(&[
+        "eval",
+        "--data",
+        data.to_str().unwrap(),
+        "--detections",
+        &dets,
+        "--out",
+        nan.to_str().unwrap(),
+        "--box-radius-factor",
+        "NaN",
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("--box-radius-factor"), "{err}");
+    assert!(!nan.exists());
     let mut depth_args = median.to_vec();
     depth_args.extend(["--boxes", "depth"]);
     let (depth, depth_opts) = real_random_r1(&dets, data, &dir.join("depth"), &depth_args);

@@ -220,6 +220,9 @@ fn train_resume_eval_and_demo_errors() {
         ("--dropout", "1.5"),
         ("--ce-weight", "inf"),
         ("--hue", "0.7"),
+        // Sizes whose buffers cannot exist: refused, not an abort on allocation.
+        ("--sizes", "100000x100000"),
+        ("--queries", "100000000"),
     ] {
         let nan = dir.join("nan");
         let out = xtask(&train_args(&data, &nan, &[flag, value]));

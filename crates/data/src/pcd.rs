@@ -696,7 +696,7 @@ fn check_body_holds_points(h: &Header, slots: &FieldSlots, body: &[u8], path: &P
                     path,
                     "DATA",
                     format!(
-                        "binary_compressed: {} compressed bytes cannot hold {n} points                          ({need} bytes)",
+                        "binary_compressed: {} compressed bytes cannot hold {n} points ({need} bytes)",
                         csize.min(body.len() - 8)
                     ),
                 ));
@@ -715,7 +715,12 @@ fn check_body_holds_points(h: &Header, slots: &FieldSlots, body: &[u8], path: &P
                 ),
             ))
         }
-        _ => Ok(()),
+        "binary" | "ascii" => Ok(()),
+        other => Err(DataError::pcd(
+            path,
+            "DATA",
+            format!("unknown encoding `{other}`"),
+        )),
     }
 }
 

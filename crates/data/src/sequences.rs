@@ -178,6 +178,10 @@ pub fn pools(dataset: &Dataset, experiment: Experiment) -> BTreeMap<String, Vec<
     out
 }
 
+/// The most repetitions one call builds: every repetition's sequences are held in memory
+/// and written as a folder of their own (the paper runs 5).
+pub const MAX_REPETITIONS: usize = 10_000;
+
 /// Draws (and for Real-Sort, orders) the sequences of every repetition.
 pub fn build_sequences(dataset: &Dataset, options: &SequenceOptions) -> Result<Vec<Repetition>> {
     let pools = pools(dataset, options.experiment);
@@ -195,11 +199,18 @@ pub fn build_sequences(dataset: &Dataset, options: &SequenceOptions) -> Result<V
             ),
         ));
     }
-    if options.len == 0 || options.reps == 0 {
+    if options.len == 0 {
         return Err(DataError::invalid(
             dataset.dir(),
-            "options",
-            "len and reps must be at least 1",
+            "len",
+            "must be at least 1",
+        ));
+    }
+    if options.reps == 0 || options.reps > MAX_REPETITIONS {
+        return Err(DataError::invalid(
+            dataset.dir(),
+            "reps",
+            format!("{} is not in [1, {MAX_REPETITIONS}]", options.reps),
         ));
     }
     let mut reps = Vec::with_capacity(options.reps);

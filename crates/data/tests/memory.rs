@@ -89,7 +89,14 @@ fn huge_numbers_do_not_allocate_in_proportion() {
     assert!(bytes < LIMIT, "a two-point PCD took {bytes} bytes");
 
     // PCD header: every count, in every encoding; COUNT of the rgb field (x y z must be 1).
-    for data in ["ascii", "binary", "binary_compressed"] {
+    // Encodings the reader does not know are refused before their points are allocated too
+    // (found by fuzz/run.sh: `DATA` with no value, HEIGHT 7777777777710 and no POINTS).
+    let found = "FIELDS x y z rgb\nSIZE 8 4 4 4\nTYPE F F F F\nWIDTH 2\nHEIGHT 7777777777710\nDATA";
+    let bytes = peak_of(|| {
+        assert!(parse_pcd(found.as_bytes(), p, LayoutHint::default()).is_err());
+    });
+    assert!(bytes < LIMIT, "the fuzz case: {bytes} bytes");
+    for data in ["ascii", "binary", "binary_compressed", "lzf", ""] {
         for key in ["WIDTH", "HEIGHT", "POINTS"] {
             for huge in HUGE {
                 let text = pcd_with(key, huge, data);

@@ -191,7 +191,8 @@ impl ViewDetections {
                     None => dim = Some((d.embedding.len(), view)),
                     Some((n, first)) if n != d.embedding.len() => {
                         return Err(format!(
-                            "{at}: `embedding` has length {}, but view `{first}` has length {n}",
+                            "{at}: `embedding` has length {}, the file's first one (view \
+                             `{first}`) {n}: every embedding must have the same length",
                             d.embedding.len()
                         ));
                     }

@@ -79,6 +79,11 @@ pub enum QuerySource {
     SelectedWithContent,
 }
 
+/// The most object queries a network may have (DINO uses 900, the paper 30): the query
+/// tensors are drawn at build time, so a mistyped count is refused instead of aborting on
+/// allocation.
+pub const MAX_QUERIES: usize = 10_000;
+
 /// Everything needed to build a [`crate::MotDetr`]. Saved as JSON next to every checkpoint.
 #[derive(Config, Debug)]
 pub struct MotDetrConfig {
@@ -201,8 +206,11 @@ impl MotDetrConfig {
                 format!("2C = {} must be a multiple of 4", self.d_model()),
             );
         }
-        if self.num_queries == 0 {
-            return bad("num_queries", "must be positive".into());
+        if self.num_queries == 0 || self.num_queries > MAX_QUERIES {
+            return bad(
+                "num_queries",
+                format!("{} is not in [1, {MAX_QUERIES}]", self.num_queries),
+            );
         }
         if self.layers == 0 {
             return bad("layers", "must be positive".into());

@@ -136,6 +136,17 @@ impl GenerateConfig {
         if self.views_per_plant == 0 {
             return bad("views", "must be at least 1".into());
         }
+        let (w, h) = (self.intrinsics.width(), self.intrinsics.height());
+        if u64::from(w) * u64::from(h) > MAX_IMAGE_PIXELS {
+            return bad(
+                "intrinsics",
+                format!(
+                    "{w} x {h} images are more than the {MAX_IMAGE_PIXELS} pixels a view may \
+                     have (its buffers would take {} GB)",
+                    (u64::from(w) * u64::from(h) * BYTES_PER_PIXEL) >> 30
+                ),
+            );
+        }
         if self.test_plants > self.plants {
             return bad(
                 "test_plants",
@@ -170,6 +181,14 @@ impl GenerateConfig {
         Ok(())
     }
 }
+
+/// The most pixels a rendered view may have: 8192 x 8192, about 20 times the L515's
+/// 1920 x 1080. The renderer allocates its buffers up front, so a mistyped size would
+/// otherwise abort on allocation instead of being refused.
+pub const MAX_IMAGE_PIXELS: u64 = 8192 * 8192;
+
+/// Bytes the renderer holds per pixel (RGB, depth, labels, the cloud), for the refusal.
+const BYTES_PER_PIXEL: u64 = 3 + 4 + 4 + 12;
 
 /// A tenth of the plants for test, at least one when there are two or more.
 pub fn default_test_plants(plants: usize) -> usize {

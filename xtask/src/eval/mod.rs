@@ -158,9 +158,12 @@ pub enum PositionsArg {
 /// The options of `args`, without the detection sets; an error names the flag of a bad
 /// box-refinement setting (the others are checked by [`Options::check`]).
 pub fn options_from_args(args: &Args) -> anyhow::Result<Options> {
+    // Checked even with `--boxes file`, where they are unused: a NaN typed there is a
+    // mistake the user should hear about, not a setting silently ignored.
+    let refine = args.box_refine.settings()?;
     let box_refine = match args.boxes {
         Boxes::File => None,
-        Boxes::Depth => Some(args.box_refine.settings()?),
+        Boxes::Depth => Some(refine),
     };
     let mut o = Options::new(&args.data, Vec::new());
     o.experiment = match args.experiment {

@@ -23,6 +23,11 @@ use rand::{Rng, RngExt};
 use super::view::TrainingView;
 use crate::error::ModelError;
 
+/// The longest side a training input may be resized to: 4x the paper's largest (960). The
+/// batch buffers are allocated up front, so a mistyped size is refused instead of aborting
+/// on allocation.
+pub const MAX_INPUT_SIDE: usize = 4096;
+
 /// Augmentation and multi-scale settings (saved with the run).
 #[derive(Config, Debug)]
 pub struct AugmentConfig {
@@ -139,10 +144,18 @@ impl AugmentConfig {
         if !(self.hue.is_finite() && (0.0..=0.5).contains(&self.hue)) {
             return bad("hue", format!("{} not in [0, 0.5]", self.hue));
         }
-        if self.sizes.is_empty() || self.sizes.iter().any(|&[h, w]| h < 32 || w < 32) {
+        if self.sizes.is_empty()
+            || self
+                .sizes
+                .iter()
+                .any(|&[h, w]| h < 32 || w < 32 || h > MAX_INPUT_SIDE || w > MAX_INPUT_SIDE)
+        {
             return bad(
                 "sizes",
-                format!("{:?}: need at least one, sides >= 32", self.sizes),
+                format!(
+                    "{:?}: need at least one, sides in [32, {MAX_INPUT_SIDE}]",
+                    self.sizes
+                ),
             );
         }
         self.pose_noise.validate().map_err(|e| ModelError::Config {
