@@ -45,7 +45,7 @@ printf '{"frame": 1, "bbox": [1, 2, 3, 4], "score": 0.9, "embedding": [1.0, 0.0]
 
 for target in coco_gt_reader coco_dets_reader motchallenge_reader pcd_reader detections_reader; do
     mkdir -p "$corpus/$target" "$corpus/artifacts-$target"
-    echo "fuzz: $target for ${FUZZ_RUNS:+$FUZZ_RUNS inputs}${FUZZ_RUNS:-$seconds s}"
+    echo "fuzz: $target for ${FUZZ_RUNS:-$seconds s}${FUZZ_RUNS:+ inputs}"
     if [ -n "${FUZZ_RUNS:-}" ]; then limit="-runs=$FUZZ_RUNS -seed=1"; else limit="-max_total_time=$seconds"; fi
     # shellcheck disable=SC2086 # $limit is two options or one
     if ! "$CARGO_TARGET_DIR/$host/release/$target" "$corpus/$target" \

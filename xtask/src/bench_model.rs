@@ -1,7 +1,7 @@
 //! `cargo xtask bench-model`: time of the networks with random weights on `--backend` (flex,
 //! the default; ndarray; wgpu with `--features gpu`), median and fastest of `--runs` after
 //! `--warmup` runs, and frames per second from the median: forward at batch 1 for the
-//! `--preset`s at 256 x 256 and 960 x 540 and their backbones alone; then the training steps
+//! `--preset`s at 256 x 256, 480 x 270 and 960 x 540 and their backbones alone; then the training steps
 //! (forward, loss with the Hungarian matching, backward, AdamW) named by `--train` (default
 //! all three): paper-3d at batch 2, 256 x 256, and tiny-3d / tiny-2d as the CPU recipe trains
 //! them (docs/RECIPE.md: batch 4, 480 x 270, 30 queries, query selection, token queries, aux
@@ -46,7 +46,8 @@ pub struct Args {
     /// Backend: flex (CPU, default), ndarray (CPU), wgpu (GPU; needs `--features gpu`).
     #[arg(long, default_value = "flex")]
     backend: String,
-    /// Presets to time (repeat the flag); default both paper presets
+    /// Presets to time (repeat the flag), or a trained network's `config.json`; default both
+    /// paper presets
     #[arg(long = "preset", default_values_t = ["paper-3d".to_string(), "paper-2d".to_string()])]
     presets: Vec<String>,
 }
@@ -94,8 +95,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let name = args.backend.as_str();
     motdetr_model::set_training_kernels(args.flex_kernels);
     for preset in args.presets.iter().filter(|_| !args.no_forward) {
-        let model = MotDetrConfig::preset(preset)?.init(&device);
-        for (h, w) in [(256, 256), (540, 960)] {
+        // A trained network's config.json times that network (its queries and heads).
+        let cfg = if preset.ends_with(".json") {
+            MotDetrConfig::load_json(std::path::Path::new(preset))?
+        } else {
+            MotDetrConfig::preset(preset)?
+        };
+        let model = cfg.init(&device);
+        // 480 x 270: the tiny presets' data (the recipe's); 960 x 540: the paper's camera.
+        for (h, w) in [(256, 256), (270, 480), (540, 960)] {
             let rgb = Tensor::<4>::random([1, 3, h, w], Distribution::Default, &device);
             let xyz = model.is_3d().then(|| rgb.clone());
             let ms = time_runs(args.runs, args.warmup, || {

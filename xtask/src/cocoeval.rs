@@ -1,5 +1,7 @@
 //! `cargo xtask cocoeval --gt gt.json --dets detections.json [--table]`: the 12
 //! numbers of pycocotools' `COCOeval(iouType="bbox").summarize()`.
+//! `cargo xtask cocoeval --data DATASET --detections FILE [--split test]`: the same for a
+//! per-view detections file on its dataset (`motdetr_eval::detection_accuracy`).
 //!
 //! Prints a JSON object named as the reference `expected.json` files (`AP`,
 //! `AP50`, ..., `AR_large`; `-1` where there is no ground truth to measure), or
@@ -13,20 +15,51 @@ use motdetr_metrics::coco::{self, CocoDets, CocoGt, CocoStats};
 #[derive(clap::Args)]
 pub struct Args {
     /// COCO ground-truth JSON (images, annotations with bbox/area/iscrowd, categories).
-    #[arg(long)]
-    pub gt: PathBuf,
+    #[arg(long, requires = "dets", required_unless_present = "data")]
+    pub gt: Option<PathBuf>,
     /// COCO results list: `[{"image_id", "category_id", "bbox", "score"}, ...]`.
-    #[arg(long)]
-    pub dets: PathBuf,
+    #[arg(long, requires = "gt")]
+    pub dets: Option<PathBuf>,
+    /// A dataset folder, scored with --detections instead of --gt / --dets.
+    #[arg(long, requires = "detections", conflicts_with = "gt")]
+    pub data: Option<PathBuf>,
+    /// A per-view detections file of --data's views (docs/EVALUATION.md).
+    #[arg(long, requires = "data")]
+    pub detections: Option<PathBuf>,
+    /// With --data: score only the file's views of this split.
+    #[arg(long, value_enum, requires = "data")]
+    pub split: Option<SplitArg>,
     /// Print pycocotools' 12-line summary instead of JSON.
     #[arg(long)]
     pub table: bool,
 }
 
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum SplitArg {
+    Train,
+    Val,
+    Test,
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let gt = CocoGt::from_json_file(&args.gt)?;
-    let dets = CocoDets::from_json_file(&args.dets)?;
-    let stats = coco::evaluate(&gt, &dets)?;
+    let stats = match (&args.gt, &args.dets, &args.data, &args.detections) {
+        (Some(gt), Some(dets), _, _) => coco::evaluate(
+            &CocoGt::from_json_file(gt)?,
+            &CocoDets::from_json_file(dets)?,
+        )?,
+        (_, _, Some(data), Some(detections)) => {
+            let dataset = motdetr_data::Dataset::open(data)
+                .with_context(|| format!("--data {}", data.display()))?;
+            let file = motdetr_eval::ViewDetections::read(detections)?;
+            let split = args.split.map(|s| match s {
+                SplitArg::Train => motdetr_data::Split::Train,
+                SplitArg::Val => motdetr_data::Split::Val,
+                SplitArg::Test => motdetr_data::Split::Test,
+            });
+            motdetr_eval::detection_accuracy(&dataset, &file, split)?
+        }
+        _ => anyhow::bail!("give --gt and --dets, or --data and --detections"),
+    };
     println!("{}", render(&stats, args.table)?);
     Ok(())
 }

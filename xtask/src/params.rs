@@ -1,4 +1,5 @@
-//! `cargo xtask params --preset P [--json]`: parameter counts of a preset, split as in the
+//! `cargo xtask params --preset P [--json]` (or `--config DIR/config.json`, a trained
+//! network's own): parameter counts of a network, split as in the
 //! paper's table ("CNN" = the backbones, "transformer" = everything else, including the
 //! 1x1 projections, queries, heads and the ID classifier), in PyTorch's convention (frozen
 //! batch-norm running statistics are buffers, not parameters).
@@ -9,8 +10,11 @@ use motdetr_model::{MotDetrConfig, ParamCounts};
 #[derive(clap::Args)]
 pub struct Args {
     /// Preset: paper-3d, paper-2d, tiny-3d or tiny-2d.
-    #[arg(long)]
-    preset: String,
+    #[arg(long, required_unless_present = "config", conflicts_with = "config")]
+    preset: Option<String>,
+    /// A trained network's `config.json` (a checkpoint folder's), instead of a preset.
+    #[arg(long, conflicts_with_all = ["num_ids", "layers"])]
+    config: Option<std::path::PathBuf>,
     /// Training identities, the size of the ID classifier (the paper's count assumes 1000).
     #[arg(long, default_value_t = 1000)]
     num_ids: usize,
@@ -24,11 +28,18 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut cfg = MotDetrConfig::preset(&args.preset)?.with_num_ids(args.num_ids);
-    if let Some(l) = args.layers {
-        cfg.layers = l;
-    }
-    cfg.validate().context("preset with the given overrides")?;
+    let (cfg, name) = match (&args.preset, &args.config) {
+        (_, Some(path)) => (MotDetrConfig::load_json(path)?, path.display().to_string()),
+        (Some(preset), None) => {
+            let mut cfg = MotDetrConfig::preset(preset)?.with_num_ids(args.num_ids);
+            if let Some(l) = args.layers {
+                cfg.layers = l;
+            }
+            (cfg, format!("preset {preset}"))
+        }
+        (None, None) => anyhow::bail!("give --preset or --config"),
+    };
+    cfg.validate().context("the network's settings")?;
     // Parameters are created lazily by Burn: counting allocates no weights.
     let model = cfg.init(&motdetr_model::Backend::Flex.device()?);
     let c = ParamCounts::of(&model);
@@ -36,10 +47,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&c)?);
     } else {
         let m = |n: usize| n as f64 / 1e6;
-        println!(
-            "preset {} ({} layers, {} identities)",
-            args.preset, cfg.layers, cfg.num_ids
-        );
+        println!("{name} ({} layers, {} identities)", cfg.layers, cfg.num_ids);
         println!("cnn          {:>12}  ({:.2} M)", c.cnn, m(c.cnn));
         println!(
             "transformer  {:>12}  ({:.2} M)",

@@ -642,3 +642,65 @@ fn bench_render_writes_only_into_its_own_scratch_folder() {
     assert!(!user.join(marker).exists());
     assert!(names(&user).len() > 1, "{:?}", names(&user));
 }
+
+#[test]
+fn cocoeval_scores_a_per_view_detections_file_on_its_dataset() {
+    let d = tmp("cocoeval-data");
+    let data = d.join("data");
+    let generated = xtask(&[
+        "generate",
+        "--plants",
+        "1",
+        "--views",
+        "3",
+        "--out",
+        data.to_str().unwrap(),
+        "--width",
+        "96",
+        "--height",
+        "64",
+        "--test-plants",
+        "1",
+        "--no-pcd",
+        "--background-plants",
+        "0",
+    ]);
+    assert!(
+        generated.status.success(),
+        "{}",
+        String::from_utf8_lossy(&generated.stderr)
+    );
+    let dets = d.join("gt.json");
+    let made = xtask(&[
+        "gt-detections",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        dets.to_str().unwrap(),
+    ]);
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let args = |split: &str| {
+        xtask(&[
+            "cocoeval",
+            "--data",
+            data.to_str().unwrap(),
+            "--detections",
+            dets.to_str().unwrap(),
+            "--split",
+            split,
+        ])
+    };
+    let v = stdout_json(&args("test"));
+    assert_eq!(v["AP"], 1.0, "{v}");
+    // No view of that split: refused, naming it.
+    let out = args("train");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("train split"));
+    // --data without --detections is a usage error.
+    let out = xtask(&["cocoeval", "--data", data.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -16,7 +16,8 @@
 //!
 //! Around them: the per-view detections file ([`detections`]), positions and depth box
 //! refinement over a view or a file ([`locate`]), the oracle detector from the ground
-//! truth ([`oracle`]), the embedding separation check ([`embedding`]), pose noise
+//! truth ([`oracle`]), a file's COCO detection accuracy ([`detection_ap`], the paper's
+//! Table 2 mAP), the embedding separation check ([`embedding`]), pose noise
 //! ([`noise`]), the tables with their letter groups ([`table`], [`pose_noise_table`]) and
 //! the HOTA-vs-alpha data ([`hota_alpha`]).
 //!
@@ -41,6 +42,7 @@
 pub mod columns;
 #[cfg(feature = "model")]
 pub mod detect;
+pub mod detection_ap;
 pub mod detections;
 pub mod embedding;
 pub mod error;
@@ -62,6 +64,7 @@ pub mod report;
 pub mod table;
 
 pub use columns::ExperimentResults;
+pub use detection_ap::detection_accuracy;
 pub use detections::{Input, ViewDetection, ViewDetections};
 pub use error::EvalError;
 pub use evaluate::{DrawnExperiment, evaluate};
