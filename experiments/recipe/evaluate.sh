@@ -29,8 +29,12 @@ echo "# Evaluation settings chosen on the tuning plants ($runs)" > "$record"
 # plant), for 100-view sequences. The tuning pools hold one sequence's worth (100 per
 # synthetic plant and per plant and distance): the choices need the sequence length, not
 # fresh draws.
+# `--frame plant`: the robot grids in the plant frame with the synthetic limits, as the
+# committed checkpoints were trained and scored (before per-source frames; generate's default
+# now writes robot grids in the robot-base frame with the real limits, the paper's protocol).
 gen() { [ -f "data/$1/dataset.json" ] || nice -n 5 $X generate --plants 4 --views "$2" \
-  --out "data/$1" --seed "$3" --camera "$4" --width 480 --height 270 --test-plants 4 --no-pcd; }
+  --out "data/$1" --seed "$3" --camera "$4" --width 480 --height 270 --test-plants 4 --no-pcd \
+  --frame plant; }
 gen synth-test 500 101 random; gen real-test 600 102 robot
 gen synth-tune 100 103 random; gen real-tune 200 104 robot
 

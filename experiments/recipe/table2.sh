@@ -15,7 +15,8 @@ cargo build --release -p xtask
 mkdir -p "$out"
 # The test plants of the recipe (evaluate.sh generates the same ones: seeds 101 and 102).
 gen() { [ -f "data/$1/dataset.json" ] || nice -n 5 $X generate --plants 4 --views "$2" \
-  --out "data/$1" --seed "$3" --camera "$4" --width 480 --height 270 --test-plants 4 --no-pcd; }
+  --out "data/$1" --seed "$3" --camera "$4" --width 480 --height 270 --test-plants 4 --no-pcd \
+  --frame plant; }
 gen synth-test 500 101 random; gen real-test 600 102 robot
 for pair in synth-test:synthetic-random real-test:real-random; do
     set_=${pair%%:*} experiment=${pair#*:}

@@ -14,7 +14,7 @@ xtask=target/release/xtask
 [ -d data/synth-train ] || $xtask generate --plants 40 --views 25 --out data/synth-train --seed 1 \
     --camera random --width 480 --height 270 --test-plants 0 --val-fraction 0.1 --no-pcd
 [ -d data/real-train ] || $xtask generate --plants 8 --views 40 --out data/real-train --seed 2 \
-    --camera robot --width 480 --height 270 --test-plants 0 --val-fraction 0.125 --no-pcd
+    --camera robot --width 480 --height 270 --test-plants 0 --val-fraction 0.125 --no-pcd --frame plant
 common="--preset tiny-3d --data data/synth-train --real data/real-train --real-repeat 1 \
   --size-scale 0.5 --queries 30 --lr 5e-4 --backbone-lr-factor 1 --aux-loss \
   --background-weight 0.1 --epochs 100 --batch-size 4 --val-views 40 --seed 0 \

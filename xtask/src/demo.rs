@@ -408,6 +408,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out: data.clone(),
         seed: args.seed,
         camera: crate::generate::CameraArg::Random,
+        frame: None,
         width,
         height,
         background_plants: 3,

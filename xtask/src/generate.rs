@@ -13,6 +13,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
+use motdetr_data::FrameKind;
 use motdetr_geometry::Intrinsics;
 use motdetr_synth::DropRule;
 use motdetr_synth::dataset::{CameraMode, GenerateConfig, default_test_plants, generate};
@@ -23,6 +24,14 @@ pub enum CameraArg {
     Random,
     /// Robot-like planar grids in front of the plant at 0.4 m and 0.6 m.
     Robot,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum FrameArg {
+    /// The plant frame (stem base at the origin) with the synthetic limits.
+    Plant,
+    /// The robot-base frame with the real limits (robot grids only).
+    RobotBase,
 }
 
 #[derive(clap::Args)]
@@ -40,6 +49,12 @@ pub struct Args {
     pub seed: u64,
     #[arg(long, value_enum, default_value = "random")]
     pub camera: CameraArg,
+    /// The frame of the poses: by default the camera's own (random views: the plant frame
+    /// with the synthetic limits; robot grids: the robot-base frame with the real limits).
+    /// `plant` writes robot grids in the plant frame, as before per-source frames (the
+    /// recipe's committed checkpoints were trained and scored on such sets).
+    #[arg(long, value_enum)]
+    pub frame: Option<FrameArg>,
     /// Image width (the RealSense L515 preset is scaled to it).
     #[arg(long, default_value_t = 960)]
     pub width: u32,
@@ -101,6 +116,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         CameraArg::Random => CameraMode::Random,
         CameraArg::Robot => CameraMode::Robot,
     };
+    cfg.frame = args.frame.map(|f| match f {
+        FrameArg::Plant => FrameKind::Plant,
+        FrameArg::RobotBase => FrameKind::RobotBase,
+    });
     cfg.intrinsics = intrinsics;
     cfg.drop_rule = DropRule::for_image(args.width, args.height);
     cfg.background_plants = args.background_plants;

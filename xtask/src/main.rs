@@ -14,6 +14,7 @@ mod demo;
 mod embedding_check;
 mod eval;
 mod generate;
+mod gpu_check;
 mod gt_detections;
 mod import;
 mod locate;
@@ -78,6 +79,9 @@ enum Command {
     /// CPU time of the paper-size networks: forward and one training step.
     #[cfg(feature = "model")]
     BenchModel(bench_model::Args),
+    /// The GPU check: flex-vs-GPU agreement, paper FPS at 960x540, the paper-3d training step
+    /// (builds the wgpu backend in its own profile; exits 3 without a GPU).
+    GpuCheck(gpu_check::Args),
     /// The overfitting check: tiny-3d memorises 8 synthetic views; when mAP@0.5 reached the
     /// target.
     #[cfg(feature = "model")]
@@ -102,6 +106,7 @@ fn main() {
         Command::Params(a) => params::run(a),
         #[cfg(feature = "model")]
         Command::BenchModel(a) => bench_model::run(a),
+        Command::GpuCheck(a) => gpu_check::run(a),
         #[cfg(feature = "model")]
         Command::Train(a) => train::run(a),
         #[cfg(feature = "model")]

@@ -14,7 +14,6 @@
 //! layout or weight copy gives errors of order 1, so 1e-3 still catches every real bug.
 #![cfg(feature = "gpu")]
 
-use std::io::Write;
 use std::time::Instant;
 
 use burn::prelude::*;
@@ -22,43 +21,10 @@ use burn::tensor::Distribution;
 use motdetr_model::checkpoint::{load_checkpoint, save_checkpoint};
 use motdetr_model::{MotDetr, MotDetrConfig};
 
-const REQUIRE_ENV: &str = "MOTDETR_REQUIRE_WGPU";
 const REL_TOL: f32 = 1e-3;
 
-/// Written straight to stderr: libtest captures `println!` / `eprintln!` of passing tests,
-/// and a skip must be visible in a plain `cargo test` log.
-fn say(msg: &str) {
-    let _ = writeln!(std::io::stderr(), "wgpu_smoke: {msg}");
-}
-
-fn required() -> bool {
-    std::env::var(REQUIRE_ENV).is_ok_and(|v| !v.is_empty() && v != "0")
-}
-
-/// A wgpu device and a description of its adapter, or why there is none. Burn's lazy
-/// `Device::wgpu(..)` panics on first use without an adapter; `wgpu_options().init*()`
-/// returns an error instead, and `catch_unwind` covers a panicking driver as well.
-fn wgpu_device() -> Result<(Device, String), String> {
-    let probe = std::panic::catch_unwind(|| Device::wgpu_options().init_with_setup());
-    match probe {
-        Ok(Ok((device, setup))) => {
-            let info = setup.adapter.get_info();
-            Ok((
-                device,
-                format!(
-                    "{} ({:?}, {:?}, driver {} {})",
-                    info.name, info.backend, info.device_type, info.driver, info.driver_info
-                ),
-            ))
-        }
-        Ok(Err(e)) => Err(e.to_string()),
-        Err(panic) => Err(panic
-            .downcast_ref::<String>()
-            .cloned()
-            .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-            .unwrap_or_else(|| "wgpu initialisation panicked".into())),
-    }
-}
+mod common;
+use common::wgpu::{REQUIRE_ENV, required, say, wgpu_device};
 
 fn to_f32<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap()

@@ -24,7 +24,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use motdetr_data::split::{SplitPlan, mix_seed};
 use motdetr_data::{
-    CaptureKind, DataError, DatasetWriter, DepthMap, Manifest, RgbImage, SeqId, Split,
+    CaptureKind, DataError, DatasetWriter, DepthMap, FrameKind, Manifest, RgbImage, SeqId, Split,
     ViewAnnotation, ViewRecord, WorldFrame, WriterOptions,
 };
 use motdetr_geometry::{CameraPose, Intrinsics, PoseError};
@@ -101,6 +101,11 @@ pub struct GenerateConfig {
     pub overwrite: bool,
     pub random_views: RandomViews,
     pub robot_path: RobotPath,
+    /// The frame the poses are written in; `None`: the camera mode's own
+    /// ([`CameraMode::world_frame`]). `Some(FrameKind::Plant)` writes robot grids in the
+    /// plant frame with the synthetic limits, as every robot-grid set was before per-source
+    /// frames (what the recipe's committed checkpoints were trained and scored on).
+    pub frame: Option<FrameKind>,
 }
 
 impl GenerateConfig {
@@ -125,6 +130,16 @@ impl GenerateConfig {
             overwrite: false,
             random_views: RandomViews::default(),
             robot_path: RobotPath::default(),
+            frame: None,
+        }
+    }
+
+    /// The frame and limits the dataset is written in.
+    pub fn world_frame(&self) -> WorldFrame {
+        match self.frame {
+            None => self.camera.world_frame(),
+            Some(FrameKind::Plant) => WorldFrame::SYNTHETIC_PLANT,
+            Some(FrameKind::RobotBase) => WorldFrame::REAL_ROBOT_BASE,
         }
     }
 
@@ -135,6 +150,12 @@ impl GenerateConfig {
         }
         if self.views_per_plant == 0 {
             return bad("views", "must be at least 1".into());
+        }
+        if self.camera == CameraMode::Random && self.frame == Some(FrameKind::RobotBase) {
+            return bad(
+                "frame",
+                "random 5-DoF views have no robot: the robot-base frame is for robot grids".into(),
+            );
         }
         let (w, h) = (self.intrinsics.width(), self.intrinsics.height());
         if u64::from(w) * u64::from(h) > MAX_IMAGE_PIXELS {
@@ -258,6 +279,7 @@ pub fn plant_viewpoints(cfg: &GenerateConfig, p: usize) -> Result<Vec<Viewpoint>
 /// [`crate::robot_base::plant_to_robot_base`] of the plant's grid azimuth for robot grids.
 pub fn plant_to_world(cfg: &GenerateConfig, p: usize) -> Isometry3<f64> {
     match cfg.camera {
+        _ if cfg.world_frame().frame == FrameKind::Plant => Isometry3::identity(),
         CameraMode::Random => Isometry3::identity(),
         CameraMode::Robot => {
             crate::robot_base::plant_to_robot_base(robot_azimuth(&mut viewpoint_rng(cfg, p)))
@@ -319,7 +341,7 @@ pub fn generate(
         options.pcd = None;
     }
     options.overwrite = cfg.overwrite;
-    options.world_frame = Some(cfg.camera.world_frame());
+    options.world_frame = Some(cfg.world_frame());
     let writer = DatasetWriter::create(dir, options)?;
     let total = cfg.plants * cfg.views_per_plant;
     let done = AtomicUsize::new(0);

@@ -137,3 +137,30 @@ fn each_source_is_written_in_its_own_frame_and_fits_its_own_limits() {
         }
     }
 }
+
+/// `frame: Some(Plant)` writes robot grids as they were before per-source frames: the plant
+/// frame's poses with the synthetic limits. Random views have no robot-base frame.
+#[test]
+fn robot_grids_can_be_written_in_the_plant_frame() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut cfg = config(CameraMode::Robot);
+    cfg.frame = Some(FrameKind::Plant);
+    let dir = tmp.path().join("plant-frame");
+    generate(&dir, &cfg, &|_, _| {}).unwrap();
+    let ds = Dataset::open(&dir).unwrap();
+    assert_eq!(ds.world_frame(), Some(&WorldFrame::SYNTHETIC_PLANT));
+    let vp = &plant_viewpoints(&cfg, 0).unwrap()[0];
+    let written = ds
+        .camera(ds.index_of("plant_000_00000").unwrap())
+        .unwrap()
+        .pose;
+    assert!(
+        (written.camera_to_world.translation.vector - vp.pose.camera_to_world.translation.vector)
+            .norm()
+            < 1e-9
+    );
+    let mut random = config(CameraMode::Random);
+    random.frame = Some(FrameKind::RobotBase);
+    let err = generate(&tmp.path().join("refused"), &random, &|_, _| {}).unwrap_err();
+    assert!(err.to_string().contains("frame"), "{err}");
+}
