@@ -27,7 +27,7 @@ use motdetr_model::TrainedModel;
 use motdetr_track::{ColouredPoint, PlyOptions, write_outputs};
 
 use crate::eval::{self, cli_error, progress::Progress};
-use crate::overlay::{OverlayBox, write_overlay_png};
+use motdetr_viz::{OverlayBox, write_overlay_png};
 
 /// Where the shipped checkpoint lives, relative to the workspace root.
 pub const DEMO_MODEL: &str = "assets/tiny-3d";

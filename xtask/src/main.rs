@@ -20,12 +20,8 @@ mod locate;
 mod metrics;
 #[cfg(feature = "model")]
 mod overfit_check;
-#[cfg_attr(not(feature = "model"), allow(dead_code))] // the demo draws overlays
-mod overlay;
 #[cfg(feature = "model")]
 mod params;
-#[allow(dead_code)] // loss_curves_png is for library users of the runner's plots
-mod plot;
 mod sequences;
 mod track;
 #[cfg(feature = "model")]

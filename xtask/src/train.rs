@@ -435,7 +435,7 @@ fn loss_plot(path: &Path, state: &FitState) -> anyhow::Result<()> {
         .iter()
         .filter_map(|e| e.val_map50.map(|m| (e.epoch as f64 + 1.0, m)))
         .collect();
-    crate::plot::training_png(path, &series, &map)
+    Ok(motdetr_viz::training_png(path, &series, &map)?)
 }
 
 impl FitObserver for Progress {

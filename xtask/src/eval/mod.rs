@@ -314,7 +314,7 @@ pub fn write(report: &Report, out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         let curves = motdetr_eval::hota_alpha::curves(r, &report.methods);
         let name = r.experiment.as_str();
         let png = out.join(format!("hota_alpha_{name}.png"));
-        crate::plot::hota_alpha_png(&png, &format!("HOTA vs alpha, {name}"), &curves)?;
+        motdetr_viz::hota_alpha_png(&png, &format!("HOTA vs alpha, {name}"), &curves)?;
         plots.push(png);
     }
     let after = files

@@ -1,4 +1,4 @@
-//! PNG line plots for the runner: training-loss curves, the training summary (losses over
+//! PNG line plots: training-loss curves, the training summary (losses over
 //! validation mAP) and HOTA against the localisation threshold alpha.
 //!
 //! Why these crates: `plotters` draws axes, ticks, grids and legends into an in-memory RGB
@@ -17,8 +17,8 @@
 //! legend); a plot with nothing at all to draw is an error, never a panic. Output is
 //! deterministic: the same input gives byte-identical PNGs.
 
+use crate::error::VizError;
 use crate::overlay::{TextLine, draw_text, text_width};
-use anyhow::{Context, Result, anyhow, bail};
 use motdetr_data::RgbImage;
 use plotters::coord::Shift;
 use plotters::coord::ranged1d::ValueFormatter;
@@ -28,6 +28,16 @@ use plotters::style::{FontStyle, register_font};
 use std::ops::Range;
 use std::path::Path;
 use std::sync::OnceLock;
+
+type Result<T> = std::result::Result<T, VizError>;
+
+fn input_err(what: &'static str, path: &Path, message: impl Into<String>) -> VizError {
+    VizError::Input {
+        what,
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
 
 /// Size of [`loss_curves_png`] and [`hota_alpha_png`] images, in pixels.
 pub const PLOT_SIZE: (u32, u32) = (1000, 600);
@@ -70,11 +80,7 @@ fn ensure_fonts() -> Result<()> {
         register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
             && register_font(FONT, FontStyle::Bold, dejavu::sans::bold()).is_ok()
     });
-    if ok {
-        Ok(())
-    } else {
-        bail!("the embedded DejaVu Sans font could not be parsed")
-    }
+    if ok { Ok(()) } else { Err(VizError::Font) }
 }
 
 /// One series after the input policy: its finite runs of points.
@@ -187,7 +193,7 @@ fn fmt_tick(v: f64) -> String {
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
 /// Renders `draw` on a white `width x height` canvas, then the text it returns (see
-/// [`crate::overlay::draw_text`] for why plotters draws only the tick labels), and writes
+/// `crate::overlay::draw_text` for why plotters draws only the tick labels), and writes
 /// the result as an RGB PNG atomically.
 fn render_png(
     path: &Path,
@@ -198,7 +204,7 @@ fn render_png(
     let mut buf = vec![0u8; width as usize * height as usize * 3];
     let text = {
         let backend = BitMapBackend::with_buffer_and_format(&mut buf, (width, height))
-            .map_err(|e| anyhow!("plot canvas: {e}"))?;
+            .map_err(|e| VizError::Draw(format!("plot canvas: {e}")))?;
         let root = backend.into_drawing_area();
         root.fill(&WHITE).map_err(draw_err)?;
         let text = draw(&root)?;
@@ -208,12 +214,15 @@ fn render_png(
     for line in &text {
         draw_text(&mut buf, width, height, line);
     }
-    let img = RgbImage::new(width, height, buf).map_err(|e| anyhow!(e))?;
-    motdetr_data::write_rgb_png(path, &img).with_context(|| format!("writing {}", path.display()))
+    let img = RgbImage::new(width, height, buf).map_err(VizError::Draw)?;
+    motdetr_data::write_rgb_png(path, &img).map_err(|source| VizError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
-fn draw_err(e: impl std::fmt::Display) -> anyhow::Error {
-    anyhow!("drawing the plot: {e}")
+fn draw_err(e: impl std::fmt::Display) -> VizError {
+    VizError::Draw(e.to_string())
 }
 
 /// Labels of one panel.
@@ -421,7 +430,7 @@ pub fn loss_curves_png(
 ) -> Result<()> {
     let series = clean(series);
     let Some((x0, x1)) = extent(points(&series).map(|p| p.0)) else {
-        bail!("loss plot {}: no finite point to plot", path.display());
+        return Err(input_err("loss plot", path, "no finite point to plot"));
     };
     let panel = Panel {
         caption: title,
@@ -459,10 +468,10 @@ pub fn training_png(
         .into_iter()
         .collect();
     let Some((x0, x1)) = extent(points(&losses).chain(points(&map)).map(|p| p.0)) else {
-        bail!("training plot {}: no finite loss to plot", path.display());
+        return Err(input_err("training plot", path, "no finite loss to plot"));
     };
     if losses.is_empty() {
-        bail!("training plot {}: no finite loss to plot", path.display());
+        return Err(input_err("training plot", path, "no finite loss to plot"));
     }
     let x = x_range_for_markers(x0, x1);
     let (my0, my1) = extent(points(&map).map(|p| p.1)).unwrap_or((0.0, 1.0));
@@ -504,12 +513,15 @@ pub fn hota_alpha_png(
     let mut series = Vec::with_capacity(curves.len());
     for (name, alphas, hota) in curves {
         if alphas.len() != hota.len() {
-            bail!(
-                "HOTA plot {}: method {name:?} has {} alphas but {} HOTA values",
-                path.display(),
-                alphas.len(),
-                hota.len()
-            );
+            return Err(input_err(
+                "HOTA plot",
+                path,
+                format!(
+                    "method {name:?} has {} alphas but {} HOTA values",
+                    alphas.len(),
+                    hota.len()
+                ),
+            ));
         }
         let pts: Vec<(f64, f64)> = alphas.iter().copied().zip(hota.iter().copied()).collect();
         series.push((name.clone(), pts));
@@ -519,7 +531,7 @@ pub fn hota_alpha_png(
         extent(points(&series).map(|p| p.0)),
         extent(points(&series).map(|p| p.1)),
     ) else {
-        bail!("HOTA plot {}: no finite point to plot", path.display());
+        return Err(input_err("HOTA plot", path, "no finite point to plot"));
     };
     let panel = Panel {
         caption: title,

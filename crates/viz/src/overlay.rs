@@ -13,8 +13,8 @@
 //! Everything is deterministic: the colour of an id is a pure function of the id, and the
 //! same image and boxes give the same pixels.
 
+use crate::error::VizError;
 use ab_glyph::{Font, FontRef, PxScale, ScaleFont, point};
-use anyhow::{Context, Result, bail};
 use motdetr_data::RgbImage;
 use motdetr_geometry::BoxXywh;
 use std::path::Path;
@@ -334,19 +334,29 @@ pub fn draw_overlay(rgb: &RgbImage, boxes: &[OverlayBox]) -> RgbImage {
 /// Draws `boxes` on `rgb` ([`draw_overlay`]) and writes an RGB PNG to `path` atomically
 /// (temp file + rename, missing folders created), through `motdetr_data::write_rgb_png`.
 /// Errors when `rgb.data` is not `width * height * 3` bytes or the write fails.
-pub fn write_overlay_png(path: &Path, rgb: &RgbImage, boxes: &[OverlayBox]) -> Result<()> {
+pub fn write_overlay_png(
+    path: &Path,
+    rgb: &RgbImage,
+    boxes: &[OverlayBox],
+) -> Result<(), VizError> {
     let want = rgb.width as usize * rgb.height as usize * 3;
     if rgb.data.len() != want {
-        bail!(
-            "overlay {}: RGB data has {} bytes, expected {} x {} x 3 = {want}",
-            path.display(),
-            rgb.data.len(),
-            rgb.width,
-            rgb.height
-        );
+        return Err(VizError::Input {
+            what: "overlay",
+            path: path.to_path_buf(),
+            message: format!(
+                "RGB data has {} bytes, expected {} x {} x 3 = {want}",
+                rgb.data.len(),
+                rgb.width,
+                rgb.height
+            ),
+        });
     }
     let img = draw_overlay(rgb, boxes);
-    motdetr_data::write_rgb_png(path, &img).with_context(|| format!("writing {}", path.display()))
+    motdetr_data::write_rgb_png(path, &img).map_err(|source| VizError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 #[cfg(test)]
