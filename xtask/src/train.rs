@@ -9,19 +9,19 @@
 //!
 //! Training views are the `train` split of each dataset, validation views the `val`
 //! split; test plants are never read. The run folder is described in
-//! `motdetr_model::fit`; this command adds a progress bar and `RUN/loss.png`.
+//! `motdetr_model::fit`, its checks and data in `motdetr_model::run_folder`; this command
+//! maps flags to their settings and adds a progress bar and `RUN/loss.png`.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, bail};
+use anyhow::{Context, anyhow, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use motdetr_data::{Dataset, Split};
 use motdetr_geometry::{PoseNoise, WorkspaceLimits};
-use motdetr_model::fit::{Fit, FitConfig, FitObserver, FitState, RunSpec, SourceSpec, StopAt};
-use motdetr_model::input::{
-    AugmentConfig, Identities, IdentityMode, InputNormalisation, TrainingSet, TrainingSource,
-    TrainingView, load_training_views,
+use motdetr_model::fit::{Fit, FitConfig, FitObserver, FitState, StopAt};
+use motdetr_model::input::{AugmentConfig, InputNormalisation};
+use motdetr_model::run_folder::{
+    self, DataRequest, DatasetSource, Limits, NewFolder, RunData, RunFolderError, RunNote,
 };
 use motdetr_model::train::{TrainConfig, Trainer};
 use motdetr_model::{Backend, InputKind, LossConfig, MotDetrConfig, QuerySource};
@@ -225,217 +225,10 @@ fn parse_sizes(sizes: &[String]) -> anyhow::Result<Vec<[usize; 2]>> {
         .collect()
 }
 
-/// The loaded data of a run.
-struct RunData {
-    set: TrainingSet,
-    val: Vec<TrainingView>,
-    identities: Identities,
-    sources: Vec<SourceSpec>,
-}
-
-fn evenly(indices: Vec<usize>, max: Option<usize>) -> Vec<usize> {
-    match max {
-        Some(m) if m < indices.len() => (0..m).map(|k| indices[k * indices.len() / m]).collect(),
-        _ => indices,
-    }
-}
-
-/// How the XYZ images of the datasets are normalised.
-struct Limits {
-    /// For a dataset that records no world frame.
-    fallback: InputNormalisation,
-    /// `--limits` was typed (a dataset recording other limits is then refused).
-    explicit: bool,
-    /// The sources of the run being resumed (each dataset must still record what it did).
-    recorded: Option<Vec<SourceSpec>>,
-}
-
-/// The normalisation of dataset `k` (see [`Limits`]).
-fn dataset_normalisation(
-    ds: &Dataset,
-    k: usize,
-    limits: &Limits,
-) -> anyhow::Result<InputNormalisation> {
-    let (normalisation, own) = InputNormalisation::of_dataset(ds, limits.fallback);
-    let path = ds.dir().display();
-    if !own {
-        println!(
-            "warning: {path}: dataset.json records no world frame (written before datasets did); \
-             its clouds are normalised by --limits ({:?})",
-            limits.fallback.limits
-        );
-    } else if limits.explicit && normalisation != limits.fallback {
-        bail!(
-            "--limits: {path} records its own world frame ({:?}) with other limits than \
-             --limits; drop --limits (it is for datasets that record no frame)",
-            ds.world_frame().map(|w| w.frame)
-        );
-    }
-    if let Some(recorded) = limits
-        .recorded
-        .as_ref()
-        .and_then(|r| r.get(k))
-        .map(|s| s.normalisation.unwrap_or(limits.fallback))
-        && recorded != normalisation
-    {
-        bail!(
-            "{path}: the run was trained with the limits {:?} for this dataset, it now records \
-             {:?}; resume on the data the run started with",
-            recorded.limits,
-            normalisation.limits
-        );
-    }
-    Ok(normalisation)
-}
-
-fn load_data(
-    datasets: &[(PathBuf, usize)],
-    need_xyz: bool,
-    limits: &Limits,
-    augment: AugmentConfig,
-    val_views: Option<usize>,
-    validate_on_train: bool,
-    id_within_sequence: bool,
-) -> anyhow::Result<RunData> {
-    let mut identities = Identities::default();
-    let mut sources = Vec::new();
-    let mut specs = Vec::new();
-    let mut val_indices = Vec::new();
-    let mut opened = Vec::new();
-    for (k, (path, repeat)) in datasets.iter().enumerate() {
-        let ds =
-            Dataset::open(path).with_context(|| format!("opening dataset {}", path.display()))?;
-        let normalisation = dataset_normalisation(&ds, k, limits)?;
-        let train: Vec<usize> = (0..ds.len())
-            .filter(|&i| ds.split(i) == Split::Train)
-            .collect();
-        if train.is_empty() {
-            bail!("{}: no views in the `train` split", path.display());
-        }
-        let name = format!("d{k}");
-        let views = load_training_views(
-            &ds,
-            &train,
-            &name,
-            need_xyz,
-            normalisation,
-            IdentityMode::Allocate(&mut identities),
-        )
-        .with_context(|| format!("loading training views of {}", path.display()))?;
-        specs.push(SourceSpec {
-            path: path.clone(),
-            repeat: *repeat,
-            views: views.len(),
-            normalisation: Some(normalisation),
-        });
-        sources.push(TrainingSource {
-            name,
-            views,
-            repeat: *repeat,
-        });
-        let val_split = if validate_on_train {
-            Split::Train
-        } else {
-            Split::Val
-        };
-        let val: Vec<usize> = (0..ds.len())
-            .filter(|&i| ds.split(i) == val_split)
-            .collect();
-        val_indices.push(val);
-        opened.push((ds, normalisation));
-    }
-    // Validation views: evenly spaced over all datasets' val splits.
-    let all: Vec<(usize, usize)> = val_indices
-        .iter()
-        .enumerate()
-        .flat_map(|(d, v)| v.iter().map(move |&i| (d, i)))
-        .collect();
-    let picked = evenly((0..all.len()).collect(), val_views);
-    let mut val = Vec::new();
-    for p in picked {
-        let (d, i) = all[p];
-        let (ds, normalisation) = &opened[d];
-        val.extend(
-            load_training_views(
-                ds,
-                &[i],
-                "val",
-                need_xyz,
-                *normalisation,
-                IdentityMode::Ignore,
-            )
-            .with_context(|| {
-                format!("loading validation view {i} of {}", datasets[d].0.display())
-            })?,
-        );
-    }
-    Ok(RunData {
-        set: TrainingSet {
-            sources,
-            augment,
-            need_xyz,
-            id_groups: id_within_sequence.then(|| identities.groups()),
-        },
-        val,
-        identities,
-        sources: specs,
-    })
-}
-
 struct Progress {
     bar: ProgressBar,
     epochs: usize,
     epoch_start: Instant,
-}
-
-/// `RUN/loss.png`: loss parts per iteration (a running mean over 20 steps, raw steps are
-/// too noisy to read) and validation mAP@0.5 per epoch.
-fn loss_plot(path: &Path, state: &FitState) -> anyhow::Result<()> {
-    const WINDOW: usize = 20;
-    let mut parts: Vec<(&str, fn(&motdetr_model::LossParts) -> f64)> = vec![
-        ("total", |l| l.total),
-        ("ce", |l| l.ce),
-        ("l1", |l| l.l1),
-        ("giou", |l| l.giou),
-        ("id", |l| l.id),
-    ];
-    // Only runs with query selection have the dense objectness loss.
-    if state.steps.iter().any(|s| s.loss.objectness > 0.0) {
-        parts.push(("objectness", |l| l.objectness));
-    }
-    // x in epochs (fractional within an epoch), the axis the mAP panel shares.
-    let mut per_epoch = std::collections::BTreeMap::<usize, (usize, usize)>::new();
-    for s in &state.steps {
-        let e = per_epoch.entry(s.epoch).or_insert((s.iteration, 0));
-        e.1 += 1;
-    }
-    // Every epoch has the same number of batches; an unfinished one is drawn at its place.
-    let full = state.epochs.first().map(|e| e.iteration);
-    let x_of = |s: &motdetr_model::fit::StepRecord| {
-        let (first, done) = per_epoch[&s.epoch];
-        let n = full.unwrap_or(done);
-        s.epoch as f64 + (s.iteration - first + 1) as f64 / n.max(1) as f64
-    };
-    let series: Vec<(String, Vec<(f64, f64)>)> = parts
-        .iter()
-        .map(|(name, get)| {
-            let v: Vec<f64> = state.steps.iter().map(|s| get(&s.loss)).collect();
-            let pts = (0..v.len())
-                .map(|i| {
-                    let lo = i.saturating_sub(WINDOW - 1);
-                    let m = v[lo..=i].iter().sum::<f64>() / (i - lo + 1) as f64;
-                    (x_of(&state.steps[i]), m)
-                })
-                .collect();
-            (name.to_string(), pts)
-        })
-        .collect();
-    let map: Vec<(f64, f64)> = state
-        .epochs
-        .iter()
-        .filter_map(|e| e.val_map50.map(|m| (e.epoch as f64 + 1.0, m)))
-        .collect();
-    Ok(motdetr_viz::training_png(path, &series, &map)?)
 }
 
 impl FitObserver for Progress {
@@ -477,134 +270,14 @@ impl FitObserver for Progress {
                 e.seconds
             ));
         }
-        if let Err(err) = loss_plot(&run_dir.join("loss.png"), state) {
+        // `RUN/loss.png`: losses per iteration (running mean over 20 steps) and validation
+        // mAP@0.5 per epoch.
+        let (losses, map) = state.summary_series(20);
+        if let Err(err) = motdetr_viz::training_png(&run_dir.join("loss.png"), &losses, &map) {
             self.bar
                 .println(format!("warning: loss plot not written: {err:#}"));
         }
     }
-}
-
-/// Refuses non-finite or out-of-range numbers before anything is written: `--lr NaN` used
-/// to fail only after the first step (as a NaN cost matrix), leaving a run that never saved.
-fn check_settings(args: &Args) -> anyhow::Result<()> {
-    let rule = |flag: &str, value: Option<f64>, ok: fn(f64) -> bool, what: &str| match value {
-        Some(v) if !(v.is_finite() && ok(v)) => bail!("--{flag} {v} must be {what}"),
-        _ => Ok(()),
-    };
-    rule("lr", Some(args.lr), |v| v > 0.0, "finite and > 0")?;
-    rule(
-        "backbone-lr-factor",
-        Some(args.backbone_lr_factor),
-        |v| v >= 0.0,
-        "finite and >= 0",
-    )?;
-    rule(
-        "hue",
-        Some(args.hue),
-        |v| (0.0..=0.5).contains(&v),
-        "in [0, 0.5]",
-    )?;
-    rule(
-        "size-scale",
-        Some(args.size_scale),
-        |v| v > 0.0,
-        "finite and > 0",
-    )?;
-    rule(
-        "box-size-init",
-        args.box_size_init,
-        |v| v > 0.0 && v < 1.0,
-        "in (0, 1)",
-    )?;
-    rule(
-        "objectness-weight",
-        args.objectness_weight,
-        |v| v >= 0.0,
-        "finite and >= 0",
-    )?;
-    rule(
-        "background-weight",
-        args.background_weight,
-        |v| v >= 0.0,
-        "finite and >= 0",
-    )?;
-    rule("ce-weight", args.ce_weight, |v| v >= 0.0, "finite and >= 0")?;
-    rule(
-        "dropout",
-        args.dropout,
-        |v| (0.0..1.0).contains(&v),
-        "in [0, 1)",
-    )?;
-    rule(
-        "max-minutes",
-        args.max_minutes,
-        |v| v > 0.0,
-        "finite and > 0",
-    )?;
-    Ok(())
-}
-
-/// Files a run writes before its first checkpoint (`run.json`) or while saving one (the
-/// `.tmp` folders): a folder holding only these is a run that never saved, started again
-/// in place.
-const NEVER_SAVED: [&str; 3] = [motdetr_model::fit::RUN_FILE, "last.tmp", "best.tmp"];
-
-/// Whether `out` holds a run that was stopped (killed, or failed) before its first
-/// checkpoint: nothing but [`NEVER_SAVED`] files.
-fn never_saved(out: &Path) -> bool {
-    out.join(motdetr_model::fit::RUN_FILE).is_file()
-        && std::fs::read_dir(out).is_ok_and(|entries| {
-            entries
-                .filter_map(Result::ok)
-                .all(|e| NEVER_SAVED.iter().any(|n| e.file_name() == *n))
-        })
-}
-
-/// `--out` of a new run: missing or an empty folder. A run folder (run.json) is for
-/// `--resume`; anything else is a user's folder the run's files would overwrite. A run
-/// that never saved a checkpoint has nothing to resume: its files are removed (they are
-/// the run's own) and it starts again in place.
-fn check_new_run_dir(out: &Path) -> anyhow::Result<()> {
-    if never_saved(out) {
-        for name in NEVER_SAVED {
-            let path = out.join(name);
-            let removed = if path.is_dir() {
-                std::fs::remove_dir_all(&path)
-            } else if path.exists() {
-                std::fs::remove_file(&path)
-            } else {
-                Ok(())
-            };
-            removed.with_context(|| format!("removing {}", path.display()))?;
-        }
-        println!(
-            "{}: the earlier run there stopped before its first checkpoint; starting it again \
-             in place",
-            out.display()
-        );
-        return Ok(());
-    }
-    if out.join(motdetr_model::fit::RUN_FILE).exists() {
-        bail!(
-            "--out {} already holds a training run: resume it (--resume) or choose another --out",
-            out.display()
-        );
-    }
-    if out.exists() {
-        let empty = out.is_dir()
-            && std::fs::read_dir(out)
-                .with_context(|| format!("--out {}", out.display()))?
-                .next()
-                .is_none();
-        if !empty {
-            bail!(
-                "--out {} is not empty and holds no training run (no run.json): a run starts \
-                 in a new or empty folder; choose another --out",
-                out.display()
-            );
-        }
-    }
-    Ok(())
 }
 
 /// Flags of one invocation rather than of the run: the only ones `--resume` takes.
@@ -645,18 +318,234 @@ fn run_flags_typed() -> Vec<String> {
         .collect()
 }
 
-pub fn run(args: Args) -> anyhow::Result<()> {
-    check_settings(&args)?;
-    if args.resume {
-        let typed = run_flags_typed();
-        if !typed.is_empty() {
-            bail!(
-                "--resume continues the run in {} with the settings of its run.json, so {} \
-                 would be ignored: drop them, or start a new run in another --out",
-                args.out.display(),
-                typed.join(", ")
+/// The flag of a setting field of `motdetr_model::run_folder` (`train.lr` -> `--lr`).
+fn flag(field: &'static str) -> String {
+    match field {
+        "repeat" => "--real-repeat".into(),
+        "model.num_queries" => "--queries".into(),
+        "stop.wall_seconds" => "--max-minutes (in seconds)".into(),
+        f => format!("--{}", f.rsplit('.').next().unwrap_or(f).replace('_', "-")),
+    }
+}
+
+/// A run-folder error in the command line's words (`--out`, `--resume`, `--limits`).
+fn cli_error(e: RunFolderError, out: &Path) -> anyhow::Error {
+    let out = out.display();
+    match e {
+        RunFolderError::HoldsRun { .. } => anyhow!(
+            "--out {out} already holds a training run: resume it (--resume) or choose another --out"
+        ),
+        RunFolderError::NotEmpty { .. } => anyhow!(
+            "--out {out} is not empty and holds no training run (no run.json): a run starts in a \
+             new or empty folder; choose another --out"
+        ),
+        RunFolderError::SettingsOnResume { settings, .. } => anyhow!(
+            "--resume continues the run in {out} with the settings of its run.json, so {} would \
+             be ignored: drop them, or start a new run in another --out",
+            settings.join(", ")
+        ),
+        RunFolderError::OwnFrame { dir, frame } => anyhow!(
+            "--limits: {} records its own world frame ({frame:?}) with other limits than \
+             --limits; drop --limits (it is for datasets that record no frame)",
+            dir.display()
+        ),
+        RunFolderError::NoData => anyhow!("give --data DIR and/or --real DIR (or --resume)"),
+        e => anyhow!(e.render(&flag)),
+    }
+}
+
+/// Prints what the library noted while loading the data.
+fn print_notes(notes: &[RunNote]) {
+    for note in notes {
+        match note {
+            RunNote::NoWorldFrame { dir, limits } => println!(
+                "warning: {}: dataset.json records no world frame (written before datasets \
+                 did); its clouds are normalised by --limits ({limits:?})",
+                dir.display()
+            ),
+            RunNote::TooManyObjects {
+                view,
+                objects,
+                queries,
+            } => println!(
+                "warning: view {view} has {objects} tomatoes, more than the model's {queries} \
+                 queries; pass --queries {objects} or more"
+            ),
+        }
+    }
+}
+
+/// The model config of a new run: the preset with the flags' overrides.
+fn model_config(args: &Args) -> anyhow::Result<MotDetrConfig> {
+    let mut model = MotDetrConfig::preset(&args.preset)?;
+    if let Some(l) = args.layers {
+        model.layers = l;
+    }
+    if let Some(q) = args.queries {
+        model.num_queries = q;
+    }
+    if let Some(d) = args.dropout {
+        model.dropout = d;
+    }
+    if let Some(depth) = args.backbone {
+        model.backbone = motdetr_model::backbone::ResNetConfig::from_depth(depth)
+            .with_context(|| format!("--backbone {depth}: known depths are 18, 34, 50"))?
+            .with_output_stride(model.backbone.output_stride);
+    }
+    if let Some(s) = args.output_stride {
+        model.backbone.output_stride = s;
+    }
+    if let Some(q) = args.query_source {
+        model.queries = q.into();
+    }
+    if let Some(p) = args.box_size_init {
+        model.box_size_init = Some(p);
+    }
+    if let Some(w) = args.backbone_width {
+        model.backbone.width = w;
+    }
+    model.aux_loss = args.aux_loss;
+    Ok(model)
+}
+
+/// The augmentation of a new run.
+fn augment_config(args: &Args) -> anyhow::Result<AugmentConfig> {
+    let sizes = if args.sizes.is_empty() {
+        AugmentConfig::scaled_sizes(args.size_scale)
+    } else {
+        parse_sizes(&args.sizes)?
+    };
+    if args.no_augment {
+        return Ok(AugmentConfig::none(sizes[0]).with_sizes(sizes));
+    }
+    let mut augment = AugmentConfig::new().with_sizes(sizes);
+    augment.pose_noise = match args.pose_noise {
+        PoseNoiseArg::Code => PoseNoise::CODE_TRAINING,
+        PoseNoiseArg::Paper => PoseNoise::PAPER_TRAINING,
+        PoseNoiseArg::None => PoseNoise::None,
+    };
+    augment.hue = args.hue;
+    Ok(augment)
+}
+
+/// A new run in `--out`: settings checked before anything is written, the folder readied
+/// before the data is read (a run never overwrites files it did not write), then the data,
+/// the network (initial weights from the seed) and `run.json`.
+fn start(
+    args: &Args,
+    stop: &StopAt,
+    device: &motdetr_model::burn::prelude::Device,
+) -> anyhow::Result<(Fit, RunData)> {
+    let cli = |e| cli_error(e, &args.out);
+    let model = model_config(args)?;
+    let augment = augment_config(args)?;
+    let mut loss = LossConfig::new();
+    if let Some(w) = args.background_weight {
+        loss.background_weight = w;
+    }
+    if let Some(w) = args.objectness_weight {
+        loss.objectness_weight = w;
+    }
+    loss.id_within_sequence = args.id_classes == IdClasses::Sequence;
+    if let Some(w) = args.ce_weight {
+        loss.ce_weight = w;
+        loss.matcher.cost_class = w;
+    }
+    let train = TrainConfig::new()
+        .with_lr(args.lr)
+        .with_backbone_lr_factor(args.backbone_lr_factor)
+        .with_lr_steps(args.lr_steps.clone())
+        .with_loss(loss);
+    let fit_cfg = FitConfig::new()
+        .with_epochs(args.epochs)
+        .with_batch_size(args.batch_size)
+        .with_seed(args.seed)
+        .with_checkpoint_every(args.checkpoint_every);
+    // --hue is checked even with --no-augment, which does not use it.
+    let checked = AugmentConfig {
+        hue: args.hue,
+        ..augment.clone()
+    };
+    run_folder::check_settings(&model, &train, &fit_cfg, &checked, stop).map_err(cli)?;
+    if run_folder::prepare_new(&args.out).map_err(cli)? == NewFolder::Restarted {
+        println!(
+            "{}: the earlier run there stopped before its first checkpoint; starting it again \
+             in place",
+            args.out.display()
+        );
+    }
+    let normalisation = InputNormalisation {
+        limits: match args.limits.unwrap_or(LimitsArg::Synthetic) {
+            LimitsArg::Synthetic => WorkspaceLimits::SYNTHETIC_PLANT,
+            LimitsArg::Real => WorkspaceLimits::REAL_ROBOT,
+        },
+    };
+    let mut datasets = Vec::new();
+    if let Some(d) = &args.data {
+        datasets.push(DatasetSource {
+            path: d.clone(),
+            repeat: 1,
+        });
+    }
+    if let Some(r) = &args.real {
+        datasets.push(DatasetSource {
+            path: r.clone(),
+            repeat: args.real_repeat,
+        });
+    }
+    let request = DataRequest {
+        datasets,
+        need_xyz: model.input == InputKind::RgbXyz,
+        limits: Limits {
+            fallback: normalisation,
+            explicit: args.limits.is_some(),
+            recorded: None,
+        },
+        augment,
+        val_views: args.val_views,
+        validate_on_train: args.validate_on_train,
+        id_within_sequence: args.id_classes == IdClasses::Sequence,
+    };
+    let mut data = RunData::load(&request).map_err(cli)?;
+    data.check_queries(model.num_queries, args.queries.is_some())
+        .map_err(cli)?;
+    print_notes(&data.notes);
+    let spec = data.spec(
+        &args.preset,
+        model,
+        train,
+        fit_cfg,
+        normalisation,
+        args.validate_on_train,
+    );
+    // The initial weights come from the seed too.
+    device.seed(args.seed);
+    let mut trainer = Trainer::new(spec.model.clone(), spec.train.clone(), device.clone())?;
+    if let Some(w) = &args.backbone_weights {
+        for (k, net) in trainer.model_mut().backbones_mut().enumerate() {
+            let report = motdetr_model::import::load_torchvision_resnet(net, w)
+                .with_context(|| format!("loading backbone {k} from {}", w.display()))?;
+            println!(
+                "backbone {k}: {} tensors from {}",
+                report.applied,
+                w.display()
             );
         }
+    }
+    Ok((Fit::start(&args.out, spec, trainer)?, data))
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    // Flags in other units than the library's settings, refused before anything is written.
+    if let Some(m) = args.max_minutes.filter(|m| !(m.is_finite() && *m > 0.0)) {
+        bail!("--max-minutes {m} must be finite and > 0");
+    }
+    if !(args.size_scale.is_finite() && args.size_scale > 0.0) {
+        bail!("--size-scale {} must be finite and > 0", args.size_scale);
+    }
+    if args.resume {
+        run_folder::check_resume(&args.out, &run_flags_typed())
+            .map_err(|e| cli_error(e, &args.out))?;
     }
     motdetr_model::set_training_kernels(args.flex_kernels);
     let backend = Backend::parse(&args.backend)?;
@@ -667,27 +556,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let started = Instant::now();
     let (mut fit, data) = if args.resume {
-        let spec = Fit::read_spec(&args.out)
-            .with_context(|| format!("resuming {}", args.out.display()))?;
-        let datasets: Vec<(PathBuf, usize)> = spec
-            .sources
-            .iter()
-            .map(|s| (s.path.clone(), s.repeat))
-            .collect();
-        let limits = Limits {
-            fallback: spec.normalisation,
-            explicit: false,
-            recorded: Some(spec.sources.clone()),
-        };
-        let data = load_data(
-            &datasets,
-            spec.model.input == InputKind::RgbXyz,
-            &limits,
-            spec.augment.clone(),
-            Some(spec.validation_views),
-            spec.validate_on_train,
-            spec.train.loss.id_within_sequence,
-        )?;
+        let (_, data) = run_folder::load_resumed(&args.out).map_err(|e| cli_error(e, &args.out))?;
+        print_notes(&data.notes);
         let fit = Fit::resume(&args.out, device.clone())?;
         println!(
             "resuming {} at epoch {} batch {} (iteration {})",
@@ -698,166 +568,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
         (fit, data)
     } else {
-        // Before the data is read: a run starts only in a new or empty folder, so that it
-        // never overwrites (log.csv, best/, ...) files it did not write.
-        check_new_run_dir(&args.out)?;
-        let mut model = MotDetrConfig::preset(&args.preset)?;
-        if let Some(l) = args.layers {
-            model.layers = l;
-        }
-        if let Some(q) = args.queries {
-            model.num_queries = q;
-        }
-        if let Some(d) = args.dropout {
-            model.dropout = d;
-        }
-        if let Some(depth) = args.backbone {
-            model.backbone = motdetr_model::backbone::ResNetConfig::from_depth(depth)
-                .with_context(|| format!("--backbone {depth}: known depths are 18, 34, 50"))?
-                .with_output_stride(model.backbone.output_stride);
-        }
-        if let Some(s) = args.output_stride {
-            model.backbone.output_stride = s;
-        }
-        if let Some(q) = args.query_source {
-            model.queries = q.into();
-        }
-        if let Some(p) = args.box_size_init {
-            model.box_size_init = Some(p);
-        }
-        if let Some(w) = args.backbone_width {
-            model.backbone.width = w;
-        }
-        model.aux_loss = args.aux_loss;
-        let sizes = if args.sizes.is_empty() {
-            AugmentConfig::scaled_sizes(args.size_scale)
-        } else {
-            parse_sizes(&args.sizes)?
-        };
-        let mut augment = AugmentConfig::new().with_sizes(sizes.clone());
-        if args.no_augment {
-            augment = AugmentConfig::none(sizes[0]).with_sizes(sizes);
-        } else {
-            augment.pose_noise = match args.pose_noise {
-                PoseNoiseArg::Code => PoseNoise::CODE_TRAINING,
-                PoseNoiseArg::Paper => PoseNoise::PAPER_TRAINING,
-                PoseNoiseArg::None => PoseNoise::None,
-            };
-            augment.hue = args.hue;
-        }
-        augment.validate()?;
-        let normalisation = InputNormalisation {
-            limits: match args.limits.unwrap_or(LimitsArg::Synthetic) {
-                LimitsArg::Synthetic => WorkspaceLimits::SYNTHETIC_PLANT,
-                LimitsArg::Real => WorkspaceLimits::REAL_ROBOT,
-            },
-        };
-        let limits = Limits {
-            fallback: normalisation,
-            explicit: args.limits.is_some(),
-            recorded: None,
-        };
-        let mut datasets = Vec::new();
-        if let Some(d) = &args.data {
-            datasets.push((d.clone(), 1));
-        }
-        if let Some(r) = &args.real {
-            if args.real_repeat == 0 {
-                bail!("--real-repeat must be at least 1");
-            }
-            datasets.push((r.clone(), args.real_repeat));
-        }
-        if datasets.is_empty() {
-            bail!("give --data DIR and/or --real DIR (or --resume)");
-        }
-        let data = load_data(
-            &datasets,
-            model.input == InputKind::RgbXyz,
-            &limits,
-            augment.clone(),
-            args.val_views,
-            args.validate_on_train,
-            args.id_classes == IdClasses::Sequence,
-        )?;
-        model.num_ids = data.identities.len().max(1);
-        // DETR gives each object its own query: a view with more objects than queries cannot
-        // be learnt whole (as many is fine: every query then has one). --queries states the
-        // rule, so it is enforced; a preset's count is only warned about (the presets' own
-        // recipes set it).
-        let most = data
-            .set
-            .sources
-            .iter()
-            .flat_map(|s| s.views.iter())
-            .chain(data.val.iter())
-            .max_by_key(|v| v.boxes.len());
-        if let Some(view) = most.filter(|v| v.boxes.len() > model.num_queries) {
-            let problem = format!(
-                "view {} has {} tomatoes, more than the model's {} queries",
-                view.name,
-                view.boxes.len(),
-                model.num_queries
-            );
-            if let Some(q) = args.queries {
-                bail!("--queries {q} must be at least the most tomatoes in one view: {problem}");
-            }
-            println!(
-                "warning: {problem}; pass --queries {} or more",
-                view.boxes.len()
-            );
-        }
-        let mut loss = LossConfig::new();
-        if let Some(w) = args.background_weight {
-            loss.background_weight = w;
-        }
-        if let Some(w) = args.objectness_weight {
-            loss.objectness_weight = w;
-        }
-        loss.id_within_sequence = args.id_classes == IdClasses::Sequence;
-        if let Some(w) = args.ce_weight {
-            loss.ce_weight = w;
-            loss.matcher.cost_class = w;
-        }
-        let train = TrainConfig::new()
-            .with_lr(args.lr)
-            .with_backbone_lr_factor(args.backbone_lr_factor)
-            .with_lr_steps(args.lr_steps.clone())
-            .with_loss(loss);
-        let fit_cfg = FitConfig::new()
-            .with_epochs(args.epochs)
-            .with_batch_size(args.batch_size)
-            .with_seed(args.seed)
-            .with_checkpoint_every(args.checkpoint_every);
-        if args.batch_size == 0 || args.epochs == 0 {
-            bail!("--batch-size and --epochs must be at least 1");
-        }
-        // The initial weights come from the seed too.
-        device.seed(args.seed);
-        let mut trainer = Trainer::new(model.clone(), train.clone(), device.clone())?;
-        if let Some(w) = &args.backbone_weights {
-            for (k, net) in trainer.model_mut().backbones_mut().enumerate() {
-                let report = motdetr_model::import::load_torchvision_resnet(net, w)
-                    .with_context(|| format!("loading backbone {k} from {}", w.display()))?;
-                println!(
-                    "backbone {k}: {} tensors from {}",
-                    report.applied,
-                    w.display()
-                );
-            }
-        }
-        let spec = RunSpec {
-            preset: args.preset.clone(),
-            model,
-            train,
-            fit: fit_cfg,
-            augment,
-            normalisation,
-            sources: data.sources.clone(),
-            validation_views: data.val.len(),
-            validate_on_train: args.validate_on_train,
-            identities: data.identities.len(),
-        };
-        (Fit::start(&args.out, spec, trainer)?, data)
+        start(&args, &stop, &device)?
     };
     let spec = fit.spec().clone();
     println!(

@@ -129,6 +129,61 @@ pub struct FitState {
     pub epochs: Vec<EpochRecord>,
 }
 
+/// Named `(x, y)` points of one plotted quantity.
+pub type Series = (String, Vec<(f64, f64)>);
+
+impl FitState {
+    /// The training summary's data (what `motdetr_viz::training_png` draws): each loss part
+    /// per iteration as a running mean over `window` steps (raw steps are too noisy to
+    /// read), x in epochs (fractional within an epoch, so an unfinished epoch is drawn at
+    /// its place), and validation mAP@0.5 at each epoch's end. The dense objectness loss is
+    /// a series only in runs that have it (query selection).
+    pub fn summary_series(&self, window: usize) -> (Vec<Series>, Vec<(f64, f64)>) {
+        let window = window.max(1);
+        let mut parts: Vec<(&str, fn(&LossParts) -> f64)> = vec![
+            ("total", |l| l.total),
+            ("ce", |l| l.ce),
+            ("l1", |l| l.l1),
+            ("giou", |l| l.giou),
+            ("id", |l| l.id),
+        ];
+        if self.steps.iter().any(|s| s.loss.objectness > 0.0) {
+            parts.push(("objectness", |l| l.objectness));
+        }
+        let mut per_epoch = std::collections::BTreeMap::<usize, (usize, usize)>::new();
+        for s in &self.steps {
+            per_epoch.entry(s.epoch).or_insert((s.iteration, 0)).1 += 1;
+        }
+        // Every epoch has the same number of batches: the first full epoch's count.
+        let full = self.epochs.first().map(|e| e.iteration);
+        let x_of = |s: &StepRecord| {
+            let (first, done) = per_epoch[&s.epoch];
+            let n = full.unwrap_or(done);
+            s.epoch as f64 + (s.iteration - first + 1) as f64 / n.max(1) as f64
+        };
+        let losses = parts
+            .iter()
+            .map(|(name, get)| {
+                let v: Vec<f64> = self.steps.iter().map(|s| get(&s.loss)).collect();
+                let pts = (0..v.len())
+                    .map(|i| {
+                        let lo = i.saturating_sub(window - 1);
+                        let m = v[lo..=i].iter().sum::<f64>() / (i - lo + 1) as f64;
+                        (x_of(&self.steps[i]), m)
+                    })
+                    .collect();
+                (name.to_string(), pts)
+            })
+            .collect();
+        let map = self
+            .epochs
+            .iter()
+            .filter_map(|e| e.val_map50.map(|m| (e.epoch as f64 + 1.0, m)))
+            .collect();
+        (losses, map)
+    }
+}
+
 /// Progress reported to the caller (progress bars, plots).
 pub trait FitObserver {
     /// After every step; `batches` is the epoch's batch count.
@@ -634,6 +689,66 @@ mod tests {
     use super::*;
     use crate::input::TrainingSource;
     use motdetr_geometry::{BoxXywh, CameraPose, OrganisedCloud};
+
+    #[test]
+    fn summary_series_are_running_means_over_fractional_epochs() {
+        let step = |iteration: usize, epoch: usize, total: f64| StepRecord {
+            iteration,
+            epoch,
+            lr: 1e-4,
+            seconds: 1.0,
+            loss: LossParts {
+                total,
+                ..LossParts::default()
+            },
+        };
+        // Two full epochs of 2 batches, then one step of the third.
+        let state = FitState {
+            epoch: 2,
+            batch: 1,
+            best: None,
+            steps: vec![
+                step(1, 0, 4.0),
+                step(2, 0, 2.0),
+                step(3, 1, 0.0),
+                step(4, 1, 2.0),
+                step(5, 2, 1.0),
+            ],
+            epochs: vec![
+                EpochRecord {
+                    epoch: 0,
+                    iteration: 2,
+                    loss: LossParts::default(),
+                    val_map50: Some(0.25),
+                    seconds: 2.0,
+                },
+                EpochRecord {
+                    epoch: 1,
+                    iteration: 4,
+                    loss: LossParts::default(),
+                    val_map50: None,
+                    seconds: 2.0,
+                },
+            ],
+        };
+        let (losses, map) = state.summary_series(2);
+        let names: Vec<&str> = losses.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(
+            names,
+            ["total", "ce", "l1", "giou", "id"],
+            "no objectness loss"
+        );
+        assert_eq!(
+            losses[0].1,
+            vec![(0.5, 4.0), (1.0, 3.0), (1.5, 1.0), (2.0, 1.0), (2.5, 1.5)]
+        );
+        assert_eq!(
+            map,
+            vec![(1.0, 0.25)],
+            "epochs without validation are left out"
+        );
+        assert_eq!(FitState::default().summary_series(20).1, vec![]);
+    }
 
     /// Dark images with bright squares; the cloud is a plane 0.4 m in front of the camera.
     fn views(n: usize) -> Vec<TrainingView> {

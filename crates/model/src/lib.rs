@@ -9,6 +9,7 @@
 //! * [`import`]: torchvision ImageNet weights; [`checkpoint`]: save / load;
 //! * [`input`]: dataset views -> network inputs, augmentation, seeded multi-scale batches;
 //! * [`fit`]: the epoch loop with validation mAP@0.5, best/last checkpoints, logs, resume;
+//! * [`run_folder`]: a new run's folder and settings check, a new or resumed run's data;
 //! * [`trained`]: [`TrainedModel`], a run's best checkpoint + normalisation for inference;
 //! * [`train`]: AdamW step with the backbones at 0.1x lr, step decay, resumable checkpoints;
 //! * [`data_parallel`]: the same step on several devices (Burn's multi-device mechanism);
@@ -43,6 +44,7 @@ pub mod motdetr;
 pub mod params;
 pub mod position;
 pub mod query_selection;
+pub mod run_folder;
 pub mod train;
 pub mod trained;
 pub mod transformer;
