@@ -1,21 +1,19 @@
 //! `cargo xtask track`: run a tracker on a JSON Lines detections file (bring your
-//! own detector) and write `tracker.txt` (MOTChallenge), `map.json` and `map.ply`.
+//! own detector) and write `tracker.txt` (MOTChallenge), `map.json` and `map.ply`: flags over
+//! `motdetr_track::file_run`.
 //!
 //! ```text
 //! cargo xtask track --detections assets/sample-detections.jsonl --tracker motdetr --out runs/sample
 //! ```
 
-use anyhow::{Context, bail};
-use motdetr_track::nalgebra::Vector3;
-use motdetr_track::ply::read_xyzrgb;
+use anyhow::anyhow;
 use motdetr_track::{
-    DetectionSequence, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, OUTPUT_FILES,
-    PlyFormat, PlyOptions, Position3dConfig, Position3dTracker, PositionFilterParams,
-    PositionNormalisation, SortConfig, SortTracker, Tracker, evaluate_map, run_sequence,
-    write_outputs_with,
+    FileRun, FileRunError, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, PlyFormat,
+    PlyOptions, Position3dConfig, Position3dTracker, PositionFilterParams, PositionNormalisation,
+    SortConfig, SortTracker, Tracker, prepare_out, run_file,
 };
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum TrackerChoice {
@@ -170,145 +168,85 @@ fn build_tracker(args: &Args) -> anyhow::Result<Box<dyn Tracker>> {
     })
 }
 
-/// The file `--truth` adds to the outputs.
-const MAP_EVAL_FILE: &str = "map_eval.json";
+/// The flag of a `motdetr_track::FileRun` field (`ply.sphere_radius` -> `--sphere-radius`).
+fn flag(field: &'static str) -> String {
+    format!(
+        "--{}",
+        field.rsplit('.').next().unwrap_or(field).replace('_', "-")
+    )
+}
 
-/// Refuses to replace an earlier run's outputs without `--overwrite` (checked before any
-/// work), and removes the `.tmp` files a killed run left under the outputs' own names.
-fn check_out(args: &Args) -> anyhow::Result<()> {
-    if args.out.exists() && !args.out.is_dir() {
-        bail!(
+/// A file-run error in the command line's words (`--out`, `--overwrite`).
+fn cli_error(e: FileRunError, out: &Path) -> anyhow::Error {
+    match e {
+        FileRunError::NotAFolder { .. } => anyhow!(
             "--out {} exists and is not a folder: choose another --out",
-            args.out.display()
-        );
-    }
-    let names = OUTPUT_FILES.iter().copied().chain([MAP_EVAL_FILE]);
-    let existing: Vec<&str> = names
-        .clone()
-        .filter(|n| args.out.join(n).exists())
-        .collect();
-    if !existing.is_empty() && !args.overwrite {
-        bail!(
+            out.display()
+        ),
+        FileRunError::EarlierRun { files, .. } => anyhow!(
             "--out {} already holds {} of an earlier run: nothing was written; pass \
              --overwrite to replace them, or choose another --out",
-            args.out.display(),
-            existing.join(", ")
-        );
+            out.display(),
+            files.join(", ")
+        ),
+        e => anyhow!(e.render(&flag)),
     }
-    for n in names {
-        let tmp = motdetr_track::io::tmp_path(&args.out.join(n));
-        if tmp.is_file() {
-            std::fs::remove_file(&tmp)
-                .with_context(|| format!("removing {} (left by a killed run)", tmp.display()))?;
-        }
-    }
-    Ok(())
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    check_out(&args)?;
-    if !(args.sphere_radius.is_finite() && args.sphere_radius > 0.0) {
-        bail!(
-            "--sphere-radius {} must be finite and > 0",
-            args.sphere_radius
-        );
-    }
-    if args.map_min_hits == 0 {
-        bail!("--map-min-hits must be at least 1 (1 keeps every map object)");
-    }
-    let mut tracker = build_tracker(&args)?;
-    let sequence = DetectionSequence::read(&args.detections)?;
-    sequence.check_needs(tracker.name(), tracker.needs())?;
-    let cloud = match &args.cloud {
-        Some(p) => read_xyzrgb(p)?,
-        None => Vec::new(),
-    };
-    let truth: Option<Vec<Vector3<f64>>> = match &args.truth {
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
-            let centres: Vec<[f64; 3]> = serde_json::from_str(&text)
-                .with_context(|| format!("{}: expected a JSON array of [x, y, z]", p.display()))?;
-            Some(centres.into_iter().map(Vector3::from).collect())
-        }
-        None => None,
-    };
-
-    let output = run_sequence(tracker.as_mut(), &sequence)?;
-    let map = tracker.map();
-    let ply = PlyOptions {
-        sphere_radius: args.sphere_radius,
-        format: if args.ply_ascii {
-            PlyFormat::Ascii
-        } else {
-            PlyFormat::BinaryLittleEndian
+    let cli = |e| cli_error(e, &args.out);
+    prepare_out(&args.out, args.overwrite).map_err(cli)?;
+    let file_run = FileRun {
+        detections: args.detections.clone(),
+        cloud: args.cloud.clone(),
+        truth: args.truth.clone(),
+        match_radius: args.match_radius,
+        map_min_hits: args.map_min_hits,
+        ply: PlyOptions {
+            sphere_radius: args.sphere_radius,
+            format: if args.ply_ascii {
+                PlyFormat::Ascii
+            } else {
+                PlyFormat::BinaryLittleEndian
+            },
+            ..PlyOptions::default()
         },
-        ..PlyOptions::default()
     };
-    // The map's score is computed before anything is written, so that every output of
-    // the run lands in one set.
-    let evaluation = match &truth {
-        Some(truth) => Some(evaluate_map(
-            &map.located(args.map_min_hits),
-            truth,
-            args.match_radius,
-        )?),
-        None => None,
-    };
-    let eval_text = match &evaluation {
-        Some(e) => {
-            let mut text = serde_json::to_string_pretty(e)?;
-            text.push('\n');
-            Some(text)
-        }
-        None => None,
-    };
-    let extra: Vec<(&str, &[u8])> = eval_text
-        .iter()
-        .map(|t| (MAP_EVAL_FILE, t.as_bytes()))
-        .collect();
-    let paths = write_outputs_with(&args.out, &output.rows, &map, &cloud, &ply, &extra)
-        .with_context(|| format!("writing to {}", args.out.display()))?;
-    // An earlier run's score of another map would sit beside this run's map: remove it
-    // (only reachable with --overwrite).
-    let stale_eval = args.out.join(MAP_EVAL_FILE);
-    let removed_stale = evaluation.is_none() && stale_eval.exists();
-    if removed_stale {
-        std::fs::remove_file(&stale_eval)
-            .with_context(|| format!("removing the earlier run's {}", stale_eval.display()))?;
-    }
+    file_run.check().map_err(cli)?;
+    let mut tracker = build_tracker(&args)?;
+    let r = run_file(tracker.as_mut(), &file_run, &args.out).map_err(cli)?;
 
-    let located = map.located(args.map_min_hits);
     // The summary is informational: a closed stdout (`| head`) must not fail the run.
     let mut out = std::io::stdout().lock();
     let _ = writeln!(
         out,
         "{}: {} frames, {} detections ({} dropped), {} tracks ({} located in 3D with >= {} hits), {} MOTChallenge rows",
         tracker.name(),
-        output.frames,
-        sequence.detection_count(),
-        output.dropped,
-        map.objects.len(),
-        located.len(),
+        r.output.frames,
+        r.detections,
+        r.output.dropped,
+        r.map.objects.len(),
+        r.located,
         args.map_min_hits,
-        output.rows.len()
+        r.output.rows.len()
     );
-    for p in [&paths.tracker_txt, &paths.map_json, &paths.map_ply] {
+    for p in [&r.paths.tracker_txt, &r.paths.map_json, &r.paths.map_ply] {
         let _ = writeln!(out, "wrote {}", p.display());
     }
-    if let Some(e) = evaluation {
+    if let (Some(e), Some(path)) = (&r.evaluation, &r.map_eval) {
         let _ = writeln!(
             out,
             "map vs truth (radius {} m): {} matched, {} spurious, {} missed, count error {:+}, \
              mean error {:.4} m, RMSE {:.4} m",
             args.match_radius, e.matched, e.spurious, e.missed, e.count_error, e.mean_error, e.rmse
         );
-        let _ = writeln!(out, "wrote {}", stale_eval.display());
+        let _ = writeln!(out, "wrote {}", path.display());
     }
-    if removed_stale {
+    if let Some(stale) = &r.removed_stale {
         let _ = writeln!(
             out,
             "removed the earlier run's {} (no --truth this time)",
-            stale_eval.display()
+            stale.display()
         );
     }
     Ok(())

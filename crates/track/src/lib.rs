@@ -21,7 +21,7 @@
 //! Outputs: MOTChallenge rows ([`MotRow`]), the map as JSON ([`ObjectMap`]) and PLY
 //! ([`ply`]), and the map's localisation and count error against ground truth
 //! ([`evaluate_map`]). [`detections_file`] reads the JSON Lines format of
-//! `cargo xtask track`. No Burn dependency: the crate embeds anywhere.
+//! `cargo xtask track`, and [`file_run`] runs a tracker over such a file into an output folder. No Burn dependency: the crate embeds anywhere.
 //!
 //! ```
 //! use motdetr_geometry::BoxXywh;
@@ -51,6 +51,7 @@ pub mod detection;
 pub mod detections_file;
 pub mod embedding;
 pub mod error;
+pub mod file_run;
 pub mod gated_tracker;
 pub mod io;
 pub mod map;
@@ -71,6 +72,7 @@ pub use association::{
 pub use detection::Detection;
 pub use detections_file::{DetectionSequence, DetectionsFileError, FrameDetections};
 pub use error::{ConfigError, TrackError};
+pub use file_run::{FileRun, FileRunError, FileRunResult, MAP_EVAL_FILE, prepare_out, run_file};
 pub use gated_tracker::{
     GatedTracker, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
     Position3dTracker,
