@@ -8,14 +8,15 @@
 //! (kept and reused when it is already there), trains `tiny-3d` on them with the documented
 //! flags into `DIR/run` through `cargo xtask train`'s own code, and prints when validation
 //! mAP@0.5 on the same views first reached the target, in iterations and wall seconds of
-//! training (the `seconds` column of `epochs.csv`: steps and validations, not start-up).
+//! training (`motdetr_model::fit::RunLog::validations`: steps and validations, not start-up).
 //! `--json` prints the same as one object. A target that is not reached is reported as
 //! missed (exit status 0: it is a measurement, not a test).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use clap::Parser;
+use motdetr_model::fit::{RunLog, Validation};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -52,69 +53,6 @@ struct Generate {
 struct Train {
     #[command(flatten)]
     args: crate::train::Args,
-}
-
-/// One validation row of `epochs.csv`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Validation {
-    pub iteration: usize,
-    /// Training wall seconds up to and including this validation.
-    pub seconds: f64,
-    pub map50: f64,
-}
-
-/// Reads `iteration`, `seconds` (summed) and `val_map50` from a run's `epochs.csv`.
-pub fn read_validations(path: &Path) -> anyhow::Result<Vec<Validation>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines
-        .next()
-        .with_context(|| format!("{}: empty file", path.display()))?
-        .split(',')
-        .collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .with_context(|| format!("{}: no column `{name}`", path.display()))
-    };
-    let (it, sec, map) = (col("iteration")?, col("seconds")?, col("val_map50")?);
-    let mut total = 0.0;
-    let mut out = Vec::new();
-    for (i, line) in lines.enumerate() {
-        let fields: Vec<&str> = line.split(',').collect();
-        let field = |c: usize, name: &str| {
-            fields
-                .get(c)
-                .with_context(|| format!("{} line {}: no `{name}`", path.display(), i + 2))
-        };
-        let parse = |c: usize, name: &str| -> anyhow::Result<f64> {
-            let v = field(c, name)?;
-            v.parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .with_context(|| format!("{} line {}: `{name}` = {v:?}", path.display(), i + 2))
-        };
-        total += parse(sec, "seconds")?;
-        let iteration = field(it, "iteration")?.parse::<usize>().with_context(|| {
-            format!(
-                "{} line {}: `iteration` is not a count",
-                path.display(),
-                i + 2
-            )
-        })?;
-        // Epochs without validation leave the column empty.
-        if field(map, "val_map50")?.is_empty() {
-            continue;
-        }
-        out.push(Validation {
-            iteration,
-            seconds: total,
-            map50: parse(map, "val_map50")?,
-        });
-    }
-    Ok(out)
 }
 
 /// A fixed command line's words (paths are pushed separately: they may hold spaces).
@@ -172,7 +110,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let t = Train::try_parse_from(argv).context("overfit-check: train arguments")?;
     crate::train::run(t.args)?;
 
-    let vals = read_validations(&run_dir.join("epochs.csv"))?;
+    let vals = RunLog::read(&run_dir)?.validations();
     let first = vals.iter().find(|v| v.map50 >= args.target).copied();
     let best = vals
         .iter()
@@ -222,45 +160,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ),
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn validations_sum_the_seconds_and_skip_epochs_without_validation() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("epochs.csv");
-        std::fs::write(
-            &p,
-            "epoch,iteration,seconds,total,det,ce,l1,giou,id,val_map50,objectness\n\
-             0,10,8.0,1,1,1,1,1,1,0.1,0\n\
-             1,20,7.0,1,1,1,1,1,1,,0\n\
-             2,30,9.5,1,1,1,1,1,1,0.95,0\n",
-        )
-        .unwrap();
-        let v = read_validations(&p).unwrap();
-        assert_eq!(
-            v,
-            vec![
-                Validation {
-                    iteration: 10,
-                    seconds: 8.0,
-                    map50: 0.1
-                },
-                Validation {
-                    iteration: 30,
-                    seconds: 24.5,
-                    map50: 0.95
-                },
-            ]
-        );
-        std::fs::write(&p, "epoch,iteration,seconds,val_map50\n0,10,NaN,0.1\n").unwrap();
-        let err = read_validations(&p).unwrap_err().to_string();
-        assert!(err.contains("line 2") && err.contains("seconds"), "{err}");
-        std::fs::write(&p, "epoch,iteration,val_map50\n").unwrap();
-        let err = read_validations(&p).unwrap_err().to_string();
-        assert!(err.contains("no column `seconds`"), "{err}");
-    }
 }

@@ -129,6 +129,47 @@ pub struct FitState {
     pub epochs: Vec<EpochRecord>,
 }
 
+/// A run's logs as `log.json` holds them (rewritten with every checkpoint).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct RunLog {
+    pub steps: Vec<StepRecord>,
+    pub epochs: Vec<EpochRecord>,
+}
+
+/// One validated epoch of a [`RunLog`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Validation {
+    /// Iterations done at the validation.
+    pub iteration: usize,
+    /// Training wall seconds (steps and validations, not start-up) up to and including it.
+    pub seconds: f64,
+    pub map50: f64,
+}
+
+impl RunLog {
+    /// Reads `dir/log.json`.
+    pub fn read(dir: &Path) -> Result<Self, ModelError> {
+        read_json(&dir.join(LOG_FILE))
+    }
+
+    /// Every epoch with a validation result, seconds summed over all epochs before it.
+    pub fn validations(&self) -> Vec<Validation> {
+        let mut total = 0.0;
+        let mut out = Vec::new();
+        for e in &self.epochs {
+            total += e.seconds;
+            if let Some(map50) = e.val_map50 {
+                out.push(Validation {
+                    iteration: e.iteration,
+                    seconds: total,
+                    map50,
+                });
+            }
+        }
+        out
+    }
+}
+
 /// Named `(x, y)` points of one plotted quantity.
 pub type Series = (String, Vec<(f64, f64)>);
 
@@ -210,6 +251,8 @@ pub struct StopAt {
 pub const RUN_FILE: &str = "run.json";
 pub const STATE_FILE: &str = "fit_state.json";
 pub const BEST_FILE: &str = "best.json";
+/// The step and epoch logs ([`RunLog`]).
+pub const LOG_FILE: &str = "log.json";
 /// The optimizer state in a `last/` checkpoint (written by [`Trainer::save_with`]).
 pub const OPTIMIZER_FILE: &str = crate::train::OPTIMIZER_FILE;
 
@@ -572,7 +615,7 @@ impl Fit {
         }
         write_atomically(&self.dir.join("epochs.csv"), csv.as_bytes())?;
         write_json(
-            &self.dir.join("log.json"),
+            &self.dir.join(LOG_FILE),
             &serde_json::json!({ "steps": self.state.steps, "epochs": self.state.epochs }),
         )
     }
@@ -689,6 +732,46 @@ mod tests {
     use super::*;
     use crate::input::TrainingSource;
     use motdetr_geometry::{BoxXywh, CameraPose, OrganisedCloud};
+
+    #[test]
+    fn validations_sum_the_seconds_and_skip_epochs_without_validation() {
+        let epoch = |epoch, iteration, seconds, val_map50| EpochRecord {
+            epoch,
+            iteration,
+            loss: LossParts::default(),
+            val_map50,
+            seconds,
+        };
+        let log = RunLog {
+            steps: vec![],
+            epochs: vec![
+                epoch(0, 10, 8.0, Some(0.1)),
+                epoch(1, 20, 7.0, None),
+                epoch(2, 30, 9.5, Some(0.95)),
+            ],
+        };
+        let v = log.validations();
+        assert_eq!(
+            v,
+            vec![
+                Validation {
+                    iteration: 10,
+                    seconds: 8.0,
+                    map50: 0.1
+                },
+                Validation {
+                    iteration: 30,
+                    seconds: 24.5,
+                    map50: 0.95
+                },
+            ]
+        );
+        let dir = tempfile::tempdir().unwrap();
+        write_json(&dir.path().join(LOG_FILE), &log).unwrap();
+        assert_eq!(RunLog::read(dir.path()).unwrap(), log);
+        let e = RunLog::read(&dir.path().join("none")).unwrap_err();
+        assert!(e.to_string().contains("log.json"), "{e}");
+    }
 
     #[test]
     fn summary_series_are_running_means_over_fractional_epochs() {
