@@ -9,18 +9,18 @@
 //! 4. writes overlays (boxes + track ids) and the 3D map (PLY) of MOT-DETR's run.
 //!
 //! Outputs go to `--out` (default `demo-out/`). The demo never deletes what it did not
-//! write: it builds everything in a temporary sibling (`.<name>.demo-tmp`), marks it with
-//! [`MARKER`] from the start, and only at the end swaps it in for `--out`, which must be
-//! missing, empty, or an earlier demo output (holding the marker). Any other folder is
-//! refused, so a mistyped `--out .` or `--out ~` cannot empty a user's folder; with
-//! `--overwrite` the demo's files are moved into it one by one instead, replacing only
-//! entries of the same names and leaving everything else (and no marker) there.
+//! write (`motdetr_eval::out_folder`): it builds everything in a temporary sibling
+//! (`.<name>.demo-tmp`), marks it with [`MARKER`] from the start, and only at the end swaps
+//! it in for `--out`, which must be missing, empty, or an earlier demo output (holding the
+//! marker); any other folder is refused, or with `--overwrite` merged into (only entries of
+//! the same names replaced).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, bail};
+use anyhow::{Context, anyhow, bail};
 use motdetr_eval::detect::{Backend, detect_all};
+use motdetr_eval::out_folder::{OutFolder, OutFolderError, Owner};
 use motdetr_eval::{ExperimentChoice, Options, Pipeline, Preparation, detector_fn};
 use motdetr_geometry::BoxXywh;
 use motdetr_model::TrainedModel;
@@ -39,148 +39,36 @@ pub const MARKER: &str = ".motdetr-demo";
 const MARKER_TEXT: &str = "This folder was written by `cargo xtask demo`; the next demo \
     with this --out replaces it as a whole (files added here are lost then).\n";
 
-/// Where the demo writes before the swap, and what `--out` holds now.
-struct OutPlan {
-    out: PathBuf,
-    tmp: PathBuf,
-    /// `--out` exists (empty or an earlier demo output) and is replaced at the end.
-    replaces: bool,
-    /// `--out` is an earlier demo output (not merely empty).
-    earlier: bool,
-    /// `--out` is someone else's folder and `--overwrite` was given: the demo's entries
-    /// are moved into it, replacing only entries of the same names.
-    merge: bool,
-}
+/// The demo's output folder: built aside and swapped in (`motdetr_eval::out_folder`).
+const OWNER: Owner<'static> = Owner {
+    marker: MARKER,
+    marker_text: MARKER_TEXT,
+    tmp_suffix: "demo-tmp",
+};
 
-/// Checks `out` before anything is written: missing, an empty folder or an earlier demo
-/// output (marker file) are fine; a file or any other folder is refused. A temporary
-/// sibling left by a killed demo (it holds the marker) is removed; one without the marker
-/// is not ours and is refused. With `overwrite`, any other folder is merged into instead.
-fn plan_out(out: &Path, overwrite: bool) -> anyhow::Result<OutPlan> {
-    // `.` or `..` have no file name to build a sibling from: work on the absolute path.
-    let abs = if out.exists() {
-        std::fs::canonicalize(out).with_context(|| format!("--out {}", out.display()))?
-    } else {
-        std::path::absolute(out).with_context(|| format!("--out {}", out.display()))?
-    };
-    let (Some(parent), Some(name)) = (abs.parent(), abs.file_name()) else {
-        bail!("--out {}: not a folder the demo can replace", out.display());
-    };
-    let earlier = abs.join(MARKER).is_file();
-    let mut merge = false;
-    let replaces = match std::fs::symlink_metadata(&abs) {
-        Err(_) => false,
-        Ok(m) if !m.is_dir() => bail!(
-            "--out {} exists and is not a folder; the demo writes a folder: choose another --out",
-            out.display()
+/// An output-folder error in the command line's words (`--out`, `--overwrite`).
+fn out_error(e: OutFolderError, out: &Path) -> anyhow::Error {
+    let out = out.display();
+    match e {
+        OutFolderError::NoName { .. } => {
+            anyhow!("--out {out}: not a folder the demo can replace")
+        }
+        OutFolderError::NotAFolder { .. } => anyhow!(
+            "--out {out} exists and is not a folder; the demo writes a folder: choose another --out"
         ),
-        Ok(_) => {
-            let empty = std::fs::read_dir(&abs)
-                .with_context(|| format!("--out {}", out.display()))?
-                .next()
-                .is_none();
-            if !empty && !earlier && !overwrite {
-                bail!(
-                    "--out {} is not empty and is not an earlier demo output (it has no {MARKER} \
-                     file): nothing was written or removed; choose another --out, an empty or \
-                     missing folder, or pass --overwrite to add the demo's files to it \
-                     (replacing only files of the same names)",
-                    out.display()
-                );
-            }
-            merge = !empty && !earlier;
-            !merge
-        }
-    };
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
-    tmp_name.push(".demo-tmp");
-    let tmp = parent.join(tmp_name);
-    if tmp.exists() {
-        if !tmp.join(MARKER).is_file() {
-            bail!(
-                "{} exists but is not the demo's (no {MARKER} file): the demo builds its \
-                 output there; move it away or choose another --out",
-                tmp.display()
-            );
-        }
-        std::fs::remove_dir_all(&tmp)
-            .with_context(|| format!("removing the killed demo's {}", tmp.display()))?;
+        OutFolderError::NotOurs { .. } => anyhow!(
+            "--out {out} is not empty and is not an earlier demo output (it has no {MARKER} \
+             file): nothing was written or removed; choose another --out, an empty or missing \
+             folder, or pass --overwrite to add the demo's files to it (replacing only files \
+             of the same names)"
+        ),
+        OutFolderError::Foreign { path, .. } => anyhow!(
+            "{} exists but is not the demo's (no {MARKER} file): the demo builds its output \
+             there; move it away or choose another --out",
+            path.display()
+        ),
+        e => e.into(),
     }
-    Ok(OutPlan {
-        out: abs,
-        tmp,
-        replaces,
-        earlier,
-        merge,
-    })
-}
-
-/// Removes the temporary folder unless the demo finished and swapped it in.
-struct TmpGuard<'a>(&'a Path, bool);
-impl Drop for TmpGuard<'_> {
-    fn drop(&mut self) {
-        if !self.1 {
-            let _ = std::fs::remove_dir_all(self.0);
-        }
-    }
-}
-
-/// Swaps the finished temporary folder in for `--out`: the old output (empty, or the
-/// demo's own) is renamed aside first and removed only once the new one is in place.
-fn swap_in(plan: &OutPlan) -> anyhow::Result<()> {
-    if plan.merge {
-        return merge_into(&plan.tmp, &plan.out);
-    }
-    if plan.replaces {
-        let mut old = plan.tmp.clone().into_os_string();
-        old.push("-old");
-        let old = PathBuf::from(old);
-        if old.exists() {
-            if !old.join(MARKER).is_file() && std::fs::read_dir(&old)?.next().is_some() {
-                bail!(
-                    "{} exists and is not the demo's: move it away",
-                    old.display()
-                );
-            }
-            std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
-        }
-        std::fs::rename(&plan.out, &old)
-            .with_context(|| format!("moving the earlier output {} aside", plan.out.display()))?;
-        std::fs::rename(&plan.tmp, &plan.out)
-            .with_context(|| format!("moving the new output to {}", plan.out.display()))?;
-        std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
-    } else {
-        std::fs::rename(&plan.tmp, &plan.out)
-            .with_context(|| format!("moving the new output to {}", plan.out.display()))?;
-    }
-    Ok(())
-}
-
-/// `--overwrite` into someone else's folder: each of the demo's entries (not its marker)
-/// replaces the entry of the same name in `out`, if any; nothing else there is touched.
-fn merge_into(tmp: &Path, out: &Path) -> anyhow::Result<()> {
-    let mut entries: Vec<_> = std::fs::read_dir(tmp)
-        .with_context(|| format!("reading {}", tmp.display()))?
-        .collect::<Result<_, _>>()
-        .with_context(|| format!("reading {}", tmp.display()))?;
-    entries.sort_by_key(|e| e.file_name());
-    for entry in entries {
-        let name = entry.file_name();
-        if name == MARKER {
-            continue;
-        }
-        let dest = out.join(&name);
-        match std::fs::symlink_metadata(&dest) {
-            Ok(m) if m.is_dir() => std::fs::remove_dir_all(&dest),
-            Ok(_) => std::fs::remove_file(&dest),
-            Err(_) => Ok(()),
-        }
-        .with_context(|| format!("replacing {}", dest.display()))?;
-        std::fs::rename(entry.path(), &dest)
-            .with_context(|| format!("moving the new {} in", dest.display()))?;
-    }
-    std::fs::remove_dir_all(tmp).with_context(|| format!("removing {}", tmp.display()))
 }
 
 #[derive(clap::Args)]
@@ -337,7 +225,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("--views must be at least 2");
     }
     // Before anything else, so that a refused --out costs nothing and touches nothing.
-    let plan = plan_out(&args.out, args.overwrite)?;
+    OutFolder::plan(&args.out, &OWNER, args.overwrite).map_err(|e| out_error(e, &args.out))?;
     let model_dir = args
         .model
         .clone()
@@ -384,23 +272,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     );
 
-    std::fs::create_dir_all(&plan.tmp)
-        .with_context(|| format!("creating {}", plan.tmp.display()))?;
-    let mut guard = TmpGuard(&plan.tmp, false);
     // The marker goes in first: a temporary folder left by a killed demo is then known to
-    // be the demo's and is removed by the next one.
-    std::fs::write(plan.tmp.join(MARKER), MARKER_TEXT)
-        .with_context(|| format!("writing {}", plan.tmp.join(MARKER).display()))?;
+    // be the demo's and is removed by the next one. Dropped on an error, it is removed.
+    let folder = OutFolder::create(&args.out, &OWNER, args.overwrite)
+        .map_err(|e| out_error(e, &args.out))?;
+    let earlier = folder.replaces_earlier();
     println!(
         "demo: building the output in {} ({} at the end)",
-        plan.tmp.display(),
-        if plan.earlier {
-            format!("replacing the earlier demo output {}", plan.out.display())
+        folder.work().display(),
+        if earlier {
+            format!(
+                "replacing the earlier demo output {}",
+                folder.out().display()
+            )
         } else {
-            format!("moved to {}", plan.out.display())
+            format!("moved to {}", folder.out().display())
         }
     );
-    let work = plan.tmp.clone();
+    let work = folder.work().to_path_buf();
     let data = work.join("plant");
     crate::generate::run(crate::generate::Args {
         plants: 1,
@@ -505,28 +394,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &boxes,
         )?;
     }
-    swap_in(&plan)?;
-    guard.1 = true;
-    let total = started.elapsed().as_secs_f64();
     // The files now live under --out: name them there.
-    let moved = |p: &Path| plan.out.join(p.strip_prefix(&work).unwrap_or(p));
+    let moved = |p: &Path| folder.final_path(p);
+    let out = folder.out().to_path_buf();
+    let (ply, txt, overlays, evals) = (
+        moved(&paths.map_ply),
+        moved(&paths.tracker_txt),
+        moved(&overlay_dir),
+        moved(&eval_out),
+    );
+    folder.finish()?;
+    let total = started.elapsed().as_secs_f64();
     println!(
         "tracked {} frames: {} map objects; wrote {}, {}, {}/ and {}/",
         pipeline.frames(),
         map.located(options.map_min_hits).len(),
-        moved(&paths.map_ply).display(),
-        moved(&paths.tracker_txt).display(),
-        moved(&overlay_dir).display(),
-        moved(&eval_out).display()
+        ply.display(),
+        txt.display(),
+        overlays.display(),
+        evals.display()
     );
     println!(
         "demo: {} {} (marked by its {MARKER} file)",
-        if plan.earlier {
+        if earlier {
             "replaced the earlier demo output in"
         } else {
             "wrote"
         },
-        plan.out.display()
+        out.display()
     );
     println!(
         "time: generate {:.1} s, detect {:.1} s, track + score + write {:.1} s, total {:.1} s",

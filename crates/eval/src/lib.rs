@@ -18,7 +18,8 @@
 //! refinement over a view or a file ([`locate`]), the oracle detector from the ground
 //! truth ([`oracle`]), the embedding separation check ([`embedding`]), pose noise
 //! ([`noise`]), the tables with their letter groups ([`table`], [`pose_noise_table`]) and
-//! the HOTA-vs-alpha data ([`hota_alpha`]).
+//! the HOTA-vs-alpha data ([`hota_alpha`]), and an output folder replaced only when it is
+//! the program's own ([`out_folder`]).
 //!
 //! The `model` feature (on by default) adds [`detect`]: a trained network as a detector, for
 //! a detections file or the online pipeline. Without it the crate builds without Burn.
@@ -54,6 +55,7 @@ pub mod noise;
 pub mod observer;
 pub mod options;
 pub mod oracle;
+pub mod out_folder;
 pub mod pipeline;
 pub mod pose_noise_table;
 pub mod prepare;
