@@ -27,7 +27,7 @@ Cases (the networks of crates/model/src, same layers and parameter shapes, same 
   queries as the decoder input, class / box / re-ID (128) / ID classifier (1000 identities)
   heads, FairMOT's s_det / s_id. Loss = `LossConfig::new()`: CE (background weight 1) + 5 L1 +
   2 GIoU on the last layer, ID CE over all identities. AdamW lr 1e-4, backbones 1e-5, weight
-  decay 1e-4 (`TrainConfig::new()`). Inputs as bench_model.rs: rgb = torch.rand, xyz = the same
+  decay 1e-4 (`TrainConfig::new()`). Inputs as bench_case.rs: rgb = torch.rand, xyz = the same
   tensor; each image's targets are the boxes (cx, cy, w, h) = (0.4, 0.4, 0.1, 0.1) and
   (0.7, 0.6, 0.2, 0.1), class 0, ids 3 and 10.
 * `tiny-3d` / `tiny-2d`: batch 4, 480 x 270 (tensors [4, 3, 270, 480]), as docs/RECIPE.md
@@ -143,7 +143,7 @@ def synthetic_targets(batch, width, height, boxes_per_image=10, seed=19):
 
 
 def paper_targets(batch):
-    """bench_model.rs's targets, the same for every image; ids over all identities."""
+    """bench_case.rs's targets, the same for every image; ids over all identities."""
     return [{"boxes": [[0.4, 0.4, 0.1, 0.1], [0.7, 0.6, 0.2, 0.1]], "classes": [0, 0],
              "ids": [3, 10], "id_classes": None} for _ in range(batch)]
 

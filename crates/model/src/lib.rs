@@ -13,6 +13,7 @@
 //! * [`trained`]: [`TrainedModel`], a run's best checkpoint + normalisation for inference;
 //! * [`train`]: AdamW step with the backbones at 0.1x lr, step decay, resumable checkpoints;
 //! * [`data_parallel`]: the same step on several devices (Burn's multi-device mechanism);
+//! * [`bench_case`]: the training-step benchmark cases shared with the PyTorch peer;
 //! * [`backend`]: flex (default), ndarray, wgpu (feature `gpu`);
 //! * flex-only inference kernels (`backbone::conv_bn`, `backbone::max_pool`, `attention`,
 //!   sharing `flex_kernels`): the same results as Burn's ops, faster on a CPU (README,
@@ -26,6 +27,7 @@ mod attention;
 mod attention_grad;
 pub mod backbone;
 pub mod backend;
+pub mod bench_case;
 pub mod checkpoint;
 pub mod config;
 pub mod data_parallel;
