@@ -607,80 +607,66 @@ pub fn load_resumed(dir: &Path) -> Result<(RunSpec, RunData), RunFolderError> {
 mod tests {
     use super::*;
 
-    fn settings() -> (MotDetrConfig, TrainConfig, FitConfig, AugmentConfig, StopAt) {
-        (
+    type Settings = (MotDetrConfig, TrainConfig, FitConfig, AugmentConfig, StopAt);
+
+    /// The defaults with `edit` applied, checked; the error as a program with the flag
+    /// names of `cargo xtask train` renders it.
+    fn refused(edit: fn(&mut Settings)) -> Option<String> {
+        let mut s = (
             MotDetrConfig::preset("tiny-3d").unwrap(),
             TrainConfig::new(),
             FitConfig::new(),
             AugmentConfig::new(),
             StopAt::default(),
-        )
-    }
-
-    fn check(
-        (model, train, fit, augment, stop): &(
-            MotDetrConfig,
-            TrainConfig,
-            FitConfig,
-            AugmentConfig,
-            StopAt,
-        ),
-    ) -> Result<(), RunFolderError> {
+        );
+        edit(&mut s);
+        let flag =
+            |f: &'static str| format!("--{}", f.rsplit('.').next().unwrap().replace('_', "-"));
+        let (model, train, fit, augment, stop) = &s;
         check_settings(model, train, fit, augment, stop)
+            .err()
+            .map(|e| e.render(&flag))
     }
 
     #[test]
     fn settings_out_of_range_are_refused_naming_the_field() {
-        let flag =
-            |f: &'static str| format!("--{}", f.rsplit('.').next().unwrap().replace('_', "-"));
-        check(&settings()).unwrap();
-        let mut s = settings();
-        s.1.lr = f64::NAN;
-        let e = check(&s).unwrap_err();
+        assert_eq!(refused(|_| {}), None);
+        let e = RunFolderError::Setting {
+            field: "train.lr",
+            value: f64::NAN,
+            rule: "finite and > 0",
+        };
         assert_eq!(
             e.to_string(),
             "setting `train.lr` NaN must be finite and > 0"
         );
-        assert_eq!(e.render(&flag), "--lr NaN must be finite and > 0");
-        let mut s = settings();
-        s.0.dropout = 1.5;
-        assert_eq!(
-            check(&s).unwrap_err().render(&flag),
-            "--dropout 1.5 must be in [0, 1)"
-        );
-        let mut s = settings();
-        s.1.loss.ce_weight = f64::INFINITY;
-        assert_eq!(
-            check(&s).unwrap_err().render(&flag),
-            "--ce-weight inf must be finite and >= 0"
-        );
-        let mut s = settings();
-        s.3.hue = 0.7;
-        assert_eq!(
-            check(&s).unwrap_err().render(&flag),
-            "--hue 0.7 must be in [0, 0.5]"
-        );
-        let mut s = settings();
-        s.0.box_size_init = Some(1.0);
-        assert!(matches!(
-            check(&s),
-            Err(RunFolderError::Setting {
-                field: "model.box_size_init",
-                ..
-            })
-        ));
-        let mut s = settings();
-        s.2.batch_size = 0;
-        assert_eq!(
-            check(&s).unwrap_err().render(&flag),
-            "--batch-size 0 must be at least 1"
-        );
-        let mut s = settings();
-        s.4.wall_seconds = Some(-1.0);
-        assert!(check(&s).is_err());
-        let mut s = settings();
-        s.3.sizes = vec![[8, 8]];
-        assert!(matches!(check(&s), Err(RunFolderError::Model { .. })));
+        let cases: [(fn(&mut Settings), &str); 9] = [
+            (|s| s.1.lr = f64::NAN, "--lr NaN must be finite and > 0"),
+            (|s| s.0.dropout = 1.5, "--dropout 1.5 must be in [0, 1)"),
+            (
+                |s| s.1.loss.ce_weight = f64::INFINITY,
+                "--ce-weight inf must be finite and >= 0",
+            ),
+            (|s| s.3.hue = 0.7, "--hue 0.7 must be in [0, 0.5]"),
+            (
+                |s| s.0.box_size_init = Some(1.0),
+                "--box-size-init 1 must be in (0, 1)",
+            ),
+            (|s| s.2.batch_size = 0, "--batch-size 0 must be at least 1"),
+            (|s| s.2.epochs = 0, "--epochs 0 must be at least 1"),
+            (
+                |s| s.4.wall_seconds = Some(-1.0),
+                "--wall-seconds -1 must be finite and > 0",
+            ),
+            (
+                |s| s.3.sizes = vec![[8, 8]],
+                "augmentation: invalid configuration",
+            ),
+        ];
+        for (edit, says) in cases {
+            let e = refused(edit).expect(says);
+            assert!(e.starts_with(says), "{e}");
+        }
     }
 
     #[test]
