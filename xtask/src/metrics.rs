@@ -15,8 +15,7 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use motdetr_metrics::layout::{self, Evaluation};
-use motdetr_metrics::mot::{INTEGER_METRICS, MotResult};
+use motdetr_metrics::layout;
 use motdetr_metrics::motchallenge::MAX_FRAMES;
 
 #[derive(clap::Args)]
@@ -56,7 +55,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     let text = if args.table {
-        table(&evaluation)
+        evaluation.table()
     } else {
         serde_json::to_string_pretty(&evaluation.to_json())? + "\n"
     };
@@ -65,47 +64,4 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
         _ => Ok(()),
     }
-}
-
-/// Columns of the table: TrackEval's summary metrics.
-const COLUMNS: &[&str] = &[
-    "HOTA", "DetA", "AssA", "LocA", "MOTA", "MOTP", "IDF1", "IDSW", "Frag", "MT", "ML", "CLR_FP",
-    "CLR_FN", "IDs", "GT_IDs",
-];
-
-/// One row per sequence and a COMBINED row; fractions shown as percentages.
-fn table(evaluation: &Evaluation) -> String {
-    let name_width = evaluation
-        .sequences
-        .iter()
-        .map(|(n, _)| n.len())
-        .chain(["COMBINED".len(), "sequence".len()])
-        .max()
-        .unwrap_or(8);
-    let mut out = format!("{:<name_width$}", "sequence");
-    for c in COLUMNS {
-        out.push_str(&format!(" {c:>8}"));
-    }
-    out.push('\n');
-    let mut row = |name: &str, r: &MotResult| {
-        let m = r.metrics();
-        out.push_str(&format!("{name:<name_width$}"));
-        for c in COLUMNS {
-            let v = m[*c];
-            if INTEGER_METRICS.contains(c) {
-                out.push_str(&format!(" {v:>8}"));
-            } else {
-                out.push_str(&format!(" {:>8.3}", 100.0 * v));
-            }
-        }
-        out.push('\n');
-    };
-    for (name, r) in &evaluation.sequences {
-        row(name, r);
-    }
-    row("COMBINED", &evaluation.combined);
-    out.push_str(
-        "(HOTA..IDF1 in %; COMBINED is TrackEval's combination, not the mean of the rows)\n",
-    );
-    out
 }

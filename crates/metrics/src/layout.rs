@@ -61,6 +61,53 @@ impl Evaluation {
     }
 }
 
+/// Columns of [`Evaluation::table`]: TrackEval's summary metrics.
+pub const TABLE_COLUMNS: &[&str] = &[
+    "HOTA", "DetA", "AssA", "LocA", "MOTA", "MOTP", "IDF1", "IDSW", "Frag", "MT", "ML", "CLR_FP",
+    "CLR_FN", "IDs", "GT_IDs",
+];
+
+impl Evaluation {
+    /// A text table, one row per sequence and a COMBINED row (TrackEval's combination),
+    /// fractions shown as percentages, counts as integers.
+    pub fn table(&self) -> String {
+        let evaluation = self;
+        let name_width = evaluation
+            .sequences
+            .iter()
+            .map(|(n, _)| n.len())
+            .chain(["COMBINED".len(), "sequence".len()])
+            .max()
+            .unwrap_or(8);
+        let mut out = format!("{:<name_width$}", "sequence");
+        for c in TABLE_COLUMNS {
+            out.push_str(&format!(" {c:>8}"));
+        }
+        out.push('\n');
+        let mut row = |name: &str, r: &MotResult| {
+            let m = r.metrics();
+            out.push_str(&format!("{name:<name_width$}"));
+            for c in TABLE_COLUMNS {
+                let v = m[*c];
+                if mot::INTEGER_METRICS.contains(c) {
+                    out.push_str(&format!(" {v:>8}"));
+                } else {
+                    out.push_str(&format!(" {:>8.3}", 100.0 * v));
+                }
+            }
+            out.push('\n');
+        };
+        for (name, r) in &evaluation.sequences {
+            row(name, r);
+        }
+        row("COMBINED", &evaluation.combined);
+        out.push_str(
+            "(HOTA..IDF1 in %; COMBINED is TrackEval's combination, not the mean of the rows)\n",
+        );
+        out
+    }
+}
+
 /// Lists the sequences of a MOTChallenge GT folder and their tracker files.
 pub fn discover(gt_root: &Path, tracker_root: &Path) -> Result<Vec<SequenceFiles>, MetricsError> {
     let io = |path: &Path| {
@@ -249,6 +296,36 @@ mod tests {
     fn write(path: &Path, text: &str) {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         std::fs::write(path, text).unwrap();
+    }
+
+    #[test]
+    fn the_table_has_every_sequence_and_the_combination() {
+        let dir = tempfile::tempdir().unwrap();
+        let (gt, tr) = (dir.path().join("gt"), dir.path().join("tr"));
+        for seq in ["long-sequence-name", "b"] {
+            write(
+                &gt.join(format!("{seq}/gt/gt.txt")),
+                "1,1,0,0,10,10
+2,1,1,0,10,10
+",
+            );
+            write(
+                &tr.join(format!("{seq}.txt")),
+                "1,5,0,0,10,10
+2,5,1,0,10,10
+",
+            );
+        }
+        let t = evaluate_paths(&gt, &tr, None).unwrap().table();
+        let lines: Vec<&str> = t.lines().collect();
+        assert!(lines[0].starts_with("sequence           ") && lines[0].contains("HOTA"));
+        assert!(lines[1].starts_with("b ") && lines[2].starts_with("long-sequence-name "));
+        assert!(lines[3].starts_with("COMBINED "), "{t}");
+        // A perfect tracker: HOTA 100 %, one ID, no switches.
+        let cols: Vec<&str> = lines[3].split_whitespace().collect();
+        assert_eq!(cols[1], "100.000", "{t}");
+        assert_eq!(cols[8], "0", "IDSW: {t}");
+        assert_eq!(lines.len(), 5);
     }
 
     /// A box after the sequence's last frame names its file and 1-based line (blank lines
