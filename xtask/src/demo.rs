@@ -21,10 +21,11 @@ use std::time::Instant;
 use anyhow::{Context, anyhow, bail};
 use motdetr_eval::detect::{Backend, detect_all};
 use motdetr_eval::out_folder::{OutFolder, OutFolderError, Owner};
-use motdetr_eval::{ExperimentChoice, Options, Pipeline, Preparation, detector_fn};
+use motdetr_eval::pipeline::coloured_cloud;
+use motdetr_eval::{ExperimentChoice, Options, Pipeline};
 use motdetr_geometry::BoxXywh;
 use motdetr_model::TrainedModel;
-use motdetr_track::{ColouredPoint, PlyOptions, write_outputs};
+use motdetr_track::{PlyOptions, write_outputs};
 
 use crate::eval::{self, cli_error, progress::Progress};
 use motdetr_viz::{OverlayBox, write_overlay_png};
@@ -341,11 +342,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .and_then(|d| d.repetitions.first())
         .and_then(|r| r.sequences.first())
         .context("no sequence was drawn")?;
-    let raw = options.detections[0].clone();
-    let detector = detector_fn(raw.input, move |view| Ok(raw.view(&view.name)?.to_vec()));
-    let mut pipeline = Pipeline::new(Box::new(detector), report.methods[0].build_tracker()?)
-        .with_rules(Preparation::of(&options), options.centre_shift)
-        .map_err(cli_error)?;
+    let mut pipeline =
+        Pipeline::replaying(options.detections[0].clone(), &report.methods[0], &options)
+            .map_err(cli_error)?;
     let mut rows = Vec::new();
     let mut views = Vec::with_capacity(seq.views.len());
     for &v in &seq.views {
@@ -357,22 +356,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let map = pipeline.map();
     // The first view's cloud gives the map some context in a PLY viewer.
-    let first = dataset.view(seq.views[0])?;
-    let cloud: Vec<ColouredPoint> = first
-        .cloud_world()
-        .map(|c| {
-            c.points()
-                .iter()
-                .zip(first.rgb.data.chunks_exact(3))
-                .step_by(4)
-                .filter(|(p, _)| motdetr_geometry::is_valid_point(p))
-                .map(|(p, c)| ColouredPoint {
-                    position: *p,
-                    colour: [c[0], c[1], c[2]],
-                })
-                .collect()
-        })
-        .unwrap_or_default();
+    let cloud = coloured_cloud(&dataset.view(seq.views[0])?, 4);
     let track_dir = work.join("motdetr-track");
     let paths = write_outputs(&track_dir, &rows, &map, &cloud, &PlyOptions::default())
         .with_context(|| format!("writing {}", track_dir.display()))?;

@@ -11,9 +11,9 @@
 use crate::frames::{CentreShift, to_detections};
 use crate::locate::ViewDepth;
 use crate::prepare::Preparation;
-use crate::{EvalError, Input, Positions, ViewDetection};
+use crate::{EvalError, Input, Method, Options, Positions, ViewDetection, ViewDetections};
 use motdetr_data::ViewRecord;
-use motdetr_track::{Detection, FrameAssociations, MotRow, ObjectMap, Tracker};
+use motdetr_track::{ColouredPoint, Detection, FrameAssociations, MotRow, ObjectMap, Tracker};
 
 /// A detector for [`Pipeline`]: one view in, its detections out (boxes in the view's
 /// pixels, positions in world metres, see [`ViewDetection`]).
@@ -89,6 +89,20 @@ impl Pipeline {
             tracker,
             frame: 0,
         }
+    }
+
+    /// One table row of the batch evaluation, online: the detections of `set` looked up by
+    /// view name (as the evaluation reads them), `method`'s tracker and `options`' per-view
+    /// rules and centre shift, so that processing a drawn sequence's views gives the row's
+    /// own tracker rows.
+    pub fn replaying(
+        set: ViewDetections,
+        method: &Method,
+        options: &Options,
+    ) -> Result<Self, EvalError> {
+        let detector = detector_fn(set.input, move |view| Ok(set.view(&view.name)?.to_vec()));
+        Self::new(Box::new(detector), method.build_tracker()?)
+            .with_rules(Preparation::of(options), options.centre_shift)
     }
 
     /// The evaluation's per-view rules (see [`Preparation::of`] for an [`crate::Options`]'s)
@@ -179,4 +193,22 @@ fn join(a: &str, b: &str) -> String {
     } else {
         format!("{a}: {b}")
     }
+}
+/// Every `every`-th valid point of `view`'s world-frame cloud with its RGB colour: context
+/// for the map in a PLY viewer (`motdetr_track::write_outputs`); empty without a cloud.
+pub fn coloured_cloud(view: &ViewRecord, every: usize) -> Vec<ColouredPoint> {
+    let Some(cloud) = view.cloud_world() else {
+        return Vec::new();
+    };
+    cloud
+        .points()
+        .iter()
+        .zip(view.rgb.data.chunks_exact(3))
+        .step_by(every.max(1))
+        .filter(|(p, _)| motdetr_geometry::is_valid_point(p))
+        .map(|(p, c)| ColouredPoint {
+            position: *p,
+            colour: [c[0], c[1], c[2]],
+        })
+        .collect()
 }

@@ -225,14 +225,7 @@ fn the_pipeline_gives_the_batch_evaluations_rows() {
     {
         for (s, seq) in rep.sequences.iter().enumerate() {
             for (method, measured) in report.methods.iter().zip(&result.methods) {
-                let raw = set.clone();
-                let detector = detector_fn(Input::ThreeD, move |view| {
-                    Ok(raw.view(&view.name)?.to_vec())
-                });
-                let mut pipeline =
-                    Pipeline::new(Box::new(detector), method.build_tracker().unwrap())
-                        .with_rules(Preparation::of(&o), o.centre_shift)
-                        .unwrap();
+                let mut pipeline = Pipeline::replaying(set.clone(), method, &o).unwrap();
                 let mut rows = Vec::new();
                 for &v in &seq.views {
                     let frame = pipeline.process(&dataset.view(v).unwrap()).unwrap();
@@ -496,4 +489,22 @@ fn the_embedding_check_of_the_oracle_separates_every_identity() {
     assert_eq!(r.nearest.position_top1, 1.0);
     let e = motdetr_eval::embedding::check(&oracle, &dataset, &[0.0], 0.5).unwrap_err();
     assert!(matches!(e, EvalError::Option { field: "gates", .. }), "{e}");
+}
+
+/// The PLY context cloud of a view: every k-th valid world point with its pixel's colour.
+#[test]
+fn coloured_cloud_takes_every_kth_valid_point_with_its_colour() {
+    let dataset = Dataset::open(data(CameraMode::Random)).unwrap();
+    let view = dataset.view(0).unwrap();
+    let all = motdetr_eval::pipeline::coloured_cloud(&view, 1);
+    let some = motdetr_eval::pipeline::coloured_cloud(&view, 4);
+    assert!(!some.is_empty() && some.len() < all.len());
+    let cloud = view.cloud_world().unwrap();
+    let first = cloud
+        .points()
+        .iter()
+        .position(motdetr_geometry::is_valid_point)
+        .unwrap();
+    assert_eq!(all[0].position, cloud.points()[first]);
+    assert_eq!(all[0].colour[..], view.rgb.data[3 * first..3 * first + 3]);
 }
