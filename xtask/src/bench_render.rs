@@ -126,16 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.width == 0 || args.height == 0 || args.views == 0 || args.reps == 0 {
         anyhow::bail!("--width, --height, --views and --reps must be at least 1");
     }
-    let cam = Intrinsics::realsense_l515_960x540()
-        .scaled(args.width as f64 / 960.0, args.height as f64 / 540.0)?;
-    let cam = Intrinsics::new(
-        cam.fx(),
-        cam.fy(),
-        cam.cx(),
-        cam.cy(),
-        args.width,
-        args.height,
-    )?;
+    let cam = Intrinsics::realsense_l515_960x540().resized(args.width, args.height)?;
     prepare_out(&args.out, args.overwrite)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.max(1))

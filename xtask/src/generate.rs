@@ -77,17 +77,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let intrinsics = Intrinsics::realsense_l515_960x540()
-        .scaled(args.width as f64 / 960.0, args.height as f64 / 540.0)
+        .resized(args.width, args.height)
         .context("camera for --width/--height")?;
-    let intrinsics = Intrinsics::new(
-        intrinsics.fx(),
-        intrinsics.fy(),
-        intrinsics.cx(),
-        intrinsics.cy(),
-        args.width,
-        args.height,
-    )
-    .context("camera for --width/--height")?;
     let mut cfg = GenerateConfig::new(args.plants, args.views, args.seed);
     cfg.camera = match args.camera {
         CameraArg::Random => CameraMode::Random,

@@ -173,6 +173,17 @@ impl Intrinsics {
         )
     }
 
+    /// These intrinsics scaled to exactly `width x height` pixels (the focal lengths and
+    /// principal point by `width / self.width` and `height / self.height`, the size as
+    /// given rather than rounded): a camera for any image size, e.g. the L515 at 480 x 270.
+    pub fn resized(&self, width: u32, height: u32) -> Result<Self, CameraError> {
+        let s = self.scaled(
+            width as f64 / self.width as f64,
+            height as f64 / self.height as f64,
+        )?;
+        Self::new(s.fx, s.fy, s.cx, s.cy, width, height)
+    }
+
     /// Projects a camera-frame point to continuous image coordinates `(u, v)`.
     ///
     /// `None` when the point is not in front of the camera (`z <= 0` or not finite).
@@ -223,6 +234,18 @@ impl Intrinsics {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn resized_keeps_the_exact_size_and_scales_the_rest() {
+        let l515 = Intrinsics::realsense_l515_960x540();
+        let r = l515.resized(480, 270).unwrap();
+        assert_eq!(r, l515.scaled(0.5, 0.5).unwrap());
+        // A size whose scale does not round back to it.
+        let odd = l515.resized(333, 187).unwrap();
+        assert_eq!((odd.width(), odd.height()), (333, 187));
+        assert!((odd.fx() - 680.0 * 333.0 / 960.0).abs() < 1e-12);
+        assert!(l515.resized(0, 10).is_err());
+    }
 
     #[test]
     fn impossible_cameras_are_errors() {
