@@ -25,10 +25,13 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::Context;
+use motdetr_eval::out_folder::{OutFolderError, Owner, reuse};
 use motdetr_geometry::Intrinsics;
 use motdetr_synth::mesh::{Tessellation, TriMesh};
 use motdetr_synth::render::render_depth;
-use motdetr_synth::{Lighting, Plant, PlantParams, RandomViews, RenderOptions, Scene, render};
+use motdetr_synth::{
+    DepthAgreement, Lighting, Plant, PlantParams, RandomViews, RenderOptions, Scene, render,
+};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -68,38 +71,28 @@ pub struct Args {
 /// Marks a folder as bench-render's scratch folder, which a later run may write into.
 const MARKER: &str = ".motdetr-bench-render";
 
+/// The scratch folder's owner (`motdetr_eval::out_folder::reuse`).
+const OWNER: Owner<'static> = Owner {
+    marker: MARKER,
+    marker_text: "Scratch folder of `cargo xtask bench-render`, which rewrites its files.\n",
+    tmp_suffix: "bench-render-tmp",
+};
+
 /// Creates `out`, or accepts it when it is empty, an earlier bench-render's or
 /// `overwrite` is set; refuses any other folder before anything is written.
 fn prepare_out(out: &Path, overwrite: bool) -> anyhow::Result<()> {
-    let mut ours = true;
-    if out.exists() {
-        if !out.is_dir() {
-            anyhow::bail!("--out {} exists and is not a folder", out.display());
+    reuse(out, &OWNER, overwrite).map_err(|e| match e {
+        OutFolderError::NotAFolder { .. } => {
+            anyhow::anyhow!("--out {} exists and is not a folder", out.display())
         }
-        let empty = std::fs::read_dir(out)
-            .with_context(|| format!("--out {}", out.display()))?
-            .next()
-            .is_none();
-        if !empty && !out.join(MARKER).is_file() && !overwrite {
-            anyhow::bail!(
-                "--out {} is not empty and is not an earlier bench-render folder (no {MARKER} \
-                 file): nothing was written; choose another --out, or pass --overwrite to \
-                 write the scratch files into it",
-                out.display()
-            );
-        }
-        ours = empty || out.join(MARKER).is_file();
-    }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    if !ours {
-        // `--overwrite` into someone else's folder: it does not become ours.
-        return Ok(());
-    }
-    std::fs::write(
-        out.join(MARKER),
-        "Scratch folder of `cargo xtask bench-render`, which rewrites its files.\n",
-    )
-    .with_context(|| format!("writing {}", out.join(MARKER).display()))
+        OutFolderError::NotOurs { .. } => anyhow::anyhow!(
+            "--out {} is not empty and is not an earlier bench-render folder (no {MARKER} \
+             file): nothing was written; choose another --out, or pass --overwrite to write \
+             the scratch files into it",
+            out.display()
+        ),
+        e => e.into(),
+    })
 }
 
 /// CPU time of all threads of this process (ns), from `/proc/self/task/*/schedstat`
@@ -290,45 +283,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .0,
             );
             // Depth agreement.
-            let (mut both, mut close, mut only_ours, mut only_o3d, mut diffs) =
-                (0usize, 0usize, 0usize, 0usize, Vec::new());
+            let mut agree = DepthAgreement::new(0.002);
             for (i, d) in ours.iter().enumerate() {
                 let bytes = std::fs::read(out_abs.join(format!("o3d_depth_{i}.f32")))?;
                 let theirs: Vec<f32> = bytes
                     .chunks_exact(4)
                     .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
                     .collect();
-                anyhow::ensure!(
-                    theirs.len() == d.len(),
-                    "Open3D depth {i} has {} values, expected {}",
-                    theirs.len(),
-                    d.len()
-                );
-                for (a, b) in d.iter().zip(&theirs) {
-                    match (a.is_finite(), b.is_finite()) {
-                        (true, true) => {
-                            both += 1;
-                            let e = (a - b).abs();
-                            if e <= 0.002 {
-                                close += 1;
-                            }
-                            diffs.push(e as f64);
-                        }
-                        (true, false) => only_ours += 1,
-                        (false, true) => only_o3d += 1,
-                        _ => {}
-                    }
-                }
+                agree
+                    .add(d, &theirs)
+                    .map_err(|e| anyhow::anyhow!("Open3D depth {i}: {e}"))?;
             }
-            let n = ours.len() * ours[0].len();
-            let (med, _) = stats(&diffs);
+            let n = agree.pixels;
             println!(
                 "depth agreement over {n} pixels: both valid {:.2} %, within 2 mm {:.2} % of those (median |diff| {:.2} mm); return only in synth {:.3} %, only in Open3D {:.3} %",
-                100.0 * both as f64 / n as f64,
-                100.0 * close as f64 / both.max(1) as f64,
-                med * 1e3,
-                100.0 * only_ours as f64 / n as f64,
-                100.0 * only_o3d as f64 / n as f64
+                100.0 * agree.both as f64 / n as f64,
+                100.0 * agree.close as f64 / agree.both.max(1) as f64,
+                agree.median_diff() * 1e3,
+                100.0 * agree.only_first as f64 / n as f64,
+                100.0 * agree.only_second as f64 / n as f64
             );
         }
         Ok(out) => println!(

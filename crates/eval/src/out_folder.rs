@@ -51,6 +51,38 @@ fn io(what: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> OutFold
     move |source| OutFolderError::Io { what, path, source }
 }
 
+/// A scratch folder written in place rather than swapped in: `dir` is created, or accepted
+/// when it is empty or holds the owner's marker, or with `overwrite` (someone else's folder
+/// then does not become the owner's: no marker is written into it). Refused before
+/// anything is written otherwise.
+pub fn reuse(dir: &Path, owner: &Owner<'_>, overwrite: bool) -> Result<(), OutFolderError> {
+    let marker = dir.join(owner.marker);
+    let mut ours = true;
+    if dir.exists() {
+        if !dir.is_dir() {
+            return Err(OutFolderError::NotAFolder {
+                dir: dir.to_path_buf(),
+            });
+        }
+        let empty = std::fs::read_dir(dir)
+            .map_err(io("reading", dir))?
+            .next()
+            .is_none();
+        ours = empty || marker.is_file();
+        if !ours && !overwrite {
+            return Err(OutFolderError::NotOurs {
+                dir: dir.to_path_buf(),
+                marker: owner.marker.to_string(),
+            });
+        }
+    }
+    std::fs::create_dir_all(dir).map_err(io("creating", dir))?;
+    if ours {
+        std::fs::write(&marker, owner.marker_text).map_err(io("writing", &marker))?;
+    }
+    Ok(())
+}
+
 /// An output folder being built; dropped before [`OutFolder::finish`], its temporary
 /// folder is removed and the output is left as it was.
 #[derive(Debug)]
@@ -279,6 +311,27 @@ mod tests {
         let file = user.join("mine.txt");
         assert!(matches!(
             OutFolder::plan(&file, &OWNER, true),
+            Err(OutFolderError::NotAFolder { .. })
+        ));
+    }
+
+    #[test]
+    fn a_scratch_folder_is_reused_only_when_it_is_ours_or_asked_for() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("scratch");
+        reuse(&dir, &OWNER, false).unwrap();
+        assert!(dir.join(MARK).is_file());
+        std::fs::write(dir.join("x"), b"").unwrap();
+        reuse(&dir, &OWNER, false).unwrap();
+        let user = tmp.path().join("user");
+        std::fs::create_dir(&user).unwrap();
+        std::fs::write(user.join("mine"), b"").unwrap();
+        let e = reuse(&user, &OWNER, false).unwrap_err();
+        assert!(matches!(e, OutFolderError::NotOurs { .. }), "{e}");
+        reuse(&user, &OWNER, true).unwrap();
+        assert!(!user.join(MARK).exists());
+        assert!(matches!(
+            reuse(&user.join("mine"), &OWNER, true),
             Err(OutFolderError::NotAFolder { .. })
         ));
     }

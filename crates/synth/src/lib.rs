@@ -36,7 +36,7 @@ pub use ground_truth::{DropRule, TomatoTruth, tomato_truths};
 pub use label::Label;
 pub use params::PlantParams;
 pub use plant::Plant;
-pub use render::{Frame, RenderOptions, render};
+pub use render::{DepthAgreement, Frame, RenderOptions, render};
 pub use scene::Scene;
 pub use shading::Lighting;
 pub use viewpoints::{RandomViews, RobotPath, Viewpoint};

@@ -345,6 +345,68 @@ fn shade_hit(
     (shade(&sp, light), label)
 }
 
+/// How depth maps of the same views from two ray casters agree, pixel by pixel, summed
+/// over the views given to [`DepthAgreement::add`] (a pixel without a return is NaN or
+/// infinite, as [`render_depth`] writes it).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DepthAgreement {
+    /// Within this many metres a pixel counts as [`DepthAgreement::close`].
+    pub tolerance: f32,
+    pub pixels: usize,
+    /// Both have a return.
+    pub both: usize,
+    /// Both have a return and they differ by at most the tolerance.
+    pub close: usize,
+    pub only_first: usize,
+    pub only_second: usize,
+    diffs: Vec<f64>,
+}
+
+impl DepthAgreement {
+    pub fn new(tolerance: f32) -> Self {
+        Self {
+            tolerance,
+            ..Self::default()
+        }
+    }
+
+    /// Adds one view's two depth maps; maps of different sizes are refused (the message
+    /// gives both sizes).
+    pub fn add(&mut self, first: &[f32], second: &[f32]) -> Result<(), String> {
+        if first.len() != second.len() {
+            return Err(format!(
+                "depth maps of {} and {} pixels",
+                first.len(),
+                second.len()
+            ));
+        }
+        self.pixels += first.len();
+        for (a, b) in first.iter().zip(second) {
+            match (a.is_finite(), b.is_finite()) {
+                (true, true) => {
+                    self.both += 1;
+                    let e = (a - b).abs();
+                    if e <= self.tolerance {
+                        self.close += 1;
+                    }
+                    self.diffs.push(e as f64);
+                }
+                (true, false) => self.only_first += 1,
+                (false, true) => self.only_second += 1,
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// The median absolute difference (m) where both have a return; NaN where none has.
+    pub fn median_diff(&self) -> f64 {
+        let mut d = self.diffs.clone();
+        d.sort_by(f64::total_cmp);
+        d.get(d.len() / 2).copied().unwrap_or(f64::NAN)
+    }
+}
+
 /// Depth only (no shading, no labels): the same primary rays as [`render`], for comparing
 /// the ray-casting core with other ray casters (Open3D's `RaycastingScene.cast_rays`).
 pub fn render_depth(
@@ -375,4 +437,32 @@ pub fn render_depth(
             }
         });
     depth
+}
+
+#[cfg(test)]
+mod tests {
+    use super::DepthAgreement;
+
+    #[test]
+    fn depth_agreement_counts_returns_and_close_pixels() {
+        let nan = f32::NAN;
+        let mut a = DepthAgreement::new(0.002);
+        a.add(
+            &[1.0, 1.0, nan, 2.0, nan],
+            &[1.001, 1.5, 1.0, nan, f32::INFINITY],
+        )
+        .unwrap();
+        a.add(&[0.5], &[0.5]).unwrap();
+        assert_eq!(
+            (a.pixels, a.both, a.close, a.only_first, a.only_second),
+            (6, 3, 2, 1, 1)
+        );
+        assert!(
+            (a.median_diff() - 0.001).abs() < 1e-6,
+            "{}",
+            a.median_diff()
+        );
+        assert!(a.add(&[1.0], &[]).is_err());
+        assert!(DepthAgreement::new(0.1).median_diff().is_nan());
+    }
 }
