@@ -55,10 +55,23 @@ pub enum FileRunError {
     Sequence(#[from] SequenceError),
     #[error(transparent)]
     MapEval(#[from] MapEvalError),
-    /// Writing or removing an output failed.
-    #[error("{what} {}: {source}", path.display())]
-    Io {
-        what: &'static str,
+    /// Writing the outputs into the folder failed.
+    #[error("writing to {}: {source}", dir.display())]
+    Write {
+        dir: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A `.tmp` file a killed run left could not be removed.
+    #[error("removing {} (left by a killed run): {source}", path.display())]
+    Leftover {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// An earlier run's `map_eval.json` (of another map) could not be removed.
+    #[error("removing the earlier run's {}: {source}", path.display())]
+    StaleScore {
         path: PathBuf,
         #[source]
         source: std::io::Error,
@@ -100,11 +113,8 @@ pub fn prepare_out(dir: &Path, overwrite: bool) -> Result<(), FileRunError> {
     for n in run_files() {
         let tmp = crate::io::tmp_path(&dir.join(n));
         if tmp.is_file() {
-            std::fs::remove_file(&tmp).map_err(|source| FileRunError::Io {
-                what: "removing (left by a killed run)",
-                path: tmp,
-                source,
-            })?;
+            std::fs::remove_file(&tmp)
+                .map_err(|source| FileRunError::Leftover { path: tmp, source })?;
         }
     }
     Ok(())
@@ -209,16 +219,14 @@ pub fn run_file(
         .map(|t| (MAP_EVAL_FILE, t.as_bytes()))
         .collect();
     let paths = write_outputs_with(out, &output.rows, &map, &cloud, &run.ply, &extra).map_err(
-        |source| FileRunError::Io {
-            what: "writing to",
-            path: out.to_path_buf(),
+        |source| FileRunError::Write {
+            dir: out.to_path_buf(),
             source,
         },
     )?;
     let eval_path = out.join(MAP_EVAL_FILE);
     let removed_stale = if evaluation.is_none() && eval_path.exists() {
-        std::fs::remove_file(&eval_path).map_err(|source| FileRunError::Io {
-            what: "removing the earlier run's",
+        std::fs::remove_file(&eval_path).map_err(|source| FileRunError::StaleScore {
             path: eval_path.clone(),
             source,
         })?;
