@@ -111,6 +111,13 @@ fn main() {
     }
 }
 
+/// The flag of a library setting field named like it (`train.lr` -> `--lr`,
+/// `ply.sphere_radius` -> `--sphere-radius`): the last segment, `_` written `-`.
+fn field_flag(field: &str) -> String {
+    let name = field.rsplit('.').next().unwrap_or(field);
+    format!("--{}", name.replace('_', "-"))
+}
+
 /// The error and its causes joined by ": ", each said once. Many library errors already
 /// end with their cause's text (`"{path}: {source}"`), so anyhow's `{:#}`, which appends
 /// every cause, printed those twice (`bad.txt:1: ... "abc": bad.txt:1: ... "abc"`).

@@ -168,14 +168,6 @@ fn build_tracker(args: &Args) -> anyhow::Result<Box<dyn Tracker>> {
     })
 }
 
-/// The flag of a `motdetr_track::FileRun` field (`ply.sphere_radius` -> `--sphere-radius`).
-fn flag(field: &'static str) -> String {
-    format!(
-        "--{}",
-        field.rsplit('.').next().unwrap_or(field).replace('_', "-")
-    )
-}
-
 /// A file-run error in the command line's words (`--out`, `--overwrite`).
 fn cli_error(e: FileRunError, out: &Path) -> anyhow::Error {
     match e {
@@ -189,7 +181,8 @@ fn cli_error(e: FileRunError, out: &Path) -> anyhow::Error {
             out.display(),
             files.join(", ")
         ),
-        e => anyhow!(e.render(&flag)),
+        // `FileRun` fields are named like their flags (`ply.sphere_radius`).
+        e => anyhow!(e.render(&|f| crate::field_flag(f))),
     }
 }
 

@@ -324,7 +324,7 @@ fn flag(field: &'static str) -> String {
         "repeat" => "--real-repeat".into(),
         "model.num_queries" => "--queries".into(),
         "stop.wall_seconds" => "--max-minutes (in seconds)".into(),
-        f => format!("--{}", f.rsplit('.').next().unwrap_or(f).replace('_', "-")),
+        f => crate::field_flag(f),
     }
 }
 
