@@ -21,12 +21,8 @@ mod locate;
 mod metrics;
 #[cfg(feature = "model")]
 mod overfit_check;
-#[cfg_attr(not(feature = "model"), allow(dead_code))] // the demo draws overlays
-mod overlay;
 #[cfg(feature = "model")]
 mod params;
-#[allow(dead_code)] // loss_curves_png is for library users of the runner's plots
-mod plot;
 mod sequences;
 mod track;
 #[cfg(feature = "model")]
@@ -118,6 +114,13 @@ fn main() {
         eprintln!("error: {}", error_text(&e));
         std::process::exit(2);
     }
+}
+
+/// The flag of a library setting field named like it (`train.lr` -> `--lr`,
+/// `ply.sphere_radius` -> `--sphere-radius`): the last segment, `_` written `-`.
+fn field_flag(field: &str) -> String {
+    let name = field.rsplit('.').next().unwrap_or(field);
+    format!("--{}", name.replace('_', "-"))
 }
 
 /// The error and its causes joined by ": ", each said once. Many library errors already

@@ -129,6 +129,102 @@ pub struct FitState {
     pub epochs: Vec<EpochRecord>,
 }
 
+/// A run's logs as `log.json` holds them (rewritten with every checkpoint).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct RunLog {
+    pub steps: Vec<StepRecord>,
+    pub epochs: Vec<EpochRecord>,
+}
+
+/// One validated epoch of a [`RunLog`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Validation {
+    /// Iterations done at the validation.
+    pub iteration: usize,
+    /// Training wall seconds (steps and validations, not start-up) up to and including it.
+    pub seconds: f64,
+    pub map50: f64,
+}
+
+impl RunLog {
+    /// Reads `dir/log.json`.
+    pub fn read(dir: &Path) -> Result<Self, ModelError> {
+        read_json(&dir.join(LOG_FILE))
+    }
+
+    /// Every epoch with a validation result, seconds summed over all epochs before it.
+    pub fn validations(&self) -> Vec<Validation> {
+        let mut total = 0.0;
+        let mut out = Vec::new();
+        for e in &self.epochs {
+            total += e.seconds;
+            if let Some(map50) = e.val_map50 {
+                out.push(Validation {
+                    iteration: e.iteration,
+                    seconds: total,
+                    map50,
+                });
+            }
+        }
+        out
+    }
+}
+
+/// Named `(x, y)` points of one plotted quantity.
+pub type Series = (String, Vec<(f64, f64)>);
+
+impl FitState {
+    /// The training summary's data (what `motdetr_viz::training_png` draws): each loss part
+    /// per iteration as a running mean over `window` steps (raw steps are too noisy to
+    /// read), x in epochs (fractional within an epoch, so an unfinished epoch is drawn at
+    /// its place), and validation mAP@0.5 at each epoch's end. The dense objectness loss is
+    /// a series only in runs that have it (query selection).
+    pub fn summary_series(&self, window: usize) -> (Vec<Series>, Vec<(f64, f64)>) {
+        let window = window.max(1);
+        let mut parts: Vec<(&str, fn(&LossParts) -> f64)> = vec![
+            ("total", |l| l.total),
+            ("ce", |l| l.ce),
+            ("l1", |l| l.l1),
+            ("giou", |l| l.giou),
+            ("id", |l| l.id),
+        ];
+        if self.steps.iter().any(|s| s.loss.objectness > 0.0) {
+            parts.push(("objectness", |l| l.objectness));
+        }
+        let mut per_epoch = std::collections::BTreeMap::<usize, (usize, usize)>::new();
+        for s in &self.steps {
+            per_epoch.entry(s.epoch).or_insert((s.iteration, 0)).1 += 1;
+        }
+        // Every epoch has the same number of batches: the first full epoch's count.
+        let full = self.epochs.first().map(|e| e.iteration);
+        let x_of = |s: &StepRecord| {
+            let (first, done) = per_epoch[&s.epoch];
+            let n = full.unwrap_or(done);
+            s.epoch as f64 + (s.iteration - first + 1) as f64 / n.max(1) as f64
+        };
+        let losses = parts
+            .iter()
+            .map(|(name, get)| {
+                let v: Vec<f64> = self.steps.iter().map(|s| get(&s.loss)).collect();
+                let pts = (0..v.len())
+                    .map(|i| {
+                        let lo = i.saturating_sub(window - 1);
+                        let m = v[lo..=i].iter().sum::<f64>() / (i - lo + 1) as f64;
+                        (x_of(&self.steps[i]), m)
+                    })
+                    .collect();
+                (name.to_string(), pts)
+            })
+            .collect();
+        let map = self
+            .epochs
+            .iter()
+            .filter_map(|e| e.val_map50.map(|m| (e.epoch as f64 + 1.0, m)))
+            .collect();
+        (losses, map)
+    }
+}
+
 /// Progress reported to the caller (progress bars, plots).
 pub trait FitObserver {
     /// After every step; `batches` is the epoch's batch count.
@@ -155,6 +251,8 @@ pub struct StopAt {
 pub const RUN_FILE: &str = "run.json";
 pub const STATE_FILE: &str = "fit_state.json";
 pub const BEST_FILE: &str = "best.json";
+/// The step and epoch logs ([`RunLog`]).
+pub const LOG_FILE: &str = "log.json";
 /// The optimizer state in a `last/` checkpoint (written by [`Trainer::save_with`]).
 pub const OPTIMIZER_FILE: &str = crate::train::OPTIMIZER_FILE;
 
@@ -517,7 +615,7 @@ impl Fit {
         }
         write_atomically(&self.dir.join("epochs.csv"), csv.as_bytes())?;
         write_json(
-            &self.dir.join("log.json"),
+            &self.dir.join(LOG_FILE),
             &serde_json::json!({ "steps": self.state.steps, "epochs": self.state.epochs }),
         )
     }
@@ -634,6 +732,106 @@ mod tests {
     use super::*;
     use crate::input::TrainingSource;
     use motdetr_geometry::{BoxXywh, CameraPose, OrganisedCloud};
+
+    #[test]
+    fn validations_sum_the_seconds_and_skip_epochs_without_validation() {
+        let epoch = |epoch, iteration, seconds, val_map50| EpochRecord {
+            epoch,
+            iteration,
+            loss: LossParts::default(),
+            val_map50,
+            seconds,
+        };
+        let log = RunLog {
+            steps: vec![],
+            epochs: vec![
+                epoch(0, 10, 8.0, Some(0.1)),
+                epoch(1, 20, 7.0, None),
+                epoch(2, 30, 9.5, Some(0.95)),
+            ],
+        };
+        let v = log.validations();
+        assert_eq!(
+            v,
+            vec![
+                Validation {
+                    iteration: 10,
+                    seconds: 8.0,
+                    map50: 0.1
+                },
+                Validation {
+                    iteration: 30,
+                    seconds: 24.5,
+                    map50: 0.95
+                },
+            ]
+        );
+        let dir = tempfile::tempdir().unwrap();
+        write_json(&dir.path().join(LOG_FILE), &log).unwrap();
+        assert_eq!(RunLog::read(dir.path()).unwrap(), log);
+        let e = RunLog::read(&dir.path().join("none")).unwrap_err();
+        assert!(e.to_string().contains("log.json"), "{e}");
+    }
+
+    #[test]
+    fn summary_series_are_running_means_over_fractional_epochs() {
+        let step = |iteration: usize, epoch: usize, total: f64| StepRecord {
+            iteration,
+            epoch,
+            lr: 1e-4,
+            seconds: 1.0,
+            loss: LossParts {
+                total,
+                ..LossParts::default()
+            },
+        };
+        // Two full epochs of 2 batches, then one step of the third.
+        let state = FitState {
+            epoch: 2,
+            batch: 1,
+            best: None,
+            steps: vec![
+                step(1, 0, 4.0),
+                step(2, 0, 2.0),
+                step(3, 1, 0.0),
+                step(4, 1, 2.0),
+                step(5, 2, 1.0),
+            ],
+            epochs: vec![
+                EpochRecord {
+                    epoch: 0,
+                    iteration: 2,
+                    loss: LossParts::default(),
+                    val_map50: Some(0.25),
+                    seconds: 2.0,
+                },
+                EpochRecord {
+                    epoch: 1,
+                    iteration: 4,
+                    loss: LossParts::default(),
+                    val_map50: None,
+                    seconds: 2.0,
+                },
+            ],
+        };
+        let (losses, map) = state.summary_series(2);
+        let names: Vec<&str> = losses.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(
+            names,
+            ["total", "ce", "l1", "giou", "id"],
+            "no objectness loss"
+        );
+        assert_eq!(
+            losses[0].1,
+            vec![(0.5, 4.0), (1.0, 3.0), (1.5, 1.0), (2.0, 1.0), (2.5, 1.5)]
+        );
+        assert_eq!(
+            map,
+            vec![(1.0, 0.25)],
+            "epochs without validation are left out"
+        );
+        assert_eq!(FitState::default().summary_series(20).1, vec![]);
+    }
 
     /// Dark images with bright squares; the cloud is a plane 0.4 m in front of the camera.
     fn views(n: usize) -> Vec<TrainingView> {

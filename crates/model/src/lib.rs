@@ -9,9 +9,11 @@
 //! * [`import`]: torchvision ImageNet weights; [`checkpoint`]: save / load;
 //! * [`input`]: dataset views -> network inputs, augmentation, seeded multi-scale batches;
 //! * [`fit`]: the epoch loop with validation mAP@0.5, best/last checkpoints, logs, resume;
+//! * [`run_folder`]: a new run's folder and settings check, a new or resumed run's data;
 //! * [`trained`]: [`TrainedModel`], a run's best checkpoint + normalisation for inference;
 //! * [`train`]: AdamW step with the backbones at 0.1x lr, step decay, resumable checkpoints;
 //! * [`data_parallel`]: the same step on several devices (Burn's multi-device mechanism);
+//! * [`bench_case`]: the training-step benchmark cases shared with the PyTorch peer;
 //! * [`backend`]: flex (default), ndarray, wgpu (feature `gpu`);
 //! * flex-only inference kernels (`backbone::conv_bn`, `backbone::max_pool`, `attention`,
 //!   sharing `flex_kernels`): the same results as Burn's ops, faster on a CPU (README,
@@ -25,6 +27,7 @@ mod attention;
 mod attention_grad;
 pub mod backbone;
 pub mod backend;
+pub mod bench_case;
 pub mod checkpoint;
 pub mod config;
 pub mod data_parallel;
@@ -43,6 +46,7 @@ pub mod motdetr;
 pub mod params;
 pub mod position;
 pub mod query_selection;
+pub mod run_folder;
 pub mod train;
 pub mod trained;
 pub mod transformer;
