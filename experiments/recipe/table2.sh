@@ -5,7 +5,8 @@
 # Usage (repository root): experiments/recipe/table2.sh [MODELS] [OUT]
 #   MODELS: a folder holding tiny-3d/ and tiny-2d/ checkpoints (default assets, the shipped
 #   ones); OUT: default runs/table2. Time the speed rows on an otherwise quiet machine.
-# Writes OUT/{params-*.json,speed.txt,<set>/<model>.coco.json,table2.md}.
+# Writes OUT/{params-*.json,speed.txt,<set>/<model>.coco.json,table2.md}; for the shipped
+# checkpoints also copies them to experiments/recipe/results/table2/.
 set -euo pipefail
 models=${1:-assets}
 out=${2:-runs/table2}
@@ -36,3 +37,10 @@ done
 RAYON_NUM_THREADS=2 $X bench-model --no-train --preset "$models/tiny-3d/config.json" \
     --preset "$models/tiny-2d/config.json" --runs 20 --warmup 3 > "$out/speed.txt"
 python3 "$here/table2.py" "$out" "$models" | tee "$out/table2.md"
+# The small files a reader needs, committed beside the other tables.
+if [ "$models" = assets ]; then
+    keep=experiments/recipe/results/table2
+    mkdir -p "$keep/synth-test" "$keep/real-test"
+    cp "$out"/table2.md "$out"/speed.txt "$out"/params-*.json "$keep/"
+    for s in synth-test real-test; do cp "$out/$s"/*.coco.json "$keep/$s/"; done
+fi

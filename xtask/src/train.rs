@@ -199,6 +199,13 @@ pub struct Args {
     /// flex (CPU, default), ndarray (CPU) or wgpu (GPU, needs --features gpu).
     #[arg(long, default_value = "flex")]
     pub backend: String,
+    /// Data-parallel training over a device list instead of --backend's one device:
+    /// `flex:N` / `ndarray:N` (N shards one after the other on the one CPU device: gradient
+    /// accumulation), `wgpu:I,J,...` (discrete GPUs I, J, ...; needs --features gpu). Each
+    /// batch is cut into one shard per device (at least one image each); a hardware choice,
+    /// not recorded in run.json (crates/model/README.md, "Multi-device training").
+    #[arg(long, conflicts_with = "backend")]
+    pub devices: Option<String>,
     /// On flex: train through the hand-written training kernels (true, the default) or
     /// Burn's own ops and backward passes (false, the reference path; about 2x slower). The
     /// two differ by float rounding and in their dropout masks (crates/model/README.md).
@@ -281,12 +288,13 @@ impl FitObserver for Progress {
 }
 
 /// Flags of one invocation rather than of the run: the only ones `--resume` takes.
-const PER_INVOCATION: [&str; 6] = [
+const PER_INVOCATION: [&str; 7] = [
     "out",
     "resume",
     "stop_after",
     "max_minutes",
     "backend",
+    "devices",
     "flex_kernels",
 ];
 
@@ -548,8 +556,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .map_err(|e| cli_error(e, &args.out))?;
     }
     motdetr_model::set_training_kernels(args.flex_kernels);
-    let backend = Backend::parse(&args.backend)?;
-    let device = backend.training_device()?;
+    let devices = match &args.devices {
+        Some(list) => {
+            motdetr_model::parse_devices(list).with_context(|| format!("--devices {list}"))?
+        }
+        None => vec![Backend::parse(&args.backend)?.training_device()?],
+    };
+    // A new run's folder is written by `start`: the device count is checked before it.
+    if !args.resume && devices.len() > args.batch_size {
+        bail!(
+            "--devices {}: {} devices for --batch-size {}: each device needs at least one image",
+            args.devices.as_deref().unwrap_or_default(),
+            devices.len(),
+            args.batch_size
+        );
+    }
+    let device = devices[0].clone();
     let stop = StopAt {
         iteration: args.stop_after,
         wall_seconds: args.max_minutes.map(|m| m * 60.0),
@@ -570,6 +592,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         start(&args, &stop, &device)?
     };
+    if devices.len() > 1 {
+        let batch_size = fit.spec().fit.batch_size;
+        fit = fit.with_devices(devices.clone()).map_err(|e| match e {
+            motdetr_model::ModelError::Config { message, .. } => anyhow!(
+                "--devices {}: {message} (--batch-size {batch_size})",
+                args.devices.as_deref().unwrap_or_default()
+            ),
+            other => other.into(),
+        })?;
+        println!("data-parallel over {} devices", devices.len());
+    }
     let spec = fit.spec().clone();
     println!(
         "training {} ({}) on {} view copies per epoch ({} identities{}), {} validation views, \

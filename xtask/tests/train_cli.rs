@@ -722,3 +722,62 @@ fn bench_model_rejects_unknown_or_unbuilt_backends() {
         assert!(err.contains("gpu"), "{err}");
     }
 }
+
+/// `train --devices`: each batch cut over a device list (two shards on flex: gradient
+/// accumulation), a hardware choice that a resumed run may change; a list with more devices
+/// than a batch has images is refused before anything is written.
+#[test]
+fn train_devices_splits_each_batch_over_a_device_list() {
+    let dir = tmp("devices");
+    let data = dir.join("data");
+    generate(&data, "0");
+    let two = dir.join("two");
+    let out = xtask(&train_args(
+        &data,
+        &two,
+        &["--devices", "flex:2", "--stop-after", "1"],
+    ));
+    ok(&out);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("data-parallel over 2 devices"));
+    let run = std::fs::read_to_string(two.join("run.json")).unwrap();
+    assert!(!run.contains("\"devices\""), "{run}");
+    // Resumed on the single default device, then on two again.
+    ok(&xtask(&[
+        "train",
+        "--out",
+        two.to_str().unwrap(),
+        "--resume",
+        "--stop-after",
+        "2",
+    ]));
+    ok(&xtask(&[
+        "train",
+        "--out",
+        two.to_str().unwrap(),
+        "--resume",
+        "--devices",
+        "flex:2",
+    ]));
+    let log = std::fs::read_to_string(two.join("log.csv")).unwrap();
+    assert_eq!(log.lines().count(), 1 + 2 * 2, "{log}");
+    let totals: Vec<f64> = log
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(4).unwrap().parse().unwrap())
+        .collect();
+    assert!(totals.iter().all(|t| t.is_finite()), "{totals:?}");
+
+    let bad = dir.join("bad");
+    let out = xtask(&train_args(&data, &bad, &["--devices", "flex:3"]));
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--devices flex:3") && err.contains("--batch-size 2"),
+        "{err}"
+    );
+    assert!(!bad.exists());
+    let out = xtask(&train_args(&data, &bad, &["--devices", "tpu"]));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--devices tpu"));
+    assert!(!bad.exists());
+}

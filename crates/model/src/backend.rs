@@ -57,10 +57,108 @@ impl Backend {
     }
 }
 
+/// The most devices one list may name (`flex:N` with a large N is gradient accumulation
+/// over N shards; more shards than that is a typo, not a plan).
+pub const MAX_DEVICES: usize = 64;
+
+/// The training devices of a device list (for [`crate::data_parallel::DataParallelTrainer`]),
+/// autodiff, the main device first:
+///
+/// * `flex` / `flex:N`: flex, N times (flex is one device: its shards run one after the
+///   other, i.e. gradient accumulation over N shards);
+/// * `ndarray` / `ndarray:N`: the same on ndarray;
+/// * `wgpu` / `wgpu:I,J,...`: the discrete GPUs I, J, ... (feature `gpu`; `wgpu` alone is the
+///   default adapter).
+pub fn parse_devices(list: &str) -> Result<Vec<Device>, ModelError> {
+    let bad = |reason: String| ModelError::Backend {
+        name: list.to_string(),
+        reason,
+    };
+    let (name, spec) = list.split_once(':').unwrap_or((list, ""));
+    let backend = Backend::parse(name)
+        .map_err(|_| bad("a device list is flex[:N], ndarray[:N] or wgpu[:I,J,...]".into()))?;
+    let count = |spec: &str| -> Result<usize, ModelError> {
+        match spec {
+            "" => Ok(1),
+            n => n
+                .parse::<usize>()
+                .ok()
+                .filter(|n| (1..=MAX_DEVICES).contains(n))
+                .ok_or_else(|| bad(format!("`{n}` is not a device count in [1, {MAX_DEVICES}]"))),
+        }
+    };
+    match backend {
+        Backend::Flex | Backend::NdArray => {
+            let device = backend.training_device()?;
+            Ok(vec![device; count(spec)?])
+        }
+        Backend::Wgpu if spec.is_empty() => Ok(vec![backend.training_device()?]),
+        Backend::Wgpu => {
+            let indices: Vec<usize> = spec
+                .split(',')
+                .map(|i| {
+                    i.trim()
+                        .parse()
+                        .map_err(|_| bad(format!("`{i}` is not a GPU index")))
+                })
+                .collect::<Result<_, _>>()?;
+            if indices.len() > MAX_DEVICES {
+                return Err(bad(format!("more than {MAX_DEVICES} GPUs")));
+            }
+            wgpu_devices(&indices).map_err(bad)
+        }
+    }
+}
+
+#[cfg(feature = "gpu")]
+fn wgpu_devices(indices: &[usize]) -> Result<Vec<Device>, String> {
+    use burn::tensor::DeviceKind;
+    Ok(indices
+        .iter()
+        .map(|&i| Device::wgpu(DeviceKind::DiscreteGpu(i)).autodiff())
+        .collect())
+}
+
+#[cfg(not(feature = "gpu"))]
+fn wgpu_devices(_: &[usize]) -> Result<Vec<Device>, String> {
+    Err("built without the `gpu` feature".into())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::config::MotDetrConfig;
+
+    #[test]
+    fn device_lists_parse_or_name_what_is_wrong() {
+        let flex = Backend::Flex.training_device().unwrap();
+        assert_eq!(parse_devices("flex").unwrap(), [flex.clone()]);
+        assert_eq!(parse_devices("flex:3").unwrap(), vec![flex; 3]);
+        assert_eq!(parse_devices("ndarray:2").unwrap().len(), 2);
+        assert!(
+            parse_devices("flex:2")
+                .unwrap()
+                .iter()
+                .all(|d| d.is_autodiff())
+        );
+        for (list, says) in [
+            ("flex:0", "`0` is not a device count"),
+            ("flex:x", "`x` is not a device count"),
+            ("flex:1000", "in [1, 64]"),
+            ("tpu:1", "flex[:N], ndarray[:N] or wgpu[:I,J,...]"),
+            ("wgpu:a", "`a` is not a GPU index"),
+        ] {
+            let e = parse_devices(list).unwrap_err().to_string();
+            assert!(e.contains(says) && e.contains(list), "{list}: {e}");
+        }
+        #[cfg(not(feature = "gpu"))]
+        assert!(
+            parse_devices("wgpu:0,1")
+                .unwrap_err()
+                .to_string()
+                .contains("gpu")
+        );
+    }
     use crate::loss::matcher::to_f32;
     use crate::motdetr::MotDetr;
     use burn::store::{ModuleSnapshot, SafetensorsStore};

@@ -152,61 +152,82 @@ impl DataParallelTrainer {
     /// Forward and backward of every shard on its device; the gradients summed on the main
     /// device (no update).
     pub fn gradients(&self, shards: &[Batch]) -> Result<DataParallelGrads, ModelError> {
-        if shards.is_empty() || shards.len() > self.devices.len() {
-            return Err(ModelError::Shape {
-                what: "data-parallel shards",
-                expected: format!("1 to {} (one per device at most)", self.devices.len()),
-                got: shards.len().to_string(),
-            });
-        }
-        let model = self.trainer.model();
-        let needs_xyz = model.is_3d();
-        for shard in shards {
-            shard.check(needs_xyz)?;
-        }
-        let images: usize = shards.iter().map(|s| s.targets.len()).sum();
-        let backbone_ids: Vec<ParamId> = model.backbones().flat_map(list_param_ids).collect();
-        let loss = &self.trainer.train_config().loss;
-        let iteration = self.trainer.iteration();
-
-        let results: Vec<ShardResult> = thread::scope(|scope| {
-            let handles: Vec<_> = shards
-                .iter()
-                .zip(&self.devices)
-                .map(|(shard, device)| {
-                    let weight = shard.targets.len() as f64 / images.max(1) as f64;
-                    let (model, shard, ids) = (model.clone(), shard.clone(), &backbone_ids);
-                    let device = device.clone();
-                    scope.spawn(move || {
-                        shard_pass(model, &device, shard, loss, weight, ids, iteration)
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| {
-                    h.join()
-                        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-                })
-                .collect()
-        });
-
-        let main = &self.devices[0];
-        let mut backbone = GradientsAccumulator::<MotDetr>::new();
-        let mut rest = GradientsAccumulator::<MotDetr>::new();
-        let mut parts = Vec::with_capacity(results.len());
-        for (result, shard) in results.into_iter().zip(shards) {
-            let (b, r, p) = result?;
-            backbone.accumulate(model, b.to_device(main, model));
-            rest.accumulate(model, r.to_device(main, model));
-            parts.push((shard.targets.len() as f64 / images.max(1) as f64, p));
-        }
-        Ok(DataParallelGrads {
-            backbone: backbone.grads(),
-            rest: rest.grads(),
-            parts: weighted_parts(&parts),
-        })
+        gradients_on(&self.trainer, &self.devices, shards)
     }
+}
+
+/// [`DataParallelTrainer::step_batch`] for a caller that keeps the trainer (a fit loop):
+/// `batch` cut into one shard per device of `devices` (`devices[0]` the trainer's own),
+/// gradients summed on the main device, one update.
+pub fn step_batch_on(
+    trainer: &mut Trainer,
+    devices: &[Device],
+    batch: &Batch,
+) -> Result<LossParts, ModelError> {
+    let shards = split_batch(batch, devices.len())?;
+    let grads = gradients_on(trainer, devices, &shards)?;
+    trainer.apply_gradients(grads.backbone, grads.rest);
+    Ok(grads.parts)
+}
+
+/// [`DataParallelTrainer::gradients`] of `trainer` over `devices`.
+fn gradients_on(
+    trainer: &Trainer,
+    devices: &[Device],
+    shards: &[Batch],
+) -> Result<DataParallelGrads, ModelError> {
+    if shards.is_empty() || shards.len() > devices.len() {
+        return Err(ModelError::Shape {
+            what: "data-parallel shards",
+            expected: format!("1 to {} (one per device at most)", devices.len()),
+            got: shards.len().to_string(),
+        });
+    }
+    let model = trainer.model();
+    let needs_xyz = model.is_3d();
+    for shard in shards {
+        shard.check(needs_xyz)?;
+    }
+    let images: usize = shards.iter().map(|s| s.targets.len()).sum();
+    let backbone_ids: Vec<ParamId> = model.backbones().flat_map(list_param_ids).collect();
+    let loss = &trainer.train_config().loss;
+    let iteration = trainer.iteration();
+
+    let results: Vec<ShardResult> = thread::scope(|scope| {
+        let handles: Vec<_> = shards
+            .iter()
+            .zip(devices)
+            .map(|(shard, device)| {
+                let weight = shard.targets.len() as f64 / images.max(1) as f64;
+                let (model, shard, ids) = (model.clone(), shard.clone(), &backbone_ids);
+                let device = device.clone();
+                scope.spawn(move || shard_pass(model, &device, shard, loss, weight, ids, iteration))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+            })
+            .collect()
+    });
+
+    let main = &devices[0];
+    let mut backbone = GradientsAccumulator::<MotDetr>::new();
+    let mut rest = GradientsAccumulator::<MotDetr>::new();
+    let mut parts = Vec::with_capacity(results.len());
+    for (result, shard) in results.into_iter().zip(shards) {
+        let (b, r, p) = result?;
+        backbone.accumulate(model, b.to_device(main, model));
+        rest.accumulate(model, r.to_device(main, model));
+        parts.push((shard.targets.len() as f64 / images.max(1) as f64, p));
+    }
+    Ok(DataParallelGrads {
+        backbone: backbone.grads(),
+        rest: rest.grads(),
+        parts: weighted_parts(&parts),
+    })
 }
 
 /// Replica, forward, weighted loss and backward of one shard on `device`.

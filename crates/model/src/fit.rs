@@ -262,6 +262,9 @@ pub struct Fit {
     spec: RunSpec,
     trainer: Trainer,
     state: FitState,
+    /// The data-parallel devices, the trainer's own first ([`Fit::with_devices`]); empty:
+    /// every step on the trainer's device.
+    devices: Vec<Device>,
 }
 
 impl Fit {
@@ -297,6 +300,7 @@ impl Fit {
             spec,
             trainer,
             state: FitState::default(),
+            devices: Vec::new(),
         })
     }
 
@@ -336,7 +340,39 @@ impl Fit {
             spec,
             trainer,
             state,
+            devices: Vec::new(),
         })
+    }
+
+    /// Runs every step data-parallel over `devices` (autodiff devices, the trainer's own
+    /// first; see [`crate::data_parallel`]): each batch is cut into one shard per device and
+    /// the gradients are summed on the main device. A hardware choice, not a setting of the
+    /// run: it is not recorded in `run.json`, and a resumed run may use other devices.
+    /// Refused when a batch has fewer images than there are devices.
+    pub fn with_devices(mut self, devices: Vec<Device>) -> Result<Self, ModelError> {
+        let bad = |message: String| ModelError::Config {
+            field: "devices",
+            message,
+        };
+        match devices.first() {
+            None => return Err(bad("no device given".into())),
+            Some(main) if main != self.trainer.device() => {
+                return Err(bad(format!(
+                    "the first device ({main:?}) must be the trainer's ({:?})",
+                    self.trainer.device()
+                )));
+            }
+            _ => {}
+        }
+        if devices.len() > self.spec.fit.batch_size {
+            return Err(bad(format!(
+                "{} devices for batches of {} images: each device needs at least one",
+                devices.len(),
+                self.spec.fit.batch_size
+            )));
+        }
+        self.devices = devices;
+        Ok(self)
     }
 
     pub fn spec(&self) -> &RunSpec {
@@ -400,7 +436,12 @@ impl Fit {
                          steps); start a new run with a lower learning rate"
                     ),
                 };
-                let loss = match self.trainer.step(&batch) {
+                let step = if self.devices.len() > 1 {
+                    crate::data_parallel::step_batch_on(&mut self.trainer, &self.devices, &batch)
+                } else {
+                    self.trainer.step(&batch)
+                };
+                let loss = match step {
                     Ok(loss) if loss.total.is_finite() => loss,
                     Ok(loss) => return Err(non_finite(loss.total)),
                     Err(ModelError::NonFinite {

@@ -51,7 +51,7 @@ pub mod train;
 pub mod trained;
 pub mod transformer;
 
-pub use backend::Backend;
+pub use backend::{Backend, MAX_DEVICES, parse_devices};
 /// Burn itself, so that callers (xtask) use exactly this crate's version and features.
 pub use burn;
 pub use config::{InputKind, MotDetrConfig, PRESETS, QuerySource};
