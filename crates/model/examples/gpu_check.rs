@@ -8,7 +8,9 @@
 //! * the paper-3d training step (forward, loss with the Hungarian matching, backward,
 //!   AdamW) at batch 8, 512 x 512.
 //!
-//! Without a GPU it exits with status 3 and says why; a software adapter (lavapipe) counts
+//! A figure that fails on the device (a buffer above its limits, out of memory) is reported
+//! in its place and the others still run; the exit status is then 1. Without a GPU it exits
+//! with status 3 and says why; a software adapter (lavapipe) counts
 //! as none unless `--allow-cpu-adapter` is given (then the numbers mean nothing for speed).
 //!
 //! ```text
@@ -57,20 +59,39 @@ fn parse_args() -> Result<Args, String> {
     Ok(a)
 }
 
-/// Median milliseconds of `runs` calls after 2 warm-ups (the first compiles the kernels).
-fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
-    for _ in 0..2 {
-        f();
-    }
-    let mut ms: Vec<f64> = (0..runs)
-        .map(|_| {
+/// Median milliseconds of `runs` calls after 2 warm-ups (the first compiles the kernels), or
+/// why it failed: a GPU error (out of memory, a buffer above the device's limits) is reported
+/// in that figure's place and the check goes on with the others.
+fn median_ms(runs: usize, mut f: impl FnMut() -> Result<(), String>) -> Result<f64, String> {
+    let mut timed = || -> Result<f64, String> {
+        for _ in 0..2 {
+            f()?;
+        }
+        let mut ms = Vec::with_capacity(runs);
+        for _ in 0..runs {
             let t = Instant::now();
-            f();
-            t.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    ms.sort_by(f64::total_cmp);
-    ms[ms.len() / 2]
+            f()?;
+            ms.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        ms.sort_by(f64::total_cmp);
+        Ok(ms[ms.len() / 2])
+    };
+    // Burn reports some device errors by panicking: they are failures of this figure too.
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(&mut timed)).unwrap_or_else(|panic| {
+        Err(panic
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_else(|| "panicked".into()))
+    })
+}
+
+/// A figure for the report: the number, or `{"error": why}`.
+fn figure(value: &Result<f64, String>) -> serde_json::Value {
+    match value {
+        Ok(v) => json!(v),
+        Err(e) => json!({ "error": e }),
+    }
 }
 
 fn to_f32<const D: usize>(t: Tensor<D>) -> Vec<f32> {
@@ -147,6 +168,7 @@ fn main() {
 
     // Inference FPS.
     let mut fps = serde_json::Map::new();
+    let mut failures = Vec::new();
     for preset in ["paper-3d", "paper-2d"] {
         let model = MotDetrConfig::preset(preset).unwrap().init(&gpu);
         for batch in [1usize, 8] {
@@ -154,11 +176,22 @@ fn main() {
             let xyz = model.is_3d().then(|| x.clone());
             let ms = median_ms(args.runs, || {
                 // Reading the boxes back waits for the GPU's queue.
-                let _ = model.forward(x.clone(), xyz.clone()).boxes.into_data();
+                let boxes = model.forward(x.clone(), xyz.clone()).boxes;
+                boxes
+                    .try_into_data()
+                    .map(|_| ())
+                    .map_err(|e| format!("{e:?}"))
             });
-            let f = batch as f64 * 1e3 / ms;
-            println!("{preset} forward 960x540 batch {batch}: {ms:.1} ms, {f:.1} FPS");
-            fps.insert(format!("{preset}_960x540_batch{batch}"), json!(f));
+            let name = format!("{preset}_960x540_batch{batch}");
+            let f = ms.clone().map(|ms| batch as f64 * 1e3 / ms);
+            match &ms {
+                Ok(ms) => println!("{name}: {ms:.1} ms, {:.1} FPS", f.clone().unwrap()),
+                Err(e) => {
+                    println!("{name}: FAILED: {e}");
+                    failures.push(name.clone());
+                }
+            }
+            fps.insert(name, figure(&f));
         }
     }
 
@@ -193,16 +226,23 @@ fn main() {
         targets,
     };
     let step_ms = median_ms(args.runs.min(5), || {
-        trainer.step(&batch).expect("training step");
+        trainer.step(&batch).map(|_| ()).map_err(|e| e.to_string())
     });
-    println!("paper-3d training step batch 8, 512x512: {step_ms:.0} ms");
+    match &step_ms {
+        Ok(ms) => println!("paper-3d training step batch 8, 512x512: {ms:.0} ms"),
+        Err(e) => {
+            println!("paper-3d training step batch 8, 512x512: FAILED: {e}");
+            failures.push("train_step".into());
+        }
+    }
 
     let report = json!({
         "adapter": adapter,
         "agreement_paper3d_256_rel": rel,
         "agreement_ok": rel <= 1e-3,
         "fps": fps,
-        "train_step_paper3d_batch8_512_ms": step_ms,
+        "train_step_paper3d_batch8_512_ms": figure(&step_ms),
+        "failed": failures,
         "runs": args.runs,
     });
     let text = serde_json::to_string_pretty(&report).unwrap();
@@ -213,6 +253,10 @@ fn main() {
     println!("wrote {}", args.out.display());
     if rel > 1e-3 {
         eprintln!("gpu_check: flex and the GPU disagree ({rel:.2e} relative)");
+        std::process::exit(1);
+    }
+    if !failures.is_empty() {
+        eprintln!("gpu_check: failed: {}", failures.join(", "));
         std::process::exit(1);
     }
 }
