@@ -483,11 +483,8 @@ fn errors_say_each_thing_once_and_name_flags() {
     assert!(!huge.exists());
 }
 
-/// `sequences --out` replaces an earlier run's benchmark folders only with `--overwrite`.
-#[test]
-fn sequences_refuses_to_overwrite_without_the_flag() {
-    let d = tmp("sequences-overwrite");
-    let data = d.join("data");
+/// A dataset of one test plant, 3 views of `width` x `height`, no PCD, no background.
+fn one_test_plant(data: &Path, width: &str, height: &str) {
     let generated = xtask(&[
         "generate",
         "--plants",
@@ -497,9 +494,9 @@ fn sequences_refuses_to_overwrite_without_the_flag() {
         "--out",
         data.to_str().unwrap(),
         "--width",
-        "48",
+        width,
         "--height",
-        "32",
+        height,
         "--test-plants",
         "1",
         "--no-pcd",
@@ -511,6 +508,14 @@ fn sequences_refuses_to_overwrite_without_the_flag() {
         "{}",
         String::from_utf8_lossy(&generated.stderr)
     );
+}
+
+/// `sequences --out` replaces an earlier run's benchmark folders only with `--overwrite`.
+#[test]
+fn sequences_refuses_to_overwrite_without_the_flag() {
+    let d = tmp("sequences-overwrite");
+    let data = d.join("data");
+    one_test_plant(&data, "48", "32");
     let out = d.join("seq");
     let run = |extra: &[&str]| {
         let mut a = vec![
@@ -647,29 +652,7 @@ fn bench_render_writes_only_into_its_own_scratch_folder() {
 fn cocoeval_scores_a_per_view_detections_file_on_its_dataset() {
     let d = tmp("cocoeval-data");
     let data = d.join("data");
-    let generated = xtask(&[
-        "generate",
-        "--plants",
-        "1",
-        "--views",
-        "3",
-        "--out",
-        data.to_str().unwrap(),
-        "--width",
-        "96",
-        "--height",
-        "64",
-        "--test-plants",
-        "1",
-        "--no-pcd",
-        "--background-plants",
-        "0",
-    ]);
-    assert!(
-        generated.status.success(),
-        "{}",
-        String::from_utf8_lossy(&generated.stderr)
-    );
+    one_test_plant(&data, "96", "64");
     let dets = d.join("gt.json");
     let made = xtask(&[
         "gt-detections",

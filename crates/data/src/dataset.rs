@@ -262,19 +262,7 @@ impl Dataset {
             }
             None => None,
         };
-        let annotations = self
-            .annotations(i)
-            .map(|a| ViewAnnotation {
-                track_id: a.track_id,
-                bbox: a.bbox_xywh(),
-                category_id: a.category_id,
-                seq: Some(a.seq.clone()),
-                area: Some(a.area),
-                visible_fraction: a.visible_fraction,
-                center_3d: a.center_3d,
-                radius: a.radius,
-            })
-            .collect();
+        let annotations = self.annotations(i).map(ViewAnnotation::from).collect();
         Ok(ViewRecord {
             name: view_name(im),
             plant: im.plant.clone().unwrap_or_default(),

@@ -662,16 +662,7 @@ fn view_record(
     let annotations = p
         .annotations
         .iter()
-        .map(|a| ViewAnnotation {
-            track_id: a.track_id,
-            bbox: a.bbox_xywh(),
-            category_id: a.category_id,
-            seq: Some(a.seq.clone()),
-            area: Some(a.area),
-            visible_fraction: a.visible_fraction,
-            center_3d: a.center_3d,
-            radius: a.radius,
-        })
+        .map(|&a| ViewAnnotation::from(a))
         .collect();
     Ok(ViewRecord {
         name: p.name.clone(),

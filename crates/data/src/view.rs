@@ -1,7 +1,7 @@
 //! One viewpoint of a plant, in memory: what [`crate::DatasetWriter::add_view`] takes and
 //! [`crate::Dataset::view`] gives back.
 
-use crate::coco::{SeqId, TOMATO_CATEGORY_ID};
+use crate::coco::{CocoAnnotation, SeqId, TOMATO_CATEGORY_ID};
 use motdetr_geometry::{BoxXywh, CameraPose, Intrinsics, OrganisedCloud};
 use serde::{Deserialize, Serialize};
 
@@ -144,6 +144,22 @@ pub struct ViewAnnotation {
     pub center_3d: Option<[f64; 3]>,
     /// Fruit radius, metres.
     pub radius: Option<f64>,
+}
+
+impl From<&CocoAnnotation> for ViewAnnotation {
+    /// A COCO annotation of a dataset's file as the view's annotation (its `seq` kept).
+    fn from(a: &CocoAnnotation) -> Self {
+        Self {
+            track_id: a.track_id,
+            bbox: a.bbox_xywh(),
+            category_id: a.category_id,
+            seq: Some(a.seq.clone()),
+            area: Some(a.area),
+            visible_fraction: a.visible_fraction,
+            center_3d: a.center_3d,
+            radius: a.radius,
+        }
+    }
 }
 
 impl ViewAnnotation {
