@@ -11,7 +11,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use motdetr_data::FrameKind;
 use motdetr_geometry::Intrinsics;
@@ -122,15 +122,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     cfg.render.shadows = args.shadows;
     cfg.overwrite = args.overwrite;
     // Checked here too, to name the flag (the writer's own refusal names its option).
-    if !args.overwrite
-        && std::fs::read_dir(&args.out).is_ok_and(|mut entries| entries.next().is_some())
-    {
-        bail!(
-            "--out {} exists and is not empty: pass --overwrite to write the dataset into it, \
-             or choose another --out",
-            args.out.display()
-        );
-    }
+    crate::refuse_non_empty_dataset_out(&args.out, args.overwrite)?;
 
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(t) = args.threads {

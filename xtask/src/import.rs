@@ -70,15 +70,7 @@ pub enum LayoutArg {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     // Checked here too, to name the flag (the library's refusal names its option).
-    if !args.overwrite
-        && std::fs::read_dir(&args.out).is_ok_and(|mut entries| entries.next().is_some())
-    {
-        bail!(
-            "--out {} exists and is not empty: pass --overwrite to write the dataset into it, \
-             or choose another --out",
-            args.out.display()
-        );
-    }
+    crate::refuse_non_empty_dataset_out(&args.out, args.overwrite)?;
     if !(0.0..=1.0).contains(&args.val_fraction) {
         bail!("--val-fraction {} must be in [0, 1]", args.val_fraction);
     }
