@@ -10,7 +10,8 @@
 //! * [`viewpoints`]: the paper's random 5-DoF views and a robot-like planar path;
 //!   [`robot_base`]: the robot-base frame the planar path's datasets are written in.
 //! * [`ground_truth`]: tight boxes, visible fractions and the drop rule.
-//! * [`mesh`]: triangulation of the scene and PLY export (what Open3D ray-casts).
+//! * [`mesh`]: triangulation of the scene and PLY export (what Open3D ray-casts);
+//!   [`render_bench`]: the renderer timed against Open3D's ray caster in the same run.
 //! * [`preview`]: depth colour maps and box overlays for people.
 pub mod bvh;
 pub mod dataset;
@@ -25,6 +26,7 @@ pub mod plant;
 pub mod preview;
 pub mod primitive;
 pub mod render;
+pub mod render_bench;
 pub mod robot_base;
 pub mod scene;
 pub mod shading;

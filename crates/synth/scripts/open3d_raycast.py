@@ -1,5 +1,5 @@
-"""Open3D peer of `cargo xtask bench-render`: ray-casts the exported scene mesh from the
-same cameras (same intrinsics, poses and pixel-centre rays) with RaycastingScene.
+"""Open3D peer of `cargo xtask bench-render` (`motdetr_synth::render_bench`): ray-casts the
+exported scene mesh from the same cameras (same intrinsics, poses and pixel-centre rays) with RaycastingScene.
 
 Usage: python open3d_raycast.py CONFIG.json
 CONFIG: {"mesh": PLY, "out_dir": DIR, "reps": R, "max_depth": D,
