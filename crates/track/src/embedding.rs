@@ -164,17 +164,25 @@ impl SmoothedEmbedding {
     /// `smooth = a * smooth + (1 - a) * f`, `a = smoothing_weight(hits)`, then
     /// renormalised; `hits` is the number of detections the track had before this one.
     pub fn update(&mut self, unit_feature: &[f32], hits: u32) {
-        let a = smoothing_weight(hits);
+        self.update_with_weight(unit_feature, smoothing_weight(hits));
+    }
+
+    /// `smooth = a * smooth + (1 - a) * f`, then renormalised, with a fixed weight
+    /// `a` in `[0, 1]` (FairMOT's tracker uses `a = 0.9` for every update).
+    pub fn update_with_weight(&mut self, unit_feature: &[f32], a: f32) {
         for (s, &f) in self.unit.iter_mut().zip(unit_feature) {
             *s = a * *s + (1.0 - a) * f;
         }
         let norm = self.unit.iter().map(|v| v * v).sum::<f32>().sqrt();
-        // Two unit vectors averaged with positive weights only vanish if they are
-        // exactly opposite and a = 0.5, which `a >= 0.9` rules out.
         if norm > 0.0 {
             for s in &mut self.unit {
                 *s /= norm;
             }
+        } else {
+            // Two unit vectors averaged with positive weights only vanish if they
+            // are exactly opposite and a = 0.5 (never with `smoothing_weight`'s
+            // a >= 0.9); the newest feature is then the only defined direction.
+            self.unit.copy_from_slice(unit_feature);
         }
     }
 }

@@ -112,7 +112,7 @@ impl Default for Position3dConfig {
     }
 }
 
-fn check_filter(p: &PositionFilterParams) -> Result<(), ConfigError> {
+pub(crate) fn check_filter(p: &PositionFilterParams) -> Result<(), ConfigError> {
     let positive = |v: f64| v.is_finite() && v > 0.0;
     ConfigError::check(
         "initial_variance",

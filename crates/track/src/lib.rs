@@ -54,6 +54,7 @@ pub mod error;
 pub mod file_run;
 pub mod gated_tracker;
 pub mod io;
+pub mod jde;
 pub mod map;
 pub mod map_eval;
 pub mod mot_rows;
@@ -65,6 +66,7 @@ pub mod sequence;
 pub mod sort;
 pub mod track;
 pub mod tracker;
+pub mod xyah_filter;
 
 pub use association::{
     AppearanceCost, CHI2_3D_95, COSINE_GATE, HybridCost, PositionCost, PositionNormalisation,
@@ -77,6 +79,7 @@ pub use gated_tracker::{
     GatedTracker, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
     Position3dTracker,
 };
+pub use jde::{JdeConfig, JdeStage, JdeTrackState, JdeTracker};
 pub use map::{MapObject, ObjectMap};
 pub use map_eval::{MapEvaluation, evaluate_map};
 pub use mot_rows::{MotRow, to_mot_text};
