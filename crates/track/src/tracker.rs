@@ -86,7 +86,7 @@ pub struct Footprint {
 /// A multi-object tracker: call [`Tracker::step`] once per frame, in frame order,
 /// empty frames included (each call is one predict step of the filters).
 pub trait Tracker {
-    /// Short name (`motdetr`, `hybrid`, `sort`, `position3d`).
+    /// Short name (`motdetr`, `hybrid`, `sort`, `position3d`, `jde`).
     fn name(&self) -> &'static str;
 
     /// Which detection fields the tracker uses.
@@ -118,14 +118,16 @@ pub enum TrackerKind {
     Hybrid,
     Sort,
     Position3d,
+    Jde,
 }
 
 impl TrackerKind {
-    pub const ALL: [TrackerKind; 4] = [
+    pub const ALL: [TrackerKind; 5] = [
         TrackerKind::MotDetr,
         TrackerKind::Hybrid,
         TrackerKind::Sort,
         TrackerKind::Position3d,
+        TrackerKind::Jde,
     ];
 
     pub fn name(self) -> &'static str {
@@ -134,6 +136,7 @@ impl TrackerKind {
             TrackerKind::Hybrid => "hybrid",
             TrackerKind::Sort => "sort",
             TrackerKind::Position3d => "position3d",
+            TrackerKind::Jde => "jde",
         }
     }
 
@@ -157,6 +160,9 @@ impl TrackerKind {
             ),
             TrackerKind::Position3d => Box::new(
                 crate::Position3dTracker::new(Position3dConfig::default()).expect("valid defaults"),
+            ),
+            TrackerKind::Jde => Box::new(
+                crate::JdeTracker::new(crate::JdeConfig::default()).expect("valid defaults"),
             ),
         }
     }
