@@ -589,3 +589,61 @@ impl Tracker for JdeTracker {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thresholded_assignment_is_lapjv_with_a_cost_limit() {
+        let mut scratch = Vec::new();
+        // Solving first and thresholding after would pick (0, 1) + (1, 0) (sum 0.85
+        // against 1.0) and then drop (0, 1) = 0.5, keeping only (1, 0). With the
+        // cost limit, (0, 0) alone is worth 0.1 - 0.4 = -0.3, (1, 0) alone -0.05.
+        let cost = [0.1, 0.5, 0.35, 0.9];
+        let pairs = thresholded_assignment(&cost, 2, 2, 0.4, &mut scratch).unwrap();
+        assert_eq!(pairs, vec![(0, 0)]);
+        // Two admissible pairs beat one cheaper pair: -0.1 - 0.25 < -0.3.
+        let cost = [0.1, 0.3, 0.15, f64::INFINITY];
+        let pairs = thresholded_assignment(&cost, 2, 2, 0.4, &mut scratch).unwrap();
+        assert_eq!(pairs, vec![(0, 1), (1, 0)]);
+        // Nothing under the threshold, forbidden pairs, empty sides.
+        let cost = [0.4, f64::INFINITY, f64::NAN, 7.0];
+        assert!(
+            thresholded_assignment(&cost, 2, 2, 0.4, &mut scratch)
+                .unwrap()
+                .is_empty()
+        );
+        assert!(
+            thresholded_assignment(&[], 0, 3, 0.4, &mut scratch)
+                .unwrap()
+                .is_empty()
+        );
+        // Rectangular.
+        let cost = [0.9, 0.2, 0.3];
+        let pairs = thresholded_assignment(&cost, 1, 3, 0.5, &mut scratch).unwrap();
+        assert_eq!(pairs, vec![(0, 1)]);
+    }
+
+    #[test]
+    fn a_lost_tracks_height_velocity_is_zeroed_before_predicting() {
+        let mut t = JdeTracker::new(JdeConfig::default()).unwrap();
+        let e = vec![1.0f32, 0.0];
+        let grow = |h: f64| {
+            Detection::boxed(BoxXywh::new(100.0, 100.0, h, h), 0.9).with_embedding(e.clone())
+        };
+        for (frame, h) in (1..=10).zip((0..).map(|k| 30.0 + 2.0 * k as f64)) {
+            t.step(frame, &[grow(h)]).unwrap();
+        }
+        assert!(t.motion[0].filter.mean[7] > 1.0, "vh learned");
+        t.step(11, &[]).unwrap();
+        // Frame 11 predicted it as tracked (vh kept), then it became lost.
+        let h11 = t.motion[0].filter.mean[3];
+        t.step(12, &[]).unwrap();
+        assert_eq!(t.motion[0].filter.mean[7], 0.0);
+        assert_eq!(
+            t.motion[0].filter.mean[3], h11,
+            "no height change once lost"
+        );
+    }
+}
