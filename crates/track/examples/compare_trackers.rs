@@ -10,8 +10,8 @@
 mod sim;
 
 use motdetr_track::{
-    HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
-    Position3dTracker, PositionNormalisation, SortConfig, SortTracker, Tracker,
+    HybridConfig, HybridTracker, JdeConfig, JdeTracker, MotDetrConfig, MotDetrTracker,
+    Position3dConfig, Position3dTracker, PositionNormalisation, SortConfig, SortTracker, Tracker,
 };
 use sim::{SimConfig, simulate};
 
@@ -81,6 +81,24 @@ fn trackers() -> Vec<(&'static str, MakeTracker)> {
             "sort",
             Box::new(|| {
                 Box::new(SortTracker::new(SortConfig::default()).unwrap()) as Box<dyn Tracker>
+            }),
+        ),
+        (
+            "jde",
+            Box::new(|| {
+                Box::new(JdeTracker::new(JdeConfig::default()).unwrap()) as Box<dyn Tracker>
+            }),
+        ),
+        (
+            "jde activate at birth",
+            Box::new(|| {
+                Box::new(
+                    JdeTracker::new(JdeConfig {
+                        activate_at_birth: true,
+                        ..JdeConfig::default()
+                    })
+                    .unwrap(),
+                ) as Box<dyn Tracker>
             }),
         ),
     ]

@@ -19,7 +19,8 @@
 //!    `unconfirmed_iou_thresh`; an unmatched unconfirmed track is removed.
 //! 5. **New tracks** from the remaining detections with `score >= det_thresh`.
 //!    They are unconfirmed, except in the tracker's first step, where FairMOT
-//!    activates them at once (`frame_id == 1`).
+//!    activates them at once (`frame_id == 1`), or with
+//!    [`JdeConfig::activate_at_birth`].
 //! 6. Lost tracks unseen for more than `max_time_lost` frames are removed.
 //! 7. **Duplicates.** A tracked and a lost track whose boxes have `1 - IoU <
 //!    duplicate_iou_distance` are duplicates; the one tracked for fewer frames
@@ -92,6 +93,14 @@ pub struct JdeConfig {
     /// Weight of the old feature in the embedding moving average
     /// (`STrack.alpha`, 0.9); the result is renormalised.
     pub feature_alpha: f64,
+    /// Activate every new track at birth, as FairMOT does only in its first frame
+    /// (`false`, published). An unconfirmed track is not reported in its first
+    /// frame and is removed if its second frame does not confirm it; between random
+    /// viewpoints most objects are seen in one or two consecutive views, so the
+    /// published rule hides most of them (like SORT's `min_hits`, see
+    /// [`crate::SortConfig`]). `true` reports a track from its first detection
+    /// and keeps it for re-finding by embedding like any other.
+    pub activate_at_birth: bool,
     /// The map's 3D filter (fed by detections' positions when present; not used
     /// for association).
     pub filter: PositionFilterParams,
@@ -110,6 +119,7 @@ impl Default for JdeConfig {
             duplicate_iou_distance: 0.15,
             max_time_lost: 30,
             feature_alpha: 0.9,
+            activate_at_birth: false,
             filter: PositionFilterParams::default(),
         }
     }
@@ -502,7 +512,7 @@ impl Tracker for JdeTracker {
             self.motion.push(Motion {
                 filter: XyahFilter::new(detections[d].bbox),
                 lost: false,
-                activated: first_step,
+                activated: first_step || config.activate_at_birth,
             });
             self.removed.push(false);
             self.placed[d] = Some(self.tracks.len() - 1);

@@ -54,6 +54,7 @@ fn defaults_are_fairmots_published_values() {
         (0.4, 0.5, 0.7, 0.15)
     );
     assert_eq!((c.max_time_lost, c.feature_alpha), (30, 0.9));
+    assert!(!c.activate_at_birth);
     let t = jde();
     assert_eq!(t.name(), "jde");
     assert_eq!(TrackerKind::parse("jde"), Some(TrackerKind::Jde));
@@ -96,6 +97,27 @@ fn first_frame_tracks_are_active_later_ones_wait_for_a_second_detection() {
     assert_eq!(id_of(&r, 1), b.track_id);
     assert!(r.assignments[1].unwrap().reported);
     assert_eq!(t.state(b.track_id), Some(JdeTrackState::Tracked));
+}
+
+#[test]
+fn activate_at_birth_reports_new_tracks_at_once_and_keeps_them_as_lost() {
+    let mut t = JdeTracker::new(JdeConfig {
+        activate_at_birth: true,
+        ..JdeConfig::default()
+    })
+    .unwrap();
+    t.step(1, &[det(0, 100.0, 100.0)]).unwrap();
+    let r = t
+        .step(2, &[det(0, 100.0, 100.0), det(1, 400.0, 100.0)])
+        .unwrap();
+    let b = r.assignments[1].unwrap();
+    assert!(b.new_track && b.reported);
+    assert_eq!(t.state(b.track_id), Some(JdeTrackState::Tracked));
+    t.step(3, &[det(0, 100.0, 100.0)]).unwrap();
+    assert_eq!(t.state(b.track_id), Some(JdeTrackState::Lost));
+    let r = t.step(4, &[det(1, 400.0, 100.0)]).unwrap();
+    assert_eq!(id_of(&r, 0), b.track_id);
+    assert_eq!(t.last_stages(), &[Some(JdeStage::Embedding)]);
 }
 
 #[test]

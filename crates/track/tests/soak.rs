@@ -6,9 +6,9 @@ mod sim;
 use motdetr_geometry::BoxXywh;
 use motdetr_track::nalgebra::Vector3;
 use motdetr_track::{
-    Detection, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
-    Position3dTracker, PositionFilterParams, PositionNormalisation, SortConfig, SortTracker,
-    Tracker,
+    Detection, HybridConfig, HybridTracker, JdeConfig, JdeTracker, MotDetrConfig, MotDetrTracker,
+    Position3dConfig, Position3dTracker, PositionFilterParams, PositionNormalisation, SortConfig,
+    SortTracker, Tracker,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -39,6 +39,7 @@ fn trackers() -> Vec<Box<dyn Tracker>> {
             .unwrap(),
         ),
         Box::new(SortTracker::new(SortConfig::default()).unwrap()),
+        Box::new(JdeTracker::new(JdeConfig::default()).unwrap()),
     ]
 }
 
@@ -90,6 +91,15 @@ fn soak(frames: u32, dim: usize) {
                     "sort: {} tracks at frame {frame}",
                     f.tracks
                 );
+            } else if t.name() == "jde" {
+                // Random boxes defeat the motion gate: detections start tracks,
+                // unconfirmed ones go after one frame, lost ones after
+                // max_time_lost + 1 = 31.
+                assert!(
+                    f.tracks <= 32 * MAX_PER_FRAME,
+                    "jde: {} tracks at frame {frame}",
+                    f.tracks
+                );
             } else {
                 assert!(
                     f.tracks <= OBJECTS,
@@ -97,6 +107,22 @@ fn soak(frames: u32, dim: usize) {
                     t.name(),
                     f.tracks
                 );
+            }
+            if t.name() == "jde" {
+                // Its track count moves with the random lost tracks, and its
+                // buffers (tracks x detections) with it, so they keep growing
+                // slowly to the largest frame: check them against what the
+                // largest possible frame needs (each Vec at most twice its length):
+                // cost and solver matrices, four per-track and three
+                // per-detection lists, the prepared embeddings.
+                let (n, tracks) = (MAX_PER_FRAME, 33 * MAX_PER_FRAME);
+                let bound = 2 * (2 * tracks * n + 4 * tracks + n * (dim + 5));
+                assert!(
+                    f.scratch_elements <= bound,
+                    "jde: buffers at {} > {bound} at frame {frame}",
+                    f.scratch_elements
+                );
+                continue;
             }
             if frame == frames / 10 {
                 warm[i] = f.scratch_elements;
@@ -113,7 +139,7 @@ fn soak(frames: u32, dim: usize) {
         }
     }
     for t in &trackers {
-        if t.name() != "sort" {
+        if t.name() != "sort" && t.name() != "jde" {
             assert_eq!(
                 t.tracks().len(),
                 OBJECTS,
@@ -126,7 +152,7 @@ fn soak(frames: u32, dim: usize) {
     }
 }
 
-/// 100,000 frames through all four trackers (about 5 s in release on this machine).
+/// 100,000 frames through all five trackers (about 5 s in release on this machine).
 #[test]
 fn soak_100k_frames_memory_bounded() {
     soak(100_000, 128);

@@ -4,9 +4,9 @@
 mod sim;
 
 use motdetr_track::{
-    HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
-    Position3dTracker, PositionFilterParams, PositionNormalisation, SortConfig, SortTracker,
-    Tracker,
+    HybridConfig, HybridTracker, JdeConfig, JdeTracker, MotDetrConfig, MotDetrTracker,
+    Position3dConfig, Position3dTracker, PositionFilterParams, PositionNormalisation, SortConfig,
+    SortTracker, Tracker,
 };
 use sim::{SimConfig, score, simulate};
 
@@ -179,6 +179,29 @@ fn sort_follows_sorted_sequences_and_loses_random_ones() {
     let make = || Box::new(SortTracker::new(SortConfig::default()).unwrap()) as Box<dyn Tracker>;
     let on_sorted = mean_hota(&sorted, &[31, 32], &make);
     let on_random = mean_hota(&random, &[31, 32], &make);
+    assert!(
+        on_sorted > on_random + 0.1,
+        "sorted {on_sorted}, random {on_random}"
+    );
+}
+
+#[test]
+fn jde_follows_sorted_sequences_and_loses_random_ones() {
+    // FairMOT's pattern in the paper (strong on Real-Sort, weak on Real-Random):
+    // between random viewpoints the box motion gate forbids the embedding match.
+    let sorted = SimConfig {
+        sorted: true,
+        box_noise: 1.0,
+        ..SimConfig::default()
+    };
+    let random = SimConfig {
+        box_noise: 1.0,
+        ..SimConfig::default()
+    };
+    let make = || Box::new(JdeTracker::new(JdeConfig::default()).unwrap()) as Box<dyn Tracker>;
+    let on_sorted = mean_hota(&sorted, &[31, 32], &make);
+    let on_random = mean_hota(&random, &[31, 32], &make);
+    eprintln!("jde: sorted {on_sorted}, random {on_random}");
     assert!(
         on_sorted > on_random + 0.1,
         "sorted {on_sorted}, random {on_random}"
