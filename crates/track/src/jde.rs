@@ -556,10 +556,10 @@ impl Tracker for JdeTracker {
         }
 
         let mut assignments: Vec<Option<Assignment>> = vec![None; nd];
-        for d in 0..nd {
+        for (d, slot) in assignments.iter_mut().enumerate() {
             match self.placed[d] {
                 Some(i) if !self.removed[i] => {
-                    assignments[d] = Some(Assignment {
+                    *slot = Some(Assignment {
                         track_id: self.tracks[i].id,
                         new_track: self.stages[d] == Some(JdeStage::New),
                         reported: self.motion[i].activated,

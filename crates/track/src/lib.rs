@@ -6,7 +6,7 @@
 //! 3D Kalman filter on its position, so the tracker's state *is* the map a robot
 //! acts on ([`ObjectMap`]).
 //!
-//! Trackers (one trait, four implementations), so the paper's comparison can be
+//! Trackers (one trait, five implementations), so the paper's comparison can be
 //! run on the same sequences:
 //! * [`MotDetrTracker`]: the paper's appearance-only association (cosine distance
 //!   between smoothed embeddings, Hungarian, gate 0.8);
@@ -17,6 +17,9 @@
 //!   and IoU Hungarian;
 //! * [`Position3dTracker`]: 3D position only, Mahalanobis on the 3D Kalman filter
 //!   (the group's earlier method).
+//! * [`JdeTracker`]: FairMOT's tracker (Zhang et al. 2021, JDE association):
+//!   embedding distance fused with a box Kalman filter's motion gate, then IoU,
+//!   with tracked / lost / unconfirmed track states and FairMOT's thresholds.
 //!
 //! Outputs: MOTChallenge rows ([`MotRow`]), the map as JSON ([`ObjectMap`]) and PLY
 //! ([`ply`]), and the map's localisation and count error against ground truth
