@@ -6,7 +6,7 @@
 //! 3D Kalman filter on its position, so the tracker's state *is* the map a robot
 //! acts on ([`ObjectMap`]).
 //!
-//! Trackers (one trait, four implementations), so the paper's comparison can be
+//! Trackers (one trait, five implementations), so the paper's comparison can be
 //! run on the same sequences:
 //! * [`MotDetrTracker`]: the paper's appearance-only association (cosine distance
 //!   between smoothed embeddings, Hungarian, gate 0.8);
@@ -17,6 +17,9 @@
 //!   and IoU Hungarian;
 //! * [`Position3dTracker`]: 3D position only, Mahalanobis on the 3D Kalman filter
 //!   (the group's earlier method).
+//! * [`JdeTracker`]: FairMOT's tracker (Zhang et al. 2021, JDE association):
+//!   embedding distance fused with a box Kalman filter's motion gate, then IoU,
+//!   with tracked / lost / unconfirmed track states and FairMOT's thresholds.
 //!
 //! Outputs: MOTChallenge rows ([`MotRow`]), the map as JSON ([`ObjectMap`]) and PLY
 //! ([`ply`]), and the map's localisation and count error against ground truth
@@ -54,6 +57,7 @@ pub mod error;
 pub mod file_run;
 pub mod gated_tracker;
 pub mod io;
+pub mod jde;
 pub mod map;
 pub mod map_eval;
 pub mod mot_rows;
@@ -65,6 +69,7 @@ pub mod sequence;
 pub mod sort;
 pub mod track;
 pub mod tracker;
+pub mod xyah_filter;
 
 pub use association::{
     AppearanceCost, CHI2_3D_95, COSINE_GATE, HybridCost, PositionCost, PositionNormalisation,
@@ -77,6 +82,7 @@ pub use gated_tracker::{
     GatedTracker, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
     Position3dTracker,
 };
+pub use jde::{JdeConfig, JdeStage, JdeTrackState, JdeTracker};
 pub use map::{MapObject, ObjectMap};
 pub use map_eval::{MapEvaluation, evaluate_map};
 pub use mot_rows::{MotRow, to_mot_text};
