@@ -14,12 +14,10 @@
 //! and `crates/model/peers/torch_train.py` (the same training steps, same targets: the
 //! cases are `motdetr_model::bench_case`).
 
-use std::time::Instant;
-
-use motdetr_model::bench_case::{CASES, training_case};
+use anyhow::Context;
+use motdetr_model::bench_case::{time_runs, time_training_step};
 use motdetr_model::burn::prelude::*;
 use motdetr_model::burn::tensor::Distribution;
-use motdetr_model::train::{StepPhases, Trainer};
 use motdetr_model::{Backend, MotDetrConfig};
 
 #[derive(clap::Args)]
@@ -49,43 +47,6 @@ pub struct Args {
     /// paper presets
     #[arg(long = "preset", default_values_t = ["paper-3d".to_string(), "paper-2d".to_string()])]
     presets: Vec<String>,
-}
-
-fn time_runs(runs: usize, warmup: usize, mut f: impl FnMut()) -> Timing {
-    for _ in 0..warmup {
-        f();
-    }
-    let mut t: Vec<f64> = (0..runs.max(1))
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    Timing {
-        median: t[t.len() / 2],
-        min: t[0],
-    }
-}
-
-/// Median and fastest of the timed runs. The fastest is the one least disturbed by other
-/// work on a shared machine, so it is the steadier figure for comparing two programs.
-struct Timing {
-    median: f64,
-    min: f64,
-}
-
-impl std::fmt::Display for Timing {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{:.1} ms (min {:.1} ms), {:.2} FPS",
-            self.median,
-            self.min,
-            1e3 / self.median
-        )
-    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -127,38 +88,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "burn-ops"
     };
     for case in &args.train {
-        let Some((model, train, batch)) = training_case(case, &device) else {
-            anyhow::bail!("--train {case}: known cases are {}", CASES.join(", "));
-        };
-        let mut trainer = Trainer::new(model, train, device.clone())?;
-        let mut phases = Vec::new();
-        let ms = time_runs(args.runs, args.warmup, || {
-            let (_, p) = trainer.step_timed(&batch).expect("training step");
-            phases.push(p);
-        });
-        let [b, _, h, w] = batch.rgb.dims();
-        // The warm-up runs' phases are dropped: the medians are over the timed runs.
-        let timed = &phases[args.warmup.min(phases.len())..];
+        let t = time_training_step(case, args.runs, args.warmup, &device)
+            .with_context(|| format!("--train {case}"))?;
+        let ([b, h, w], p) = (t.batch, t.phases);
         println!(
-            "{name} {kernels} {case} train step batch {b} {w}x{h}: {ms} | {}",
-            phase_medians(timed)
+            "{name} {kernels} {case} train step batch {b} {w}x{h}: {} | forward {:.1} ms, loss \
+             {:.1} ms, backward {:.1} ms, optimiser {:.1} ms",
+            t.step,
+            p.forward * 1e3,
+            p.loss * 1e3,
+            p.backward * 1e3,
+            p.optimizer * 1e3
         );
     }
     Ok(())
-}
-
-/// Median of each phase over the timed runs, in ms.
-fn phase_medians(phases: &[StepPhases]) -> String {
-    let median = |f: fn(&StepPhases) -> f64| {
-        let mut v: Vec<f64> = phases.iter().map(f).collect();
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(f64::NAN) * 1e3
-    };
-    format!(
-        "forward {:.1} ms, loss {:.1} ms, backward {:.1} ms, optimiser {:.1} ms",
-        median(|p| p.forward),
-        median(|p| p.loss),
-        median(|p| p.backward),
-        median(|p| p.optimizer)
-    )
 }

@@ -116,8 +116,6 @@ fn main() {
     }
 }
 
-/// The flag of a library setting field named like it (`train.lr` -> `--lr`,
-/// `ply.sphere_radius` -> `--sphere-radius`): the last segment, `_` written `-`.
 /// Refuses a non-empty `--out` for a new dataset unless `--overwrite` is given (`generate`,
 /// `import`): checked before the library's own refusal, which names its option, not the flag.
 fn refuse_non_empty_dataset_out(out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
@@ -131,6 +129,8 @@ fn refuse_non_empty_dataset_out(out: &std::path::Path, overwrite: bool) -> anyho
     Ok(())
 }
 
+/// The flag of a library setting field named like it (`train.lr` -> `--lr`,
+/// `ply.sphere_radius` -> `--sphere-radius`): the last segment, `_` written `-`.
 fn field_flag(field: &str) -> String {
     let name = field.rsplit('.').next().unwrap_or(field);
     format!("--{}", name.replace('_', "-"))

@@ -8,9 +8,10 @@
 
 use anyhow::anyhow;
 use motdetr_track::{
-    FileRun, FileRunError, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, PlyFormat,
-    PlyOptions, Position3dConfig, Position3dTracker, PositionFilterParams, PositionNormalisation,
-    SortConfig, SortTracker, Tracker, prepare_out, run_file,
+    FileRun, FileRunError, HybridConfig, HybridTracker, JdeConfig, JdeTracker, MotDetrConfig,
+    MotDetrTracker, PlyFormat, PlyOptions, Position3dConfig, Position3dTracker,
+    PositionFilterParams, PositionNormalisation, SortConfig, SortTracker, Tracker, prepare_out,
+    run_file,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -25,6 +26,9 @@ pub enum TrackerChoice {
     Sort,
     /// 3D position only: Mahalanobis on the 3D Kalman filter, gate 7.82.
     Position3d,
+    /// FairMOT's JDE association: embedding fused with a 2D box Kalman gate, then IoU;
+    /// its published thresholds (`motdetr_track::JdeConfig`).
+    Jde,
 }
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -98,7 +102,7 @@ pub struct Args {
     /// Hybrid: how the Mahalanobis term is scaled to [0, 1].
     #[arg(long, value_enum, default_value = "max")]
     pub normalise: Normalisation,
-    /// Delete tracks unseen for more than this many frames [default: never; sort: 3].
+    /// Delete tracks unseen for more than this many frames [default: never; sort: 3; jde: 30].
     #[arg(long)]
     pub max_age: Option<u32>,
     /// SORT: hit streak before a track is reported (0 = from its first detection).
@@ -156,6 +160,11 @@ fn build_tracker(args: &Args) -> anyhow::Result<Box<dyn Tracker>> {
             max_age: args.max_age.unwrap_or(SortConfig::default().max_age),
             min_hits: args.min_hits,
             filter,
+        })?),
+        TrackerChoice::Jde => Box::new(JdeTracker::new(JdeConfig {
+            max_time_lost: args.max_age.unwrap_or(JdeConfig::default().max_time_lost),
+            filter,
+            ..JdeConfig::default()
         })?),
         TrackerChoice::Position3d => {
             let defaults = Position3dConfig::default();

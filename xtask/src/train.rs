@@ -21,9 +21,9 @@ use motdetr_geometry::{PoseNoise, WorkspaceLimits};
 use motdetr_model::fit::{Fit, FitConfig, FitObserver, FitState, StopAt};
 use motdetr_model::input::{AugmentConfig, InputNormalisation};
 use motdetr_model::run_folder::{
-    self, DataRequest, DatasetSource, Limits, NewFolder, RunData, RunFolderError, RunNote,
+    self, DataRequest, DatasetSource, Limits, NewRun, RunData, RunFolderError, RunNote,
 };
-use motdetr_model::train::{TrainConfig, Trainer};
+use motdetr_model::train::TrainConfig;
 use motdetr_model::{Backend, InputKind, LossConfig, MotDetrConfig, QuerySource};
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -436,17 +436,13 @@ fn augment_config(args: &Args) -> anyhow::Result<AugmentConfig> {
     Ok(augment)
 }
 
-/// A new run in `--out`: settings checked before anything is written, the folder readied
-/// before the data is read (a run never overwrites files it did not write), then the data,
-/// the network (initial weights from the seed) and `run.json`.
+/// A new run in `--out` (`run_folder::NewRun`: nothing is written before the settings pass).
 fn start(
     args: &Args,
     stop: &StopAt,
     device: &motdetr_model::burn::prelude::Device,
 ) -> anyhow::Result<(Fit, RunData)> {
-    let cli = |e| cli_error(e, &args.out);
     let model = model_config(args)?;
-    let augment = augment_config(args)?;
     let mut loss = LossConfig::new();
     if let Some(w) = args.background_weight {
         loss.background_weight = w;
@@ -459,88 +455,64 @@ fn start(
         loss.ce_weight = w;
         loss.matcher.cost_class = w;
     }
-    let train = TrainConfig::new()
-        .with_lr(args.lr)
-        .with_backbone_lr_factor(args.backbone_lr_factor)
-        .with_lr_steps(args.lr_steps.clone())
-        .with_loss(loss);
-    let fit_cfg = FitConfig::new()
-        .with_epochs(args.epochs)
-        .with_batch_size(args.batch_size)
-        .with_seed(args.seed)
-        .with_checkpoint_every(args.checkpoint_every);
-    // --hue is checked even with --no-augment, which does not use it.
-    let checked = AugmentConfig {
-        hue: args.hue,
-        ..augment.clone()
+    let fallback = InputNormalisation {
+        limits: match args.limits.unwrap_or(LimitsArg::Synthetic) {
+            LimitsArg::Synthetic => WorkspaceLimits::SYNTHETIC_PLANT,
+            LimitsArg::Real => WorkspaceLimits::REAL_ROBOT,
+        },
     };
-    run_folder::check_settings(&model, &train, &fit_cfg, &checked, stop).map_err(cli)?;
-    if run_folder::prepare_new(&args.out).map_err(cli)? == NewFolder::Restarted {
+    let sources = [(&args.data, 1), (&args.real, args.real_repeat)];
+    let datasets = sources
+        .into_iter()
+        .filter_map(|(d, repeat)| Some((d.clone()?, repeat)))
+        .map(|(path, repeat)| DatasetSource { path, repeat })
+        .collect();
+    let run = NewRun {
+        preset: args.preset.clone(),
+        data: DataRequest {
+            datasets,
+            need_xyz: model.input == InputKind::RgbXyz,
+            limits: Limits {
+                fallback,
+                explicit: args.limits.is_some(),
+                recorded: None,
+            },
+            augment: augment_config(args)?,
+            val_views: args.val_views,
+            validate_on_train: args.validate_on_train,
+            id_within_sequence: args.id_classes == IdClasses::Sequence,
+        },
+        model,
+        train: TrainConfig::new()
+            .with_lr(args.lr)
+            .with_backbone_lr_factor(args.backbone_lr_factor)
+            .with_lr_steps(args.lr_steps.clone())
+            .with_loss(loss),
+        fit: FitConfig::new()
+            .with_epochs(args.epochs)
+            .with_batch_size(args.batch_size)
+            .with_seed(args.seed)
+            .with_checkpoint_every(args.checkpoint_every),
+        hue: args.hue,
+        queries_explicit: args.queries.is_some(),
+        backbone_weights: args.backbone_weights.clone(),
+    };
+    let started = run
+        .start(&args.out, stop, device)
+        .map_err(|e| cli_error(e, &args.out))?;
+    if started.restarted {
         println!(
             "{}: the earlier run there stopped before its first checkpoint; starting it again \
              in place",
             args.out.display()
         );
     }
-    let normalisation = InputNormalisation {
-        limits: match args.limits.unwrap_or(LimitsArg::Synthetic) {
-            LimitsArg::Synthetic => WorkspaceLimits::SYNTHETIC_PLANT,
-            LimitsArg::Real => WorkspaceLimits::REAL_ROBOT,
-        },
-    };
-    let mut datasets = Vec::new();
-    if let Some(d) = &args.data {
-        datasets.push(DatasetSource {
-            path: d.clone(),
-            repeat: 1,
-        });
+    print_notes(&started.data.notes);
+    for (k, n) in started.imported.iter().enumerate() {
+        let w = args.backbone_weights.as_deref().unwrap_or(Path::new(""));
+        println!("backbone {k}: {n} tensors from {}", w.display());
     }
-    if let Some(r) = &args.real {
-        datasets.push(DatasetSource {
-            path: r.clone(),
-            repeat: args.real_repeat,
-        });
-    }
-    let request = DataRequest {
-        datasets,
-        need_xyz: model.input == InputKind::RgbXyz,
-        limits: Limits {
-            fallback: normalisation,
-            explicit: args.limits.is_some(),
-            recorded: None,
-        },
-        augment,
-        val_views: args.val_views,
-        validate_on_train: args.validate_on_train,
-        id_within_sequence: args.id_classes == IdClasses::Sequence,
-    };
-    let mut data = RunData::load(&request).map_err(cli)?;
-    data.check_queries(model.num_queries, args.queries.is_some())
-        .map_err(cli)?;
-    print_notes(&data.notes);
-    let spec = data.spec(
-        &args.preset,
-        model,
-        train,
-        fit_cfg,
-        normalisation,
-        args.validate_on_train,
-    );
-    // The initial weights come from the seed too.
-    device.seed(args.seed);
-    let mut trainer = Trainer::new(spec.model.clone(), spec.train.clone(), device.clone())?;
-    if let Some(w) = &args.backbone_weights {
-        for (k, net) in trainer.model_mut().backbones_mut().enumerate() {
-            let report = motdetr_model::import::load_torchvision_resnet(net, w)
-                .with_context(|| format!("loading backbone {k} from {}", w.display()))?;
-            println!(
-                "backbone {k}: {} tensors from {}",
-                report.applied,
-                w.display()
-            );
-        }
-    }
-    Ok((Fit::start(&args.out, spec, trainer)?, data))
+    Ok((started.fit, started.data))
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {

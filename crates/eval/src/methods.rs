@@ -17,9 +17,9 @@
 use crate::{EvalError, Input, ViewDetections};
 use motdetr_data::sequences::sanitise_name;
 use motdetr_track::{
-    COSINE_GATE, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
-    Position3dTracker, PositionFilterParams, PositionNormalisation, SortConfig, SortTracker,
-    Tracker, TrackerKind,
+    COSINE_GATE, HybridConfig, HybridTracker, JdeConfig, JdeTracker, MotDetrConfig, MotDetrTracker,
+    Position3dConfig, Position3dTracker, PositionFilterParams, PositionNormalisation, SortConfig,
+    SortTracker, Tracker, TrackerKind,
 };
 use serde::Serialize;
 
@@ -121,6 +121,15 @@ impl Method {
                 SortTracker::new(SortConfig {
                     filter: s.filter,
                     ..SortConfig::default()
+                })
+                .map_err(at)?,
+            ),
+            // FairMOT's association with its published settings (no table row uses it
+            // until the FairMOT network gives it detections).
+            TrackerKind::Jde => Box::new(
+                JdeTracker::new(JdeConfig {
+                    filter: s.filter,
+                    ..JdeConfig::default()
                 })
                 .map_err(at)?,
             ),

@@ -2,15 +2,19 @@
 //! peer (`peers/torch_train.py`) times the same way: paper-3d at batch 2, 256 x 256, and
 //! tiny-3d / tiny-2d as the CPU recipe trains them (batch 4, 480 x 270, 30 queries, query
 //! selection with token content, aux losses, ID classes per sequence), with the peer's own
-//! targets ([`recipe_targets`]), so that the two sides time the same work.
+//! targets ([`recipe_targets`]), so that the two sides time the same work; and the timing
+//! itself ([`time_runs`], [`time_training_step`]): median and fastest of the timed runs after
+//! warm-ups (the fastest is the run least disturbed by other work on a shared machine).
 
 use std::sync::Arc;
+use std::time::Instant;
 
 use burn::prelude::*;
 use burn::tensor::Distribution;
 use motdetr_geometry::BoxCxcywh;
 
-use crate::train::{Batch, TrainConfig};
+use crate::error::ModelError;
+use crate::train::{Batch, StepPhases, TrainConfig, Trainer};
 use crate::{ImageTargets, MotDetrConfig};
 
 /// Identities in the CPU recipe's training data (48 plants; `--id-classes sequence`
@@ -111,6 +115,99 @@ pub fn recipe_targets(images: usize, width: f64, height: f64) -> Vec<ImageTarget
         .collect()
 }
 
+/// The median and the fastest of timed runs (ms).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Timing {
+    pub median_ms: f64,
+    pub fastest_ms: f64,
+}
+
+impl std::fmt::Display for Timing {
+    /// `12.3 ms (min 11.9 ms), 81.30 FPS`: frames per second from the median.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let fps = 1e3 / self.median_ms;
+        write!(
+            f,
+            "{:.1} ms (min {:.1} ms), {fps:.2} FPS",
+            self.median_ms, self.fastest_ms
+        )
+    }
+}
+
+fn median_fastest(mut ms: Vec<f64>) -> Timing {
+    ms.sort_by(f64::total_cmp);
+    Timing {
+        median_ms: ms.get(ms.len() / 2).copied().unwrap_or(f64::NAN),
+        fastest_ms: ms.first().copied().unwrap_or(f64::NAN),
+    }
+}
+
+/// Runs `f` `warmup` times untimed, then `runs` times (at least once) timed.
+pub fn time_runs(runs: usize, warmup: usize, mut f: impl FnMut()) -> Timing {
+    for _ in 0..warmup {
+        f();
+    }
+    let ms = (0..runs.max(1)).map(|_| {
+        let t = Instant::now();
+        f();
+        t.elapsed().as_secs_f64() * 1e3
+    });
+    median_fastest(ms.collect())
+}
+
+/// One case's timed training steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepTiming {
+    pub step: Timing,
+    /// Each phase's median over the timed runs (s; the warm-ups' are left out).
+    pub phases: StepPhases,
+    /// Images, height and width of the case's batch.
+    pub batch: [usize; 3],
+}
+
+/// Times `runs` training steps of the case `case` ([`CASES`]) after `warmup` steps, on
+/// `device` (an autodiff device), with their phases.
+pub fn time_training_step(
+    case: &str,
+    runs: usize,
+    warmup: usize,
+    device: &Device,
+) -> Result<StepTiming, ModelError> {
+    let Some((model, train, batch)) = training_case(case, device) else {
+        return Err(ModelError::Config {
+            field: "case",
+            message: format!("`{case}`: known cases are {}", CASES.join(", ")),
+        });
+    };
+    let mut trainer = Trainer::new(model, train, device.clone())?;
+    let mut ms = Vec::new();
+    let mut phases = Vec::new();
+    for k in 0..warmup + runs.max(1) {
+        let t = Instant::now();
+        let (_, p) = trainer.step_timed(&batch)?;
+        if k >= warmup {
+            ms.push(t.elapsed().as_secs_f64() * 1e3);
+            phases.push(p);
+        }
+    }
+    let median = |f: fn(&StepPhases) -> f64| {
+        let mut v: Vec<f64> = phases.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let [b, _, h, w] = batch.rgb.dims();
+    Ok(StepTiming {
+        step: median_fastest(ms),
+        phases: StepPhases {
+            forward: median(|p| p.forward),
+            loss: median(|p| p.loss),
+            backward: median(|p| p.backward),
+            optimizer: median(|p| p.optimizer),
+        },
+        batch: [b, h, w],
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -132,5 +229,22 @@ mod tests {
             )
         );
         assert!(t.iter().all(|i| i.boxes.len() == 10));
+    }
+
+    #[test]
+    fn timing_counts_warm_ups_apart_and_names_an_unknown_case() {
+        let mut calls = 0;
+        let t = time_runs(3, 2, || calls += 1);
+        assert_eq!(calls, 5);
+        assert!(t.fastest_ms <= t.median_ms);
+        // (A known case draws its images and weights from the device's generator, which
+        // unit tests never touch: `cargo xtask bench-model` runs the cases, tested in
+        // xtask/tests.)
+        let device = Device::flex().autodiff();
+        let e = time_training_step("tiny-4d", 1, 0, &device).unwrap_err();
+        assert!(
+            e.to_string().contains("tiny-4d") && e.to_string().contains("tiny-2d"),
+            "{e}"
+        );
     }
 }

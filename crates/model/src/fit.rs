@@ -406,6 +406,14 @@ impl Fit {
         observer: &mut dyn FitObserver,
     ) -> Result<(), ModelError> {
         self.check_data(set, val)?;
+        // A run resumed with the iteration it already stopped at does no step: the stop is
+        // checked after each step, so without this it would take one more.
+        if stop
+            .iteration
+            .is_some_and(|i| self.trainer.iteration() >= i)
+        {
+            return Ok(());
+        }
         let fit = self.spec.fit.clone();
         let started = Instant::now();
         while self.state.epoch < fit.epochs {
@@ -1012,7 +1020,14 @@ mod tests {
         )
         .unwrap();
         drop(b);
+        // Resumed with the iteration it stopped at: no step, nothing written.
         let mut b = Fit::resume(&b_dir, Device::flex().autodiff()).unwrap();
+        let at_four = StopAt {
+            iteration: Some(4),
+            wall_seconds: None,
+        };
+        b.run(&set, &val, at_four, &mut Quiet).unwrap();
+        assert_eq!((b.trainer().iteration(), b.state().steps.len()), (4, 4));
         b.run(&set, &val, StopAt::default(), &mut Quiet).unwrap();
         assert!(b.finished());
 

@@ -7,8 +7,8 @@
 //! (it takes them all from `run.json`).
 //!
 //! ```text
-//! check_settings(..)? -> prepare_new(dir)? -> RunData::load(&request)? -> data.check_queries(..)?
-//!   -> Trainer::new -> Fit::start(dir, data.spec(..), trainer) -> Fit::run
+//! NewRun { .. }.start(dir, stop, device)?  (check_settings -> prepare_new -> RunData::load
+//!   -> check_queries -> Trainer::new -> Fit::start(dir, data.spec(..), trainer)) -> Fit::run
 //! check_resume(dir, &[])? -> load_resumed(dir)? -> Fit::resume(dir, device) -> Fit::run
 //! ```
 //!
@@ -23,12 +23,13 @@ use motdetr_geometry::WorkspaceLimits;
 
 use crate::config::MotDetrConfig;
 use crate::error::ModelError;
-use crate::fit::{FitConfig, RUN_FILE, RunSpec, SourceSpec, StopAt};
+use crate::fit::{Fit, FitConfig, RUN_FILE, RunSpec, SourceSpec, StopAt};
 use crate::input::{
     AugmentConfig, Identities, IdentityMode, InputNormalisation, TrainingSet, TrainingSource,
     TrainingView, load_training_views,
 };
-use crate::train::TrainConfig;
+use crate::train::{TrainConfig, Trainer};
+use burn::prelude::Device;
 
 /// What a run folder or a run's data refused.
 #[derive(Debug, thiserror::Error)]
@@ -617,6 +618,90 @@ impl RunData {
             validate_on_train,
             identities: self.identities.len(),
         }
+    }
+}
+
+/// Everything a new run starts from (what `cargo xtask train`'s flags choose).
+#[derive(Debug, Clone)]
+pub struct NewRun {
+    /// The preset the model config came from (recorded in `run.json`).
+    pub preset: String,
+    pub model: MotDetrConfig,
+    pub train: TrainConfig,
+    pub fit: FitConfig,
+    /// The data and, in `data.augment`, the augmentation.
+    pub data: DataRequest,
+    /// The hue strength to check even when `data.augment` leaves colour alone: a NaN given
+    /// for an unused setting is still a mistake to report.
+    pub hue: f64,
+    /// `model.num_queries` was chosen by the user: too few queries for a view is then
+    /// refused ([`RunFolderError::TooFewQueries`]), otherwise noted.
+    pub queries_explicit: bool,
+    /// torchvision ResNet weights (`.pth` / `.safetensors`) for every backbone.
+    pub backbone_weights: Option<PathBuf>,
+}
+
+/// A run [`NewRun::start`] began: its loop, its data and what the start did.
+pub struct StartedRun {
+    pub fit: Fit,
+    pub data: RunData,
+    /// The folder held a run that stopped before its first checkpoint; it starts again there.
+    pub restarted: bool,
+    /// Tensors loaded from [`NewRun::backbone_weights`], one count per backbone.
+    pub imported: Vec<usize>,
+}
+
+impl NewRun {
+    /// Starts the run in `dir`, in the order that keeps a refused run from writing
+    /// anything: the settings are checked, then the folder readied (a run never overwrites
+    /// files it did not write), then the data loaded, the network initialised from
+    /// `fit.seed` (and the backbone weights) and `run.json` written.
+    pub fn start(
+        &self,
+        dir: &Path,
+        stop: &StopAt,
+        device: &Device,
+    ) -> Result<StartedRun, RunFolderError> {
+        let checked = AugmentConfig {
+            hue: self.hue,
+            ..self.data.augment.clone()
+        };
+        check_settings(&self.model, &self.train, &self.fit, &checked, stop)?;
+        let restarted = prepare_new(dir)? == NewFolder::Restarted;
+        let mut data = RunData::load(&self.data)?;
+        data.check_queries(self.model.num_queries, self.queries_explicit)?;
+        let spec = data.spec(
+            &self.preset,
+            self.model.clone(),
+            self.train.clone(),
+            self.fit.clone(),
+            self.data.limits.fallback,
+            self.data.validate_on_train,
+        );
+        let model_error = |at: String| move |source| RunFolderError::Model { at, source };
+        // The initial weights come from the seed too.
+        device.seed(self.fit.seed);
+        let mut trainer = Trainer::new(spec.model.clone(), spec.train.clone(), device.clone())
+            .map_err(model_error("initialising the network".into()))?;
+        let mut imported = Vec::new();
+        if let Some(w) = &self.backbone_weights {
+            for (k, net) in trainer.model_mut().backbones_mut().enumerate() {
+                let at = format!("loading backbone {k} from {}", w.display());
+                let report =
+                    crate::import::load_torchvision_resnet(net, w).map_err(model_error(at))?;
+                imported.push(report.applied);
+            }
+        }
+        let fit = Fit::start(dir, spec, trainer).map_err(model_error(format!(
+            "starting the run in {}",
+            dir.display()
+        )))?;
+        Ok(StartedRun {
+            fit,
+            data,
+            restarted,
+            imported,
+        })
     }
 }
 
