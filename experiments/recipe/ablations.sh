@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# The paper's Tables 4 and 5 at this machine's scale (docs/RECIPE.md, "Ablations"), each run
+# on the recipe's schedule (experiments/recipe/train.sh: 36,000 iterations, the learning
+# rate halved at 21,600 and 28,800), two runs side by side at one thread each:
+# * Table 4, backbone depth: tiny-3d with ResNet-18-like (2, 2, 2, 2) and ResNet-34-like
+#   (3, 4, 6, 3) blocks at the tiny width (32), against the recipe's tiny-3d (ResNet-10-like,
+#   one block a stage);
+# * Table 5, training data: tiny-3d and tiny-2d on the robot grid only, against the recipe's
+#   runs on synthetic + robot grid.
+# The deeper backbones take longer a step, so their schedule outlasts 2 hours: every run
+# stops after MINUTES (default 120) with a checkpoint and the next call resumes it
+# (`--resume --stop-after 36000`); a run that has done its 36,000 iterations is left alone.
+# When all four are done, the tables are scored on the robot-grid test plants with the
+# paper's evaluation settings (the ablations' own; the recipe's chosen settings were tuned
+# on the baseline runs) and copied to experiments/recipe/results/table4/ and table5/.
+# Usage (repository root, after train.sh): experiments/recipe/ablations.sh [RUNS] [MINUTES]
+set -euo pipefail
+runs=${1:-runs/recipe}
+minutes=${2:-120}
+here=$(cd "$(dirname "$0")" && pwd)
+X=target/release/xtask
+steps=36000
+cargo build --release -p xtask
+common="--size-scale 0.5 --queries 30 --lr 5e-4 --backbone-lr-factor 1 --aux-loss \
+  --background-weight 0.1 --batch-size 4 --val-views 40 --seed 0 --checkpoint-every 100 \
+  --query-source selected-with-content --box-size-init 0.05 --id-classes sequence \
+  --lr-steps 21600,28800"
+both="--data data/synth-train --real data/real-train --real-repeat 1 --epochs 125"
+# The robot grid alone holds 280 training views (70 batches an epoch).
+grid="--real data/real-train --real-repeat 1 --epochs 520"
+
+# done_steps RUN: the iterations the run has logged (0 for none).
+done_steps() {
+  local last
+  last=$(tail -n 1 "$1/log.csv" 2>/dev/null | cut -d, -f1)
+  if [[ $last =~ ^[0-9]+$ ]]; then echo $((last + 1)); else echo 0; fi
+}
+# train NAME FLAGS...: starts the run, resumes it, or leaves it when its schedule is done.
+train() {
+  local name=$1 dir=$runs/$1; shift
+  local n; n=$(done_steps "$dir")
+  if [ "$n" -ge "$steps" ]; then echo "$name: done ($n iterations)"; return; fi
+  if [ -f "$dir/run.json" ]; then
+    RAYON_NUM_THREADS=1 $X train --out "$dir" --resume --stop-after $steps --max-minutes "$minutes"
+  else
+    RAYON_NUM_THREADS=1 $X train --out "$dir" --stop-after $steps --max-minutes "$minutes" "$@"
+  fi
+}
+# shellcheck disable=SC2086 # the flag lists are word lists
+{
+  train tiny-3d-r18 --preset tiny-3d --backbone 18 --backbone-width 32 $common $both > "$runs/tiny-3d-r18.log" 2>&1 &
+  train tiny-3d-r34 --preset tiny-3d --backbone 34 --backbone-width 32 $common $both > "$runs/tiny-3d-r34.log" 2>&1 &
+  wait
+  train tiny-3d-grid --preset tiny-3d $common $grid > "$runs/tiny-3d-grid.log" 2>&1 &
+  train tiny-2d-grid --preset tiny-2d $common $grid > "$runs/tiny-2d-grid.log" 2>&1 &
+  wait
+}
+for r in tiny-3d tiny-3d-r18 tiny-3d-r34 tiny-2d tiny-3d-grid tiny-2d-grid; do
+  n=$(done_steps "$runs/$r")
+  if [ "$n" -lt "$steps" ]; then
+    echo "$r: $n of $steps iterations; run this script again to continue"; exit 0
+  fi
+done
+rt="--data data/real-test --experiment all --reps 5 --len 100 --seed 0"
+out=$runs/ablations
+mkdir -p "$out"
+[ -f "$out/table4/table.csv" ] || $X eval --model "$runs/tiny-3d,$runs/tiny-3d-r18,$runs/tiny-3d-r34" \
+  $rt --out "$out/table4" > "$out/table4.log"
+[ -f "$out/table5/table.csv" ] || $X eval \
+  --model "$runs/tiny-3d,$runs/tiny-3d-grid,$runs/tiny-2d,$runs/tiny-2d-grid" \
+  $rt --out "$out/table5" > "$out/table5.log"
+for t in table4 table5; do
+  mkdir -p "$here/results/$t"
+  cp "$out/$t/table.md" "$out/$t/table.csv" "$out/$t/eval.json" "$here/results/$t/"
+done
+echo "done: $here/results/table4, $here/results/table5"
