@@ -4,6 +4,8 @@
 //! * [`backbone`], [`frozen_bn`]: ResNet18/34/50 with frozen batch norm;
 //! * [`position`], [`transformer`], [`heads`], [`motdetr`]: the rest of the network;
 //! * [`loss`]: Hungarian matcher, detection + ID loss, uncertainty weighting;
+//! * [`fairmot`]: the FairMOT network (ResNet + upsampling neck + anchor-free heads + re-ID),
+//!   its targets, loss and decoding, the paper's 2D single-shot baseline;
 //! * [`inference`]: [`Detector::detect`] for one frame;
 //! * [`params`]: parameter counts in PyTorch's convention;
 //! * [`import`]: torchvision ImageNet weights; [`checkpoint`]: save / load;
@@ -33,6 +35,7 @@ pub mod config;
 pub mod data_parallel;
 mod dropout;
 pub mod error;
+pub mod fairmot;
 pub mod fit;
 mod flex_kernels;
 pub use flex_kernels::{set_training_kernels, training_kernels_enabled};

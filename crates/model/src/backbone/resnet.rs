@@ -185,6 +185,24 @@ impl ResNet {
         }
         x
     }
+
+    /// The four stage outputs `[C2, C3, C4, C5]` (after `layer1` .. `layer4`), for networks
+    /// that read more than the last map (FairMOT's upsampling neck). `C_k` has
+    /// `width * 2^(k-2) * expansion` channels at stride `2^k` (stride 32 for C5 at output
+    /// stride 32; dilated stages keep their input's stride). The last one is exactly
+    /// [`ResNet::forward`]'s output.
+    pub fn forward_stages(&self, x: Tensor<4>) -> [Tensor<4>; 4] {
+        let x = conv_bn(&self.conv1, Some(&self.bn1), x, None, true);
+        let x = max_pool(&self.maxpool, x);
+        let run = |stage: &[ResidualBlock], x: Tensor<4>| {
+            stage.iter().fold(x, |x, block| block.forward(x))
+        };
+        let c2 = run(&self.layer1, x);
+        let c3 = run(&self.layer2, c2.clone());
+        let c4 = run(&self.layer3, c3.clone());
+        let c5 = run(&self.layer4, c4.clone());
+        [c2, c3, c4, c5]
+    }
 }
 
 /// Spatial size after a stride-32 ResNet trunk for an input side of `n` pixels (five
@@ -227,6 +245,31 @@ mod tests {
             let net = cfg.init(&device);
             assert_eq!(pytorch_param_count(&net), want, "{cfg:?}");
         }
+    }
+
+    /// The stage outputs' shapes, and the last one equal to `forward` (the same ops in
+    /// the same order).
+    #[test]
+    fn stage_outputs_end_with_the_forward_output() {
+        let device = Device::flex();
+        let net = crate::backend::testing::reseeded(
+            ResNetConfig::new(BlockKind::Basic, [1, 1, 1, 1])
+                .with_width(8)
+                .init(&device),
+            3,
+        );
+        let x = crate::backend::testing::uniform([2, 3, 70, 64], 4, &device);
+        let stages = net.forward_stages(x.clone());
+        let dims: Vec<[usize; 4]> = stages.iter().map(|t| t.dims()).collect();
+        assert_eq!(
+            dims,
+            [[2, 8, 18, 16], [2, 16, 9, 8], [2, 32, 5, 4], [2, 64, 3, 2]]
+        );
+        let [_, _, _, c5] = stages;
+        assert_eq!(
+            crate::loss::matcher::to_f32(c5),
+            crate::loss::matcher::to_f32(net.forward(x))
+        );
     }
 
     #[test]
