@@ -362,6 +362,17 @@ mod tests {
         let got = to_f32(uncertainty_weighting(s(2.0), s(3.0), s(-1.85), s(-1.05)))[0] as f64;
         let want = 0.5 * (1.85f64.exp() * 2.0 + 1.05f64.exp() * 3.0 - 1.85 - 1.05);
         assert!((got - want).abs() < 1e-5, "{got} vs {want}");
+        // The gradients in closed form: d/ds_det = 0.5 (1 - exp(-s_det) L_det), and
+        // d/dL_det = 0.5 exp(-s_det).
+        let ad = device.autodiff();
+        let leaf =
+            |v: f32| Tensor::<1>::from_data(TensorData::new(vec![v], [1]), &ad).require_grad();
+        let (det, s_det) = (leaf(2.0), leaf(-1.85));
+        let total = uncertainty_weighting(det.clone(), leaf(3.0), s_det.clone(), leaf(-1.05));
+        let grads = total.backward();
+        let g = |t: &Tensor<1>| to_f32(t.grad(&grads).unwrap())[0] as f64;
+        assert!((g(&s_det) - 0.5 * (1.0 - 1.85f64.exp() * 2.0)).abs() < 1e-5);
+        assert!((g(&det) - 0.5 * 1.85f64.exp()).abs() < 1e-5);
     }
 
     /// The whole loss on a network: parts combine as the formula says, empty targets give

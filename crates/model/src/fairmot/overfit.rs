@@ -13,7 +13,7 @@ use super::{DecodeConfig, FairMotConfig, FairMotLossConfig, decode};
 use crate::backbone::{BlockKind, ResNetConfig};
 
 const SIDE: usize = 64;
-const STEPS: usize = 150;
+const STEPS: usize = 200;
 const LR: f64 = 2e-3;
 
 /// Two images of two boxes each, solid red or blue on a grey, slightly textured ground.
@@ -61,8 +61,11 @@ fn overfits_two_images_and_decodes_their_boxes() {
     let device = Device::flex().autodiff();
     let cfg = FairMotConfig::new(
         ResNetConfig::new(BlockKind::Basic, [1, 1, 1, 1]).with_width(8),
-        [32, 16, 8],
-        16,
+        // Neck and head widths above 16: Burn computes a convolution's weight gradient as
+        // a convolution with the batch as input channels, and burn-flex sends one with at
+        // most 4 input and 16 output channels to its slow small-channel kernel.
+        [32, 24, 20],
+        24,
     )
     .with_reid_dim(16)
     .with_num_ids(4);
@@ -75,14 +78,16 @@ fn overfits_two_images_and_decodes_their_boxes() {
     let mut optim = AdamWConfig::new().init();
     let mut first = None;
     let mut last = None;
-    for _ in 0..STEPS {
+    for step in 0..STEPS {
         let out = model.forward(rgb.clone());
         let loss = loss_cfg.compute(&model, &out, &targets).unwrap();
         assert!(loss.parts.total.is_finite(), "{:?}", loss.parts);
         first.get_or_insert(loss.parts);
         last = Some(loss.parts);
         let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-        model = optim.step(LR, model, grads);
+        // Linear decay to 0: the last steps settle instead of oscillating around the fit.
+        let lr = LR * (1.0 - step as f64 / STEPS as f64);
+        model = optim.step(lr, model, grads);
     }
     let (first, last) = (first.unwrap(), last.unwrap());
     eprintln!("first {first:?}\nlast  {last:?}");
