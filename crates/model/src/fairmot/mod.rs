@@ -13,13 +13,13 @@
 //! ```
 //! `h = ceil(ceil(H / 2) / 2)` (the stem's two stride-2 steps; `H / 4` for `H` divisible by
 //! 4), likewise `w`. Everything the heads predict is in units of output cells (stride 4);
-//! [`decode`] maps boxes back to input pixels.
+//! [`decode()`] maps boxes back to input pixels.
 //!
 //! * [`config`]: [`FairMotConfig`], presets `fairmot-34` and `fairmot-tiny`;
 //! * [`neck`], [`heads`]: the network parts;
 //! * [`target`]: CenterNet's Gaussian heatmap and the per-object targets;
 //! * [`loss`]: focal + L1 + identity classification with FairMOT's uncertainty weighting;
-//! * [`decode`]: peaks -> boxes + embeddings;
+//! * [`decode`](mod@decode): peaks -> boxes + embeddings;
 //! * [`params`]: parameter counts.
 
 pub mod config;
@@ -89,7 +89,7 @@ pub struct FairMotOutput {
     pub size: Tensor<4>,
     /// `[B, 2, h, w]` sub-cell offset `(x, y)` of the centre from the cell's corner.
     pub offset: Tensor<4>,
-    /// `[B, D, h, w]` re-ID embeddings (not normalised; the loss and [`decode`] normalise).
+    /// `[B, D, h, w]` re-ID embeddings (not normalised; the loss and [`decode()`] normalise).
     pub embedding: Tensor<4>,
 }
 
