@@ -60,9 +60,10 @@ mod tests {
     /// * heads: 4 x (64 * 256 * 9 + 256) + 257 + 1_028 + 514 + 32_896 = 625_543;
     /// * ID classifier for 1000 identities 129_000, task weights 2.
     ///
-    /// Not loaded here: FairMOT's deformable convolutions add an offset convolution each
-    /// (`27 * 9 * C_in + 27` for one deformable group) and its batch norms 2 per channel,
-    /// about 0.5 M more for its ResNet34 network.
+    /// FairMOT's own network has 438,835 more: each of its nine deformable convolutions
+    /// has an offset convolution (`27 * 9 * C_in + 27`, 435,699 for `C_in` summing to 1,792),
+    /// its twelve neck batch norms 3,584 affine parameters, and its transposed convolutions
+    /// no bias (-448).
     #[test]
     fn fairmot_34_by_hand() {
         let device = Device::flex();
