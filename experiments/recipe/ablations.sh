@@ -3,12 +3,13 @@
 # on the recipe's schedule (experiments/recipe/train.sh: 36,000 iterations, the learning
 # rate halved at 21,600 and 28,800), two runs side by side at one thread each:
 # * Table 4, backbone depth: tiny-3d with ResNet-18-like (2, 2, 2, 2) and ResNet-34-like
-#   (3, 4, 6, 3) blocks at the tiny width (32), against the recipe's tiny-3d (ResNet-10-like,
+#   (3, 4, 6, 3) blocks at the tiny width (20), against the recipe's tiny-3d (ResNet-10-like,
 #   one block a stage);
 # * Table 5, training data: tiny-3d and tiny-2d on the robot grid only, against the recipe's
 #   runs on synthetic + robot grid.
-# The deeper backbones take longer a step, so their schedule outlasts 2 hours: every run
-# stops after MINUTES (default 120) with a checkpoint and the next call resumes it
+# The deeper backbones take longer a step (ResNet-34-like: 0.6-0.7 s beside a second run on
+# the 2-core dev machine, against tiny-3d's 0.2 s, so about 6-7 hours for the schedule), so
+# every run stops after MINUTES (default 120) with a checkpoint and the next call resumes it
 # (`--resume --stop-after 36000`); a run that has done its 36,000 iterations is left alone.
 # When all four are done, the tables are scored on the robot-grid test plants with the
 # paper's evaluation settings (the ablations' own; the recipe's chosen settings were tuned
@@ -48,8 +49,8 @@ train() {
 }
 # shellcheck disable=SC2086 # the flag lists are word lists
 {
-  train tiny-3d-r18 --preset tiny-3d --backbone 18 --backbone-width 32 $common $both > "$runs/tiny-3d-r18.log" 2>&1 &
-  train tiny-3d-r34 --preset tiny-3d --backbone 34 --backbone-width 32 $common $both > "$runs/tiny-3d-r34.log" 2>&1 &
+  train tiny-3d-r18 --preset tiny-3d --backbone 18 --backbone-width 20 $common $both > "$runs/tiny-3d-r18.log" 2>&1 &
+  train tiny-3d-r34 --preset tiny-3d --backbone 34 --backbone-width 20 $common $both > "$runs/tiny-3d-r34.log" 2>&1 &
   wait
   train tiny-3d-grid --preset tiny-3d $common $grid > "$runs/tiny-3d-grid.log" 2>&1 &
   train tiny-2d-grid --preset tiny-2d $common $grid > "$runs/tiny-2d-grid.log" 2>&1 &

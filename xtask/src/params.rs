@@ -9,7 +9,8 @@ use motdetr_model::{MotDetrConfig, ParamCounts};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Preset: paper-3d, paper-2d, tiny-3d or tiny-2d.
+    /// Preset: paper-3d, paper-2d, tiny-3d, tiny-2d, or FairMOT's fairmot-34 / fairmot-tiny
+    /// (counted as backbone / neck / heads, the ID classifier apart).
     #[arg(long, required_unless_present = "config", conflicts_with = "config")]
     preset: Option<String>,
     /// A trained network's `config.json` (a checkpoint folder's), instead of a preset.
@@ -28,6 +29,9 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(preset) = args.preset.as_deref().filter(|p| p.starts_with("fairmot")) {
+        return fairmot(preset, &args);
+    }
     let (cfg, name) = match (&args.preset, &args.config) {
         (_, Some(path)) => (MotDetrConfig::load_json(path)?, path.display().to_string()),
         (Some(preset), None) => {
@@ -55,6 +59,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             m(c.transformer)
         );
         println!("total        {:>12}  ({:.2} M)", c.total, m(c.total));
+    }
+    Ok(())
+}
+
+/// FairMOT's counts (`motdetr_model::fairmot`): the network that runs at inference and,
+/// apart, the ID classifier and the two task weights that only training uses.
+fn fairmot(preset: &str, args: &Args) -> anyhow::Result<()> {
+    if args.layers.is_some() {
+        anyhow::bail!("--layers: FairMOT has no transformer layers");
+    }
+    let mut cfg = motdetr_model::fairmot::FairMotConfig::preset(preset)?;
+    cfg.num_ids = args.num_ids;
+    let c = cfg.param_counts();
+    if args.json {
+        println!("{}", serde_json::to_string(&c)?);
+        return Ok(());
+    }
+    let m = |n: usize| n as f64 / 1e6;
+    println!("preset {preset} ({} identities)", cfg.num_ids);
+    for (part, n) in [
+        ("backbone", c.backbone),
+        ("neck", c.neck),
+        ("heads", c.heads),
+        ("network", c.network),
+        ("training only", c.training_only),
+        ("total", c.total),
+    ] {
+        println!("{part:<14}{n:>12}  ({:.2} M)", m(n));
     }
     Ok(())
 }

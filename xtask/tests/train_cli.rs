@@ -781,3 +781,20 @@ fn train_devices_splits_each_batch_over_a_device_list() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--devices tpu"));
     assert!(!bad.exists());
 }
+
+/// `params` counts FairMOT's presets by part (the hand count of `fairmot::params`' test) and
+/// refuses a transformer setting for them.
+#[test]
+fn params_counts_fairmot_presets_by_part() {
+    let out = xtask(&["params", "--preset", "fairmot-34", "--json"]);
+    ok(&out);
+    let c: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(c["backbone"], 21_284_672);
+    assert_eq!(c["network"], 26_384_839);
+    let tiny = xtask(&["params", "--preset", "fairmot-tiny"]);
+    ok(&tiny);
+    assert!(String::from_utf8_lossy(&tiny.stdout).contains("neck"));
+    let bad = xtask(&["params", "--preset", "fairmot-34", "--layers", "3"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--layers"));
+}
