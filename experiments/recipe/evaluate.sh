@@ -14,7 +14,7 @@
 # Hybrid gate (Hybrid + 3D position rows), 3. --positions (same rows), 4. --boxes depth and its
 # settings (Hybrid row, tiny-3d only), 5. --map-min-hits per tuning set (count error).
 set -euo pipefail
-runs=${1:-runs/r19}
+runs=${1:-runs/recipe}
 out=${2:-runs/recipe-eval}
 here=$(cd "$(dirname "$0")" && pwd)
 X=target/release/xtask

@@ -70,12 +70,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 // Reading the boxes back waits for the backend to finish.
                 let _ = model.forward(rgb.clone(), xyz.clone()).boxes.into_data();
             });
-            println!("{name} {preset} forward {w}x{h} batch 1: {ms}");
+            say(format!("{name} {preset} forward {w}x{h} batch 1: {ms}"));
             // The CNN part alone (backbones + input projections), to see where time goes.
             let ms = time_runs(args.runs, args.warmup, || {
                 let _ = model.features(rgb.clone(), xyz.clone()).into_data();
             });
-            println!("{name} {preset} backbones {w}x{h} batch 1: {ms}");
+            say(format!("{name} {preset} backbones {w}x{h} batch 1: {ms}"));
         }
     }
     if args.no_train {
@@ -91,7 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let t = time_training_step(case, args.runs, args.warmup, &device)
             .with_context(|| format!("--train {case}"))?;
         let ([b, h, w], p) = (t.batch, t.phases);
-        println!(
+        say(format!(
             "{name} {kernels} {case} train step batch {b} {w}x{h}: {} | forward {:.1} ms, loss \
              {:.1} ms, backward {:.1} ms, optimiser {:.1} ms",
             t.step,
@@ -99,7 +99,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             p.loss * 1e3,
             p.backward * 1e3,
             p.optimizer * 1e3
-        );
+        ));
     }
     Ok(())
+}
+
+/// One result line; a closed standard output (`| head`) ends nothing (`println!` would
+/// panic): the remaining figures are still measured and simply not shown.
+fn say(line: String) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout(), "{line}");
 }

@@ -575,16 +575,16 @@ mod tests {
         assert!(err.contains("`query_selektion`"), "{err}");
     }
 
-    /// The committed checkpoints' config files (the older boolean shape, as trained: query
-    /// selection with token content, box size init 0.05, every removed switch off) load as
-    /// what they were trained with, save in today's shape and load back the same.
+    /// Config files in the older boolean shape (the 15,000-iteration checkpoints' files, kept
+    /// in tests/data: query selection with token content, box size init 0.05, every removed
+    /// switch off) load as what they were trained with, save in today's shape and load back
+    /// the same.
     #[test]
-    fn the_committed_checkpoints_config_files_load_and_save_in_todays_shape() {
+    fn boolean_shape_config_files_load_and_save_in_todays_shape() {
         for name in ["tiny-3d", "tiny-2d"] {
             let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("../../assets")
-                .join(name)
-                .join("config.json");
+                .join("tests/data")
+                .join(format!("config-boolean-shape-{name}.json"));
             let text = std::fs::read_to_string(&shipped).unwrap();
             let file: serde_json::Value = serde_json::from_str(&text).unwrap();
             let cfg = MotDetrConfig::load_json(&shipped).unwrap();
@@ -616,6 +616,24 @@ mod tests {
             assert_eq!(
                 serde_json::to_string(&back).unwrap(),
                 serde_json::to_string(&cfg).unwrap()
+            );
+        }
+    }
+
+    /// The shipped checkpoints' config files (assets/) load, as the recipe trained them.
+    #[test]
+    fn the_shipped_checkpoints_config_files_load() {
+        for name in ["tiny-3d", "tiny-2d"] {
+            let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../assets")
+                .join(name)
+                .join("config.json");
+            let cfg = MotDetrConfig::load_json(&shipped).unwrap();
+            assert_eq!(cfg.queries, QuerySource::SelectedWithContent, "{name}");
+            assert_eq!(
+                (cfg.num_queries, cfg.box_size_init),
+                (30, Some(0.05)),
+                "{name}"
             );
         }
     }
