@@ -11,7 +11,7 @@
 # the 2-core dev machine, against tiny-3d's 0.2 s, so about 6-7 hours for the schedule), so
 # every run stops after MINUTES (default 120) with a checkpoint and the next call resumes it
 # (`--resume --stop-after 36000`); a run that has done its 36,000 iterations is left alone.
-# When all four are done, the tables are scored on the robot-grid test plants with the
+# When a table's runs are done, it is scored on the robot-grid test plants with the
 # paper's evaluation settings (the ablations' own; the recipe's chosen settings were tuned
 # on the baseline runs) and copied to experiments/recipe/results/table4/ and table5/.
 # Usage (repository root, after train.sh): experiments/recipe/ablations.sh [RUNS] [MINUTES]
@@ -47,31 +47,33 @@ train() {
     RAYON_NUM_THREADS=1 $X train --out "$dir" --stop-after $steps --max-minutes "$minutes" "$@"
   fi
 }
-# shellcheck disable=SC2086 # the flag lists are word lists
-{
-  train tiny-3d-r18 --preset tiny-3d --backbone 18 --backbone-width 20 $common $both > "$runs/tiny-3d-r18.log" 2>&1 &
-  train tiny-3d-r34 --preset tiny-3d --backbone 34 --backbone-width 20 $common $both > "$runs/tiny-3d-r34.log" 2>&1 &
-  wait
-  train tiny-3d-grid --preset tiny-3d $common $grid > "$runs/tiny-3d-grid.log" 2>&1 &
-  train tiny-2d-grid --preset tiny-2d $common $grid > "$runs/tiny-2d-grid.log" 2>&1 &
-  wait
-}
-for r in tiny-3d tiny-3d-r18 tiny-3d-r34 tiny-2d tiny-3d-grid tiny-2d-grid; do
-  n=$(done_steps "$runs/$r")
-  if [ "$n" -lt "$steps" ]; then
-    echo "$r: $n of $steps iterations; run this script again to continue"; exit 0
-  fi
-done
 rt="--data data/real-test --experiment all --reps 5 --len 100 --seed 0"
 out=$runs/ablations
 mkdir -p "$out"
-[ -f "$out/table4/table.csv" ] || $X eval --model "$runs/tiny-3d,$runs/tiny-3d-r18,$runs/tiny-3d-r34" \
-  $rt --out "$out/table4" > "$out/table4.log"
-[ -f "$out/table5/table.csv" ] || $X eval \
-  --model "$runs/tiny-3d,$runs/tiny-3d-grid,$runs/tiny-2d,$runs/tiny-2d-grid" \
-  $rt --out "$out/table5" > "$out/table5.log"
-for t in table4 table5; do
-  mkdir -p "$here/results/$t"
-  cp "$out/$t/table.md" "$out/$t/table.csv" "$out/$t/eval.json" "$here/results/$t/"
-done
-echo "done: $here/results/table4, $here/results/table5"
+# score TABLE RUN...: scores the table once every run in it has done its schedule.
+score() {
+  local table=$1 r n models=""; shift
+  for r in "$@"; do
+    n=$(done_steps "$runs/$r")
+    if [ "$n" -lt "$steps" ]; then
+      echo "$table: $r has $n of $steps iterations; run this script again to continue"; return
+    fi
+    models=${models:+$models,}$runs/$r
+  done
+  [ -f "$out/$table/table.csv" ] || $X eval --model "$models" $rt --out "$out/$table" > "$out/$table.log"
+  mkdir -p "$here/results/$table"
+  cp "$out/$table/table.md" "$out/$table/table.csv" "$out/$table/eval.json" "$here/results/$table/"
+  echo "$table: done, $here/results/$table"
+}
+# shellcheck disable=SC2086 # the flag lists are word lists
+{
+  # Table 5 first: its runs take a tiny-3d / tiny-2d step, so they finish in one call.
+  train tiny-3d-grid --preset tiny-3d $common $grid > "$runs/tiny-3d-grid.log" 2>&1 &
+  train tiny-2d-grid --preset tiny-2d $common $grid > "$runs/tiny-2d-grid.log" 2>&1 &
+  wait
+  score table5 tiny-3d tiny-3d-grid tiny-2d tiny-2d-grid
+  train tiny-3d-r18 --preset tiny-3d --backbone 18 --backbone-width 20 $common $both > "$runs/tiny-3d-r18.log" 2>&1 &
+  train tiny-3d-r34 --preset tiny-3d --backbone 34 --backbone-width 20 $common $both > "$runs/tiny-3d-r34.log" 2>&1 &
+  wait
+  score table4 tiny-3d tiny-3d-r18 tiny-3d-r34
+}

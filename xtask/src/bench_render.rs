@@ -13,7 +13,7 @@
 
 use std::path::{Path, PathBuf};
 
-use motdetr_eval::out_folder::{OutFolderError, Owner, reuse};
+use motdetr_eval::out_folder::{Owner, reuse};
 use motdetr_synth::render_bench::{RenderBench, RenderBenchConfig};
 
 #[derive(clap::Args)]
@@ -64,17 +64,8 @@ const OWNER: Owner<'static> = Owner {
 /// Creates `out`, or accepts it when it is empty, an earlier bench-render's or
 /// `overwrite` is set; refuses any other folder before anything is written.
 fn prepare_out(out: &Path, overwrite: bool) -> anyhow::Result<()> {
-    reuse(out, &OWNER, overwrite).map_err(|e| match e {
-        OutFolderError::NotAFolder { .. } => {
-            anyhow::anyhow!("--out {} exists and is not a folder", out.display())
-        }
-        OutFolderError::NotOurs { .. } => anyhow::anyhow!(
-            "--out {} is not empty and is not an earlier bench-render folder (no {MARKER} \
-             file): nothing was written; choose another --out, or pass --overwrite to write \
-             the scratch files into it",
-            out.display()
-        ),
-        e => e.into(),
+    reuse(out, &OWNER, overwrite).map_err(|e| {
+        crate::out_folder_error(e, out, "bench-render", "write the scratch files into it")
     })
 }
 

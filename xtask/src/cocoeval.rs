@@ -28,17 +28,10 @@ pub struct Args {
     pub detections: Option<PathBuf>,
     /// With --data: score only the file's views of this split.
     #[arg(long, value_enum, requires = "data")]
-    pub split: Option<SplitArg>,
+    pub split: Option<motdetr_data::Split>,
     /// Print pycocotools' 12-line summary instead of JSON.
     #[arg(long)]
     pub table: bool,
-}
-
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum SplitArg {
-    Train,
-    Val,
-    Test,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -51,12 +44,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let dataset = motdetr_data::Dataset::open(data)
                 .with_context(|| format!("--data {}", data.display()))?;
             let file = motdetr_eval::ViewDetections::read(detections)?;
-            let split = args.split.map(|s| match s {
-                SplitArg::Train => motdetr_data::Split::Train,
-                SplitArg::Val => motdetr_data::Split::Val,
-                SplitArg::Test => motdetr_data::Split::Test,
-            });
-            motdetr_eval::detection_accuracy(&dataset, &file, split)?
+            motdetr_eval::detection_accuracy(&dataset, &file, args.split)?
         }
         _ => anyhow::bail!("give --gt and --dets, or --data and --detections"),
     };

@@ -18,11 +18,11 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, anyhow, bail};
+use anyhow::{Context, bail};
 use motdetr_eval::detect::{Backend, detect_all};
 use motdetr_eval::out_folder::{OutFolder, OutFolderError, Owner};
 use motdetr_eval::pipeline::coloured_cloud;
-use motdetr_eval::{ExperimentChoice, Options, Pipeline};
+use motdetr_eval::{ChosenSettings, ExperimentChoice, Options, SettingsFile, replay};
 use motdetr_geometry::BoxXywh;
 use motdetr_model::TrainedModel;
 use motdetr_track::{PlyOptions, write_outputs};
@@ -47,29 +47,14 @@ const OWNER: Owner<'static> = Owner {
     tmp_suffix: "demo-tmp",
 };
 
-/// An output-folder error in the command line's words (`--out`, `--overwrite`).
+/// An output-folder refusal in the command line's words.
 fn out_error(e: OutFolderError, out: &Path) -> anyhow::Error {
-    let out = out.display();
-    match e {
-        OutFolderError::NoName { .. } => {
-            anyhow!("--out {out}: not a folder the demo can replace")
-        }
-        OutFolderError::NotAFolder { .. } => anyhow!(
-            "--out {out} exists and is not a folder; the demo writes a folder: choose another --out"
-        ),
-        OutFolderError::NotOurs { .. } => anyhow!(
-            "--out {out} is not empty and is not an earlier demo output (it has no {MARKER} \
-             file): nothing was written or removed; choose another --out, an empty or missing \
-             folder, or pass --overwrite to add the demo's files to it (replacing only files \
-             of the same names)"
-        ),
-        OutFolderError::Foreign { path, .. } => anyhow!(
-            "{} exists but is not the demo's (no {MARKER} file): the demo builds its output \
-             there; move it away or choose another --out",
-            path.display()
-        ),
-        e => e.into(),
-    }
+    crate::out_folder_error(
+        e,
+        out,
+        "demo",
+        "add the demo's files to it (replacing only files of the same names)",
+    )
 }
 
 #[derive(clap::Args)]
@@ -89,6 +74,12 @@ pub struct Args {
     /// Views of the plant = frames of the sequence.
     #[arg(long, default_value_t = 100)]
     pub views: usize,
+    /// View width and height in pixels: the checkpoint's training resolution (the CPU
+    /// recipe's 480 x 270 for the shipped one).
+    #[arg(long, default_value_t = 480)]
+    pub width: u32,
+    #[arg(long, default_value_t = 270)]
+    pub height: u32,
     /// Seed of the plant, the views and the sequence order.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
@@ -105,18 +96,6 @@ pub struct Args {
     /// 0.8, the files' boxes and positions).
     #[arg(long, conflicts_with = "settings")]
     pub paper_settings: bool,
-}
-
-/// The settings file's name inside a checkpoint folder.
-pub const SETTINGS_FILE: &str = "eval-settings.json";
-
-/// `eval-settings.json`: the `eval` flags of a pipeline, and who chose them.
-#[derive(serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-struct SettingsFile {
-    eval_flags: Vec<String>,
-    #[serde(default)]
-    chosen_by: Option<String>,
 }
 
 /// Only `eval`'s flags, parsed as the command line parses them.
@@ -175,38 +154,14 @@ fn demo_options(
 
 /// The flags of `--settings`, or of the checkpoint's settings file, or none (the paper's),
 /// and a line saying where they came from.
-fn settings_flags(args: &Args, model_dir: &Path) -> anyhow::Result<(Vec<String>, String)> {
+fn settings_flags(args: &Args, model_dir: &Path) -> anyhow::Result<ChosenSettings> {
     if args.paper_settings {
-        return Ok((vec![], "the paper's settings (--paper-settings)".into()));
+        return Ok(ChosenSettings {
+            eval_flags: vec![],
+            origin: "the paper's settings (--paper-settings)".into(),
+        });
     }
-    let path = match &args.settings {
-        Some(p) => p.clone(),
-        None => {
-            let p = model_dir.join(SETTINGS_FILE);
-            if !p.is_file() {
-                return Ok((
-                    vec![],
-                    format!(
-                        "the paper's settings ({} has no {SETTINGS_FILE})",
-                        model_dir.display()
-                    ),
-                ));
-            }
-            p
-        }
-    };
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("reading the settings file {}", path.display()))?;
-    let file: SettingsFile = serde_json::from_str(&text).with_context(|| {
-        format!(
-            "{}: expected {{\"eval_flags\": [\"--min-score\", \"0.9\", ...], \"chosen_by\": \"...\"}}",
-            path.display()
-        )
-    })?;
-    let by = file
-        .chosen_by
-        .map_or(String::new(), |b| format!(", chosen by {b}"));
-    Ok((file.eval_flags, format!("{}{by}", path.display())))
+    Ok(SettingsFile::for_checkpoint(model_dir, args.settings.as_deref()).map_err(cli_error)?)
 }
 
 fn workspace_root() -> PathBuf {
@@ -245,7 +200,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             model_dir.display()
         )
     })?;
-    let (width, height) = training_size(&model_dir)?;
+    let (width, height) = (args.width, args.height);
     println!(
         "demo: {} ({} input) from {}, {} views at {width}x{height}",
         model.config.input.name(),
@@ -253,7 +208,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         model_dir.display(),
         args.views
     );
-    let (flags, origin) = settings_flags(&args, &model_dir)?;
+    let ChosenSettings {
+        eval_flags: flags,
+        origin,
+    } = settings_flags(&args, &model_dir)?;
     // Checked before any work: the data and output folders are placeholders here.
     demo_options(
         &flags,
@@ -297,7 +255,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         views: args.views,
         out: data.clone(),
         seed: args.seed,
-        camera: crate::generate::CameraArg::Random,
+        camera: motdetr_synth::dataset::CameraMode::Random,
         frame: None,
         width,
         height,
@@ -333,36 +291,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("reading {}", eval_out.join("table.md").display()))?;
     println!("\n{table}");
 
-    // MOT-DETR's row again, online, view by view: for the overlays and the map. The
-    // pipeline applies the table's rules (score floor, depth boxes, positions), so it
-    // gives the row's own tracks.
-    let dataset = &report.dataset;
-    let seq = report
-        .drawn
-        .first()
-        .and_then(|d| d.repetitions.first())
-        .and_then(|r| r.sequences.first())
-        .context("no sequence was drawn")?;
-    let mut pipeline =
-        Pipeline::replaying(options.detections[0].clone(), &report.methods[0], &options)
-            .map_err(cli_error)?;
-    let mut rows = Vec::new();
-    let mut views = Vec::with_capacity(seq.views.len());
-    for &v in &seq.views {
-        let view = dataset.view(v)?;
-        rows.extend(pipeline.process(&view).map_err(cli_error)?.rows);
-        if views.len() < args.overlays {
-            views.push(view);
-        }
-    }
-    let map = pipeline.map();
+    // MOT-DETR's row again, online, view by view (`motdetr_eval::replay`): the table's
+    // rules and tracker, so the row's own tracks, with the map the table does not keep.
+    let replayed = replay(&report, &options, 0).map_err(cli_error)?;
+    let (rows, map, dataset) = (&replayed.rows, &replayed.map, &report.dataset);
     // The first view's cloud gives the map some context in a PLY viewer.
-    let cloud = coloured_cloud(&dataset.view(seq.views[0])?, 4);
+    let cloud = coloured_cloud(&dataset.view(replayed.views[0])?, 4);
     let track_dir = work.join("motdetr-track");
-    let paths = write_outputs(&track_dir, &rows, &map, &cloud, &PlyOptions::default())
+    let paths = write_outputs(&track_dir, rows, map, &cloud, &PlyOptions::default())
         .with_context(|| format!("writing {}", track_dir.display()))?;
     let overlay_dir = work.join("overlays");
-    for (f, v) in views.iter().enumerate() {
+    for (f, &v) in replayed.views.iter().take(args.overlays).enumerate() {
         let frame = f as u32 + 1;
         let boxes: Vec<OverlayBox> = rows
             .iter()
@@ -375,7 +314,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .collect();
         write_overlay_png(
             &overlay_dir.join(format!("frame_{frame:04}.png")),
-            &v.rgb,
+            &dataset.view(v)?.rgb,
             &boxes,
         )?;
     }
@@ -392,7 +331,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let total = started.elapsed().as_secs_f64();
     println!(
         "tracked {} frames: {} map objects; wrote {}, {}, {}/ and {}/",
-        pipeline.frames(),
+        replayed.views.len(),
         map.located(options.map_min_hits).len(),
         ply.display(),
         txt.display(),
@@ -416,23 +355,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         total
     );
     Ok(())
-}
-
-/// The view size for the demo: `demo_view_size` `[width, height]` in `best.json` when the
-/// checkpoint records it, else 480 x 270 (the CPU recipe's data resolution).
-fn training_size(model_dir: &Path) -> anyhow::Result<(u32, u32)> {
-    let text = std::fs::read_to_string(model_dir.join("best.json"))
-        .with_context(|| format!("reading {}", model_dir.join("best.json").display()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| {
-        format!(
-            "{}: invalid JSON; {REGENERATE}",
-            model_dir.join("best.json").display()
-        )
-    })?;
-    let size = v
-        .get("demo_view_size")
-        .and_then(|s| Some((s.get(0)?.as_u64()? as u32, s.get(1)?.as_u64()? as u32)));
-    Ok(size.unwrap_or((480, 270)))
 }
 
 #[cfg(test)]

@@ -18,22 +18,6 @@ use motdetr_geometry::Intrinsics;
 use motdetr_synth::DropRule;
 use motdetr_synth::dataset::{CameraMode, GenerateConfig, default_test_plants, generate};
 
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum CameraArg {
-    /// The paper's random 5-DoF views in a cylinder around the stem.
-    Random,
-    /// Robot-like planar grids in front of the plant at 0.4 m and 0.6 m.
-    Robot,
-}
-
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum FrameArg {
-    /// The plant frame (stem base at the origin) with the synthetic limits.
-    Plant,
-    /// The robot-base frame with the real limits (robot grids only).
-    RobotBase,
-}
-
 #[derive(clap::Args)]
 pub struct Args {
     /// Number of plants (the paper: 50).
@@ -48,13 +32,13 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     #[arg(long, value_enum, default_value = "random")]
-    pub camera: CameraArg,
+    pub camera: CameraMode,
     /// The frame of the poses: by default the camera's own (random views: the plant frame
     /// with the synthetic limits; robot grids: the robot-base frame with the real limits).
     /// `plant` writes robot grids in the plant frame, as before per-source frames (the
     /// recipe's committed checkpoints were trained and scored on such sets).
     #[arg(long, value_enum)]
-    pub frame: Option<FrameArg>,
+    pub frame: Option<FrameKind>,
     /// Image width (the RealSense L515 preset is scaled to it).
     #[arg(long, default_value_t = 960)]
     pub width: u32,
@@ -103,14 +87,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .resized(args.width, args.height)
         .context("camera for --width/--height")?;
     let mut cfg = GenerateConfig::new(args.plants, args.views, args.seed);
-    cfg.camera = match args.camera {
-        CameraArg::Random => CameraMode::Random,
-        CameraArg::Robot => CameraMode::Robot,
-    };
-    cfg.frame = args.frame.map(|f| match f {
-        FrameArg::Plant => FrameKind::Plant,
-        FrameArg::RobotBase => FrameKind::RobotBase,
-    });
+    cfg.camera = args.camera;
+    cfg.frame = args.frame;
     cfg.intrinsics = intrinsics;
     cfg.drop_rule = DropRule::for_image(args.width, args.height);
     cfg.background_plants = args.background_plants;

@@ -11,16 +11,8 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use motdetr_data::{ImportOptions, PcdLayout, WorldFrame, import_authors_layout};
+use motdetr_data::{FrameKind, ImportOptions, PcdLayout, WorldFrame, import_authors_layout};
 use motdetr_geometry::Intrinsics;
-
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum FrameArg {
-    /// The robot-base frame with the real workspace limits (the authors' real data).
-    RobotBase,
-    /// The plant frame with the synthetic limits.
-    Plant,
-}
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -40,7 +32,7 @@ pub struct Args {
     pub intrinsics: Option<PathBuf>,
     /// The frame of the VIEWPOINT poses (recorded with its workspace limits).
     #[arg(long, value_enum, default_value = "robot-base")]
-    pub frame: FrameArg,
+    pub frame: FrameKind,
     /// Whole test plants (when the images carry no `split`).
     #[arg(long, default_value_t = 0)]
     pub test_plants: usize,
@@ -55,17 +47,7 @@ pub struct Args {
     pub overwrite: bool,
     /// How the PCDs map to image pixels; default: detected once for the whole folder.
     #[arg(long, value_enum)]
-    pub pcd_layout: Option<LayoutArg>,
-}
-
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum LayoutArg {
-    /// WIDTH = image columns, point `row * WIDTH + col` (PCL's own).
-    Standard,
-    /// WIDTH = image rows, the image stored column-major.
-    Transposed,
-    /// WIDTH = image rows, the points in image row-major order.
-    RowsInWidthRowMajor,
+    pub pcd_layout: Option<PcdLayout>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -88,10 +70,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let options = ImportOptions {
         annotations: args.annotations.clone(),
         intrinsics,
-        world_frame: match args.frame {
-            FrameArg::RobotBase => WorldFrame::REAL_ROBOT_BASE,
-            FrameArg::Plant => WorldFrame::SYNTHETIC_PLANT,
-        },
+        world_frame: WorldFrame::standard(args.frame),
         test_plants: args.test_plants,
         val_fraction: args.val_fraction,
         seed: args.seed,
@@ -101,11 +80,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "imported".into()),
-        pcd_layout: args.pcd_layout.map(|l| match l {
-            LayoutArg::Standard => PcdLayout::Standard,
-            LayoutArg::Transposed => PcdLayout::Transposed,
-            LayoutArg::RowsInWidthRowMajor => PcdLayout::RowsInWidthRowMajor,
-        }),
+        pcd_layout: args.pcd_layout,
     };
     let s = import_authors_layout(&args.from, &args.out, &options, &|_, _| {})
         .with_context(|| format!("importing {}", args.from.display()))?;

@@ -135,16 +135,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 inlier_tolerance: args.sphere_tolerance,
                 ..SphereFit::default()
             };
-            let ok = |v: f64| v.is_finite() && v > 0.0;
-            if !(ok(fit.min_radius) && ok(fit.inlier_tolerance) && fit.max_radius > fit.min_radius)
-            {
-                bail!(
-                    "--sphere-min-radius {} / --sphere-max-radius {} / --sphere-tolerance {}: \
-                     radii and tolerance must be finite and > 0, the largest radius above the smallest",
-                    fit.min_radius,
-                    fit.max_radius,
-                    fit.inlier_tolerance
-                );
+            if let Err((field, why)) = fit.validate() {
+                let flag = match field {
+                    "min_radius" => "--sphere-min-radius",
+                    "max_radius" => "--sphere-max-radius",
+                    "inlier_tolerance" => "--sphere-tolerance",
+                    other => other,
+                };
+                bail!("{flag}: {why}");
             }
             Locator::Sphere(fit)
         }

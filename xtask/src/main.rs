@@ -129,6 +129,36 @@ fn refuse_non_empty_dataset_out(out: &std::path::Path, overwrite: bool) -> anyho
     Ok(())
 }
 
+/// An output-folder refusal (`motdetr_eval::out_folder`) in the command line's words
+/// (`--out`, `--overwrite`): `program` names whose output it is, `overwrite` what
+/// `--overwrite` would do.
+fn out_folder_error(
+    e: motdetr_eval::out_folder::OutFolderError,
+    out: &std::path::Path,
+    program: &str,
+    overwrite: &str,
+) -> anyhow::Error {
+    use motdetr_eval::out_folder::OutFolderError as E;
+    let out = out.display();
+    match e {
+        E::NoName { .. } => anyhow::anyhow!("--out {out}: not a folder {program} can replace"),
+        E::NotAFolder { .. } => {
+            anyhow::anyhow!("--out {out} exists and is not a folder: choose another --out")
+        }
+        E::NotOurs { marker, .. } => anyhow::anyhow!(
+            "--out {out} is not empty and is not an earlier {program} output (it has no \
+             {marker} file): nothing was written or removed; choose another --out, an empty \
+             or missing folder, or pass --overwrite to {overwrite}"
+        ),
+        E::Foreign { path, marker } => anyhow::anyhow!(
+            "{} exists and holds no {marker} file, so it is not an earlier {program} output: \
+             {program} builds its output there; move it away or choose another --out",
+            path.display()
+        ),
+        e => e.into(),
+    }
+}
+
 /// The flag of a library setting field named like it (`train.lr` -> `--lr`,
 /// `ply.sphere_radius` -> `--sphere-radius`): the last segment, `_` written `-`.
 fn field_flag(field: &str) -> String {

@@ -110,27 +110,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let t = Train::try_parse_from(argv).context("overfit-check: train arguments")?;
     crate::train::run(t.args)?;
 
-    let vals = RunLog::read(&run_dir)?.validations();
-    let first = vals.iter().find(|v| v.map50 >= args.target).copied();
-    let best = vals
-        .iter()
-        .copied()
-        .max_by(|a, b| a.map50.total_cmp(&b.map50));
-    let last = vals.last().copied();
+    let reach = RunLog::read(&run_dir)?.target_reach(args.target);
+    let (first, best, last) = (reach.first_at_target, reach.best, reach.last);
     if args.json {
-        let v = |v: Option<Validation>| {
-            v.map(|v| {
-                serde_json::json!({"iteration": v.iteration, "seconds": v.seconds, "map50": v.map50})
-            })
-        };
-        let out = serde_json::json!({
-            "target": args.target,
-            "met": first.is_some(),
-            "first_at_target": v(first),
-            "best": v(best),
-            "last": v(last),
-            "run": run_dir,
-        });
+        let mut out = serde_json::to_value(reach)?;
+        out["run"] = serde_json::json!(run_dir);
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }

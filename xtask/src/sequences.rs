@@ -9,7 +9,7 @@
 //! documented in `motdetr_data::sequences`.
 
 use anyhow::Context;
-use motdetr_data::sequences::{SequenceOptions, build_sequences, write_sequences};
+use motdetr_data::sequences::{SequenceOptions, build_sequences, taken_outputs, write_sequences};
 use motdetr_data::{Dataset, Experiment};
 use std::path::PathBuf;
 
@@ -53,24 +53,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         len: args.len,
         seed: args.seed,
     };
-    if args.len == 0 {
-        anyhow::bail!("--len must be at least 1");
-    }
-    if !(1..=motdetr_data::sequences::MAX_REPETITIONS).contains(&args.reps) {
-        anyhow::bail!(
-            "--reps {} must be in [1, {}]",
-            args.reps,
-            motdetr_data::sequences::MAX_REPETITIONS
-        );
-    }
-    let reps = build_sequences(&dataset, &options)?;
+    // The options' own checks, said in the flags' words.
+    let reps = build_sequences(&dataset, &options).map_err(|e| match e {
+        motdetr_data::DataError::Invalid { field, message, .. }
+            if field == "reps" || field == "len" =>
+        {
+            anyhow::anyhow!("--{field} {message}")
+        }
+        e => e.into(),
+    })?;
     // Before anything is written: the names this run writes must be free, or --overwrite.
-    let mut taken: Vec<String> = reps
-        .iter()
-        .map(|r| r.bench_name(args.experiment))
-        .chain([format!("{}.json", args.experiment)])
-        .filter(|name| args.out.join(name).exists())
-        .collect();
+    let mut taken = taken_outputs(&args.out, &reps, args.experiment);
     if !taken.is_empty() && !args.overwrite {
         taken.truncate(3);
         anyhow::bail!(

@@ -8,45 +8,11 @@
 
 use anyhow::anyhow;
 use motdetr_track::{
-    FileRun, FileRunError, HybridConfig, HybridTracker, JdeConfig, JdeTracker, MotDetrConfig,
-    MotDetrTracker, PlyFormat, PlyOptions, Position3dConfig, Position3dTracker,
-    PositionFilterParams, PositionNormalisation, SortConfig, SortTracker, Tracker, prepare_out,
-    run_file,
+    FileRun, FileRunError, PlyFormat, PlyOptions, PositionFilterParams, PositionNormalisation,
+    Tracker, TrackerKind, TrackerOptions, prepare_out, run_file,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
-
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum TrackerChoice {
-    /// The paper: cosine distance of smoothed embeddings, Hungarian, gate 0.8.
-    Motdetr,
-    /// The authors' code: (1 - w) * normalised Mahalanobis^2 + w * cosine distance.
-    Hybrid,
-    /// SORT: constant-velocity box Kalman filter + IoU Hungarian.
-    Sort,
-    /// 3D position only: Mahalanobis on the 3D Kalman filter, gate 7.82.
-    Position3d,
-    /// FairMOT's JDE association: embedding fused with a 2D box Kalman gate, then IoU;
-    /// its published thresholds (`motdetr_track::JdeConfig`).
-    Jde,
-}
-
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum Normalisation {
-    /// Divide by the matrix maximum (the authors' code).
-    Max,
-    /// Divide by the gate: a fixed scale, whatever the other detections.
-    Gate,
-}
-
-impl Normalisation {
-    pub fn to_track(self) -> PositionNormalisation {
-        match self {
-            Normalisation::Max => PositionNormalisation::MatrixMax,
-            Normalisation::Gate => PositionNormalisation::Gate,
-        }
-    }
-}
 
 /// The 3D Kalman filter of every track (`track` and `eval`); defaults are the authors'.
 #[derive(clap::Args, Debug, Clone, Copy)]
@@ -81,7 +47,7 @@ pub struct Args {
     #[arg(long)]
     pub detections: PathBuf,
     #[arg(long, value_enum, default_value = "motdetr")]
-    pub tracker: TrackerChoice,
+    pub tracker: TrackerKind,
     /// Output folder (created): tracker.txt, map.json, map.ply (and map_eval.json with
     /// --truth). Other files in it are left alone; existing outputs are replaced only with
     /// --overwrite.
@@ -101,7 +67,7 @@ pub struct Args {
     pub weight: f64,
     /// Hybrid: how the Mahalanobis term is scaled to [0, 1].
     #[arg(long, value_enum, default_value = "max")]
-    pub normalise: Normalisation,
+    pub normalise: PositionNormalisation,
     /// Delete tracks unseen for more than this many frames [default: never; sort: 3; jde: 30].
     #[arg(long)]
     pub max_age: Option<u32>,
@@ -137,44 +103,17 @@ pub struct Args {
 }
 
 fn build_tracker(args: &Args) -> anyhow::Result<Box<dyn Tracker>> {
-    let filter = args.filter.params();
-    Ok(match args.tracker {
-        TrackerChoice::Motdetr => Box::new(MotDetrTracker::new(MotDetrConfig {
-            cosine_gate: args.cosine_gate,
-            max_age: args.max_age,
-            filter,
-        })?),
-        TrackerChoice::Hybrid => {
-            let defaults = HybridConfig::default();
-            Box::new(HybridTracker::new(HybridConfig {
-                weight: args.weight,
-                cosine_gate: args.cosine_gate,
-                mahalanobis_gate: args.mahalanobis_gate.unwrap_or(defaults.mahalanobis_gate),
-                normalisation: args.normalise.to_track(),
-                max_age: args.max_age,
-                filter,
-            })?)
-        }
-        TrackerChoice::Sort => Box::new(SortTracker::new(SortConfig {
-            min_iou: args.min_iou,
-            max_age: args.max_age.unwrap_or(SortConfig::default().max_age),
-            min_hits: args.min_hits,
-            filter,
-        })?),
-        TrackerChoice::Jde => Box::new(JdeTracker::new(JdeConfig {
-            max_time_lost: args.max_age.unwrap_or(JdeConfig::default().max_time_lost),
-            filter,
-            ..JdeConfig::default()
-        })?),
-        TrackerChoice::Position3d => {
-            let defaults = Position3dConfig::default();
-            Box::new(Position3dTracker::new(Position3dConfig {
-                mahalanobis_gate: args.mahalanobis_gate.unwrap_or(defaults.mahalanobis_gate),
-                max_age: args.max_age,
-                filter,
-            })?)
-        }
-    })
+    let options = TrackerOptions {
+        cosine_gate: Some(args.cosine_gate),
+        mahalanobis_gate: args.mahalanobis_gate,
+        hybrid_weight: Some(args.weight),
+        normalisation: Some(args.normalise),
+        max_age: args.max_age,
+        min_hits: Some(args.min_hits),
+        min_iou: Some(args.min_iou),
+        filter: Some(args.filter.params()),
+    };
+    Ok(args.tracker.build(&options)?)
 }
 
 /// A file-run error in the command line's words (`--out`, `--overwrite`).

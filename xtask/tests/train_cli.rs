@@ -481,7 +481,7 @@ fn demo_refuses_a_bad_settings_file_naming_it() {
         xtask(&a)
     };
     for (name, text, says) in [
-        ("broken.json", "{\"eval_flags\": [", "expected"),
+        ("broken.json", "{\"eval_flags\": [", "invalid JSON"),
         (
             "unknown.json",
             r#"{"eval_flags": ["--min-scor", "0.9"]}"#,

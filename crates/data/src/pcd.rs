@@ -61,6 +61,7 @@ pub enum PcdEncoding {
 /// How an organised PCD's `WIDTH`, `HEIGHT` and point order map to image pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum PcdLayout {
     /// `WIDTH` = image columns, `HEIGHT` = image rows, point `row * WIDTH + col` (PCL's own).
     #[default]

@@ -326,6 +326,17 @@ pub fn sequence_gt_rows(dataset: &Dataset, seq: &SequenceSpec) -> Result<Vec<GtR
     Ok(rows)
 }
 
+/// The entries of `out` that [`write_sequences`] would replace: the benchmark folders of
+/// `reps` and the experiment's index file that are already there (a caller refuses them
+/// unless the user asked to overwrite).
+pub fn taken_outputs(out: &Path, reps: &[Repetition], experiment: Experiment) -> Vec<String> {
+    reps.iter()
+        .map(|r| r.bench_name(experiment))
+        .chain([format!("{experiment}.json")])
+        .filter(|name| out.join(name).exists())
+        .collect()
+}
+
 /// Writes every repetition's benchmark under `out` (see the module docs); returns the
 /// benchmark folders.
 pub fn write_sequences(

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 /// Which frame the poses are in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum FrameKind {
     /// The plant frame of the synthetic data: stem base at the origin, z up, metres.
     Plant,
@@ -52,4 +53,13 @@ impl WorldFrame {
         frame: FrameKind::RobotBase,
         limits: WorkspaceLimits::REAL_ROBOT,
     };
+
+    /// The frame of `kind` with the authors' limits for it ([`Self::SYNTHETIC_PLANT`],
+    /// [`Self::REAL_ROBOT_BASE`]).
+    pub fn standard(kind: FrameKind) -> Self {
+        match kind {
+            FrameKind::Plant => Self::SYNTHETIC_PLANT,
+            FrameKind::RobotBase => Self::REAL_ROBOT_BASE,
+        }
+    }
 }

@@ -2,7 +2,9 @@
 
 mod common;
 
-use motdetr_data::sequences::{SequenceOptions, build_sequences, pools, write_sequences};
+use motdetr_data::sequences::{
+    SequenceOptions, build_sequences, pools, taken_outputs, write_sequences,
+};
 use motdetr_data::tour::{DistanceMatrix, best_nearest_neighbour_path, path_length};
 use motdetr_data::{Dataset, Experiment, SequenceManifest, WriterOptions};
 use std::path::Path;
@@ -157,8 +159,16 @@ fn trackeval_layout_and_gt_contents() {
         seed: 1,
     };
     let reps = build_sequences(&ds, &opts).unwrap();
+    assert!(taken_outputs(&out, &reps, opts.experiment).is_empty());
     let benches = write_sequences(&ds, &reps, &opts, &out).unwrap();
     assert_eq!(benches.len(), 5);
+    // Written once, every benchmark folder and the index would be replaced by a second run.
+    let taken = taken_outputs(&out, &reps, opts.experiment);
+    assert_eq!(taken.len(), 6, "{taken:?}");
+    assert!(
+        taken.contains(&"synthetic-random.json".to_string()),
+        "{taken:?}"
+    );
     let b1 = out.join("synthetic-random-r1");
     assert_eq!(
         std::fs::read_to_string(b1.join("seqmaps/synthetic-random-r1.txt")).unwrap(),

@@ -63,6 +63,7 @@ pub mod pose_noise_table;
 pub mod prepare;
 pub mod repetition;
 pub mod report;
+pub mod settings;
 pub mod table;
 
 pub use columns::ExperimentResults;
@@ -75,7 +76,8 @@ pub use methods::{Method, TrackerSettings};
 pub use observer::{EvalObserver, Quiet};
 pub use options::{ExperimentChoice, Options, Positions};
 pub use oracle::oracle_detections;
-pub use pipeline::{FrameResult, Pipeline, ViewDetector, detector_fn};
+pub use pipeline::{FrameResult, Pipeline, Replay, ViewDetector, detector_fn, replay};
 pub use prepare::{Preparation, prepare_detections};
 pub use repetition::{MapScore, MethodResult, RepResult, SequenceTracks};
 pub use report::{Report, write_report};
+pub use settings::{ChosenSettings, SettingsFile};

@@ -17,9 +17,8 @@
 use crate::{EvalError, Input, ViewDetections};
 use motdetr_data::sequences::sanitise_name;
 use motdetr_track::{
-    COSINE_GATE, HybridConfig, HybridTracker, JdeConfig, JdeTracker, MotDetrConfig, MotDetrTracker,
-    Position3dConfig, Position3dTracker, PositionFilterParams, PositionNormalisation, SortConfig,
-    SortTracker, Tracker, TrackerKind,
+    COSINE_GATE, HybridConfig, PositionFilterParams, PositionNormalisation, Tracker, TrackerKind,
+    TrackerOptions,
 };
 use serde::Serialize;
 
@@ -91,49 +90,18 @@ impl Method {
             source,
         };
         let s = self.settings;
-        Ok(match self.tracker {
-            TrackerKind::MotDetr => Box::new(
-                MotDetrTracker::new(MotDetrConfig {
-                    cosine_gate: s.cosine_gate,
-                    filter: s.filter,
-                    ..MotDetrConfig::default()
-                })
-                .map_err(at)?,
-            ),
-            TrackerKind::Hybrid => Box::new(
-                HybridTracker::new(HybridConfig {
-                    cosine_gate: s.hybrid_cosine_gate,
-                    weight: s.hybrid_weight,
-                    normalisation: s.hybrid_normalisation,
-                    filter: s.filter,
-                    ..HybridConfig::default()
-                })
-                .map_err(at)?,
-            ),
-            TrackerKind::Position3d => Box::new(
-                Position3dTracker::new(Position3dConfig {
-                    filter: s.filter,
-                    ..Position3dConfig::default()
-                })
-                .map_err(at)?,
-            ),
-            TrackerKind::Sort => Box::new(
-                SortTracker::new(SortConfig {
-                    filter: s.filter,
-                    ..SortConfig::default()
-                })
-                .map_err(at)?,
-            ),
-            // FairMOT's association with its published settings (no table row uses it
-            // until the FairMOT network gives it detections).
-            TrackerKind::Jde => Box::new(
-                JdeTracker::new(JdeConfig {
-                    filter: s.filter,
-                    ..JdeConfig::default()
-                })
-                .map_err(at)?,
-            ),
-        })
+        let options = TrackerOptions {
+            // Hybrid has a cosine gate of its own (see [`TrackerSettings`]).
+            cosine_gate: Some(match self.tracker {
+                TrackerKind::Hybrid => s.hybrid_cosine_gate,
+                _ => s.cosine_gate,
+            }),
+            hybrid_weight: Some(s.hybrid_weight),
+            normalisation: Some(s.hybrid_normalisation),
+            filter: Some(s.filter),
+            ..TrackerOptions::default()
+        };
+        self.tracker.build(&options).map_err(at)
     }
 }
 

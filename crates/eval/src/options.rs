@@ -9,6 +9,7 @@ use std::path::PathBuf;
 /// Which experiments to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum ExperimentChoice {
     RealSort,
     RealRandom,
@@ -22,6 +23,7 @@ pub enum ExperimentChoice {
 /// from the dataset's depth for every set (see [`crate::locate`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Positions {
     /// The detections' own positions.
     File,

@@ -212,3 +212,61 @@ pub fn coloured_cloud(view: &ViewRecord, every: usize) -> Vec<ColouredPoint> {
         })
         .collect()
 }
+
+/// A table row replayed online over one drawn sequence ([`replay`]).
+#[derive(Debug, Clone)]
+pub struct Replay {
+    /// The dataset indices of the sequence's views, in frame order.
+    pub views: Vec<usize>,
+    /// The tracker rows of every frame (frame `k` is `views[k - 1]`).
+    pub rows: Vec<MotRow>,
+    /// The tracker's map after the last frame.
+    pub map: ObjectMap,
+}
+
+/// Row `method` of `report` again, online, over the first sequence of the first repetition
+/// of the first experiment drawn: the same detections, rules and tracker as the table's row
+/// ([`Pipeline::replaying`]), so the rows are the row's own. For what a table row does not
+/// keep: overlays per frame and the tracker's final map. `options` are the ones `report`
+/// was computed with (they hold the detection sets).
+pub fn replay(
+    report: &crate::Report,
+    options: &Options,
+    method: usize,
+) -> Result<Replay, EvalError> {
+    let row = report.methods.get(method).ok_or_else(|| {
+        EvalError::option(
+            "method",
+            format!("the report has {} rows", report.methods.len()),
+        )
+    })?;
+    let set = options.detections.get(row.detections).ok_or_else(|| {
+        EvalError::option(
+            "detections",
+            format!(
+                "row `{}` reads set {}, which the options lack",
+                row.name, row.detections
+            ),
+        )
+    })?;
+    let seq = report
+        .drawn
+        .first()
+        .and_then(|d| d.repetitions.first())
+        .and_then(|r| r.sequences.first())
+        .ok_or_else(|| EvalError::option("experiment", "the report drew no sequence"))?;
+    let mut pipeline = Pipeline::replaying(set.clone(), row, options)?;
+    let mut rows = Vec::new();
+    for &v in &seq.views {
+        let view = report
+            .dataset
+            .view(v)
+            .map_err(|e| EvalError::data(format!("replaying `{}`", row.name), e))?;
+        rows.extend(pipeline.process(&view)?.rows);
+    }
+    Ok(Replay {
+        views: seq.views.clone(),
+        rows,
+        map: pipeline.map(),
+    })
+}

@@ -9,7 +9,7 @@ use motdetr_data::{Dataset, Experiment};
 use motdetr_eval::{
     EvalError, EvalObserver, ExperimentChoice, Input, Options, Pipeline, Positions, Preparation,
     Quiet, ViewDetection, ViewDetections, detector_fn, evaluate, oracle_detections,
-    prepare_detections, write_report,
+    prepare_detections, replay, write_report,
 };
 use motdetr_geometry::DepthBoxRefine;
 use motdetr_synth::dataset::CameraMode;
@@ -250,6 +250,17 @@ fn the_pipeline_gives_the_batch_evaluations_rows() {
         compared,
         2 * 4 * report.drawn[0].repetitions[0].sequences.len()
     );
+    // `replay`: the same for the first sequence in one call, with the row's final map.
+    for (m, measured) in report.clean[0].reps[0].methods.iter().enumerate() {
+        let replayed = replay(&report, &o, m).unwrap();
+        assert_eq!(
+            replayed.views,
+            report.drawn[0].repetitions[0].sequences[0].views
+        );
+        assert_eq!(replayed.rows, measured.tracks[0].rows);
+    }
+    let e = replay(&report, &o, report.methods.len()).unwrap_err();
+    assert!(e.to_string().contains("4 rows"), "{e}");
 }
 
 #[test]

@@ -67,6 +67,39 @@ impl Default for SphereFit {
 }
 
 impl SphereFit {
+    /// `Err(field, why)` for settings that cannot work: a radius or tolerance that is not
+    /// finite and > 0, a largest radius not above the smallest, no draws, fewer than the
+    /// four points a sphere needs.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        for (field, v) in [
+            ("min_radius", self.min_radius),
+            ("max_radius", self.max_radius),
+            ("inlier_tolerance", self.inlier_tolerance),
+        ] {
+            if !positive(v) {
+                return Err((field, format!("{v} is not finite and > 0")));
+            }
+        }
+        if self.max_radius <= self.min_radius {
+            let (lo, hi) = (self.min_radius, self.max_radius);
+            return Err(("max_radius", format!("{hi} is not above min_radius {lo}")));
+        }
+        if self.iterations == 0 {
+            return Err(("iterations", "must be at least 1".into()));
+        }
+        if self.min_inliers < 4 || self.max_points < self.min_inliers {
+            return Err((
+                "min_inliers",
+                format!(
+                    "{} must be at least 4 and at most max_points {}",
+                    self.min_inliers, self.max_points
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// These settings with the radius range narrowed to what a box of `bbox` (pixels) at
     /// `distance` (m) from a camera of focal length `fx` (pixels) can hold: from 0.6 to 2
     /// times half its larger side. A box is cut short by what hides its fruit, never drawn
@@ -322,6 +355,54 @@ pub fn detection_sphere(
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn validate_names_the_field_of_a_setting_that_cannot_work() {
+        assert_eq!(SphereFit::default().validate(), Ok(()));
+        let d = SphereFit::default();
+        for (bad, field) in [
+            (
+                SphereFit {
+                    min_radius: f64::NAN,
+                    ..d
+                },
+                "min_radius",
+            ),
+            (
+                SphereFit {
+                    max_radius: -1.0,
+                    ..d
+                },
+                "max_radius",
+            ),
+            (
+                SphereFit {
+                    max_radius: 0.005,
+                    ..d
+                },
+                "max_radius",
+            ),
+            (
+                SphereFit {
+                    inlier_tolerance: 0.0,
+                    ..d
+                },
+                "inlier_tolerance",
+            ),
+            (SphereFit { iterations: 0, ..d }, "iterations"),
+            (
+                SphereFit {
+                    min_inliers: 3,
+                    ..d
+                },
+                "min_inliers",
+            ),
+            (SphereFit { max_points: 5, ..d }, "min_inliers"),
+        ] {
+            assert_eq!(bad.validate().map_err(|(f, _)| f), Err(field), "{bad:?}");
+        }
+    }
+
     use super::*;
 
     /// Points of the cap of a sphere (centre `c`, radius `r`) facing the origin, on a grid of

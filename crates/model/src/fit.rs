@@ -137,7 +137,7 @@ pub struct RunLog {
 }
 
 /// One validated epoch of a [`RunLog`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Validation {
     /// Iterations done at the validation.
     pub iteration: usize,
@@ -168,6 +168,32 @@ impl RunLog {
         }
         out
     }
+
+    /// When validation mAP@0.5 first reached `target`, and the best and last validations
+    /// (the overfitting check's measurement).
+    pub fn target_reach(&self, target: f64) -> TargetReach {
+        let vals = self.validations();
+        TargetReach {
+            target,
+            met: vals.iter().any(|v| v.map50 >= target),
+            first_at_target: vals.iter().find(|v| v.map50 >= target).copied(),
+            best: vals
+                .iter()
+                .copied()
+                .max_by(|a, b| a.map50.total_cmp(&b.map50)),
+            last: vals.last().copied(),
+        }
+    }
+}
+
+/// [`RunLog::target_reach`]: `None` where the run has no such validation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TargetReach {
+    pub target: f64,
+    pub met: bool,
+    pub first_at_target: Option<Validation>,
+    pub best: Option<Validation>,
+    pub last: Option<Validation>,
 }
 
 /// Named `(x, y)` points of one plotted quantity.
@@ -815,6 +841,15 @@ mod tests {
                 },
             ]
         );
+        let reach = log.target_reach(0.9);
+        assert!(reach.met);
+        assert_eq!(reach.first_at_target, Some(v[1]));
+        assert_eq!((reach.best, reach.last), (Some(v[1]), Some(v[1])));
+        let missed = log.target_reach(0.99);
+        assert!(!missed.met && missed.first_at_target.is_none());
+        assert_eq!(missed.best.map(|b| b.iteration), Some(30));
+        let empty = RunLog::default().target_reach(0.5);
+        assert_eq!((empty.met, empty.best, empty.last), (false, None, None));
         let dir = tempfile::tempdir().unwrap();
         write_json(&dir.path().join(LOG_FILE), &log).unwrap();
         assert_eq!(RunLog::read(dir.path()).unwrap(), log);

@@ -43,6 +43,7 @@ use crate::viewpoints::{RandomViews, RobotPath, Viewpoint};
 
 /// Which viewpoints to render.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum CameraMode {
     /// The paper's random 5-DoF views ([`RandomViews`]).
     Random,

@@ -192,6 +192,7 @@ fn fill_s_inv(tracks: &[Track], params: &PositionFilterParams, scratch: &mut Cos
 
 /// How the hybrid cost puts squared Mahalanobis distances on a `[0, 1]` scale.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum PositionNormalisation {
     /// The authors' code: divide by the largest squared distance in the whole
     /// `tracks x detections` matrix (gated pairs included, as an array's `max()`).
@@ -200,6 +201,7 @@ pub enum PositionNormalisation {
     /// a track unseen for long, whose distances are all small) rescales every
     /// pair, so a pair at the gate edge can cost almost nothing in the position
     /// term, and a frame with a single candidate pair always costs 1.
+    #[cfg_attr(feature = "clap", value(name = "max"))]
     MatrixMax,
     /// Divide by the gate (7.8147): an admissible pair's term is its distance as a
     /// fraction of the gate, the same in every frame whatever else is detected.

@@ -92,7 +92,9 @@ pub use position_filter::{PositionFilter, PositionFilterParams};
 pub use sequence::{SequenceError, SequenceOutput, run_sequence};
 pub use sort::{SortConfig, SortTracker};
 pub use track::Track;
-pub use tracker::{Assignment, Footprint, FrameAssociations, Needs, Tracker, TrackerKind};
+pub use tracker::{
+    Assignment, Footprint, FrameAssociations, Needs, Tracker, TrackerKind, TrackerOptions,
+};
 
 /// Re-exported so callers can build positions and covariances without naming the version.
 pub use nalgebra;

@@ -1,9 +1,11 @@
 //! The tracker interface every association method implements.
 
+use crate::association::PositionNormalisation;
 use crate::detection::Detection;
-use crate::error::TrackError;
+use crate::error::{ConfigError, TrackError};
 use crate::map::ObjectMap;
 use crate::mot_rows::MotRow;
+use crate::position_filter::PositionFilterParams;
 use crate::track::Track;
 
 /// How much a tracker depends on an optional detection field.
@@ -113,11 +115,19 @@ pub trait Tracker {
 
 /// The trackers by name, for command lines and experiment tables.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum TrackerKind {
+    /// The paper: cosine distance of smoothed embeddings, Hungarian, gate 0.8.
+    #[cfg_attr(feature = "clap", value(name = "motdetr"))]
     MotDetr,
+    /// The authors' code: (1 - w) * normalised Mahalanobis^2 + w * cosine distance.
     Hybrid,
+    /// SORT: constant-velocity box Kalman filter + IoU Hungarian.
     Sort,
+    /// 3D position only: Mahalanobis on the 3D Kalman filter, gate 7.82.
     Position3d,
+    /// FairMOT's JDE association: embedding fused with a 2D box Kalman gate, then IoU;
+    /// its published thresholds ([`crate::JdeConfig`]).
     Jde,
 }
 
@@ -146,24 +156,86 @@ impl TrackerKind {
 
     /// The tracker with its default configuration.
     pub fn build_default(self) -> Box<dyn Tracker> {
-        use crate::gated_tracker::{HybridConfig, MotDetrConfig, Position3dConfig};
         // Default configurations are valid by construction.
-        match self {
-            TrackerKind::MotDetr => Box::new(
-                crate::MotDetrTracker::new(MotDetrConfig::default()).expect("valid defaults"),
-            ),
-            TrackerKind::Hybrid => Box::new(
-                crate::HybridTracker::new(HybridConfig::default()).expect("valid defaults"),
-            ),
-            TrackerKind::Sort => Box::new(
-                crate::SortTracker::new(crate::SortConfig::default()).expect("valid defaults"),
-            ),
-            TrackerKind::Position3d => Box::new(
-                crate::Position3dTracker::new(Position3dConfig::default()).expect("valid defaults"),
-            ),
-            TrackerKind::Jde => Box::new(
-                crate::JdeTracker::new(crate::JdeConfig::default()).expect("valid defaults"),
-            ),
-        }
+        self.build(&TrackerOptions::default())
+            .expect("valid defaults")
     }
+
+    /// The tracker with `options` over its defaults: each option goes to the trackers that
+    /// have the setting, the others ignore it. Errors name an invalid setting.
+    pub fn build(self, options: &TrackerOptions) -> Result<Box<dyn Tracker>, ConfigError> {
+        use crate::gated_tracker::{HybridConfig, MotDetrConfig, Position3dConfig};
+        let o = options;
+        let filter = o.filter.unwrap_or_default();
+        Ok(match self {
+            TrackerKind::MotDetr => {
+                let d = MotDetrConfig::default();
+                Box::new(crate::MotDetrTracker::new(MotDetrConfig {
+                    cosine_gate: o.cosine_gate.unwrap_or(d.cosine_gate),
+                    max_age: o.max_age.or(d.max_age),
+                    filter,
+                })?)
+            }
+            TrackerKind::Hybrid => {
+                let d = HybridConfig::default();
+                Box::new(crate::HybridTracker::new(HybridConfig {
+                    weight: o.hybrid_weight.unwrap_or(d.weight),
+                    cosine_gate: o.cosine_gate.unwrap_or(d.cosine_gate),
+                    mahalanobis_gate: o.mahalanobis_gate.unwrap_or(d.mahalanobis_gate),
+                    normalisation: o.normalisation.unwrap_or(d.normalisation),
+                    max_age: o.max_age.or(d.max_age),
+                    filter,
+                })?)
+            }
+            TrackerKind::Sort => {
+                let d = crate::SortConfig::default();
+                Box::new(crate::SortTracker::new(crate::SortConfig {
+                    min_iou: o.min_iou.unwrap_or(d.min_iou),
+                    max_age: o.max_age.unwrap_or(d.max_age),
+                    min_hits: o.min_hits.unwrap_or(d.min_hits),
+                    filter,
+                })?)
+            }
+            TrackerKind::Position3d => {
+                let d = Position3dConfig::default();
+                Box::new(crate::Position3dTracker::new(Position3dConfig {
+                    mahalanobis_gate: o.mahalanobis_gate.unwrap_or(d.mahalanobis_gate),
+                    max_age: o.max_age.or(d.max_age),
+                    filter,
+                })?)
+            }
+            TrackerKind::Jde => {
+                let d = crate::JdeConfig::default();
+                Box::new(crate::JdeTracker::new(crate::JdeConfig {
+                    max_time_lost: o.max_age.unwrap_or(d.max_time_lost),
+                    filter,
+                    ..d
+                })?)
+            }
+        })
+    }
+}
+
+/// The settings a command line or an experiment table may change, for any tracker
+/// ([`TrackerKind::build`]); `None` keeps the tracker's default. One builder for every
+/// caller, so that a setting means the same in `xtask track` and in the tables.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TrackerOptions {
+    /// Largest admissible cosine distance (MOT-DETR, Hybrid).
+    pub cosine_gate: Option<f64>,
+    /// Largest admissible squared Mahalanobis distance (Hybrid, 3D position).
+    pub mahalanobis_gate: Option<f64>,
+    /// Hybrid: weight of the cosine term.
+    pub hybrid_weight: Option<f64>,
+    /// Hybrid: how the Mahalanobis term is scaled to `[0, 1]`.
+    pub normalisation: Option<PositionNormalisation>,
+    /// Frames a track may go unseen before it is deleted (SORT's `max_age`, JDE's
+    /// `max_time_lost`; the others keep tracks for ever by default).
+    pub max_age: Option<u32>,
+    /// SORT: hit streak before a track is reported.
+    pub min_hits: Option<u32>,
+    /// SORT: smallest IoU of a match.
+    pub min_iou: Option<f64>,
+    /// The 3D position filter of every track (default: the authors').
+    pub filter: Option<PositionFilterParams>,
 }

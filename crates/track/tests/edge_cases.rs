@@ -6,7 +6,7 @@ use motdetr_track::nalgebra::Vector3;
 use motdetr_track::{
     Detection, DetectionSequence, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker,
     Position3dConfig, Position3dTracker, SequenceError, SortConfig, SortTracker, TrackError,
-    Tracker, TrackerKind, run_sequence,
+    Tracker, TrackerKind, TrackerOptions, run_sequence,
 };
 use std::path::Path;
 
@@ -412,4 +412,46 @@ fn run_sequence_names_the_file_line_of_a_bad_detection() {
     assert_eq!(out.frames, 3);
     assert_eq!(out.rows.len(), 2);
     assert!(out.rows.iter().all(|r| r.id == 1));
+}
+
+/// `TrackerKind::build`: each option reaches the trackers that have the setting (here the
+/// age limit, which deletes an unseen track), the others ignore it, and an invalid value
+/// is refused naming its field.
+#[test]
+fn tracker_options_reach_every_tracker_that_has_the_setting() {
+    let aged = TrackerOptions {
+        max_age: Some(1),
+        min_iou: Some(0.5),
+        ..TrackerOptions::default()
+    };
+    for kind in TrackerKind::ALL {
+        let live_after_gap = |options: &TrackerOptions| {
+            let mut t = kind.build(options).unwrap();
+            assert_eq!(t.name(), kind.name());
+            t.step(1, &[det(0, 0.0)]).unwrap();
+            for frame in 2..=6 {
+                t.step(frame, &[]).unwrap();
+            }
+            t.tracks().len()
+        };
+        assert_eq!(
+            live_after_gap(&aged),
+            0,
+            "{kind:?} kept a track unseen for 5 frames"
+        );
+        // Without the option: MOT-DETR, Hybrid and 3D position keep tracks for ever, SORT
+        // deletes after its default 3 frames, JDE after 30.
+        let kept = live_after_gap(&TrackerOptions::default());
+        assert_eq!(kept, usize::from(kind != TrackerKind::Sort), "{kind:?}");
+    }
+    let bad = TrackerOptions {
+        cosine_gate: Some(f64::NAN),
+        ..TrackerOptions::default()
+    };
+    for kind in [TrackerKind::MotDetr, TrackerKind::Hybrid] {
+        let e = kind.build(&bad).err().expect("a NaN gate is refused");
+        assert_eq!(e.field, "cosine_gate", "{kind:?}: {e}");
+    }
+    // SORT has no cosine gate: the option does not concern it.
+    assert!(TrackerKind::Sort.build(&bad).is_ok());
 }

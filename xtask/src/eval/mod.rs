@@ -21,17 +21,6 @@ use motdetr_eval::{
 use progress::Progress;
 use std::path::{Path, PathBuf};
 
-/// `--experiment`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ExperimentArg {
-    RealSort,
-    RealRandom,
-    SyntheticRandom,
-    /// Every experiment the dataset has test views for (the others are skipped with a
-    /// warning: a real and a synthetic test set are usually separate folders).
-    All,
-}
-
 #[derive(clap::Args)]
 pub struct Args {
     /// Per-view detections files (JSON, see docs/EVALUATION.md), comma-separated. The first
@@ -60,7 +49,7 @@ pub struct Args {
     #[arg(long)]
     pub data: PathBuf,
     #[arg(long, value_enum, default_value = "all")]
-    pub experiment: ExperimentArg,
+    pub experiment: ExperimentChoice,
     /// Repetitions (independent draws of the sequences); the paper uses 5. Letter groups
     /// need at least 2.
     #[arg(long, default_value_t = 5)]
@@ -108,7 +97,7 @@ pub struct Args {
     /// Hybrid: the Mahalanobis term's scale: the frame's matrix maximum (the authors' code)
     /// or the gate (a fixed scale, whatever else the frame holds).
     #[arg(long, value_enum, default_value = "max")]
-    pub hybrid_normalise: crate::track::Normalisation,
+    pub hybrid_normalise: motdetr_track::PositionNormalisation,
     #[command(flatten)]
     pub filter: crate::track::FilterArgs,
     /// Move each detection's 3D position this many box radii along the viewing ray, from
@@ -127,7 +116,7 @@ pub struct Args {
     /// `mean` is the authors', `median` resists leaves and background in the box, `sphere`
     /// writes fitted centres, so use it with --centre-shift 0).
     #[arg(long, value_enum, default_value = "file")]
-    pub positions: PositionsArg,
+    pub positions: Positions,
     /// The boxes: the detections files' as they are (`file`), or each 3D model's box
     /// tightened to the fruit the dataset's depth shows in it (`depth`, `cargo xtask locate
     /// --refine-boxes`) before anything else (a 2D model's boxes are kept: its row stands
@@ -146,15 +135,6 @@ pub enum Boxes {
     Depth,
 }
 
-/// `--positions` (see [`motdetr_eval::Positions`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum PositionsArg {
-    File,
-    Mean,
-    Median,
-    Sphere,
-}
-
 /// The options of `args`, without the detection sets; an error names the flag of a bad
 /// box-refinement setting (the others are checked by [`Options::check`]).
 pub fn options_from_args(args: &Args) -> anyhow::Result<Options> {
@@ -166,12 +146,7 @@ pub fn options_from_args(args: &Args) -> anyhow::Result<Options> {
         Boxes::Depth => Some(refine),
     };
     let mut o = Options::new(&args.data, Vec::new());
-    o.experiment = match args.experiment {
-        ExperimentArg::RealSort => ExperimentChoice::RealSort,
-        ExperimentArg::RealRandom => ExperimentChoice::RealRandom,
-        ExperimentArg::SyntheticRandom => ExperimentChoice::SyntheticRandom,
-        ExperimentArg::All => ExperimentChoice::All,
-    };
+    o.experiment = args.experiment;
     o.reps = args.reps;
     o.len = args.len;
     o.seed = args.seed;
@@ -182,17 +157,12 @@ pub fn options_from_args(args: &Args) -> anyhow::Result<Options> {
         cosine_gate: args.cosine_gate,
         hybrid_cosine_gate: args.hybrid_cosine_gate.unwrap_or(args.cosine_gate),
         hybrid_weight: args.hybrid_weight,
-        hybrid_normalisation: args.hybrid_normalise.to_track(),
+        hybrid_normalisation: args.hybrid_normalise,
         filter: args.filter.params(),
     };
     o.centre_shift = args.centre_shift;
     o.map_min_hits = args.map_min_hits;
-    o.positions = match args.positions {
-        PositionsArg::File => Positions::File,
-        PositionsArg::Mean => Positions::Mean,
-        PositionsArg::Median => Positions::Median,
-        PositionsArg::Sphere => Positions::Sphere,
-    };
+    o.positions = args.positions;
     o.box_refine = box_refine;
     Ok(o)
 }
