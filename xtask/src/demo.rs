@@ -203,7 +203,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (width, height) = (args.width, args.height);
     println!(
         "demo: {} ({} input) from {}, {} views at {width}x{height}",
-        model.config.input.name(),
+        model.config.input().name(),
         if model.is_3d() { "RGB + XYZ" } else { "RGB" },
         model_dir.display(),
         args.views

@@ -1,4 +1,4 @@
-//! `cargo xtask train`: trains MOT-DETR on datasets in the synthetic crate's format (which is
+//! `cargo xtask train`: trains MOT-DETR or FairMOT (`--preset fairmot-tiny`) on datasets in the synthetic crate's format (which is
 //! the real data's format), with optional real-data mixing.
 //!
 //! ```text
@@ -24,7 +24,7 @@ use motdetr_model::run_folder::{
     self, DataRequest, DatasetSource, Limits, NewRun, RunData, RunFolderError, RunNote,
 };
 use motdetr_model::train::TrainConfig;
-use motdetr_model::{Backend, InputKind, LossConfig, MotDetrConfig, QuerySource};
+use motdetr_model::{Backend, InputKind, LossConfig, MotDetrConfig, NetworkConfig, QuerySource};
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum LimitsArg {
@@ -82,7 +82,7 @@ pub struct Args {
     /// Continue the run in --out from its last checkpoint (data and settings from run.json).
     #[arg(long)]
     pub resume: bool,
-    /// Model preset: paper-3d, paper-2d, tiny-3d, tiny-2d.
+    /// Model preset: paper-3d, paper-2d, tiny-3d, tiny-2d (MOT-DETR), fairmot-tiny, fairmot-34.
     #[arg(long, default_value = "tiny-3d")]
     pub preset: String,
     /// Main (synthetic) dataset folder.
@@ -249,10 +249,8 @@ impl FitObserver for Progress {
             let l = s.loss;
             self.bar
                 .set_prefix(format!("epoch {}/{}", state.epoch + 1, self.epochs));
-            self.bar.set_message(format!(
-                "loss {:.3} (ce {:.3} l1 {:.3} giou {:.3} id {:.3}) {:.2} s/it",
-                l.total, l.ce, l.l1, l.giou, l.id, s.seconds
-            ));
+            self.bar
+                .set_message(format!("{} {:.2} s/it", l.summary(), s.seconds));
         }
     }
 
@@ -383,8 +381,40 @@ fn print_notes(notes: &[RunNote]) {
     }
 }
 
+/// Flags of MOT-DETR's settings, refused for a FairMOT preset (it has none of them).
+const MOTDETR_ONLY: [&str; 13] = [
+    "--layers",
+    "--queries",
+    "--backbone",
+    "--output-stride",
+    "--query-source",
+    "--box-size-init",
+    "--objectness-weight",
+    "--id-classes",
+    "--backbone-width",
+    "--aux-loss",
+    "--background-weight",
+    "--ce-weight",
+    "--dropout",
+];
+
 /// The model config of a new run: the preset with the flags' overrides.
-fn model_config(args: &Args) -> anyhow::Result<MotDetrConfig> {
+fn model_config(args: &Args) -> anyhow::Result<NetworkConfig> {
+    if let NetworkConfig::FairMot(fairmot) = NetworkConfig::preset(&args.preset)? {
+        let typed = run_flags_typed();
+        let refused: Vec<&str> = MOTDETR_ONLY
+            .into_iter()
+            .filter(|f| typed.iter().any(|t| t == f))
+            .collect();
+        if !refused.is_empty() {
+            bail!(
+                "--preset {}: {} set MOT-DETR's network or loss, which FairMOT does not have: drop them",
+                args.preset,
+                refused.join(", ")
+            );
+        }
+        return Ok(fairmot.into());
+    }
     let mut model = MotDetrConfig::preset(&args.preset)?;
     if let Some(l) = args.layers {
         model.layers = l;
@@ -413,7 +443,7 @@ fn model_config(args: &Args) -> anyhow::Result<MotDetrConfig> {
         model.backbone.width = w;
     }
     model.aux_loss = args.aux_loss;
-    Ok(model)
+    Ok(model.into())
 }
 
 /// The augmentation of a new run.
@@ -471,7 +501,7 @@ fn start(
         preset: args.preset.clone(),
         data: DataRequest {
             datasets,
-            need_xyz: model.input == InputKind::RgbXyz,
+            need_xyz: model.input() == InputKind::RgbXyz,
             limits: Limits {
                 fallback,
                 explicit: args.limits.is_some(),
@@ -580,7 +610,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "training {} ({}) on {} view copies per epoch ({} identities{}), {} validation views, \
          batch {}, {} epochs, sizes {:?}",
         spec.preset,
-        spec.model.input.name(),
+        spec.model.input().name(),
         data.set.epoch_len(),
         spec.identities,
         data.set

@@ -19,6 +19,7 @@ use sha2::{Digest, Sha256};
 use crate::config::MotDetrConfig;
 use crate::error::ModelError;
 use crate::motdetr::MotDetr;
+use crate::network::{Network, NetworkConfig};
 
 /// Weights file inside a checkpoint folder.
 pub const WEIGHTS_FILE: &str = "model.bpk";
@@ -143,6 +144,22 @@ pub fn save_checkpoint(
     model: &MotDetr,
     config: &MotDetrConfig,
 ) -> Result<(), ModelError> {
+    save_weights(dir, model)?;
+    config.save_json(&dir.join(CONFIG_FILE))
+}
+
+/// Saves either network and its config (which records the kind) into `dir`.
+pub fn save_network(dir: &Path, model: &Network, config: &NetworkConfig) -> Result<(), ModelError> {
+    // The inner module, not the enum: the weights file keeps MOT-DETR's tensor names.
+    match model {
+        Network::MotDetr(m) => save_weights(dir, m)?,
+        Network::FairMot(m) => save_weights(dir, m)?,
+    }
+    config.save_json(&dir.join(CONFIG_FILE))
+}
+
+/// `model.bpk` and its checksum line.
+fn save_weights<M: ModuleSnapshot>(dir: &Path, model: &M) -> Result<(), ModelError> {
     std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
         path: dir.to_path_buf(),
         source,
@@ -181,16 +198,41 @@ pub fn save_checkpoint(
         source,
     })?;
     entries.insert(0, (WEIGHTS_FILE.to_string(), digest));
-    write_checksums(dir, &entries)?;
-    config.save_json(&dir.join(CONFIG_FILE))
+    write_checksums(dir, &entries)
 }
 
-/// Loads a checkpoint folder onto `device`.
+/// Loads a MOT-DETR checkpoint folder onto `device`; a FairMOT one is an error naming its
+/// `config.json` ([`ModelError::NetworkKind`]).
 pub fn load_checkpoint(
     dir: &Path,
     device: &Device,
 ) -> Result<(MotDetr, MotDetrConfig), ModelError> {
     let config = MotDetrConfig::load_json(&dir.join(CONFIG_FILE))?;
+    let mut model = config.init(device);
+    load_weights(dir, &mut model)?;
+    Ok((model, config))
+}
+
+/// Loads a checkpoint folder of either network onto `device`, as its `config.json` says.
+pub fn load_network(dir: &Path, device: &Device) -> Result<(Network, NetworkConfig), ModelError> {
+    let config = NetworkConfig::load_json(&dir.join(CONFIG_FILE))?;
+    let model = match &config {
+        NetworkConfig::MotDetr(c) => {
+            let mut m = c.init(device);
+            load_weights(dir, &mut m)?;
+            Network::MotDetr(m)
+        }
+        NetworkConfig::FairMot(c) => {
+            let mut m = c.init(device);
+            load_weights(dir, &mut m)?;
+            Network::FairMot(m)
+        }
+    };
+    Ok((model, config))
+}
+
+/// Reads `dir/model.bpk` (checksum verified) into `model`, every tensor required.
+fn load_weights<M: ModuleSnapshot>(dir: &Path, model: &mut M) -> Result<(), ModelError> {
     let weights = dir.join(WEIGHTS_FILE);
     if !weights.is_file() {
         return Err(ModelError::Weights {
@@ -209,7 +251,6 @@ pub fn load_checkpoint(
             weights.display()
         );
     }
-    let mut model = config.init(device);
     let mut store = BurnpackStore::from_bytes(Some(burn::tensor::Bytes::from_bytes_vec(bytes)))
         .allow_partial(false);
     let result = model
@@ -224,7 +265,7 @@ pub fn load_checkpoint(
             message: format!("{result}"),
         });
     }
-    Ok((model, config))
+    Ok(())
 }
 
 #[cfg(test)]

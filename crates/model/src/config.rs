@@ -256,6 +256,7 @@ impl MotDetrConfig {
             what: path.display().to_string(),
             message,
         };
+        crate::network::expect_kind(&mut value, crate::network::NetworkKind::MotDetr, path)?;
         migrate_older_fields(&mut value).map_err(input)?;
         let unknown = unknown_fields(&value);
         if !unknown.is_empty() {

@@ -100,6 +100,12 @@ impl DataParallelTrainer {
             field: "data-parallel devices",
             message,
         };
+        if trainer.model().as_motdetr().is_none() {
+            return Err(bad(format!(
+                "data-parallel training is MOT-DETR's only, not {}'s",
+                trainer.model().kind()
+            )));
+        }
         match devices.first() {
             None => return Err(bad("no device given".into())),
             Some(main) if main != trainer.device() => {
@@ -183,7 +189,15 @@ fn gradients_on(
             got: shards.len().to_string(),
         });
     }
-    let model = trainer.model();
+    let Some(model) = trainer.model().as_motdetr() else {
+        return Err(ModelError::Config {
+            field: "data-parallel devices",
+            message: format!(
+                "data-parallel training is MOT-DETR's only, not {}'s",
+                trainer.model().kind()
+            ),
+        });
+    };
     let needs_xyz = model.is_3d();
     for shard in shards {
         shard.check(needs_xyz)?;
@@ -261,15 +275,7 @@ fn shard_pass(
 fn weighted_parts(parts: &[(f64, LossParts)]) -> LossParts {
     let mut sum = LossParts::default();
     for (w, p) in parts {
-        sum.total += w * p.total;
-        sum.det += w * p.det;
-        sum.ce += w * p.ce;
-        sum.l1 += w * p.l1;
-        sum.giou += w * p.giou;
-        sum.id += w * p.id;
-        sum.objectness += w * p.objectness;
-        sum.s_det += w * p.s_det;
-        sum.s_id += w * p.s_id;
+        sum.add_scaled(*w, p);
     }
     sum
 }
@@ -351,7 +357,7 @@ mod tests {
             device.clone(),
         )
         .unwrap();
-        *t.model_mut() = cfg.init_seeded(device, 2);
+        *t.model_mut() = cfg.init_seeded(device, 2).into();
         t
     }
 
@@ -413,7 +419,7 @@ mod tests {
             let mut dp = DataParallelTrainer::new(dp_trainer, devices).unwrap();
 
             // Gradients: the reference is Trainer::step's computation on the whole batch.
-            let model = single.model();
+            let model = single.model().as_motdetr().unwrap();
             let out = model.forward(whole.rgb.clone(), None);
             let loss = TrainConfig::new()
                 .loss
@@ -455,7 +461,10 @@ mod tests {
                 );
                 assert_eq!(dp.trainer().iteration(), step + 1);
             }
-            let (p, q) = (flat(single.model()), flat(dp.trainer().model()));
+            let (p, q) = (
+                flat(single.model().as_motdetr().unwrap()),
+                flat(dp.trainer().model().as_motdetr().unwrap()),
+            );
             let diffs: Vec<f32> = p.iter().zip(&q).map(|(x, y)| (x - y).abs()).collect();
             let worst = diffs.iter().copied().fold(0f32, f32::max);
             let off = diffs.iter().filter(|&&d| d > 1e-5).count();
@@ -503,7 +512,7 @@ mod tests {
             },
         ];
         let dp = DataParallelTrainer::new(trainer(&main), vec![main.clone(), nd]).unwrap();
-        let model = dp.trainer().model();
+        let model = dp.trainer().model().as_motdetr().unwrap();
         let loss = |b: &Batch| {
             let out = model.forward(b.rgb.clone(), None);
             let l = TrainConfig::new().loss.compute(model, &out, &b.targets);

@@ -62,6 +62,17 @@ pub enum ModelError {
     Metrics(#[from] motdetr_metrics::MetricsError),
     #[error("{what}: {message}")]
     Input { what: String, message: String },
+    /// A config (checkpoint or run) of one network read as the other's.
+    #[error(
+        "{}: holds a {found} network, not a {expected} one (its config records which); load \
+         it where a {found} model is expected",
+        path.display()
+    )]
+    NetworkKind {
+        path: PathBuf,
+        found: crate::network::NetworkKind,
+        expected: crate::network::NetworkKind,
+    },
     #[error("backend `{name}` is not available: {reason}")]
     Backend { name: String, reason: String },
 }

@@ -29,13 +29,13 @@ use motdetr_metrics::coco::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::{save_checkpoint, write_atomically};
-use crate::config::MotDetrConfig;
+use crate::checkpoint::{save_network, write_atomically};
 use crate::error::ModelError;
 use crate::inference::{Detector, ImageView};
 use crate::input::batcher::stream_seed;
 use crate::input::{AugmentConfig, InputNormalisation, TrainingSet, TrainingView};
 use crate::loss::LossParts;
+use crate::network::{NetworkConfig, NetworkKind};
 use crate::train::{TrainConfig, Trainer};
 
 /// Loop settings.
@@ -72,8 +72,8 @@ pub struct SourceSpec {
 pub struct RunSpec {
     /// Preset name the model config came from (informative).
     pub preset: String,
-    #[serde(deserialize_with = "crate::config::deserialize_filled")]
-    pub model: MotDetrConfig,
+    /// Either network's config (FairMOT's records its kind, see [`crate::network`]).
+    pub model: NetworkConfig,
     #[serde(deserialize_with = "crate::train::deserialize_train_filled")]
     pub train: TrainConfig,
     pub fit: FitConfig,
@@ -207,13 +207,24 @@ impl FitState {
     /// a series only in runs that have it (query selection).
     pub fn summary_series(&self, window: usize) -> (Vec<Series>, Vec<(f64, f64)>) {
         let window = window.max(1);
-        let mut parts: Vec<(&str, fn(&LossParts) -> f64)> = vec![
-            ("total", |l| l.total),
-            ("ce", |l| l.ce),
-            ("l1", |l| l.l1),
-            ("giou", |l| l.giou),
-            ("id", |l| l.id),
-        ];
+        let mut parts: Vec<(&str, fn(&LossParts) -> f64)> =
+            if self.steps.iter().any(|s| s.loss.is_fairmot()) {
+                vec![
+                    ("total", |l| l.total),
+                    ("heatmap", |l| l.heatmap),
+                    ("size", |l| l.size),
+                    ("offset", |l| l.offset),
+                    ("id", |l| l.id),
+                ]
+            } else {
+                vec![
+                    ("total", |l| l.total),
+                    ("ce", |l| l.ce),
+                    ("l1", |l| l.l1),
+                    ("giou", |l| l.giou),
+                    ("id", |l| l.id),
+                ]
+            };
         if self.steps.iter().any(|s| s.loss.objectness > 0.0) {
             parts.push(("objectness", |l| l.objectness));
         }
@@ -380,6 +391,12 @@ impl Fit {
             field: "devices",
             message,
         };
+        if self.spec.model.kind() != NetworkKind::MotDetr && devices.len() > 1 {
+            return Err(bad(format!(
+                "data-parallel training is MOT-DETR's only, not {}'s",
+                self.spec.model.kind()
+            )));
+        }
         match devices.first() {
             None => return Err(bad("no device given".into())),
             Some(main) if main != self.trainer.device() => {
@@ -620,7 +637,7 @@ impl Fit {
         if tmp.exists() {
             std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
         }
-        save_checkpoint(&tmp, self.trainer.model(), self.trainer.config())?;
+        save_network(&tmp, self.trainer.model(), self.trainer.config())?;
         write_json(
             &tmp.join(BEST_FILE),
             &serde_json::json!({
@@ -646,47 +663,63 @@ impl Fit {
     }
 
     fn write_logs(&self) -> Result<(), ModelError> {
-        let mut csv = String::from(
-            "iteration,epoch,lr,seconds,total,det,ce,l1,giou,id,s_det,s_id,objectness\n",
-        );
+        // Each network's own terms: MOT-DETR's columns are the ones its runs always had.
+        let fairmot = self.spec.model.kind() == NetworkKind::FairMot;
+        let terms = |l: &LossParts| -> Vec<f64> {
+            if fairmot {
+                vec![l.heatmap, l.size, l.offset, l.id]
+            } else {
+                vec![l.ce, l.l1, l.giou, l.id]
+            }
+        };
+        let names = if fairmot {
+            "heatmap,size,offset,id"
+        } else {
+            "ce,l1,giou,id"
+        };
+        let join = |v: Vec<f64>| v.iter().map(f64::to_string).collect::<Vec<_>>().join(",");
+        let mut csv = format!("iteration,epoch,lr,seconds,total,det,{names},s_det,s_id");
+        csv += if fairmot { "\n" } else { ",objectness\n" };
         for s in &self.state.steps {
             let l = &s.loss;
             csv += &format!(
-                "{},{},{},{:.4},{},{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{:.4},{},{},{},{},{}",
                 s.iteration,
                 s.epoch,
                 s.lr,
                 s.seconds,
                 l.total,
                 l.det,
-                l.ce,
-                l.l1,
-                l.giou,
-                l.id,
+                join(terms(l)),
                 l.s_det,
                 l.s_id,
-                l.objectness
             );
+            csv += &if fairmot {
+                "\n".to_string()
+            } else {
+                format!(",{}\n", l.objectness)
+            };
         }
         write_atomically(&self.dir.join("log.csv"), csv.as_bytes())?;
-        let mut csv =
-            String::from("epoch,iteration,seconds,total,det,ce,l1,giou,id,val_map50,objectness\n");
+        let mut csv = format!("epoch,iteration,seconds,total,det,{names},val_map50");
+        csv += if fairmot { "\n" } else { ",objectness\n" };
         for e in &self.state.epochs {
             let l = &e.loss;
             csv += &format!(
-                "{},{},{:.2},{},{},{},{},{},{},{},{}\n",
+                "{},{},{:.2},{},{},{},{}",
                 e.epoch,
                 e.iteration,
                 e.seconds,
                 l.total,
                 l.det,
-                l.ce,
-                l.l1,
-                l.giou,
-                l.id,
+                join(terms(l)),
                 e.val_map50.map(|m| m.to_string()).unwrap_or_default(),
-                l.objectness
             );
+            csv += &if fairmot {
+                "\n".to_string()
+            } else {
+                format!(",{}\n", l.objectness)
+            };
         }
         write_atomically(&self.dir.join("epochs.csv"), csv.as_bytes())?;
         write_json(
@@ -710,6 +743,9 @@ fn mean_parts(steps: &[&StepRecord]) -> LossParts {
         m.objectness += l.objectness / n;
         m.s_det += l.s_det / n;
         m.s_id += l.s_id / n;
+        m.heatmap += l.heatmap / n;
+        m.size += l.size / n;
+        m.offset += l.offset / n;
     }
     m
 }
@@ -723,7 +759,7 @@ pub fn validation_map50(
     views: &[TrainingView],
 ) -> Result<Option<f64>, ModelError> {
     let device = trainer.device().clone().inner();
-    let detector = Detector::new(trainer.model().clone(), trainer.config(), device);
+    let detector = Detector::of_network(trainer.model().clone(), trainer.config(), device);
     map50(&detector, need_xyz, views)
 }
 
@@ -805,6 +841,7 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ModelError>
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::MotDetrConfig;
     use crate::input::TrainingSource;
     use motdetr_geometry::{BoxXywh, CameraPose, OrganisedCloud};
 
@@ -960,6 +997,16 @@ mod tests {
 
     /// [`setup`] with its own training settings.
     fn setup_with(dir: &Path, train: TrainConfig) -> (Fit, TrainingSet, Vec<TrainingView>) {
+        setup_network(dir, train, NetworkKind::MotDetr)
+    }
+
+    /// [`setup_with`] for either network: tiny-3d, or fairmot-tiny on the same views (RGB
+    /// only).
+    fn setup_network(
+        dir: &Path,
+        train: TrainConfig,
+        kind: NetworkKind,
+    ) -> (Fit, TrainingSet, Vec<TrainingView>) {
         let set = TrainingSet {
             sources: vec![TrainingSource {
                 name: "s".into(),
@@ -967,22 +1014,30 @@ mod tests {
                 repeat: 1,
             }],
             augment: AugmentConfig::new().with_sizes(vec![[48, 64], [32, 64]]),
-            need_xyz: true,
+            need_xyz: kind == NetworkKind::MotDetr,
             id_groups: None,
         };
         // No dropout: the backend RNG is global and the other tests of this process draw
         // from it concurrently, between the loop's reseeding and the step (the xtask
         // end-to-end test checks resumption with dropout in a process of its own).
-        let model = MotDetrConfig::preset("tiny-3d")
+        let motdetr = MotDetrConfig::preset("tiny-3d")
             .unwrap()
             .with_num_ids(2)
             .with_dropout(0.0);
+        // FairMOT's classifier needs 3 identities at least (`NetworkConfig::min_num_ids`).
+        let fairmot = crate::fairmot::FairMotConfig::preset("fairmot-tiny")
+            .unwrap()
+            .with_num_ids(3);
+        let model: NetworkConfig = match kind {
+            NetworkKind::MotDetr => motdetr.clone().into(),
+            NetworkKind::FairMot => fairmot.clone().into(),
+        };
         let fit = FitConfig::new()
             .with_epochs(2)
             .with_batch_size(2)
             .with_checkpoint_every(2);
         let spec = RunSpec {
-            preset: "tiny-3d".into(),
+            preset: "test".into(),
             model: model.clone(),
             train: train.clone(),
             fit,
@@ -1004,7 +1059,10 @@ mod tests {
         let init = dir.with_file_name("init");
         if !init.exists() {
             let mut trainer = Trainer::new(model.clone(), train, device.clone()).unwrap();
-            *trainer.model_mut() = model.init_seeded(&device, 3);
+            *trainer.model_mut() = match kind {
+                NetworkKind::MotDetr => motdetr.init_seeded(&device, 3).into(),
+                NetworkKind::FairMot => fairmot.init_seeded(&device, 3).into(),
+            };
             trainer.save(&init).unwrap();
         }
         let trainer = Trainer::resume(&init, device).unwrap();
@@ -1101,6 +1159,98 @@ mod tests {
                 Trainer::resume(&a_dir.join("last"), Device::flex().autodiff()).unwrap()
             )
             .is_err()
+        );
+    }
+
+    /// FairMOT through the same loop: a few steps of fairmot-tiny on the same views and
+    /// batches, stopped and resumed twice, end in the same losses and the same `last/` and
+    /// `best/` bytes as the uninterrupted run; the logs carry FairMOT's terms; its
+    /// checkpoints record the network, so MOT-DETR's loader refuses them naming the file,
+    /// and the trained model detects through [`crate::TrainedModel`].
+    #[test]
+    fn a_fairmot_run_resumes_bit_identically_and_records_its_network() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (a_dir, b_dir) = (tmp.path().join("a"), tmp.path().join("b"));
+        let train = TrainConfig::new().with_lr(1e-3).with_lr_steps(vec![3]);
+        let (mut a, set, val) = setup_network(&a_dir, train.clone(), NetworkKind::FairMot);
+        a.run(&set, &val, StopAt::default(), &mut Quiet).unwrap();
+        assert!(a.finished());
+        assert_eq!(a.state().steps.len(), 6);
+        assert!(a.state().steps.iter().all(|s| s.loss.is_fairmot()));
+        assert_eq!(
+            a.state().steps[3].lr,
+            5e-4,
+            "the schedule halves at lr_steps"
+        );
+        assert!(
+            a.state()
+                .epochs
+                .iter()
+                .all(|e| e.val_map50.is_some_and(|m| (0.0..=1.0).contains(&m)))
+        );
+
+        let (mut b, set, val) = setup_network(&b_dir, train, NetworkKind::FairMot);
+        let at = |i| StopAt {
+            iteration: Some(i),
+            wall_seconds: None,
+        };
+        b.run(&set, &val, at(1), &mut Quiet).unwrap();
+        drop(b);
+        let mut b = Fit::resume(&b_dir, Device::flex().autodiff()).unwrap();
+        assert_eq!(b.spec().model.kind(), NetworkKind::FairMot);
+        b.run(&set, &val, at(4), &mut Quiet).unwrap();
+        drop(b);
+        let mut b = Fit::resume(&b_dir, Device::flex().autodiff()).unwrap();
+        b.run(&set, &val, StopAt::default(), &mut Quiet).unwrap();
+        assert!(b.finished());
+        let losses = |f: &Fit| f.state().steps.iter().map(|s| s.loss).collect::<Vec<_>>();
+        assert_eq!(
+            losses(&a),
+            losses(&b),
+            "loss history differs after resuming"
+        );
+        // (optimizer.bin is not compared: its record order is not fixed; the losses after
+        // each resume are the moments at work.)
+        for file in ["last/model.bpk", "best/model.bpk"] {
+            let x = std::fs::read(a_dir.join(file)).unwrap();
+            let y = std::fs::read(b_dir.join(file)).unwrap();
+            assert!(
+                x == y,
+                "{file} differs between the uninterrupted and the resumed run"
+            );
+        }
+        let csv = std::fs::read_to_string(a_dir.join("log.csv")).unwrap();
+        assert!(
+            csv.starts_with("iteration,epoch,lr,seconds,total,det,heatmap,size,offset,id,"),
+            "{csv}"
+        );
+        let run: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(a_dir.join(RUN_FILE)).unwrap()).unwrap();
+        assert_eq!(run["model"]["network"], "fairmot");
+
+        // The other network's loader refuses it, naming the file; no panic.
+        let best = a_dir.join("best");
+        let e = crate::checkpoint::load_checkpoint(&best, &Device::flex())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&best.join("config.json").display().to_string())
+                && e.contains("FairMOT")
+                && e.contains("MOT-DETR"),
+            "{e}"
+        );
+        let model = crate::TrainedModel::load(&a_dir, Device::flex()).unwrap();
+        assert_eq!(model.kind(), NetworkKind::FairMot);
+        assert!(!model.is_3d());
+        let v = &val[0];
+        let found = model
+            .detector
+            .detect(ImageView::new(v.width, v.height, &v.rgb), None)
+            .unwrap();
+        assert!(
+            found
+                .iter()
+                .all(|d| d.score > 0.4 && d.embedding.len() == 128)
         );
     }
 

@@ -13,8 +13,10 @@ use motdetr_geometry::{BoxCxcywh, BoxXywh, nms};
 
 use crate::config::{InputKind, MotDetrConfig};
 use crate::error::ModelError;
+use crate::fairmot::{DecodeConfig, decode};
 use crate::loss::matcher::to_f32;
 use crate::motdetr::MotDetr;
+use crate::network::{Network, NetworkConfig};
 
 /// IoU threshold of the post-processing NMS (reference code: 0.4).
 pub const NMS_IOU: f64 = 0.4;
@@ -101,24 +103,33 @@ pub struct Detection {
     pub embedding: Vec<f32>,
 }
 
-/// A network ready for inference on one device.
+/// A network ready for inference on one device: MOT-DETR (every non-background query, then
+/// NMS) or FairMOT ([`crate::fairmot::decode()`] with FairMOT's published thresholds, no NMS:
+/// its peaks are already one per object).
 #[derive(Debug)]
 pub struct Detector {
-    model: MotDetr,
+    model: Network,
     input: InputKind,
     device: Device,
     nms_iou: f64,
+    decode: DecodeConfig,
 }
 
 impl Detector {
     /// Wraps a network that lives on `device` (put in inference mode: no dropout, no
     /// autodiff graph).
     pub fn new(model: MotDetr, config: &MotDetrConfig, device: Device) -> Self {
+        Self::of_network(Network::MotDetr(model), &config.clone().into(), device)
+    }
+
+    /// [`Detector::new`] for either network.
+    pub fn of_network(model: Network, config: &NetworkConfig, device: Device) -> Self {
         Self {
             model: model.valid(),
-            input: config.input,
+            input: config.input(),
             device,
             nms_iou: NMS_IOU,
+            decode: DecodeConfig::new(),
         }
     }
 
@@ -128,7 +139,7 @@ impl Detector {
         self
     }
 
-    pub fn model(&self) -> &MotDetr {
+    pub fn model(&self) -> &Network {
         &self.model
     }
 
@@ -157,7 +168,23 @@ impl Detector {
             }
             (InputKind::Rgb, _) => None,
         };
-        let out = self.model.forward(rgb.to_tensor(&self.device), xyz);
+        let model = match &self.model {
+            Network::MotDetr(m) => m,
+            Network::FairMot(m) => {
+                let out = m.forward(rgb.to_tensor(&self.device));
+                let found = decode(&out, &self.decode).pop().unwrap_or_default();
+                return Ok(found
+                    .into_iter()
+                    .map(|d| Detection {
+                        bbox: d.bbox.to_xywh(),
+                        score: d.score as f64,
+                        class: 0,
+                        embedding: d.embedding,
+                    })
+                    .collect());
+            }
+        };
+        let out = model.forward(rgb.to_tensor(&self.device), xyz);
         let [_, n, k1] = out.logits.dims();
         let reid_dim = out.embeddings.dims()[2];
         let probs = to_f32(softmax(out.logits, 2));

@@ -6,7 +6,9 @@
 //! * [`loss`]: Hungarian matcher, detection + ID loss, uncertainty weighting;
 //! * [`fairmot`]: the FairMOT network (ResNet + upsampling neck + anchor-free heads + re-ID),
 //!   its targets, loss and decoding, the paper's 2D single-shot baseline;
-//! * [`inference`]: [`Detector::detect`] for one frame;
+//! * [`network`]: [`Network`] / [`NetworkConfig`], either network, as the trainer, the
+//!   checkpoints and the detector hold it (a config records its kind);
+//! * [`inference`]: [`Detector::detect`] for one frame (either network);
 //! * [`params`]: parameter counts in PyTorch's convention;
 //! * [`import`]: torchvision ImageNet weights; [`checkpoint`]: save / load;
 //! * [`input`]: dataset views -> network inputs, augmentation, seeded multi-scale batches;
@@ -46,6 +48,7 @@ pub mod inference;
 pub mod input;
 pub mod loss;
 pub mod motdetr;
+pub mod network;
 pub mod params;
 pub mod position;
 pub mod query_selection;
@@ -62,5 +65,6 @@ pub use error::ModelError;
 pub use inference::{Detection, Detector, ImageView};
 pub use loss::{ImageTargets, LossConfig, LossOutput, LossParts};
 pub use motdetr::{MotDetr, MotDetrOutput};
+pub use network::{Network, NetworkConfig, NetworkKind};
 pub use params::ParamCounts;
 pub use trained::{LocatedDetection, MAX_INPUT_SCALE, TrainedModel, check_input_scale};

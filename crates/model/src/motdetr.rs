@@ -33,6 +33,16 @@ pub struct TaskUncertainty {
     pub s_id: Param<Tensor<1>>,
 }
 
+impl TaskUncertainty {
+    /// Both weights at their initial values (`[1]` each, trainable).
+    pub fn new(s_det: f64, s_id: f64, device: &Device) -> Self {
+        Self {
+            s_det: Initializer::Constant { value: s_det }.init([1], device),
+            s_id: Initializer::Constant { value: s_id }.init([1], device),
+        }
+    }
+}
+
 /// The network. Build it with [`MotDetrConfig::init`].
 #[derive(Module, Debug)]
 pub struct MotDetr {
@@ -154,16 +164,7 @@ impl MotDetrConfig {
             }
             .init([self.num_queries, d], device),
             heads: HeadsConfig::new(d, self.num_classes, self.reid_dim, self.num_ids).init(device),
-            uncertainty: TaskUncertainty {
-                s_det: Initializer::Constant {
-                    value: self.s_det_init,
-                }
-                .init([1], device),
-                s_id: Initializer::Constant {
-                    value: self.s_id_init,
-                }
-                .init([1], device),
-            },
+            uncertainty: TaskUncertainty::new(self.s_det_init, self.s_id_init, device),
             d_model: d,
             aux_loss: self.aux_loss,
             objectness: (self.queries != QuerySource::Learned)

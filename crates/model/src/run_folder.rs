@@ -21,13 +21,13 @@ use std::path::{Path, PathBuf};
 use motdetr_data::{DataError, Dataset, FrameKind, Split};
 use motdetr_geometry::WorkspaceLimits;
 
-use crate::config::MotDetrConfig;
 use crate::error::ModelError;
 use crate::fit::{Fit, FitConfig, RUN_FILE, RunSpec, SourceSpec, StopAt};
 use crate::input::{
     AugmentConfig, Identities, IdentityMode, InputNormalisation, TrainingSet, TrainingSource,
     TrainingView, load_training_views,
 };
+use crate::network::NetworkConfig;
 use crate::train::{TrainConfig, Trainer};
 use burn::prelude::Device;
 
@@ -175,7 +175,7 @@ impl RunFolderError {
 /// init, augmentation ([`AugmentConfig::validate`]), batch size and epochs, and the stop
 /// time.
 pub fn check_settings(
-    model: &MotDetrConfig,
+    model: &NetworkConfig,
     train: &TrainConfig,
     fit: &FitConfig,
     augment: &AugmentConfig,
@@ -203,9 +203,11 @@ pub fn check_settings(
         |v| (0.0..=0.5).contains(&v),
         "in [0, 0.5]",
     )?;
+    // MOT-DETR's own settings; FairMOT's config has none of them.
+    let motdetr = model.as_motdetr();
     rule(
         "model.box_size_init",
-        model.box_size_init,
+        motdetr.and_then(|m| m.box_size_init),
         |v| v > 0.0 && v < 1.0,
         "in (0, 1)",
     )?;
@@ -218,7 +220,7 @@ pub fn check_settings(
     }
     rule(
         "model.dropout",
-        Some(model.dropout),
+        motdetr.map(|m| m.dropout),
         |v| (0.0..1.0).contains(&v),
         "in [0, 1)",
     )?;
@@ -241,7 +243,9 @@ pub fn check_settings(
         }
     }
     // Sizes that set allocations: refused by name before the network or a batch is built.
-    if !(1..=crate::config::MAX_QUERIES).contains(&model.num_queries) {
+    if let Some(model) = motdetr
+        && !(1..=crate::config::MAX_QUERIES).contains(&model.num_queries)
+    {
         return Err(RunFolderError::Range {
             field: "model.num_queries",
             value: model.num_queries,
@@ -599,13 +603,13 @@ impl RunData {
     pub fn spec(
         &self,
         preset: &str,
-        mut model: MotDetrConfig,
+        mut model: NetworkConfig,
         train: TrainConfig,
         fit: FitConfig,
         normalisation: InputNormalisation,
         validate_on_train: bool,
     ) -> RunSpec {
-        model.num_ids = self.identities.len().max(1);
+        model.set_num_ids(self.identities.len().max(model.min_num_ids()));
         RunSpec {
             preset: preset.to_string(),
             model,
@@ -626,7 +630,8 @@ impl RunData {
 pub struct NewRun {
     /// The preset the model config came from (recorded in `run.json`).
     pub preset: String,
-    pub model: MotDetrConfig,
+    /// Either network's config.
+    pub model: NetworkConfig,
     pub train: TrainConfig,
     pub fit: FitConfig,
     /// The data and, in `data.augment`, the augmentation.
@@ -669,7 +674,9 @@ impl NewRun {
         check_settings(&self.model, &self.train, &self.fit, &checked, stop)?;
         let restarted = prepare_new(dir)? == NewFolder::Restarted;
         let mut data = RunData::load(&self.data)?;
-        data.check_queries(self.model.num_queries, self.queries_explicit)?;
+        if let Some(m) = self.model.as_motdetr() {
+            data.check_queries(m.num_queries, self.queries_explicit)?;
+        }
         let spec = data.spec(
             &self.preset,
             self.model.clone(),
@@ -685,7 +692,7 @@ impl NewRun {
             .map_err(model_error("initialising the network".into()))?;
         let mut imported = Vec::new();
         if let Some(w) = &self.backbone_weights {
-            for (k, net) in trainer.model_mut().backbones_mut().enumerate() {
+            for (k, net) in trainer.model_mut().backbones_mut().into_iter().enumerate() {
                 let at = format!("loading backbone {k} from {}", w.display());
                 let report =
                     crate::import::load_torchvision_resnet(net, w).map_err(model_error(at))?;
@@ -721,7 +728,7 @@ pub fn load_resumed(dir: &Path) -> Result<(RunSpec, RunData), RunFolderError> {
                 repeat: s.repeat,
             })
             .collect(),
-        need_xyz: spec.model.input == crate::InputKind::RgbXyz,
+        need_xyz: spec.model.input() == crate::InputKind::RgbXyz,
         limits: Limits {
             fallback: spec.normalisation,
             explicit: false,
@@ -739,6 +746,7 @@ pub fn load_resumed(dir: &Path) -> Result<(RunSpec, RunData), RunFolderError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::MotDetrConfig;
 
     type Settings = (MotDetrConfig, TrainConfig, FitConfig, AugmentConfig, StopAt);
 
@@ -756,7 +764,7 @@ mod tests {
         let flag =
             |f: &'static str| format!("--{}", f.rsplit('.').next().unwrap().replace('_', "-"));
         let (model, train, fit, augment, stop) = &s;
-        check_settings(model, train, fit, augment, stop)
+        check_settings(&model.clone().into(), train, fit, augment, stop)
             .err()
             .map(|e| e.render(&flag))
     }

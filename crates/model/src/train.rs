@@ -14,19 +14,17 @@
 
 use std::path::{Path, PathBuf};
 
-use burn::module::list_param_ids;
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer, OptimizerRecord};
 use burn::prelude::*;
 use burn::tensor::Bytes;
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::{
-    load_checkpoint, record_checksums, save_checkpoint, verify_checksum, write_atomically,
-};
-use crate::config::MotDetrConfig;
+use crate::checkpoint::{load_network, save_network};
+use crate::checkpoint::{record_checksums, verify_checksum, write_atomically};
 use crate::error::ModelError;
+use crate::fairmot::{FairMotLossConfig, FairMotTargets};
 use crate::loss::{ImageTargets, LossConfig, LossParts};
-use crate::motdetr::MotDetr;
+use crate::network::{Network, NetworkConfig};
 
 /// Optimiser and schedule.
 #[derive(Config, Debug)]
@@ -46,9 +44,12 @@ pub struct TrainConfig {
     /// Step-decay factor.
     #[config(default = 0.5)]
     pub lr_gamma: f64,
-    /// Loss weights.
+    /// Loss weights (MOT-DETR).
     #[config(default = "LossConfig::new()")]
     pub loss: LossConfig,
+    /// FairMOT's loss weights (a FairMOT run's; unused by MOT-DETR).
+    #[config(default = "FairMotLossConfig::new()")]
+    pub fairmot_loss: FairMotLossConfig,
 }
 
 /// Fills the fields added to [`TrainConfig`] after the first runs were written (see
@@ -58,7 +59,13 @@ pub struct TrainConfig {
 /// |----------------------------|------------|-----------------------|
 /// | `loss.objectness_weight`   | 2026-12-15 | 1.0 (unused by them)  |
 /// | `loss.id_within_sequence`  | 2026-12-14 | false (all identities, as they trained) |
+/// | `fairmot_loss`             | with FairMOT | FairMOT's weights (unused by them) |
 pub fn fill_added_train_fields(config: &mut serde_json::Value) {
+    if let Some(obj) = config.as_object_mut() {
+        obj.entry("fairmot_loss").or_insert_with(|| {
+            serde_json::to_value(FairMotLossConfig::new()).expect("a config serialises")
+        });
+    }
     if let Some(loss) = config.get_mut("loss").and_then(|l| l.as_object_mut()) {
         loss.entry("objectness_weight").or_insert(1.0.into());
         loss.entry("id_within_sequence").or_insert(false.into());
@@ -146,6 +153,8 @@ impl StepPhases {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct TrainState {
     iteration: usize,
+    // Filled like run.json's: a checkpoint written before a field was added still resumes.
+    #[serde(deserialize_with = "deserialize_train_filled")]
     train: TrainConfig,
 }
 
@@ -153,10 +162,13 @@ struct TrainState {
 pub(crate) const OPTIMIZER_FILE: &str = "optimizer.bin";
 const STATE_FILE: &str = "train_state.json";
 
-/// Model + optimiser + iteration counter.
+/// Model + optimiser + iteration counter, for either network ([`Network`]): the same
+/// AdamW, schedule and checkpoints; the forward pass and the loss are the network's own
+/// (MOT-DETR: [`LossConfig`]; FairMOT: [`FairMotLossConfig`] on the batch's
+/// [`FairMotTargets::of_batch`]).
 pub struct Trainer {
-    model: MotDetr,
-    config: MotDetrConfig,
+    model: Network,
+    config: NetworkConfig,
     train: TrainConfig,
     optim: ModuleOptimizer,
     iteration: usize,
@@ -168,18 +180,19 @@ impl Trainer {
     /// `Backend::Flex.training_device()`). Load ImageNet backbones into
     /// [`Trainer::model_mut`] before the first step if wanted.
     pub fn new(
-        config: MotDetrConfig,
+        config: impl Into<NetworkConfig>,
         train: TrainConfig,
         device: Device,
     ) -> Result<Self, ModelError> {
+        let config = config.into();
         config.validate()?;
         let model = config.init(&device);
         Ok(Self::from_parts(model, config, train, 0, device))
     }
 
     fn from_parts(
-        model: MotDetr,
-        config: MotDetrConfig,
+        model: Network,
+        config: NetworkConfig,
         train: TrainConfig,
         iteration: usize,
         device: Device,
@@ -197,15 +210,15 @@ impl Trainer {
         }
     }
 
-    pub fn model(&self) -> &MotDetr {
+    pub fn model(&self) -> &Network {
         &self.model
     }
 
-    pub fn model_mut(&mut self) -> &mut MotDetr {
+    pub fn model_mut(&mut self) -> &mut Network {
         &mut self.model
     }
 
-    pub fn config(&self) -> &MotDetrConfig {
+    pub fn config(&self) -> &NetworkConfig {
         &self.config
     }
 
@@ -252,25 +265,39 @@ impl Trainer {
         };
         let mut t = std::time::Instant::now();
         batch.check(self.model.is_3d())?;
-        let out = self.model.forward(batch.rgb.clone(), batch.xyz.clone());
-        phases.forward = lap(&mut t);
-        let loss = self.train.loss.compute(&self.model, &out, &batch.targets)?;
-        phases.loss = lap(&mut t);
-        if !loss.parts.total.is_finite() {
+        let loss = match &self.model {
+            Network::MotDetr(model) => {
+                let out = model.forward(batch.rgb.clone(), batch.xyz.clone());
+                phases.forward = lap(&mut t);
+                let loss = self.train.loss.compute(model, &out, &batch.targets)?;
+                phases.loss = lap(&mut t);
+                (loss.total, loss.parts)
+            }
+            Network::FairMot(model) => {
+                let targets = FairMotTargets::of_batch(batch)?;
+                let out = model.forward(batch.rgb.clone());
+                phases.forward = lap(&mut t);
+                let loss = self.train.fairmot_loss.compute(model, &out, &targets)?;
+                phases.loss = lap(&mut t);
+                (loss.total, LossParts::from_fairmot(&loss.parts))
+            }
+        };
+        let (total, parts) = loss;
+        if !parts.total.is_finite() {
             return Err(ModelError::NonFinite {
                 what: "training loss",
                 index: self.iteration,
-                value: loss.parts.total as f32,
+                value: parts.total as f32,
             });
         }
-        let mut grads = loss.total.backward();
+        let mut grads = total.backward();
         phases.backward = lap(&mut t);
-        let backbone_ids: Vec<_> = self.model.backbones().flat_map(list_param_ids).collect();
+        let backbone_ids = self.model.backbone_param_ids();
         let backbone = GradientsParams::from_params(&mut grads, &self.model, &backbone_ids);
         let rest = GradientsParams::from_grads(grads, &self.model);
         self.apply_gradients(backbone, rest);
         phases.optimizer = lap(&mut t);
-        Ok((loss.parts, phases))
+        Ok((parts, phases))
     }
 
     /// Writes a resumable checkpoint folder (see the module docs).
@@ -291,7 +318,7 @@ impl Trainer {
         if tmp.exists() {
             std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
         }
-        save_checkpoint(&tmp, &self.model, &self.config)?;
+        save_network(&tmp, &self.model, &self.config)?;
         let optim = self
             .optim
             .to_record()
@@ -333,7 +360,7 @@ impl Trainer {
     /// save was interrupted between its renames).
     pub fn resume(dir: &Path, device: Device) -> Result<Self, ModelError> {
         let dir = Self::checkpoint_dir(dir);
-        let (model, config) = load_checkpoint(&dir, &device)?;
+        let (model, config) = load_network(&dir, &device)?;
         let state_path = dir.join(STATE_FILE);
         let text = std::fs::read_to_string(&state_path).map_err(|source| ModelError::Io {
             path: state_path.clone(),
@@ -383,6 +410,7 @@ fn with_suffix(dir: &Path, suffix: &str) -> PathBuf {
 mod tests {
     use super::*;
     use crate::backend::testing::uniform;
+    use crate::config::MotDetrConfig;
     use motdetr_geometry::BoxCxcywh;
 
     fn batch(device: &Device) -> Batch {
@@ -447,7 +475,7 @@ mod tests {
             device.clone(),
         )
         .unwrap();
-        *trainer.model_mut() = cfg.init_seeded(&device, 1);
+        *trainer.model_mut() = cfg.init_seeded(&device, 1).into();
         let b = batch(&device);
         let first = trainer.step(&b).unwrap().total;
         for _ in 0..14 {

@@ -8,13 +8,14 @@ use motdetr_data::ViewRecord;
 use motdetr_geometry::{BoxXywh, PoseNoise, PositionReducer, detection_position};
 use rand::Rng;
 
-use crate::checkpoint::load_checkpoint;
-use crate::config::{InputKind, MotDetrConfig};
+use crate::checkpoint::load_network;
+use crate::config::InputKind;
 use crate::error::ModelError;
 use crate::fit::{BEST_FILE, RUN_FILE, RunSpec};
 use crate::inference::{Detection, Detector, ImageView};
 use crate::input::augment::resize;
 use crate::input::{InputNormalisation, NetworkInput, Sample};
+use crate::network::{NetworkConfig, NetworkKind};
 
 /// A detection with its 3D position (world frame, metres; `None` when the central half of
 /// the box has no valid point, or for a view without depth).
@@ -27,7 +28,8 @@ pub struct LocatedDetection {
 #[derive(Debug)]
 pub struct TrainedModel {
     pub detector: Detector,
-    pub config: MotDetrConfig,
+    /// Either network's config (which network: [`Self::kind`]).
+    pub config: NetworkConfig,
     /// The normalisation of a dataset that records no world frame (the run's `--limits`);
     /// a dataset that records one is normalised by its own limits
     /// ([`Self::normalisation_for`]), as in training.
@@ -57,9 +59,9 @@ impl TrainedModel {
             });
         }
         let normalisation = read_normalisation(&checkpoint)?;
-        let (model, config) = load_checkpoint(&checkpoint, &device)?;
+        let (model, config) = load_network(&checkpoint, &device)?;
         Ok(Self {
-            detector: Detector::new(model, &config, device),
+            detector: Detector::of_network(model, &config, device),
             config,
             normalisation,
             checkpoint,
@@ -67,7 +69,12 @@ impl TrainedModel {
     }
 
     pub fn is_3d(&self) -> bool {
-        self.config.input == InputKind::RgbXyz
+        self.config.input() == InputKind::RgbXyz
+    }
+
+    /// Which network this is (a detections file records it).
+    pub fn kind(&self) -> NetworkKind {
+        self.config.kind()
     }
 
     /// How `dataset`'s views are normalised for this model: by the limits of the dataset's

@@ -148,13 +148,13 @@ fn a_runs_data_its_checks_and_its_resumption() {
     let model = MotDetrConfig::preset("tiny-3d").unwrap();
     let spec = data.spec(
         "tiny-3d",
-        model,
+        model.into(),
         TrainConfig::new(),
         FitConfig::new(),
         InputNormalisation::default(),
         false,
     );
-    assert_eq!(spec.model.num_ids, data.identities.len());
+    assert_eq!(spec.model.num_ids(), data.identities.len());
     assert_eq!(spec.validation_views, data.val.len());
     let run = tmp.path().join("run");
     std::fs::create_dir(&run).unwrap();

@@ -105,7 +105,7 @@ fn tiny_3d_training_steps_agree_between_flex_and_wgpu() {
     let trainer_on = |device: Device| {
         let mut t = Trainer::new(cfg.clone(), train.clone(), device.clone()).unwrap();
         let (model, _) = load_checkpoint(dir.path(), &device).unwrap();
-        *t.model_mut() = model;
+        *t.model_mut() = model.into();
         t
     };
     let (flex, wgpu) = (flex.autodiff(), wgpu.autodiff());

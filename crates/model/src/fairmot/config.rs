@@ -20,7 +20,7 @@
 //! its cost is one 1x1 convolution.
 
 use burn::module::{Module, ModuleVisitor, Param};
-use burn::nn::{Initializer, LinearConfig};
+use burn::nn::LinearConfig;
 use burn::prelude::*;
 
 use super::FairMot;
@@ -179,16 +179,7 @@ impl FairMotConfig {
                 .init(device),
             // nn.Linear's default init, as FairMOT's classifier.
             id_classifier: LinearConfig::new(self.reid_dim, self.num_ids).init(device),
-            uncertainty: TaskUncertainty {
-                s_det: Initializer::Constant {
-                    value: self.s_det_init,
-                }
-                .init([1], device),
-                s_id: Initializer::Constant {
-                    value: self.s_id_init,
-                }
-                .init([1], device),
-            },
+            uncertainty: TaskUncertainty::new(self.s_det_init, self.s_id_init, device),
         }
     }
 

@@ -205,6 +205,33 @@ impl FairMotTargets {
     }
 }
 
+impl FairMotTargets {
+    /// The targets of a training batch of the MOT-DETR input pipeline (the same views,
+    /// augmentation and multi-scale sizes): its boxes, normalised `(cx, cy, w, h)`, back in
+    /// the batch's input pixels, its identities as they are, at most [`MAX_OBJECTS`] per
+    /// image.
+    pub fn of_batch(batch: &crate::train::Batch) -> Result<Self, ModelError> {
+        let [_, _, h, w] = batch.rgb.dims();
+        let (fw, fh) = (w as f64, h as f64);
+        let images: Vec<FairMotImage> = batch
+            .targets
+            .iter()
+            .map(|t| FairMotImage {
+                boxes: t
+                    .boxes
+                    .iter()
+                    .map(|b| {
+                        motdetr_geometry::BoxCxcywh::new(b.cx * fw, b.cy * fh, b.w * fw, b.h * fh)
+                            .to_xywh()
+                    })
+                    .collect(),
+                ids: t.ids.clone(),
+            })
+            .collect();
+        Self::new(&images, [h, w], MAX_OBJECTS)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

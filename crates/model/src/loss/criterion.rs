@@ -73,6 +73,83 @@ pub struct LossParts {
     pub objectness: f64,
     pub s_det: f64,
     pub s_id: f64,
+    /// FairMOT's centre-heatmap focal loss (0 for MOT-DETR; absent in older logs).
+    #[serde(default)]
+    pub heatmap: f64,
+    /// FairMOT's box-size L1 loss (0 for MOT-DETR; absent in older logs).
+    #[serde(default)]
+    pub size: f64,
+    /// FairMOT's centre-offset L1 loss (0 for MOT-DETR; absent in older logs).
+    #[serde(default)]
+    pub offset: f64,
+}
+
+impl LossParts {
+    /// Adds `w` times every term of `p` (weighted means of steps and shards).
+    pub fn add_scaled(&mut self, w: f64, p: &LossParts) {
+        self.total += w * p.total;
+        self.det += w * p.det;
+        self.ce += w * p.ce;
+        self.l1 += w * p.l1;
+        self.giou += w * p.giou;
+        self.id += w * p.id;
+        self.objectness += w * p.objectness;
+        self.s_det += w * p.s_det;
+        self.s_id += w * p.s_id;
+        self.heatmap += w * p.heatmap;
+        self.size += w * p.size;
+        self.offset += w * p.offset;
+    }
+
+    /// FairMOT's terms in this record's fields (its L_det, L_id and task weights by their
+    /// own names; MOT-DETR's DETR terms 0).
+    pub fn from_fairmot(p: &crate::fairmot::FairMotLossParts) -> Self {
+        Self {
+            total: p.total as f64,
+            det: p.det as f64,
+            id: p.id as f64,
+            s_det: p.s_det as f64,
+            s_id: p.s_id as f64,
+            heatmap: p.heatmap as f64,
+            size: p.size as f64,
+            offset: p.offset as f64,
+            ..Self::default()
+        }
+    }
+
+    /// Whether these are FairMOT's terms (its heatmap loss is never exactly 0).
+    pub fn is_fairmot(&self) -> bool {
+        self.heatmap != 0.0
+    }
+
+    /// The named terms a log shows: the DETR terms, or FairMOT's.
+    pub fn terms(&self) -> Vec<(&'static str, f64)> {
+        if self.is_fairmot() {
+            vec![
+                ("hm", self.heatmap),
+                ("size", self.size),
+                ("off", self.offset),
+                ("id", self.id),
+            ]
+        } else {
+            vec![
+                ("ce", self.ce),
+                ("l1", self.l1),
+                ("giou", self.giou),
+                ("id", self.id),
+            ]
+        }
+    }
+
+    /// `loss T (a A b B ...)`, for progress lines.
+    pub fn summary(&self) -> String {
+        let terms: Vec<String> = self
+            .terms()
+            .iter()
+            .map(|(n, v)| format!("{n} {v:.3}"))
+            .collect();
+        format!("loss {:.3} ({})", self.total, terms.join(" "))
+    }
 }
 
 /// The differentiable total and its parts.
@@ -159,6 +236,7 @@ impl LossConfig {
             objectness: objectness.as_ref().map_or(0.0, scalar),
             s_det: scalar(&s_det),
             s_id: scalar(&s_id),
+            ..LossParts::default()
         };
         Ok(LossOutput {
             total,
