@@ -782,6 +782,111 @@ fn train_devices_splits_each_batch_over_a_device_list() {
     assert!(!bad.exists());
 }
 
+/// `train --preset fairmot-tiny`: the same data, batches and schedule flags as MOT-DETR's
+/// runs; stopped and resumed it gives the uninterrupted run's losses; MOT-DETR's own flags
+/// are refused by name before anything is written; its run feeds `eval --model`, which
+/// records the network in the detections file and gives it a `FairMOT (<label>)` row
+/// (tracked by JDE) in Tables 3 and 6.
+#[test]
+fn fairmot_tiny_trains_resumes_and_gets_its_eval_rows() {
+    let dir = tmp("fairmot");
+    let data = dir.join("data");
+    generate(&data, "0");
+    let args = |out: &Path, extra: &[&str]| -> Vec<String> {
+        let mut a = train_args(&data, out, extra);
+        a[2] = "fairmot-tiny".into();
+        a
+    };
+    let fa = dir.join("fa");
+    let out = xtask(&args(&fa, &["--lr-steps", "2"]));
+    ok(&out);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("fairmot-tiny"));
+    let fb = dir.join("fb");
+    ok(&xtask(&args(
+        &fb,
+        &["--lr-steps", "2", "--stop-after", "1"],
+    )));
+    let b = fb.to_str().unwrap();
+    ok(&xtask(&[
+        "train",
+        "--out",
+        b,
+        "--resume",
+        "--max-minutes",
+        "10",
+    ]));
+    let strip = |t: String| -> Vec<String> {
+        t.lines()
+            .map(|l| {
+                let mut c: Vec<&str> = l.split(',').collect();
+                c.remove(3);
+                c.join(",")
+            })
+            .collect()
+    };
+    let log = |d: &Path| strip(std::fs::read_to_string(d.join("log.csv")).unwrap());
+    assert_eq!(log(&fa).len(), 1 + 2 * 2, "2 epochs x 2 batches");
+    assert!(
+        log(&fa)[0].contains("heatmap,size,offset,id"),
+        "{:?}",
+        log(&fa)
+    );
+    assert_eq!(log(&fa), log(&fb), "resumed run's losses differ");
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fa.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["model"]["network"], "fairmot");
+    assert_eq!(run["train"]["lr_steps"], serde_json::json!([2]));
+    // MOT-DETR's settings are refused for FairMOT, by flag, with nothing written.
+    let bad = dir.join("bad");
+    let out = xtask(&args(&bad, &["--queries", "5", "--aux-loss"]));
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--queries") && err.contains("--aux-loss") && err.contains("FairMOT"),
+        "{err}"
+    );
+    assert!(!bad.exists());
+
+    let test = dir.join("test");
+    generate(&test, "2");
+    let ev = dir.join("eval");
+    let (model, test, out) = (
+        fa.to_str().unwrap(),
+        test.to_str().unwrap(),
+        ev.to_str().unwrap(),
+    );
+    ok(&xtask(&[
+        "eval",
+        "--model",
+        model,
+        "--data",
+        test,
+        "--experiment",
+        "synthetic-random",
+        "--reps",
+        "2",
+        "--len",
+        "4",
+        "--seed",
+        "1",
+        "--pose-noise",
+        "0.05",
+        "--out",
+        out,
+    ]));
+    let dets: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(ev.join("detections/fa.json")).unwrap()).unwrap();
+    assert_eq!(
+        (&dets["network"], &dets["input"]),
+        (&"fairmot".into(), &"2d".into())
+    );
+    assert_eq!(dets["views"].as_object().unwrap().len(), 8);
+    for table in ["table.md", "pose_noise.md"] {
+        let text = std::fs::read_to_string(ev.join(table)).unwrap();
+        assert!(text.contains("| FairMOT (fa) |"), "{table}: {text}");
+    }
+}
+
 /// `params` counts FairMOT's presets by part (the hand count of `fairmot::params`' test) and
 /// refuses a transformer setting for them.
 #[test]

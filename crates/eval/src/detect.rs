@@ -22,10 +22,10 @@ use motdetr_data::{Dataset, Split, ViewRecord};
 use motdetr_geometry::PoseNoise;
 pub use motdetr_model::Backend;
 use motdetr_model::input::InputNormalisation;
-use motdetr_model::{LocatedDetection, TrainedModel};
+use motdetr_model::{LocatedDetection, NetworkKind, TrainedModel};
 
 use crate::pipeline::ViewDetector;
-use crate::{EvalError, EvalObserver, Input, ViewDetection, ViewDetections};
+use crate::{EvalError, EvalObserver, Input, Network, ViewDetection, ViewDetections};
 
 /// The label of a model in the tables: the run folder's name.
 pub fn label(run: &Path) -> String {
@@ -77,6 +77,14 @@ fn input_of(model: &TrainedModel) -> Input {
         Input::ThreeD
     } else {
         Input::TwoD
+    }
+}
+
+/// The network as a detections file records it.
+fn network_of(model: &TrainedModel) -> Network {
+    match model.kind() {
+        NetworkKind::MotDetr => Network::MotDetr,
+        NetworkKind::FairMot => Network::FairMot,
     }
 }
 
@@ -139,6 +147,7 @@ pub fn detect_test_views(
     if let Ok(existing) = ViewDetections::read(&file)
         && existing.dataset == data.display().to_string()
         && existing.model == label
+        && existing.network == network_of(&model)
     {
         // Same label and dataset: reuse only if the checkpoint is older than the file.
         let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
@@ -187,6 +196,7 @@ pub fn detect_test_views(
     let set = ViewDetections {
         model: label,
         input: input_of(&model),
+        network: network_of(&model),
         dataset: data.display().to_string(),
         views,
         source: Some(file.clone()),

@@ -15,6 +15,8 @@
 //! * `model`: a label, used in the table rows (`MOT-DETR-3D (tiny-3d)`); unique among the
 //!   files given to one evaluation.
 //! * `input`: `"3d"` (RGB + point cloud) or `"2d"` (RGB only): which MOT-DETR variant made it.
+//! * `network`: `"fairmot"` for FairMOT's detections (a 2D network: `input` is `"2d"`);
+//!   absent for MOT-DETR's, as in every file written before FairMOT, which read unchanged.
 //! * `dataset`: the dataset folder the detector ran on (informational: views are matched
 //!   by name, so a moved folder still works).
 //! * `views`: keyed by [`motdetr_data::Dataset::name`] (the image file stem). Every view the
@@ -68,6 +70,25 @@ impl Input {
     }
 }
 
+/// Which network produced the detections (the table rows it gets: [`crate::methods`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Network {
+    /// MOT-DETR (a file without `network`).
+    #[default]
+    #[serde(rename = "motdetr")]
+    MotDetr,
+    /// FairMOT, tracked by its own JDE association.
+    #[serde(rename = "fairmot")]
+    FairMot,
+}
+
+impl Network {
+    /// MOT-DETR's files leave the field out, so they stay as they were.
+    pub fn is_motdetr(&self) -> bool {
+        *self == Network::MotDetr
+    }
+}
+
 /// One detection in one view.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ViewDetection {
@@ -103,6 +124,9 @@ impl ViewDetection {
 pub struct ViewDetections {
     pub model: String,
     pub input: Input,
+    /// Which network made them (absent: MOT-DETR).
+    #[serde(default, skip_serializing_if = "Network::is_motdetr")]
+    pub network: Network,
     pub dataset: String,
     /// Sorted by view name, so a written file is byte-for-byte reproducible.
     pub views: BTreeMap<String, Vec<ViewDetection>>,
@@ -243,6 +267,7 @@ mod tests {
         ViewDetections {
             model: "m".into(),
             input: Input::ThreeD,
+            network: Network::MotDetr,
             dataset: "d".into(),
             views: BTreeMap::from([("a".to_string(), vec![d.clone()]), ("b".into(), vec![])]),
             source: None,
@@ -257,6 +282,10 @@ mod tests {
         s.write(&path).unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(text.contains("\"input\":\"3d\""), "{text}");
+        assert!(
+            !text.contains("network"),
+            "a MOT-DETR file as before: {text}"
+        );
         let back = ViewDetections::read(&path).unwrap();
         assert_eq!(back.source.as_deref(), Some(path.as_path()));
         assert_eq!(

@@ -68,7 +68,7 @@ pub mod table;
 
 pub use columns::ExperimentResults;
 pub use detection_ap::detection_accuracy;
-pub use detections::{Input, ViewDetection, ViewDetections};
+pub use detections::{Input, Network, ViewDetection, ViewDetections};
 pub use error::EvalError;
 pub use evaluate::{DrawnExperiment, evaluate};
 pub use locate::{LocateCounts, Locator, ViewDepth};

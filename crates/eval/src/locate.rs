@@ -169,6 +169,7 @@ impl ViewDetections {
         ViewDetections {
             model: self.model.clone(),
             input: self.input,
+            network: self.network,
             dataset: self.dataset.clone(),
             views: BTreeMap::new(),
             source: self.source.clone(),

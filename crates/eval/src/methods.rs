@@ -1,9 +1,13 @@
 //! The table's rows: which tracker runs on which detections file.
 //!
-//! * every detections file gives one **MOT-DETR** row, the paper's tracker (cosine
+//! * every MOT-DETR detections file gives one **MOT-DETR** row, the paper's tracker (cosine
 //!   distance of smoothed embeddings, Hungarian, gate 0.8, tracks kept for ever:
 //!   `MotDetrConfig::default()`), named `MOT-DETR-3D (<model>)` or `MOT-DETR-2D (<model>)`
 //!   after the file's `input`;
+//! * every FairMOT detections file (`network: fairmot`) gives one **FairMOT** row in its
+//!   place, `FairMOT (<model>)`, tracked by FairMOT's own association (JDE: box Kalman
+//!   filter, fused embedding and motion cost, then IoU; `JdeConfig::default()`, the published
+//!   thresholds), as the paper's FairMOT row;
 //! * the **first 3D file** also feeds three baselines, so they see exactly the boxes,
 //!   embeddings and positions MOT-DETR-3D saw and the comparison isolates association:
 //!   `Hybrid (<model>)` (the authors' code: 0.5 x normalised Mahalanobis² + 0.5 x cosine,
@@ -14,7 +18,7 @@
 //! Without a 3D file there are no baselines (the 2D network predicts no positions).
 //! [`TrackerSettings`] holds the association settings an evaluation may change.
 
-use crate::{EvalError, Input, ViewDetections};
+use crate::{EvalError, Input, Network, ViewDetections};
 use motdetr_data::sequences::sanitise_name;
 use motdetr_track::{
     COSINE_GATE, HybridConfig, PositionFilterParams, PositionNormalisation, Tracker, TrackerKind,
@@ -132,16 +136,24 @@ pub fn methods(
                 ),
             ));
         }
-        let variant = s.input.label();
+        let (name, prefix, tracker) = match s.network {
+            Network::MotDetr => {
+                let variant = s.input.label();
+                let prefix = format!("motdetr-{variant}");
+                (format!("MOT-DETR-{variant}"), prefix, TrackerKind::MotDetr)
+            }
+            Network::FairMot => ("FairMOT".into(), "fairmot".into(), TrackerKind::Jde),
+        };
         out.push(Method {
-            name: format!("MOT-DETR-{variant} ({})", s.model),
-            slug: slug(&format!("motdetr-{variant}-{}", s.model)),
-            tracker: TrackerKind::MotDetr,
+            name: format!("{name} ({})", s.model),
+            slug: slug(&format!("{prefix}-{}", s.model)),
+            tracker,
             detections: i,
             settings,
         });
     }
-    if let Some(i) = sets.iter().position(|s| s.input == Input::ThreeD) {
+    let motdetr_3d = |s: &ViewDetections| s.input == Input::ThreeD && s.network.is_motdetr();
+    if let Some(i) = sets.iter().position(motdetr_3d) {
         let model = &sets[i].model;
         for (tracker, name, prefix) in [
             (TrackerKind::Hybrid, "Hybrid", "hybrid"),
@@ -174,6 +186,7 @@ mod tests {
         ViewDetections {
             model: model.into(),
             input,
+            network: crate::detections::Network::MotDetr,
             dataset: String::new(),
             views: BTreeMap::new(),
             source: None,
@@ -204,5 +217,25 @@ mod tests {
         assert_eq!(methods(&[set("a", Input::TwoD)], d).unwrap().len(), 1);
         assert!(methods(&[set("a", Input::TwoD), set("a", Input::ThreeD)], d).is_err());
         assert!(methods(&[], d).is_err());
+    }
+
+    /// A FairMOT set gets a `FairMOT (<label>)` row tracked by JDE, beside the MOT-DETR
+    /// rows, and never the 3D baselines.
+    #[test]
+    fn a_fairmot_set_gets_a_fairmot_row_with_the_jde_tracker() {
+        let d = TrackerSettings::default();
+        let mut f = set("fm", Input::TwoD);
+        f.network = Network::FairMot;
+        let m = methods(&[set("b", Input::ThreeD), f.clone()], d).unwrap();
+        let rows: Vec<(&str, &str, TrackerKind)> = m
+            .iter()
+            .map(|m| (m.name.as_str(), m.slug.as_str(), m.tracker))
+            .collect();
+        assert_eq!(rows[1], ("FairMOT (fm)", "fairmot-fm", TrackerKind::Jde));
+        assert_eq!(m.len(), 5, "MOT-DETR-3D, FairMOT, the three baselines on b");
+        assert!(m.iter().filter(|m| m.detections == 1).count() == 1);
+        let only = methods(&[f], d).unwrap();
+        assert_eq!(only.len(), 1);
+        only[0].build_tracker().unwrap();
     }
 }

@@ -60,6 +60,7 @@ pub fn oracle_detections(
     Ok(ViewDetections {
         model: label.to_string(),
         input,
+        network: crate::detections::Network::MotDetr,
         dataset: dataset.dir().display().to_string(),
         views,
         source: None,

@@ -203,6 +203,72 @@ fn the_oracle_scores_hota_one_and_the_report_is_written_as_trackeval_folders() {
     );
 }
 
+/// A FairMOT detections set (the oracle's boxes and one-hot embeddings, 2D, recorded as
+/// FairMOT's) gets a `FairMOT (<label>)` row tracked by the JDE tracker, beside the
+/// MOT-DETR rows, in the clean table (Table 3) and the pose-noise table (Table 6), with
+/// letter groups; the written file records its network.
+#[test]
+fn a_fairmot_detections_set_gets_a_fairmot_row_tracked_by_jde() {
+    let data = data(CameraMode::Robot);
+    let dataset = Dataset::open(data).unwrap();
+    let mut fairmot = oracle_detections(&dataset, "fm", Input::TwoD).unwrap();
+    fairmot.network = motdetr_eval::Network::FairMot;
+    let file = tempfile::tempdir().unwrap();
+    let path = file.path().join("fm.json");
+    fairmot.write(&path).unwrap();
+    assert!(
+        std::fs::read_to_string(&path)
+            .unwrap()
+            .contains("\"network\":\"fairmot\"")
+    );
+    let fairmot = ViewDetections::read(&path).unwrap();
+    assert_eq!(fairmot.network, motdetr_eval::Network::FairMot);
+    let motdetr = oracle_detections(&dataset, "oracle", Input::ThreeD).unwrap();
+    let mut o = options(data, ExperimentChoice::All, vec![motdetr, fairmot]);
+    o.reps = 3;
+    o.pose_noise = vec![0.01];
+    let report = evaluate(&o, &mut Quiet).unwrap();
+    let rows: Vec<(&str, motdetr_track::TrackerKind)> = report
+        .methods
+        .iter()
+        .map(|m| (m.name.as_str(), m.tracker))
+        .collect();
+    assert_eq!(rows[1], ("FairMOT (fm)", motdetr_track::TrackerKind::Jde));
+    assert_eq!(rows[0].0, "MOT-DETR-3D (oracle)");
+    for (experiment, method, hota) in report.mean_hota() {
+        assert!(
+            hota.is_finite() && hota > 0.0,
+            "{experiment} {method}: {hota}"
+        );
+    }
+    let out = tempfile::tempdir().unwrap();
+    write_report(&report, out.path()).unwrap();
+    let row = |table: &str| {
+        let text = std::fs::read_to_string(out.path().join(table)).unwrap();
+        let lines: Vec<String> = text
+            .lines()
+            .filter(|l| l.contains("FairMOT (fm)"))
+            .map(str::to_string)
+            .collect();
+        assert_eq!(lines.len(), 2, "{table}: one row per experiment: {text}");
+        lines
+    };
+    // Table 3: every metric with its letter group, `(a)`, `(ab)`, ...
+    for line in row("table.md") {
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        for cell in &cells[3..cells.len() - 1] {
+            let group = cell.rsplit_once(" (").map(|(_, g)| g.trim_end_matches(')'));
+            assert!(
+                group.is_some_and(|g| !g.is_empty() && g.chars().all(|c| c.is_ascii_lowercase())),
+                "{cell} in {line}"
+            );
+        }
+    }
+    // Table 6: the row at the noise level.
+    assert!(row("pose_noise.md").iter().all(|l| l.contains("| 0.01 |")));
+    row("table.csv");
+}
+
 /// The online pipeline, fed the same detections view by view with the same rules (score
 /// floor, depth boxes, median positions, centre shift), gives every row the batch
 /// evaluation's tracker rows, frame for frame.
