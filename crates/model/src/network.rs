@@ -248,7 +248,11 @@ pub(crate) fn read_value(path: &Path) -> Result<serde_json::Value, ModelError> {
 
 impl Serialize for NetworkConfig {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        self.to_value().serialize(s)
+        match self {
+            // As before FairMOT, field for field and in order.
+            Self::MotDetr(c) => c.serialize(s),
+            Self::FairMot(_) => self.to_value().serialize(s),
+        }
     }
 }
 

@@ -442,6 +442,7 @@ mod tests {
         for added in ["objectness_weight", "id_within_sequence"] {
             v["loss"].as_object_mut().unwrap().remove(added);
         }
+        v.as_object_mut().unwrap().remove("fairmot_loss");
         assert!(serde_json::from_value::<TrainConfig>(v.clone()).is_err());
         #[derive(serde::Deserialize)]
         struct Outer {
@@ -452,6 +453,7 @@ mod tests {
         assert_eq!(outer.train.lr, 3e-4);
         assert_eq!(outer.train.loss.objectness_weight, 1.0);
         assert!(!outer.train.loss.id_within_sequence);
+        assert_eq!(outer.train.fairmot_loss.size_weight, 0.1);
     }
 
     #[test]
