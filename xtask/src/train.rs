@@ -249,8 +249,11 @@ impl FitObserver for Progress {
             let l = s.loss;
             self.bar
                 .set_prefix(format!("epoch {}/{}", state.epoch + 1, self.epochs));
-            self.bar
-                .set_message(format!("{} {:.2} s/it", l.summary(), s.seconds));
+            self.bar.set_message(format!(
+                "{} {:.2} s/it",
+                l.summary(state.network),
+                s.seconds
+            ));
         }
     }
 

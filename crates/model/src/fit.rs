@@ -119,6 +119,10 @@ pub struct EpochRecord {
 /// Where the run is and what it has logged (`last/fit_state.json`).
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct FitState {
+    /// The network whose losses `steps` logs (absent in runs written before FairMOT:
+    /// MOT-DETR's).
+    #[serde(default)]
+    pub network: NetworkKind,
     /// Current epoch (0-based).
     pub epoch: usize,
     /// Next batch of the current epoch.
@@ -207,24 +211,24 @@ impl FitState {
     /// a series only in runs that have it (query selection).
     pub fn summary_series(&self, window: usize) -> (Vec<Series>, Vec<(f64, f64)>) {
         let window = window.max(1);
-        let mut parts: Vec<(&str, fn(&LossParts) -> f64)> =
-            if self.steps.iter().any(|s| s.loss.is_fairmot()) {
-                vec![
-                    ("total", |l| l.total),
-                    ("heatmap", |l| l.heatmap),
-                    ("size", |l| l.size),
-                    ("offset", |l| l.offset),
-                    ("id", |l| l.id),
-                ]
-            } else {
-                vec![
-                    ("total", |l| l.total),
-                    ("ce", |l| l.ce),
-                    ("l1", |l| l.l1),
-                    ("giou", |l| l.giou),
-                    ("id", |l| l.id),
-                ]
-            };
+        let mut parts: Vec<(&str, fn(&LossParts) -> f64)> = if self.network == NetworkKind::FairMot
+        {
+            vec![
+                ("total", |l| l.total),
+                ("heatmap", |l| l.heatmap),
+                ("size", |l| l.size),
+                ("offset", |l| l.offset),
+                ("id", |l| l.id),
+            ]
+        } else {
+            vec![
+                ("total", |l| l.total),
+                ("ce", |l| l.ce),
+                ("l1", |l| l.l1),
+                ("giou", |l| l.giou),
+                ("id", |l| l.id),
+            ]
+        };
         if self.steps.iter().any(|s| s.loss.objectness > 0.0) {
             parts.push(("objectness", |l| l.objectness));
         }
@@ -332,11 +336,15 @@ impl Fit {
             source,
         })?;
         write_json(&dir.join(RUN_FILE), &spec)?;
+        let network = spec.model.kind();
         Ok(Self {
             dir: dir.to_path_buf(),
             spec,
             trainer,
-            state: FitState::default(),
+            state: FitState {
+                network,
+                ..FitState::default()
+            },
             devices: Vec::new(),
         })
     }
@@ -908,6 +916,7 @@ mod tests {
         };
         // Two full epochs of 2 batches, then one step of the third.
         let state = FitState {
+            network: NetworkKind::MotDetr,
             epoch: 2,
             batch: 1,
             best: None,
@@ -1176,7 +1185,21 @@ mod tests {
         a.run(&set, &val, StopAt::default(), &mut Quiet).unwrap();
         assert!(a.finished());
         assert_eq!(a.state().steps.len(), 6);
-        assert!(a.state().steps.iter().all(|s| s.loss.is_fairmot()));
+        assert_eq!(a.state().network, NetworkKind::FairMot);
+        let series: Vec<String> = a
+            .state()
+            .summary_series(2)
+            .0
+            .into_iter()
+            .map(|s| s.0)
+            .collect();
+        assert_eq!(series, ["total", "heatmap", "size", "offset", "id"]);
+        assert!(
+            a.state()
+                .steps
+                .iter()
+                .all(|s| s.loss.heatmap > 0.0 && s.loss.ce == 0.0)
+        );
         assert_eq!(
             a.state().steps[3].lr,
             5e-4,

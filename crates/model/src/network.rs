@@ -25,9 +25,10 @@ use crate::motdetr::MotDetr;
 /// The key of a config JSON that names its network.
 pub const NETWORK_FIELD: &str = "network";
 
-/// The two networks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// The two networks (default: MOT-DETR, what a file written before FairMOT holds).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum NetworkKind {
+    #[default]
     #[serde(rename = "motdetr")]
     MotDetr,
     #[serde(rename = "fairmot")]

@@ -19,8 +19,9 @@ use burn::prelude::*;
 use burn::tensor::Bytes;
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::{load_network, save_network};
-use crate::checkpoint::{record_checksums, verify_checksum, write_atomically};
+use crate::checkpoint::{
+    load_network, record_checksums, save_network, verify_checksum, write_atomically,
+};
 use crate::error::ModelError;
 use crate::fairmot::{FairMotLossConfig, FairMotTargets};
 use crate::loss::{ImageTargets, LossConfig, LossParts};

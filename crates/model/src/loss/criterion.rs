@@ -117,14 +117,9 @@ impl LossParts {
         }
     }
 
-    /// Whether these are FairMOT's terms (its heatmap loss is never exactly 0).
-    pub fn is_fairmot(&self) -> bool {
-        self.heatmap != 0.0
-    }
-
-    /// The named terms a log shows: the DETR terms, or FairMOT's.
-    pub fn terms(&self) -> Vec<(&'static str, f64)> {
-        if self.is_fairmot() {
+    /// The named terms a log shows for `network`: the DETR terms, or FairMOT's.
+    pub fn terms(&self, network: crate::network::NetworkKind) -> Vec<(&'static str, f64)> {
+        if network == crate::network::NetworkKind::FairMot {
             vec![
                 ("hm", self.heatmap),
                 ("size", self.size),
@@ -141,10 +136,10 @@ impl LossParts {
         }
     }
 
-    /// `loss T (a A b B ...)`, for progress lines.
-    pub fn summary(&self) -> String {
+    /// `loss T (a A b B ...)` with `network`'s terms, for progress lines.
+    pub fn summary(&self, network: crate::network::NetworkKind) -> String {
         let terms: Vec<String> = self
-            .terms()
+            .terms(network)
             .iter()
             .map(|(n, v)| format!("{n} {v:.3}"))
             .collect();
