@@ -391,6 +391,17 @@ pub fn migrate_older_fields(config: &mut serde_json::Value) -> Result<(), String
 /// `"dropuot": 0.3` in a hand-edited config.json would train or load with the preset's
 /// value without a word.
 pub fn unknown_fields(config: &serde_json::Value) -> Vec<String> {
+    let known = serde_json::to_value(MotDetrConfig::preset("tiny-3d").expect("a preset"))
+        .expect("a config serialises");
+    unknown_fields_of(config, &known)
+}
+
+/// The keys of `config` (nested objects too, dotted) that `known`, a whole config of the
+/// same type, does not have.
+pub(crate) fn unknown_fields_of(
+    config: &serde_json::Value,
+    known: &serde_json::Value,
+) -> Vec<String> {
     fn walk(
         got: &serde_json::Value,
         known: &serde_json::Value,
@@ -408,14 +419,12 @@ pub fn unknown_fields(config: &serde_json::Value) -> Vec<String> {
             }
         }
     }
-    let known = serde_json::to_value(MotDetrConfig::preset("tiny-3d").expect("a preset"))
-        .expect("a config serialises");
     let mut out = Vec::new();
-    walk(config, &known, "", &mut out);
+    walk(config, known, "", &mut out);
     out
 }
 
-fn unknown_message(unknown: &[String]) -> String {
+pub(crate) fn unknown_message(unknown: &[String]) -> String {
     format!(
         "unknown field{} {} (misspelled? a model config has only the fields `cargo xtask train` \
          writes)",

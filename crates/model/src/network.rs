@@ -267,7 +267,7 @@ impl<'de> Deserialize<'de> for NetworkConfig {
             NetworkKind::MotDetr => crate::config::deserialize_filled(value)
                 .map(Self::MotDetr)
                 .map_err(D::Error::custom),
-            NetworkKind::FairMot => serde_json::from_value(value)
+            NetworkKind::FairMot => FairMotConfig::from_value(value)
                 .map(Self::FairMot)
                 .map_err(D::Error::custom),
         }
@@ -275,16 +275,28 @@ impl<'de> Deserialize<'de> for NetworkConfig {
 }
 
 impl FairMotConfig {
-    /// Reads a FairMOT `config.json` (see the module docs); a MOT-DETR one is refused.
+    /// Reads a FairMOT `config.json` (see the module docs); a MOT-DETR one is refused, and
+    /// so is an unknown (misspelled) field, naming it and the file, as MOT-DETR's.
     pub fn load_json(path: &Path) -> Result<Self, ModelError> {
         let mut value = read_value(path)?;
         expect_kind(&mut value, NetworkKind::FairMot, path)?;
-        let cfg: Self = serde_json::from_value(value).map_err(|source| ModelError::Json {
-            path: path.to_path_buf(),
-            source,
+        let cfg = Self::from_value(value).map_err(|message| ModelError::Input {
+            what: path.display().to_string(),
+            message,
         })?;
         cfg.validate()?;
         Ok(cfg)
+    }
+
+    /// The config of a JSON value without its network key, unknown fields refused.
+    fn from_value(value: serde_json::Value) -> Result<Self, String> {
+        let known = serde_json::to_value(Self::preset("fairmot-tiny").expect("a preset"))
+            .expect("a config serialises");
+        let unknown = crate::config::unknown_fields_of(&value, &known);
+        if !unknown.is_empty() {
+            return Err(crate::config::unknown_message(&unknown));
+        }
+        serde_json::from_value(value).map_err(|e| e.to_string())
     }
 
     /// Writes the config JSON with its network kind, atomically.
@@ -423,6 +435,11 @@ mod tests {
             NetworkConfig::load_json(&mp).unwrap().kind(),
             NetworkKind::MotDetr
         );
+        let mut v = NetworkConfig::preset("fairmot-tiny").unwrap().to_value();
+        v["head_widht"] = 3.into();
+        std::fs::write(&fp, v.to_string()).unwrap();
+        let e = FairMotConfig::load_json(&fp).unwrap_err().to_string();
+        assert!(e.contains("f.json") && e.contains("`head_widht`"), "{e}");
         std::fs::write(&mp, r#"{"network": "yolo"}"#).unwrap();
         let e = NetworkConfig::load_json(&mp).unwrap_err().to_string();
         assert!(e.contains("m.json") && e.contains("yolo"), "{e}");
