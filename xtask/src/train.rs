@@ -1,5 +1,6 @@
-//! `cargo xtask train`: trains MOT-DETR or FairMOT (`--preset fairmot-tiny`) on datasets in the synthetic crate's format (which is
-//! the real data's format), with optional real-data mixing.
+//! `cargo xtask train`: trains MOT-DETR or FairMOT (`--preset fairmot-tiny`) on datasets in
+//! the synthetic crate's format (which is the real data's format), with optional real-data
+//! mixing.
 //!
 //! ```text
 //! cargo xtask train --preset tiny-3d --data DIR [--real DIR --real-repeat K] --out RUN
