@@ -44,29 +44,6 @@ pub enum PoseNoiseArg {
     None,
 }
 
-/// `--query-source`: where the decoder's queries come from ([`QuerySource`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum QuerySourceArg {
-    /// Learnable queries, the same for every image (the paper presets).
-    Learned,
-    /// Two-stage query selection: an objectness head on the encoder tokens picks each
-    /// image's reference points.
-    Selected,
-    /// Query selection, and each query's content also carries its selected token's encoder
-    /// feature (Deformable DETR's two-stage; the CPU recipe's).
-    SelectedWithContent,
-}
-
-impl From<QuerySourceArg> for QuerySource {
-    fn from(arg: QuerySourceArg) -> Self {
-        match arg {
-            QuerySourceArg::Learned => Self::Learned,
-            QuerySourceArg::Selected => Self::Selected,
-            QuerySourceArg::SelectedWithContent => Self::SelectedWithContent,
-        }
-    }
-}
-
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum IdClasses {
     /// Every training identity.
@@ -121,8 +98,8 @@ pub struct Args {
     #[arg(long, default_value_t = 1.0)]
     pub size_scale: f64,
     /// Explicit multi-scale sizes `HxW,HxW,...` (overrides --size-scale).
-    #[arg(long, value_delimiter = ',')]
-    pub sizes: Vec<String>,
+    #[arg(long, value_delimiter = ',', value_parser = AugmentConfig::parse_size)]
+    pub sizes: Vec<[usize; 2]>,
     /// Switch augmentation off (crop, jitter, pose noise); sizes still apply.
     #[arg(long)]
     pub no_augment: bool,
@@ -155,7 +132,7 @@ pub struct Args {
     pub output_stride: Option<usize>,
     /// Where the decoder's queries come from (default: the preset's, learned everywhere).
     #[arg(long, value_enum)]
-    pub query_source: Option<QuerySourceArg>,
+    pub query_source: Option<QuerySource>,
     /// Initial box width and height as a fraction of the image (the box head's size bias
     /// starts at logit(P); default: the standard initialisation, boxes near half the image).
     #[arg(long)]
@@ -212,25 +189,6 @@ pub struct Args {
     /// two differ by float rounding and in their dropout masks (crates/model/README.md).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub flex_kernels: bool,
-}
-
-fn parse_sizes(sizes: &[String]) -> anyhow::Result<Vec<[usize; 2]>> {
-    sizes
-        .iter()
-        .map(|s| {
-            let (h, w) = s
-                .split_once('x')
-                .with_context(|| format!("--sizes entry `{s}`: expected HxW, e.g. 270x480"))?;
-            Ok([
-                h.trim()
-                    .parse()
-                    .with_context(|| format!("--sizes entry `{s}`: height"))?,
-                w.trim()
-                    .parse()
-                    .with_context(|| format!("--sizes entry `{s}`: width"))?,
-            ])
-        })
-        .collect()
 }
 
 struct Progress {
@@ -438,7 +396,7 @@ fn model_config(args: &Args) -> anyhow::Result<NetworkConfig> {
         model.backbone.output_stride = s;
     }
     if let Some(q) = args.query_source {
-        model.queries = q.into();
+        model.queries = q;
     }
     if let Some(p) = args.box_size_init {
         model.box_size_init = Some(p);
@@ -455,7 +413,7 @@ fn augment_config(args: &Args) -> anyhow::Result<AugmentConfig> {
     let sizes = if args.sizes.is_empty() {
         AugmentConfig::scaled_sizes(args.size_scale)
     } else {
-        parse_sizes(&args.sizes)?
+        args.sizes.clone()
     };
     if args.no_augment {
         return Ok(AugmentConfig::none(sizes[0]).with_sizes(sizes));

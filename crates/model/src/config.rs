@@ -61,6 +61,7 @@ impl InputKind {
 /// switches it replaces (`query_selection`, `token_queries`, still read from older config
 /// files by [`migrate_older_fields`]) allowed a fourth combination that did not exist.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum QuerySource {
     /// `N` learnable queries, the same for every image, as the decoder's input (the paper
     /// and the authors' code; the paper presets).

@@ -100,6 +100,21 @@ impl AugmentConfig {
             .collect()
     }
 
+    /// One training size written `HxW` (`"270x480"`: height 270, width 480), as a command
+    /// line gives it; the error says what is wrong with the text.
+    pub fn parse_size(text: &str) -> Result<[usize; 2], String> {
+        let (h, w) = text
+            .split_once('x')
+            .ok_or_else(|| format!("`{text}`: expected HxW, e.g. 270x480"))?;
+        let side = |v: &str, name: &str| match v.trim().parse::<usize>() {
+            Ok(n) if n > 0 => Ok(n),
+            _ => Err(format!(
+                "`{text}`: the {name} `{v}` is not a whole number above 0"
+            )),
+        };
+        Ok([side(h, "height")?, side(w, "width")?])
+    }
+
     /// No augmentation at all, one fixed size: for overfitting checks and tests.
     pub fn none(size: [usize; 2]) -> Self {
         Self::new()
@@ -412,6 +427,23 @@ pub fn resize(s: &Sample, width: usize, height: usize) -> Sample {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn parse_size_reads_height_by_width_and_names_what_is_wrong() {
+        assert_eq!(AugmentConfig::parse_size("270x480"), Ok([270, 480]));
+        assert_eq!(AugmentConfig::parse_size(" 32 x 64 "), Ok([32, 64]));
+        for (bad, says) in [
+            ("270", "expected HxW"),
+            ("0x480", "height"),
+            ("270x", "width"),
+            ("270xNaN", "width"),
+            ("-1x5", "height"),
+        ] {
+            let e = AugmentConfig::parse_size(bad).unwrap_err();
+            assert!(e.contains(bad.trim()) && e.contains(says), "{bad}: {e}");
+        }
+    }
+
     use super::*;
     use rand::SeedableRng;
 
