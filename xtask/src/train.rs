@@ -325,21 +325,7 @@ fn cli_error(e: RunFolderError, out: &Path) -> anyhow::Error {
 /// Prints what the library noted while loading the data.
 fn print_notes(notes: &[RunNote]) {
     for note in notes {
-        match note {
-            RunNote::NoWorldFrame { dir, limits } => println!(
-                "warning: {}: dataset.json records no world frame (written before datasets \
-                 did); its clouds are normalised by --limits ({limits:?})",
-                dir.display()
-            ),
-            RunNote::TooManyObjects {
-                view,
-                objects,
-                queries,
-            } => println!(
-                "warning: view {view} has {objects} tomatoes, more than the model's {queries} \
-                 queries; pass --queries {objects} or more"
-            ),
-        }
+        println!("warning: {}", note.render(&flag));
     }
 }
 

@@ -221,6 +221,45 @@ pub fn detect_all(
         .collect()
 }
 
+/// The passes an evaluation of `runs` needs, added to `options`: the clean pass of every run
+/// (appended to `options.detections`) and, with `through_network`, one pass per
+/// `options.pose_noise` level from noisy camera poses (`options.noisy_detections`, seed
+/// `options.seed`: Table 6 through the network). The options are checked before the noisy
+/// passes, so a bad level costs no detection. Files go to `dir` ([`detections_file`]).
+pub fn detect_passes(
+    options: &mut crate::Options,
+    runs: &[PathBuf],
+    dir: &Path,
+    backend: Backend,
+    input_scale: f64,
+    through_network: bool,
+    observer: &mut dyn EvalObserver,
+) -> Result<(), EvalError> {
+    let data = options.data.clone();
+    let clean = detect_all(runs, &data, dir, backend, None, input_scale, observer)?;
+    options.detections.extend(clean);
+    if through_network && !runs.is_empty() {
+        options.check()?;
+        for t_noise in options.pose_noise.clone() {
+            let noise = PassNoise {
+                t_noise,
+                seed: options.seed,
+            };
+            let level = detect_all(
+                runs,
+                &data,
+                dir,
+                backend,
+                Some(noise),
+                input_scale,
+                observer,
+            )?;
+            options.noisy_detections.push((t_noise, level));
+        }
+    }
+    Ok(())
+}
+
 /// A trained MOT-DETR as the online [`crate::Pipeline`]'s detector: every view at the
 /// recorded pose, its input resized by `input_scale` (1: native resolution), positions the
 /// authors' mean of the box's central half, as [`detect_test_views`] writes them.

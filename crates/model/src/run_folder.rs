@@ -403,6 +403,30 @@ pub enum RunNote {
     },
 }
 
+impl RunNote {
+    /// The note for a user, with the settings it names written as `name(field)` (a
+    /// program's flag names: `limits`, `model.num_queries`).
+    pub fn render(&self, name: &dyn Fn(&'static str) -> String) -> String {
+        match self {
+            Self::NoWorldFrame { dir, limits } => format!(
+                "{}: dataset.json records no world frame (written before datasets did); its \
+                 clouds are normalised by {} ({limits:?})",
+                dir.display(),
+                name("limits")
+            ),
+            Self::TooManyObjects {
+                view,
+                objects,
+                queries,
+            } => format!(
+                "view {view} has {objects} tomatoes, more than the model's {queries} queries; \
+                 set {} to {objects} or more",
+                name("model.num_queries")
+            ),
+        }
+    }
+}
+
 /// The loaded data of a run.
 pub struct RunData {
     pub set: TrainingSet,

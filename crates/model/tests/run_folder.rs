@@ -143,6 +143,11 @@ fn a_runs_data_its_checks_and_its_resumption() {
         d.notes[..],
         [RunNote::TooManyObjects { queries: 0, .. }]
     ));
+    let said = d.notes[0].render(&|f| format!("<{f}>"));
+    assert!(
+        said.contains("<model.num_queries>") && said.contains("0 queries"),
+        "{said}"
+    );
 
     // A run folder's run.json gives back the same data.
     let model = MotDetrConfig::preset("tiny-3d").unwrap();

@@ -231,39 +231,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     check_out(&args.out, args.overwrite)?;
     let mut options = options_from_args(&args)?;
     let mut progress = Progress::default();
+    // Pose noise through the network needs every row's network: only without --detections
+    // files (whose inputs are not known); otherwise the positions-only fallback of
+    // `motdetr_eval::noise` applies to all rows alike.
     #[cfg(feature = "model")]
-    {
-        use motdetr_eval::detect::{Backend, PassNoise, detect_all};
-        let backend = Backend::parse(&args.backend)?;
-        let dir = args.out.join("detections");
-        let detect = |noise, progress: &mut Progress| {
-            detect_all(
-                &args.model,
-                &args.data,
-                &dir,
-                backend,
-                noise,
-                args.input_scale,
-                progress,
-            )
-            .map_err(cli_error)
-        };
-        options.detections = detect(None, &mut progress)?;
-        // Pose noise through the network needs every row's network: only without
-        // --detections files (whose inputs are not known); otherwise the positions-only
-        // fallback of `motdetr_eval::noise` applies to all rows alike.
-        if !args.model.is_empty() && args.detections.is_empty() {
-            options.check().map_err(cli_error)?;
-            for &t_noise in &args.pose_noise {
-                let noise = PassNoise {
-                    t_noise,
-                    seed: args.seed,
-                };
-                let level = detect(Some(noise), &mut progress)?;
-                options.noisy_detections.push((t_noise, level));
-            }
-        }
-    }
+    motdetr_eval::detect::detect_passes(
+        &mut options,
+        &args.model,
+        &args.out.join("detections"),
+        motdetr_eval::detect::Backend::parse(&args.backend)?,
+        args.input_scale,
+        args.detections.is_empty(),
+        &mut progress,
+    )
+    .map_err(cli_error)?;
     if options.detections.is_empty() && args.detections.is_empty() {
         bail!("give --model RUN[,RUN...] and/or --detections FILE[,FILE...]");
     }
