@@ -835,7 +835,7 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<(), ModelError> {
     write_atomically(path, text.as_bytes())
 }
 
-fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ModelError> {
+pub(crate) fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ModelError> {
     let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
         path: path.to_path_buf(),
         source,
@@ -849,6 +849,21 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ModelError>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An uninterrupted run `a` and a resumed run `b` of one schedule: the same losses
+    /// step by step and byte-equal `last/` and `best/` weights.
+    fn assert_same_run(a: &Fit, a_dir: &Path, b: &Fit, b_dir: &Path) {
+        let losses = |f: &Fit| f.state().steps.iter().map(|s| s.loss).collect::<Vec<_>>();
+        assert_eq!(losses(a), losses(b), "loss history differs after resuming");
+        for file in ["last/model.bpk", "best/model.bpk"] {
+            let x = std::fs::read(a_dir.join(file)).unwrap();
+            let y = std::fs::read(b_dir.join(file)).unwrap();
+            assert!(
+                x == y,
+                "{file} differs between the uninterrupted and the resumed run"
+            );
+        }
+    }
     use crate::config::MotDetrConfig;
     use crate::input::TrainingSource;
     use motdetr_geometry::{BoxXywh, CameraPose, OrganisedCloud};
@@ -1133,20 +1148,7 @@ mod tests {
         b.run(&set, &val, StopAt::default(), &mut Quiet).unwrap();
         assert!(b.finished());
 
-        let losses = |f: &Fit| f.state().steps.iter().map(|s| s.loss).collect::<Vec<_>>();
-        assert_eq!(
-            losses(&a),
-            losses(&b),
-            "loss history differs after resuming"
-        );
-        for file in ["last/model.bpk", "best/model.bpk"] {
-            let x = std::fs::read(a_dir.join(file)).unwrap();
-            let y = std::fs::read(b_dir.join(file)).unwrap();
-            assert!(
-                x == y,
-                "{file} differs between the uninterrupted and the resumed run"
-            );
-        }
+        assert_same_run(&a, &a_dir, &b, &b_dir);
         for file in [
             "run.json",
             "log.csv",
@@ -1226,22 +1228,9 @@ mod tests {
         let mut b = Fit::resume(&b_dir, Device::flex().autodiff()).unwrap();
         b.run(&set, &val, StopAt::default(), &mut Quiet).unwrap();
         assert!(b.finished());
-        let losses = |f: &Fit| f.state().steps.iter().map(|s| s.loss).collect::<Vec<_>>();
-        assert_eq!(
-            losses(&a),
-            losses(&b),
-            "loss history differs after resuming"
-        );
         // (optimizer.bin is not compared: its record order is not fixed; the losses after
         // each resume are the moments at work.)
-        for file in ["last/model.bpk", "best/model.bpk"] {
-            let x = std::fs::read(a_dir.join(file)).unwrap();
-            let y = std::fs::read(b_dir.join(file)).unwrap();
-            assert!(
-                x == y,
-                "{file} differs between the uninterrupted and the resumed run"
-            );
-        }
+        assert_same_run(&a, &a_dir, &b, &b_dir);
         let csv = std::fs::read_to_string(a_dir.join("log.csv")).unwrap();
         assert!(
             csv.starts_with("iteration,epoch,lr,seconds,total,det,heatmap,size,offset,id,"),

@@ -236,15 +236,9 @@ impl NetworkConfig {
     }
 }
 
+/// `path` as a JSON value (errors name the file).
 pub(crate) fn read_value(path: &Path) -> Result<serde_json::Value, ModelError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    serde_json::from_str(&text).map_err(|source| ModelError::Json {
-        path: path.to_path_buf(),
-        source,
-    })
+    crate::fit::read_json(path)
 }
 
 impl Serialize for NetworkConfig {
