@@ -91,6 +91,20 @@ fn train_args(data: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
     a
 }
 
+/// A run's `log.csv` without its timing column (`seconds`, the 4th): what two runs of one
+/// schedule must agree on to the last bit.
+fn losses_csv(run: &Path) -> Vec<String> {
+    std::fs::read_to_string(run.join("log.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut c: Vec<&str> = l.split(',').collect();
+            c.remove(3);
+            c.join(",")
+        })
+        .collect()
+}
+
 #[test]
 fn train_resume_eval_and_demo_errors() {
     let dir = tmp("all");
@@ -110,18 +124,12 @@ fn train_resume_eval_and_demo_errors() {
     // timing column). The weight files are not compared byte for byte: Burn gives every
     // parameter a random id per process and stores it in the file (the in-process test in
     // motdetr_model::fit compares the bytes).
-    let strip = |t: String| -> Vec<String> {
-        t.lines()
-            .map(|l| {
-                let mut c: Vec<&str> = l.split(',').collect();
-                c.remove(3);
-                c.join(",")
-            })
-            .collect()
-    };
-    let log = |d: &Path| strip(std::fs::read_to_string(d.join("log.csv")).unwrap());
-    assert_eq!(log(&a).len(), 1 + 2 * 2, "2 epochs x 2 batches");
-    assert_eq!(log(&a), log(&b), "resumed run's losses differ");
+    assert_eq!(losses_csv(&a).len(), 1 + 2 * 2, "2 epochs x 2 batches");
+    assert_eq!(
+        losses_csv(&a),
+        losses_csv(&b),
+        "resumed run's losses differ"
+    );
     for f in ["run.json", "loss.png", "log.json", "best/best.json"] {
         assert!(a.join(f).is_file(), "{f} missing");
     }
@@ -157,7 +165,7 @@ fn train_resume_eval_and_demo_errors() {
             .parse()
             .unwrap()
     };
-    assert_eq!(log(&c).len(), log(&a).len());
+    assert_eq!(losses_csv(&c).len(), losses_csv(&a).len());
     assert!(
         id_loss(&c, 0) < id_loss(&a, 0),
         "{} vs {}",
@@ -815,23 +823,17 @@ fn fairmot_tiny_trains_resumes_and_gets_its_eval_rows() {
         "--max-minutes",
         "10",
     ]));
-    let strip = |t: String| -> Vec<String> {
-        t.lines()
-            .map(|l| {
-                let mut c: Vec<&str> = l.split(',').collect();
-                c.remove(3);
-                c.join(",")
-            })
-            .collect()
-    };
-    let log = |d: &Path| strip(std::fs::read_to_string(d.join("log.csv")).unwrap());
-    assert_eq!(log(&fa).len(), 1 + 2 * 2, "2 epochs x 2 batches");
+    assert_eq!(losses_csv(&fa).len(), 1 + 2 * 2, "2 epochs x 2 batches");
     assert!(
-        log(&fa)[0].contains("heatmap,size,offset,id"),
+        losses_csv(&fa)[0].contains("heatmap,size,offset,id"),
         "{:?}",
-        log(&fa)
+        losses_csv(&fa)
     );
-    assert_eq!(log(&fa), log(&fb), "resumed run's losses differ");
+    assert_eq!(
+        losses_csv(&fa),
+        losses_csv(&fb),
+        "resumed run's losses differ"
+    );
     let run: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(fa.join("run.json")).unwrap()).unwrap();
     assert_eq!(run["model"]["network"], "fairmot");
