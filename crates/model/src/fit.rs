@@ -458,11 +458,15 @@ impl Fit {
     ) -> Result<(), ModelError> {
         self.check_data(set, val)?;
         // A run resumed with the iteration it already stopped at does no step: the stop is
-        // checked after each step, so without this it would take one more.
+        // checked after each step, so without this it would take one more. It still rewrites
+        // the logs from the checkpoint: a process killed after writing `last/` and before its
+        // logs left them behind the checkpoint, and scripts read how far a run is from them.
         if stop
             .iteration
             .is_some_and(|i| self.trainer.iteration() >= i)
         {
+            self.write_logs()?;
+            observer.saved(&self.dir, &self.state);
             return Ok(());
         }
         let fit = self.spec.fit.clone();
@@ -1137,7 +1141,13 @@ mod tests {
         )
         .unwrap();
         drop(b);
-        // Resumed with the iteration it stopped at: no step, nothing written.
+        // Resumed with the iteration it stopped at: no step, and the logs rewritten from the
+        // checkpoint (here cut back, as a kill between `last/` and the logs leaves them).
+        let log_csv = b_dir.join("log.csv");
+        let full = std::fs::read_to_string(&log_csv).unwrap();
+        assert_eq!(full.lines().count(), 5);
+        let cut: Vec<&str> = full.lines().take(3).collect();
+        std::fs::write(&log_csv, cut.join("\n") + "\n").unwrap();
         let mut b = Fit::resume(&b_dir, Device::flex().autodiff()).unwrap();
         let at_four = StopAt {
             iteration: Some(4),
@@ -1145,6 +1155,7 @@ mod tests {
         };
         b.run(&set, &val, at_four, &mut Quiet).unwrap();
         assert_eq!((b.trainer().iteration(), b.state().steps.len()), (4, 4));
+        assert_eq!(std::fs::read_to_string(&log_csv).unwrap(), full);
         b.run(&set, &val, StopAt::default(), &mut Quiet).unwrap();
         assert!(b.finished());
 

@@ -25,8 +25,10 @@
 //!   [`WEIGHT_GRAD_CHUNKS`] fixed partial sums added in order, so the result does not depend
 //!   on the number of threads or on scheduling.
 //!
-//! Used only when the convolution has no bias (a ResNet's never has one); anything else
-//! falls back to the composition of Burn ops ([`super::conv_bn::composed`]), which stays the
+//! A convolution bias (FairMOT's neck and heads have one; a ResNet's never does) enters
+//! before the batch norm's scale, so its gradient is `g_conv` summed over images and pixels.
+//! A biased convolution with a residual, and anything else the kernel does not take, falls
+//! back to the composition of Burn ops ([`super::conv_bn::composed`]), which stays the
 //! reference: the tests compare values and gradients of both on every shape class.
 
 use std::sync::Arc;
@@ -59,15 +61,15 @@ const BAND_COLUMNS: usize = 1024;
 const WEIGHT_GRAD_CHUNKS: usize = 4;
 
 /// The geometry when the training kernel can run the call: flex with autodiff (without
-/// gradient checkpointing), training kernels on, a bias-free convolution, and the shapes
-/// [`conv_geometry`] accepts.
+/// gradient checkpointing), training kernels on, no convolution bias together with a
+/// residual, and the shapes [`conv_geometry`] accepts.
 pub(super) fn flex_autodiff_geometry(
     conv: &Conv2d,
     bn: Option<&FrozenBatchNorm>,
     x: &Tensor<4>,
     residual: Option<&Tensor<4>>,
 ) -> Option<ConvGeometry> {
-    if !is_flex_training(&x.device()) || conv.bias.is_some() {
+    if !is_flex_training(&x.device()) || (conv.bias.is_some() && residual.is_some()) {
         return None;
     }
     conv_geometry(conv, bn, x, residual)
@@ -93,6 +95,10 @@ pub(super) fn conv_bn(
         Some(r) => Some(r.clone().try_into_primitive::<FlexAutodiff>().ok()?),
         None => None,
     };
+    let bias = match &conv.bias {
+        Some(b) => Some(b.val().try_into_primitive::<FlexAutodiff>().ok()?),
+        None => None,
+    };
     let affine = ChannelAffine::new(conv, bn, g.c_out);
     let x_inner = made_contiguous(x.primitive());
     let w_inner = made_contiguous(w.primitive());
@@ -115,8 +121,17 @@ pub(super) fn conv_bn(
         y: relu.then(|| y.clone()),
         scale: Arc::new(affine.scale),
     };
-    let output = match residual {
-        Some(r) => match ConvBnResidualBackward
+    let output = match (residual, bias) {
+        (Some(_), Some(_)) => unreachable!("flex_autodiff_geometry refuses a bias with a residual"),
+        (None, Some(b)) => match ConvBnBiasBackward
+            .prepare::<NoCheckpointing>([x.node(), w.node(), b.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish(state, y),
+            OpsKind::UnTracked(prep) => prep.finish(y),
+        },
+        (Some(r), None) => match ConvBnResidualBackward
             .prepare::<NoCheckpointing>([x.node(), w.node(), r.node()])
             .compute_bound()
             .stateful()
@@ -124,7 +139,7 @@ pub(super) fn conv_bn(
             OpsKind::Tracked(prep) => prep.finish(state, y),
             OpsKind::UnTracked(prep) => prep.finish(y),
         },
-        None => match ConvBnBackward
+        (None, None) => match ConvBnBackward
             .prepare::<NoCheckpointing>([x.node(), w.node()])
             .compute_bound()
             .stateful()
@@ -157,6 +172,10 @@ struct ConvBnBackward;
 /// Parents: input, weight, residual.
 #[derive(Debug)]
 struct ConvBnResidualBackward;
+
+/// Parents: input, weight, the convolution's bias.
+#[derive(Debug)]
+struct ConvBnBiasBackward;
 
 impl Backward<Flex, 2> for ConvBnBackward {
     type State = ConvBnState;
@@ -196,6 +215,46 @@ impl Backward<Flex, 3> for ConvBnResidualBackward {
             grads,
         );
     }
+}
+
+impl Backward<Flex, 3> for ConvBnBiasBackward {
+    type State = ConvBnState;
+
+    fn backward(self, ops: Ops<ConvBnState, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [node_x, node_w, node_b] = ops.parents;
+        let grad = grads.consume::<Flex>(&ops.node);
+        let g_pre = relu_grad(&ops.state, grad);
+        let g_conv = scale_by_channel(&ops.state, g_pre);
+        if let Some(node) = node_b {
+            let gb = channel_sums(&ops.state.g, &g_conv);
+            grads.register::<Flex>(node.id, to_tensor(gb, [ops.state.g.c_out]));
+        }
+        register_conv_grads(
+            &ops.state,
+            &g_conv,
+            node_x.map(|n| n.id),
+            node_w.map(|n| n.id),
+            grads,
+        );
+    }
+}
+
+/// `sum_b sum_p g[b, c, p]` for every channel `c` (`g`: `[B, C_out, H_out, W_out]`), each
+/// channel summed in one fixed order, so the result does not depend on the threads.
+fn channel_sums(g: &ConvGeometry, values: &[f32]) -> Vec<f32> {
+    let plane = g.out_h * g.out_w;
+    (0..g.c_out)
+        .into_par_iter()
+        .map(|c| {
+            (0..g.batch)
+                .map(|b| {
+                    values[(b * g.c_out + c) * plane..][..plane]
+                        .iter()
+                        .sum::<f32>()
+                })
+                .sum()
+        })
+        .collect()
 }
 
 fn out_shape(g: &ConvGeometry) -> [usize; 4] {
@@ -608,7 +667,7 @@ fn im2col_weight_grad(g: &ConvGeometry, x: &[f32], g_conv: &[f32]) -> Vec<f32> {
     gw
 }
 
-fn to_tensor(values: Vec<f32>, shape: [usize; 4]) -> FlexTensor {
+fn to_tensor<const D: usize>(values: Vec<f32>, shape: [usize; D]) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(values, shape))
 }
 
@@ -756,21 +815,70 @@ mod tests {
         t.into_data().convert::<f32>().try_to_vec::<f32>().unwrap()
     }
 
-    /// Output, input gradient, weight gradient, residual gradient of `sum(y * probe)`.
-    type Results = (Vec<f32>, Vec<f32>, Vec<f32>, Option<Vec<f32>>);
+    /// Output, input gradient, weight gradient, residual gradient, bias gradient of
+    /// `sum(y * probe)`.
+    type Results = (
+        Vec<f32>,
+        Vec<f32>,
+        Vec<f32>,
+        Option<Vec<f32>>,
+        Option<Vec<f32>>,
+    );
 
-    fn run(case: Case, residual: bool, relu: bool, custom: bool) -> Results {
+    /// What the unit holds: a residual, a ReLU, a convolution bias (never with a residual).
+    #[derive(Debug, Clone, Copy)]
+    struct Unit {
+        residual: bool,
+        relu: bool,
+        bias: bool,
+    }
+
+    const UNITS: [Unit; 4] = [
+        Unit {
+            residual: true,
+            relu: true,
+            bias: false,
+        },
+        Unit {
+            residual: false,
+            relu: true,
+            bias: false,
+        },
+        Unit {
+            residual: false,
+            relu: false,
+            bias: false,
+        },
+        // FairMOT's neck and heads: a biased convolution, no batch norm, ReLU.
+        Unit {
+            residual: false,
+            relu: true,
+            bias: true,
+        },
+    ];
+
+    fn run(case: Case, unit: Unit, custom: bool) -> Results {
+        let Unit {
+            residual,
+            relu,
+            bias,
+        } = unit;
         let device = Device::flex().autodiff();
-        let (conv, bn) = layers(case, &device);
+        let (mut conv, bn) = layers(case, &device);
+        if bias {
+            conv.bias = Some(Param::from_tensor(tensor([case.c_out], 2, &device)));
+        }
+        // FairMOT's biased convolutions have no batch norm.
+        let bn = (!bias).then_some(bn);
         let x = tensor([case.batch, case.c_in, case.h, case.w], 7, &device).require_grad();
         let out_dims = conv.forward(x.clone().detach()).dims();
         let r = residual.then(|| tensor(out_dims, 8, &device).require_grad());
         let y = if custom {
-            let g = flex_autodiff_geometry(&conv, Some(&bn), &x, r.as_ref())
+            let g = flex_autodiff_geometry(&conv, bn.as_ref(), &x, r.as_ref())
                 .expect("the case takes the training kernel");
-            conv_bn(&g, &conv, Some(&bn), &x, r.as_ref(), relu).expect("flex autodiff tensors")
+            conv_bn(&g, &conv, bn.as_ref(), &x, r.as_ref(), relu).expect("flex autodiff tensors")
         } else {
-            composed(&conv, Some(&bn), x.clone(), r.clone(), relu)
+            composed(&conv, bn.as_ref(), x.clone(), r.clone(), relu)
         };
         // A probe that is not constant, so every output element's gradient differs.
         let probe = tensor(out_dims, 9, &device);
@@ -778,16 +886,19 @@ mod tests {
         let gx = to_vec(x.grad(&grads).expect("input gradient"));
         let gw = to_vec(conv.weight.val().grad(&grads).expect("weight gradient"));
         let gr = r.map(|r| to_vec(r.grad(&grads).expect("residual gradient")));
-        (to_vec(y), gx, gw, gr)
+        let gb = conv
+            .bias
+            .map(|b| to_vec(b.val().grad(&grads).expect("bias gradient")));
+        (to_vec(y), gx, gw, gr, gb)
     }
 
     #[test]
     fn values_and_gradients_match_burns_autodiff() {
         for case in cases() {
-            for (residual, relu) in [(true, true), (false, true), (false, false)] {
-                let fast = run(case, residual, relu, true);
-                let reference = run(case, residual, relu, false);
-                let label = format!("{case:?} residual {residual} relu {relu}");
+            for unit in UNITS {
+                let fast = run(case, unit, true);
+                let reference = run(case, unit, false);
+                let label = format!("{case:?} {unit:?}");
                 let checks = [
                     ("output", &fast.0, &reference.0),
                     ("input gradient", &fast.1, &reference.1),
@@ -797,9 +908,15 @@ mod tests {
                     let d = relative_diff(a, b);
                     assert!(d <= 1e-4, "{label}: {what} differs by {d:e} (relative)");
                 }
+                assert_eq!(fast.3.is_some(), unit.residual, "{label}");
                 if let (Some(a), Some(b)) = (&fast.3, &reference.3) {
                     let d = relative_diff(a, b);
                     assert!(d <= 1e-4, "{label}: residual gradient differs by {d:e}");
+                }
+                assert_eq!(fast.4.is_some(), unit.bias, "{label}");
+                if let (Some(a), Some(b)) = (&fast.4, &reference.4) {
+                    let d = relative_diff(a, b);
+                    assert!(d <= 1e-4, "{label}: bias gradient differs by {d:e}");
                 }
             }
         }
@@ -816,9 +933,11 @@ mod tests {
             batch: 3,
             ..BASE
         };
-        let first = run(case, true, true, true);
-        let again = run(case, true, true, true);
-        assert_eq!(first, again);
+        for unit in [UNITS[0], UNITS[3]] {
+            let first = run(case, unit, true);
+            let again = run(case, unit, true);
+            assert_eq!(first, again, "{unit:?}");
+        }
     }
 
     /// An input that needs no gradient (the image at the stem) gets none, and the weight's
@@ -848,8 +967,8 @@ mod tests {
         assert!(relative_diff(&fast, &reference) <= 1e-4);
     }
 
-    /// A convolution with a bias, or a device other than flex with autodiff, is left to
-    /// Burn's ops.
+    /// A convolution with both a bias and a residual, or a device other than flex with
+    /// autodiff, is left to Burn's ops; a bias alone takes the kernel.
     #[test]
     fn other_configurations_take_the_composed_ops() {
         let autodiff = Device::flex().autodiff();
@@ -857,7 +976,9 @@ mod tests {
         let x = tensor([1, BASE.c_in, BASE.h, BASE.w], 7, &autodiff);
         assert!(flex_autodiff_geometry(&conv, Some(&bn), &x, None).is_some());
         conv.bias = Some(Param::from_tensor(tensor([BASE.c_out], 2, &autodiff)));
-        assert!(flex_autodiff_geometry(&conv, Some(&bn), &x, None).is_none());
+        assert!(flex_autodiff_geometry(&conv, None, &x, None).is_some());
+        let r = tensor([1, BASE.c_out, BASE.h, BASE.w], 8, &autodiff);
+        assert!(flex_autodiff_geometry(&conv, None, &x, Some(&r)).is_none());
         let flex = Device::flex();
         let (conv, bn) = layers(BASE, &flex);
         let x = tensor([1, BASE.c_in, BASE.h, BASE.w], 7, &flex);
