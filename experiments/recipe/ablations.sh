@@ -30,12 +30,8 @@ both="--data data/synth-train --real data/real-train --real-repeat 1 --epochs 12
 # The robot grid alone holds 280 training views (70 batches an epoch).
 grid="--real data/real-train --real-repeat 1 --epochs 520"
 
-# done_steps RUN: the iterations the run has logged (0 for none).
-done_steps() {
-  local last
-  last=$(tail -n 1 "$1/log.csv" 2>/dev/null | cut -d, -f1)
-  if [[ $last =~ ^[0-9]+$ ]]; then echo $((last + 1)); else echo 0; fi
-}
+# shellcheck source=lib.sh
+source "$here/lib.sh"
 # train NAME FLAGS...: starts the run, resumes it, or leaves it when its schedule is done.
 train() {
   local name=$1 dir=$runs/$1; shift

@@ -127,25 +127,47 @@ echo "$five_s" > "$out/chosen-synthetic.flags"
 echo "$five_r" > "$out/chosen-real.flags"
 
 # The test plants: the paper's settings (detecting once), the chosen ones, Table 6 through the
-# network at the chosen settings, and the trackers on true detections.
+# network at the chosen settings, and the trackers on true detections. FairMOT's run
+# (experiments/recipe/fairmot.sh) joins the tables through the network once it has done its
+# schedule; a table made for other models is made again.
+# shellcheck source=lib.sh
+source "$here/lib.sh"
+T=$M
+N=$runs/tiny-3d
+if [ "$(done_steps "$runs/fairmot-tiny")" -ge 36000 ]; then
+  T=$M,$runs/fairmot-tiny
+  N=$N,$runs/fairmot-tiny
+fi
+# stale DIR FILE: true when DIR must be made (again): it lacks FILE, or it was made for other
+# models than $T (it is then removed). DIR.models records the models it is made for; a folder
+# without one was made for the MOT-DETRs alone.
+stale() {
+  if [ -f "$1/$2" ] && [ "$(cat "$1.models" 2>/dev/null || echo "$M")" = "$T" ]; then return 1; fi
+  rm -rf "$1"
+  echo "$T" > "$1.models"
+}
+# detections DIR: the detections files DIR's `eval --model "$T"` wrote, one per model.
+detections() {
+  local r files=""
+  for r in ${T//,/ }; do files=${files:+$files,}$1/detections/$(basename "$r").json; done
+  echo "$files"
+}
 st="--data data/synth-test --experiment synthetic-random --reps 5 --len 100 --seed 0"
 rt="--data data/real-test --experiment all --reps 5 --len 100 --seed 0"
 t=$out/test
-[ -f "$t/synthetic/table.csv" ] || $X eval --model "$M" $st --out "$t/synthetic" > "$t/synthetic.log"
-[ -f "$t/real/table.csv" ] || $X eval --model "$M" $rt --out "$t/real" > "$t/real.log"
-tds="$t/synthetic/detections/tiny-3d.json,$t/synthetic/detections/tiny-2d.json"
-tdr="$t/real/detections/tiny-3d.json,$t/real/detections/tiny-2d.json"
-[ -f "$t/synthetic-tuned/table.csv" ] || $X eval --detections "$tds" $st --out "$t/synthetic-tuned" \
-  $five_s > "$t/synthetic-tuned.log"
-[ -f "$t/real-tuned/table.csv" ] || $X eval --detections "$tdr" $rt --out "$t/real-tuned" \
-  $five_r > "$t/real-tuned.log"
+stale "$t/synthetic" table.csv && $X eval --model "$T" $st --out "$t/synthetic" > "$t/synthetic.log"
+stale "$t/real" table.csv && $X eval --model "$T" $rt --out "$t/real" > "$t/real.log"
+stale "$t/synthetic-tuned" table.csv && $X eval --detections "$(detections "$t/synthetic")" $st \
+  --out "$t/synthetic-tuned" $five_s > "$t/synthetic-tuned.log"
+stale "$t/real-tuned" table.csv && $X eval --detections "$(detections "$t/real")" $rt \
+  --out "$t/real-tuned" $five_r > "$t/real-tuned.log"
 # Pose noise through the network re-detects every view, which the depth box refinement and
 # the recomputed positions do not support (they work on the files' boxes): Table 6 at the
 # chosen settings without them (the files' positions).
 nobox() { sed -E 's/ --boxes depth( --box-[a-z-]+ [0-9.]+)*//; s/ --positions [a-z]+//' <<< "$1"; }
-[ -f "$t/noise-synthetic/pose_noise.csv" ] || $X eval --model "$runs/tiny-3d" $st \
+stale "$t/noise-synthetic" pose_noise.csv && $X eval --model "$N" $st \
   --pose-noise 0.001,0.01,0.05 --out "$t/noise-synthetic" $(nobox "$five_s") > "$t/noise-synthetic.log"
-[ -f "$t/noise-real/pose_noise.csv" ] || $X eval --model "$runs/tiny-3d" \
+stale "$t/noise-real" pose_noise.csv && $X eval --model "$N" \
   --data data/real-test --experiment real-random --reps 5 --len 100 --seed 0 \
   --pose-noise 0.001,0.01,0.05 --out "$t/noise-real" $(nobox "$five_r") > "$t/noise-real.log"
 mkdir -p "$out/gt"

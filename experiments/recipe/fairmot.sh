@@ -13,12 +13,12 @@ minutes=${2:-120}
 X=target/release/xtask
 steps=36000
 cargo build --release -p xtask
+# shellcheck source=lib.sh
+source "$(dirname "$0")/lib.sh"
 dir=$runs/fairmot-tiny
-last=$(tail -n 1 "$dir/log.csv" 2>/dev/null | cut -d, -f1 || true)
-done_steps=0
-if [[ $last =~ ^[0-9]+$ ]]; then done_steps=$((last + 1)); fi
-if [ "$done_steps" -ge "$steps" ]; then
-  echo "fairmot-tiny: done ($done_steps iterations)"
+n=$(done_steps "$dir")
+if [ "$n" -ge "$steps" ]; then
+  echo "fairmot-tiny: done ($n iterations)"
 elif [ -f "$dir/run.json" ]; then
   RAYON_NUM_THREADS=1 $X train --out "$dir" --resume --stop-after $steps --max-minutes "$minutes"
 else
