@@ -129,7 +129,8 @@ echo "$five_r" > "$out/chosen-real.flags"
 # The test plants: the paper's settings (detecting once), the chosen ones, Table 6 through the
 # network at the chosen settings, and the trackers on true detections. FairMOT's run
 # (experiments/recipe/fairmot.sh) joins the tables through the network once it has done its
-# schedule; a table made for other models is made again.
+# schedule; a table made for other models is made again (`eval` updates its own output folder
+# and reuses the detections files in it, so only the new model's views are detected).
 # shellcheck source=lib.sh
 source "$here/lib.sh"
 T=$M
@@ -139,11 +140,11 @@ if [ "$(done_steps "$runs/fairmot-tiny")" -ge 36000 ]; then
   N=$N,$runs/fairmot-tiny
 fi
 # stale DIR FILE: true when DIR must be made (again): it lacks FILE, or it was made for other
-# models than $T (it is then removed). DIR.models records the models it is made for; a folder
-# without one was made for the MOT-DETRs alone.
+# models than $T. DIR.models records the models it is made for; a folder without one was made
+# for the MOT-DETRs alone.
 stale() {
   if [ -f "$1/$2" ] && [ "$(cat "$1.models" 2>/dev/null || echo "$M")" = "$T" ]; then return 1; fi
-  rm -rf "$1"
+  rm -f "$1/$2"
   echo "$T" > "$1.models"
 }
 # detections DIR: the detections files DIR's `eval --model "$T"` wrote, one per model.
