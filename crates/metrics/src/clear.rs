@@ -8,9 +8,14 @@
 //! the previous-frame state alone.
 //!
 //! `MOTP` here is TrackEval's: the mean IoU of the matches (higher is better).
+//!
+//! [`id_switches`] lists the switches one by one (frame, GT id, the tracker id before and
+//! after), from the same matching, so that there are exactly `IDSW` of them: what a viewer
+//! marks on a timeline.
 
 use crate::error::MetricsError;
 use crate::matching::{Edge, Matcher};
+use crate::motchallenge::MotRow;
 use crate::sequence::SequenceData;
 
 /// IoU threshold for a CLEAR match.
@@ -78,8 +83,97 @@ impl ClearResult {
     }
 }
 
+/// One identity switch: in `frame` the ground-truth object `gt_id` was matched to tracker
+/// id `to`, and its last match before (however many frames ago) was tracker id `from`.
+/// Ids are the rows' own, not the relabelled ones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IdSwitch {
+    /// 1-based, as in the MOTChallenge rows.
+    pub frame: u32,
+    pub gt_id: i64,
+    pub from: i64,
+    pub to: i64,
+}
+
+/// A switch in [`SequenceData`]'s labels: 0-based frame, relabelled ids.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LabelledSwitch {
+    pub frame: usize,
+    pub gt: u32,
+    pub from: u32,
+    pub to: u32,
+}
+
 /// CLEAR MOT of one sequence (TrackEval `CLEAR.eval_sequence`).
 pub fn eval_sequence(data: &SequenceData) -> Result<ClearResult, MetricsError> {
+    eval_sequence_impl(data, None)
+}
+
+/// [`eval_sequence`] and its identity switches in frame order (`result.idsw` of them), in
+/// the sequence's labels.
+pub fn eval_sequence_switches(
+    data: &SequenceData,
+) -> Result<(ClearResult, Vec<LabelledSwitch>), MetricsError> {
+    let mut switches = Vec::new();
+    let r = eval_sequence_impl(data, Some(&mut switches))?;
+    Ok((r, switches))
+}
+
+/// The identity switches of one sequence given as MOTChallenge rows (the arguments of
+/// [`crate::mot::evaluate_sequence`]), in frame order, with the rows' own ids: exactly the
+/// switches CLEAR's `IDSW` counts.
+///
+/// ```
+/// use motdetr_metrics::{MotRow, clear::{IdSwitch, id_switches}};
+///
+/// let gt: Vec<MotRow> = (1..=4).map(|t| MotRow::new(t, 1, 0.0, 0.0, 10.0, 10.0)).collect();
+/// // The tracker calls the object 5, then 8 from frame 3 on.
+/// let tracker: Vec<MotRow> = (1..=4)
+///     .map(|t| MotRow::new(t, if t < 3 { 5 } else { 8 }, 0.0, 0.0, 10.0, 10.0))
+///     .collect();
+/// assert_eq!(
+///     id_switches(&gt, &tracker, None)?,
+///     [IdSwitch { frame: 3, gt_id: 1, from: 5, to: 8 }]
+/// );
+/// # Ok::<(), motdetr_metrics::MetricsError>(())
+/// ```
+pub fn id_switches(
+    gt_rows: &[MotRow],
+    tracker_rows: &[MotRow],
+    num_frames: Option<usize>,
+) -> Result<Vec<IdSwitch>, MetricsError> {
+    let data = SequenceData::from_rows(gt_rows, tracker_rows, num_frames)?;
+    let (_, switches) = eval_sequence_switches(&data)?;
+    // `SequenceData` numbers ids by rank among the distinct ids (GT rows whose `conf`
+    // truncates to 0 dropped first, as it does), so the sorted distinct ids map them back.
+    let distinct = |rows: &mut dyn Iterator<Item = i64>| {
+        let mut ids: Vec<i64> = rows.collect();
+        ids.sort_unstable();
+        ids.dedup();
+        ids
+    };
+    let gt_ids = distinct(
+        &mut gt_rows
+            .iter()
+            .filter(|r| r.conf.trunc() != 0.0)
+            .map(|r| r.id),
+    );
+    let tracker_ids = distinct(&mut tracker_rows.iter().map(|r| r.id));
+    Ok(switches
+        .into_iter()
+        .map(|s| IdSwitch {
+            frame: s.frame as u32 + 1,
+            gt_id: gt_ids[s.gt as usize],
+            from: tracker_ids[s.from as usize],
+            to: tracker_ids[s.to as usize],
+        })
+        .collect())
+}
+
+fn eval_sequence_impl(
+    data: &SequenceData,
+    mut switches: Option<&mut Vec<LabelledSwitch>>,
+) -> Result<ClearResult, MetricsError> {
     // Early returns: TrackEval sets only these fields (MOTA, CLR_Frames, ... stay 0).
     if data.num_tracker_dets == 0 {
         return Ok(ClearResult {
@@ -114,7 +208,7 @@ pub fn eval_sequence(data: &SequenceData) -> Result<ClearResult, MetricsError> {
     let mut matched_now: Vec<(u32, u32)> = Vec::new();
     let mut matcher = Matcher::default();
     let mut assigned = Vec::new();
-    for frame in &data.frames {
+    for (t, frame) in data.frames.iter().enumerate() {
         let (n, m) = (frame.gt_ids.len(), frame.tracker_ids.len());
         if n == 0 {
             r.fp += m as u64;
@@ -149,8 +243,16 @@ pub fn eval_sequence(data: &SequenceData) -> Result<ClearResult, MetricsError> {
         let mut frame_motp = 0.0;
         for &(i, j) in &assigned {
             let (g, k) = (frame.gt_ids[i], frame.tracker_ids[j]);
-            if prev_tracker_id[g as usize].is_some_and(|p| p != k) {
+            if let Some(p) = prev_tracker_id[g as usize].filter(|&p| p != k) {
                 r.idsw += 1;
+                if let Some(s) = switches.as_deref_mut() {
+                    s.push(LabelledSwitch {
+                        frame: t,
+                        gt: g,
+                        from: p,
+                        to: k,
+                    });
+                }
             }
             matched_now.push((g, k));
             // Python's `sum()` over the frame's matches, then added.
@@ -269,6 +371,72 @@ mod tests {
         assert_eq!(r.frag, 0);
         assert_eq!(r.mota, (6.0 - 0.0 - 1.0) / 6.0);
         assert_eq!(r.motal, (6.0 - 0.0 - 0.0) / 6.0); // log10(1) = 0
+    }
+
+    #[test]
+    fn switches_are_listed_one_by_one_with_the_rows_ids() {
+        // GT 10 is tracked by 5, lost, then tracked by 6 (a switch after a gap); GT 20 by
+        // 7, then 5 (5 is free again), then 7 again: two switches. GT 30 is never switched.
+        let gt = [
+            track(10, 1..=6, 0.0),
+            track(20, 1..=6, 100.0),
+            track(30, 1..=6, 200.0),
+        ]
+        .concat();
+        let tr = [
+            track(5, 1..=2, 0.0),
+            track(6, 5..=6, 0.0),
+            track(7, 1..=2, 100.0),
+            track(5, 3..=4, 100.0),
+            track(7, 5..=6, 100.0),
+            track(-3, 1..=6, 200.0),
+        ]
+        .concat();
+        let switches = id_switches(&gt, &tr, None).unwrap();
+        let sw = |frame, gt_id, from, to| IdSwitch {
+            frame,
+            gt_id,
+            from,
+            to,
+        };
+        assert_eq!(
+            switches,
+            [sw(3, 20, 7, 5), sw(5, 10, 5, 6), sw(5, 20, 5, 7)]
+        );
+        assert_eq!(eval(&gt, &tr).idsw, switches.len() as u64);
+        // Zero-marked GT rows are dropped before relabelling; the ids still map back.
+        let mut gt0 = gt.clone();
+        gt0.push(MotRow {
+            conf: 0.0,
+            ..MotRow::new(1, 1, 400.0, 0.0, 10.0, 10.0)
+        });
+        assert_eq!(id_switches(&gt0, &tr, None).unwrap(), switches);
+        // No tracker rows or no GT rows: no switches (TrackEval's early returns).
+        assert!(id_switches(&gt, &[], None).unwrap().is_empty());
+        assert!(id_switches(&[], &tr, None).unwrap().is_empty());
+    }
+
+    #[test]
+    fn the_benchmark_generators_switches_sum_to_its_idsw() {
+        let mut total = 0;
+        let config = crate::benchmark::DatasetConfig {
+            sequences: 4,
+            frames: 200,
+            objects: 10,
+            ..Default::default()
+        };
+        for s in 0..config.sequences {
+            let (gt, tr) = crate::benchmark::generate_sequence(&config, s);
+            let data = SequenceData::from_rows(&gt, &tr, None).unwrap();
+            let (r, labelled) = eval_sequence_switches(&data).unwrap();
+            assert_eq!(r, eval_sequence(&data).unwrap());
+            let switches = id_switches(&gt, &tr, None).unwrap();
+            assert_eq!(switches.len() as u64, r.idsw);
+            assert_eq!(labelled.len(), switches.len());
+            assert!(switches.windows(2).all(|w| w[0].frame <= w[1].frame));
+            total += r.idsw;
+        }
+        assert!(total > 0, "the generator makes switches");
     }
 
     #[test]
