@@ -13,9 +13,13 @@
 //!
 //! Every number of `metrics` and `per_alpha` is compared: integers exactly,
 //! floats within 1e-9 absolute. All mismatches of all cases are reported at once.
+//!
+//! The per-frame identity switches (`clear::id_switches`) of every case and sequence number
+//! exactly TrackEval's `IDSW`.
 
 use std::path::{Path, PathBuf};
 
+use motdetr_metrics::clear;
 use motdetr_metrics::mot::{self, MotResult};
 use motdetr_metrics::motchallenge::{self, MotRow};
 use serde_json::Value;
@@ -208,4 +212,74 @@ fn every_oracle_case_matches_trackeval() {
         failures.len(),
         failures.join("\n")
     );
+}
+
+#[test]
+fn the_listed_id_switches_number_trackevals_idsw_in_every_case() {
+    let oracles = motdetr_integration_tests::oracle_dirs();
+    let vendored = motdetr_integration_tests::vendored_oracle_dir();
+    let mut failures = Vec::new();
+    let (mut compared, mut switches) = (0, 0);
+    for oracle in &oracles {
+        let names: &[&str] = if *oracle == vendored { &CASES } else { &[] };
+        for case in
+            motdetr_integration_tests::case_dirs(oracle, "metrics", names, &["expected.json"])
+        {
+            let name = case.file_name().unwrap().to_string_lossy().into_owned();
+            let expected = read_json(&case.join("expected.json"));
+            let meta_path = case.join("meta.json");
+            let meta = if meta_path.is_file() {
+                read_json(&meta_path)
+            } else {
+                Value::Null
+            };
+            let runs: Vec<(String, PathBuf, PathBuf, &Value, Option<usize>)> =
+                match expected["sequences"].as_object() {
+                    Some(seqs) => seqs
+                        .keys()
+                        .map(|seq| {
+                            let (gt, tr) = sequence_files(&case, seq);
+                            let n = num_frames(&case, Some(seq), &meta, &expected);
+                            (format!("{name}/{seq}"), gt, tr, &seqs[seq], n)
+                        })
+                        .collect(),
+                    None => vec![(
+                        name.clone(),
+                        case.join("gt.txt"),
+                        case.join("tracker.txt"),
+                        &expected,
+                        num_frames(&case, None, &meta, &expected),
+                    )],
+                };
+            for (label, gt, tr, want, n) in runs {
+                let gt_rows = motchallenge::read_file(&gt).unwrap();
+                let tr_rows = motchallenge::read_file(&tr).unwrap();
+                let listed = clear::id_switches(&gt_rows, &tr_rows, n).unwrap();
+                let Some(idsw) = want["metrics"]["IDSW"].as_f64() else {
+                    failures.push(format!("{label}: expected.json has no metrics.IDSW"));
+                    continue;
+                };
+                if listed.len() as f64 != idsw {
+                    failures.push(format!(
+                        "{label}: {} switches listed, TrackEval's IDSW is {idsw}: {listed:?}",
+                        listed.len()
+                    ));
+                }
+                if listed.windows(2).any(|w| w[0].frame > w[1].frame) {
+                    failures.push(format!("{label}: switches out of frame order: {listed:?}"));
+                }
+                compared += 1;
+                switches += listed.len();
+            }
+        }
+    }
+    assert!(
+        compared >= CASES.len(),
+        "only {compared} sequences compared"
+    );
+    assert!(
+        switches > 0,
+        "no case has an identity switch: the check proves nothing"
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
