@@ -1,8 +1,8 @@
-//! The crate's error type: what could not be drawn or written, naming the file.
+//! The crate's error type: what could not be drawn, recorded or written, naming the file.
 
 use std::path::PathBuf;
 
-/// A plot or overlay that could not be drawn or written.
+/// A plot, overlay or recording that could not be drawn or written.
 #[derive(Debug, thiserror::Error)]
 pub enum VizError {
     /// The input has nothing to draw or does not fit together (`what` is the plot, e.g.
@@ -19,6 +19,9 @@ pub enum VizError {
     /// plotters refused to draw (its message).
     #[error("drawing the plot: {0}")]
     Draw(String),
+    /// The Rerun SDK could not write or read a recording (feature `rerun`; its message).
+    #[error("recording {}: {message}", path.display())]
+    Rerun { path: PathBuf, message: String },
     /// Encoding or writing the PNG failed.
     #[error("writing {}: {source}", path.display())]
     Write {
