@@ -63,6 +63,14 @@ pub enum EvalError {
         #[source]
         source: DataError,
     },
+    /// A recording could not be written (feature `rerun`); `at` says which.
+    #[cfg(feature = "rerun")]
+    #[error("{}{source}", prefix(at))]
+    Recording {
+        at: String,
+        #[source]
+        source: motdetr_viz::VizError,
+    },
     /// A tracker step was refused; `at` names experiment, repetition, method, sequence.
     #[error("{}{source}", prefix(at))]
     Track {

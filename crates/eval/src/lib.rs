@@ -23,7 +23,9 @@
 //! the program's own ([`out_folder`]).
 //!
 //! The `model` feature (on by default) adds [`detect`]: a trained network as a detector, for
-//! a detections file or the online pipeline. Without it the crate builds without Burn.
+//! a detections file or the online pipeline. Without it the crate builds without Burn. The
+//! `rerun` feature (off by default) adds [`recording`]: a row replayed over a drawn sequence,
+//! or a tracker over a detections file, as a Rerun recording (`motdetr_viz::recording`).
 //!
 //! ```no_run
 //! use motdetr_eval::{Options, Quiet, ViewDetections, evaluate, write_report};
@@ -61,6 +63,8 @@ pub mod out_folder;
 pub mod pipeline;
 pub mod pose_noise_table;
 pub mod prepare;
+#[cfg(feature = "rerun")]
+pub mod recording;
 pub mod repetition;
 pub mod report;
 pub mod settings;
