@@ -6,7 +6,8 @@
 //!    `cargo xtask train`, see docs/RECIPE.md) on every view;
 //! 3. tracks the 100-view Synthetic-Random sequence with MOT-DETR's tracker and the
 //!    baselines, scores them (HOTA, CLEAR, Identity, 3D map) and prints the table;
-//! 4. writes overlays (boxes + track ids) and the 3D map (PLY) of MOT-DETR's run.
+//! 4. writes overlays (boxes + track ids) and the 3D map (PLY) of MOT-DETR's run, and with
+//!    `--rerun FILE.rrd` a Rerun recording of it ([`crate::rerun`]).
 //!
 //! Outputs go to `--out` (default `demo-out/`). The demo never deletes what it did not
 //! write (`motdetr_eval::out_folder`): it builds everything in a temporary sibling
@@ -96,6 +97,12 @@ pub struct Args {
     /// 0.8, the files' boxes and positions).
     #[arg(long, conflicts_with = "settings")]
     pub paper_settings: bool,
+    /// Also write a Rerun recording of MOT-DETR's run over the sequence (images, cloud,
+    /// boxes, 3D tracks, the map growing, ground truth, identity switches), outside --out:
+    /// open it with `rerun FILE.rrd` after `pip install rerun-sdk==0.36.*`. Needs a build
+    /// with `--features rerun`.
+    #[arg(long, value_name = "FILE.rrd")]
+    pub rerun: Option<PathBuf>,
 }
 
 /// Only `eval`'s flags, parsed as the command line parses them.
@@ -182,6 +189,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     // Before anything else, so that a refused --out costs nothing and touches nothing.
     OutFolder::plan(&args.out, &OWNER, args.overwrite).map_err(|e| out_error(e, &args.out))?;
+    crate::rerun::check(args.rerun.as_deref(), false)?;
+    if let Some(path) = &args.rerun {
+        inside_out_refused(path, &args.out)?;
+    }
     let model_dir = args
         .model
         .clone()
@@ -318,6 +329,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &boxes,
         )?;
     }
+    #[cfg(feature = "rerun")]
+    if let Some(path) = &args.rerun {
+        let recorded = crate::rerun::RerunArgs {
+            rerun: Some(path.clone()),
+            rerun_sequence: None,
+            rerun_row: 0,
+            rerun_cloud_every: motdetr_eval::recording::CLOUD_EVERY,
+        };
+        crate::rerun::record_report(&report, &options, &recorded)?;
+    }
     // The files now live under --out: name them there.
     let moved = |p: &Path| folder.final_path(p);
     let out = folder.out().to_path_buf();
@@ -357,9 +378,38 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The demo replaces --out as a whole at the end: a recording written into it would be lost
+/// or would block the swap.
+fn inside_out_refused(path: &Path, out: &Path) -> anyhow::Result<()> {
+    let absolute = |p: &Path| {
+        std::env::current_dir()
+            .map(|d| d.join(p))
+            .unwrap_or(p.into())
+    };
+    let (path, out) = (absolute(path), absolute(out));
+    let inside = path.ancestors().skip(1).any(|a| a == out);
+    if inside {
+        bail!(
+            "--rerun {} is inside --out {}, which the demo replaces as a whole: write the \
+             recording elsewhere",
+            path.display(),
+            out.display()
+        );
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_recording_inside_out_is_refused() {
+        assert!(inside_out_refused(Path::new("demo-out/run.rrd"), Path::new("demo-out")).is_err());
+        assert!(inside_out_refused(Path::new("demo-out/a/b.rrd"), Path::new("demo-out")).is_err());
+        assert!(inside_out_refused(Path::new("demo.rrd"), Path::new("demo-out")).is_ok());
+        assert!(inside_out_refused(Path::new("demo-out.rrd"), Path::new("demo-out")).is_ok());
+    }
 
     fn strings(flags: &str) -> Vec<String> {
         flags.split_whitespace().map(String::from).collect()

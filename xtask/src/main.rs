@@ -23,6 +23,7 @@ mod metrics;
 mod overfit_check;
 #[cfg(feature = "model")]
 mod params;
+mod rerun;
 mod sequences;
 mod track;
 #[cfg(feature = "model")]

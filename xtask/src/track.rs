@@ -1,6 +1,6 @@
 //! `cargo xtask track`: run a tracker on a JSON Lines detections file (bring your
-//! own detector) and write `tracker.txt` (MOTChallenge), `map.json` and `map.ply`: flags over
-//! `motdetr_track::file_run`.
+//! own detector) and write `tracker.txt` (MOTChallenge), `map.json` and `map.ply` (and with
+//! `--rerun` a Rerun recording, [`crate::rerun`]): flags over `motdetr_track::file_run`.
 //!
 //! ```text
 //! cargo xtask track --detections assets/sample-detections.jsonl --tracker motdetr --out runs/sample
@@ -100,6 +100,11 @@ pub struct Args {
     /// 1 keeps them all.
     #[arg(long, default_value_t = 1)]
     pub map_min_hits: u32,
+    /// Also write a Rerun recording of the run (boxes, 3D tracks and the map growing frame by
+    /// frame, with --cloud and --truth shown): open it with `rerun FILE.rrd` after `pip
+    /// install rerun-sdk==0.36.*`. Needs a build with `--features rerun`.
+    #[arg(long, value_name = "FILE.rrd")]
+    pub rerun: Option<PathBuf>,
 }
 
 fn build_tracker(args: &Args) -> anyhow::Result<Box<dyn Tracker>> {
@@ -136,6 +141,7 @@ fn cli_error(e: FileRunError, out: &Path) -> anyhow::Error {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cli = |e| cli_error(e, &args.out);
+    crate::rerun::check(args.rerun.as_deref(), false)?;
     prepare_out(&args.out, args.overwrite).map_err(cli)?;
     let file_run = FileRun {
         detections: args.detections.clone(),
@@ -189,6 +195,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "removed the earlier run's {} (no --truth this time)",
             stale.display()
         );
+    }
+    // The same tracker, fresh, over the same file: trackers are deterministic, so the
+    // recording shows the run whose files were just written.
+    #[cfg(feature = "rerun")]
+    if let Some(path) = &args.rerun {
+        let mut fresh = build_tracker(&args)?;
+        let w = motdetr_eval::recording::record_file_run(fresh.as_mut(), &file_run, path)
+            .map_err(crate::eval::cli_error)?;
+        let _ = writeln!(out, "{}", crate::rerun::wrote(&w));
     }
     Ok(())
 }

@@ -687,3 +687,48 @@ fn cocoeval_scores_a_per_view_detections_file_on_its_dataset() {
     let out = xtask(&["cocoeval", "--data", data.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// `track --rerun`: without the `rerun` feature refused before any work, saying how to build
+/// it; with it, the recording is written beside the outputs (a missing folder refused first).
+#[test]
+fn track_rerun_needs_the_feature_or_writes_a_recording() {
+    let d = tmp("track-rerun");
+    let o = d.join("out");
+    let rrd = d.join("run.rrd");
+    let track = |rrd: &Path| {
+        xtask(&[
+            "track",
+            "--detections",
+            "assets/sample-detections.jsonl",
+            "--out",
+            o.to_str().unwrap(),
+            "--rerun",
+            rrd.to_str().unwrap(),
+        ])
+    };
+    let missing = track(&d.join("nope/run.rrd"));
+    assert_eq!(missing.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&missing.stderr);
+    if cfg!(feature = "rerun") {
+        assert!(
+            err.contains("nope") && err.contains("does not exist"),
+            "{err}"
+        );
+    } else {
+        assert!(err.contains("--features rerun"), "{err}");
+    }
+    assert!(!o.exists(), "refused before any work");
+    let out = track(&rrd);
+    if cfg!(feature = "rerun") {
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(rrd.is_file() && o.join("tracker.txt").is_file());
+        assert!(String::from_utf8_lossy(&out.stdout).contains("rerun "));
+    } else {
+        assert_eq!(out.status.code(), Some(2));
+        assert!(!rrd.exists() && !o.exists());
+    }
+}

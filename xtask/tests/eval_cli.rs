@@ -1284,3 +1284,74 @@ fn eval_boxes_depth_refines_3d_boxes_only() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--positions"));
 }
+
+/// `eval --rerun`: without the `rerun` feature refused before any work, saying how to build
+/// it; with it one recording of a named sequence, or one per drawn sequence into a folder,
+/// and a sequence that was not drawn refused naming `--rerun-sequence`.
+#[test]
+fn eval_rerun_records_a_sequence_or_all_of_them() {
+    let data = robot_data();
+    let dir = tmp("rerun");
+    let gt = dir.join("gt.json");
+    ok(&xtask(&[
+        "gt-detections",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        gt.to_str().unwrap(),
+    ]));
+    let rrd = dir.join("one.rrd");
+    let run = |out: &str, extra: &[&str]| {
+        xtask(&eval_args(
+            gt.to_str().unwrap(),
+            data,
+            "real-sort",
+            &dir.join(out),
+            extra,
+        ))
+    };
+    let one = run(
+        "one",
+        &["--rerun", rrd.to_str().unwrap(), "--rerun-row", "1"],
+    );
+    if !cfg!(feature = "rerun") {
+        assert_eq!(one.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&one.stderr);
+        assert!(err.contains("--features rerun"), "{err}");
+        assert!(
+            !dir.join("one").exists() && !rrd.exists(),
+            "refused before any work"
+        );
+        return;
+    }
+    ok(&one);
+    assert!(rrd.is_file());
+    let said = String::from_utf8_lossy(&one.stdout);
+    assert!(said.contains("6 frames"), "{said}");
+
+    let folder = dir.join("all");
+    let all = run(
+        "all",
+        &[
+            "--rerun",
+            folder.to_str().unwrap(),
+            "--rerun-sequence",
+            "all",
+        ],
+    );
+    ok(&all);
+    let files: Vec<_> = std::fs::read_dir(&folder).unwrap().collect();
+    // 3 repetitions of Real-Sort's drawn sequences, one file each.
+    assert!(files.len() >= 3, "{files:?}");
+
+    let bad = run(
+        "bad",
+        &["--rerun", rrd.to_str().unwrap(), "--rerun-sequence", "nope"],
+    );
+    assert_eq!(bad.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("--rerun-sequence") && err.contains("nope"),
+        "{err}"
+    );
+}

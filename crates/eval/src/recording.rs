@@ -1,6 +1,6 @@
 //! Rerun recordings of tracking runs (feature `rerun`): a table row replayed online over a
 //! drawn sequence ([`record_sequence`], [`record_sequences`]) or a tracker over a JSON Lines
-//! detections file ([`record_detections_file`]), each frame converted to
+//! detections file ([`record_detections_file`], [`record_file_run`]), each frame converted to
 //! `motdetr_viz::recording`'s plain data and logged on its `frame` timeline (the entities
 //! are listed there).
 //!
@@ -21,8 +21,10 @@ use motdetr_data::sequences::{SequenceSpec, sequence_gt_rows};
 use motdetr_data::{Experiment, TOMATO_CATEGORY_ID, ViewRecord};
 use motdetr_metrics::MotRow as MetricsRow;
 use motdetr_metrics::clear::{IdSwitch, id_switches};
+use motdetr_track::ply::read_xyzrgb;
 use motdetr_track::{
-    ColouredPoint, Detection, DetectionSequence, FrameAssociations, ObjectMap, Tracker,
+    ColouredPoint, Detection, DetectionSequence, FileRun, FrameAssociations, ObjectMap, Tracker,
+    read_truth,
 };
 use motdetr_viz::recording::{
     CloudPoint, FrameBox, FrameCamera, FrameData, FramePosition, MapEntry, RecordingWritten,
@@ -223,6 +225,34 @@ pub fn record_sequences(
         written.push(w);
     }
     Ok(written)
+}
+
+/// [`record_detections_file`] of what `run` names (`cargo xtask track`'s run): its
+/// detections file, merged cloud and true centres, read as `motdetr_track::run_file` reads
+/// them (the same errors).
+pub fn record_file_run(
+    tracker: &mut dyn Tracker,
+    run: &FileRun,
+    path: &Path,
+) -> Result<RecordingWritten, EvalError> {
+    let at = format!("recording {}", run.detections.display());
+    let file = |e: motdetr_track::FileRunError| EvalError::Detections {
+        file: at.clone(),
+        message: e.to_string(),
+    };
+    let sequence = DetectionSequence::read(&run.detections).map_err(|e| file(e.into()))?;
+    sequence
+        .check_needs(tracker.name(), tracker.needs())
+        .map_err(|e| file(e.into()))?;
+    let cloud = match &run.cloud {
+        Some(p) => read_xyzrgb(p).map_err(|e| file(e.into()))?,
+        None => Vec::new(),
+    };
+    let truth = match &run.truth {
+        Some(p) => read_truth(p).map_err(file)?,
+        None => Vec::new(),
+    };
+    record_detections_file(tracker, &sequence, &cloud, &truth, path)
 }
 
 /// `tracker` (fresh) stepped over `sequence` as `motdetr_track::run_sequence` steps it

@@ -174,6 +174,16 @@ pub struct FileRunResult {
     pub removed_stale: Option<PathBuf>,
 }
 
+/// The true object centres of [`FileRun::truth`]: a JSON array of `[x, y, z]`.
+pub fn read_truth(path: &Path) -> Result<Vec<[f64; 3]>, FileRunError> {
+    let err = |message: String| FileRunError::Truth {
+        path: path.to_path_buf(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+    serde_json::from_str(&text).map_err(|e| err(format!("expected a JSON array of [x, y, z]: {e}")))
+}
+
 /// Runs `tracker` over `run.detections` and writes its outputs into `out` (call
 /// [`prepare_out`] first). The map's score is computed before anything is written, so
 /// every output of the run lands in one set.
@@ -190,16 +200,7 @@ pub fn run_file(
         None => Vec::new(),
     };
     let truth: Option<Vec<Vector3<f64>>> = match &run.truth {
-        Some(p) => {
-            let err = |message: String| FileRunError::Truth {
-                path: p.clone(),
-                message,
-            };
-            let text = std::fs::read_to_string(p).map_err(|e| err(e.to_string()))?;
-            let centres: Vec<[f64; 3]> = serde_json::from_str(&text)
-                .map_err(|e| err(format!("expected a JSON array of [x, y, z]: {e}")))?;
-            Some(centres.into_iter().map(Vector3::from).collect())
-        }
+        Some(p) => Some(read_truth(p)?.into_iter().map(Vector3::from).collect()),
         None => None,
     };
     let output = run_sequence(tracker, &sequence)?;

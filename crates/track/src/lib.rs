@@ -77,7 +77,9 @@ pub use association::{
 pub use detection::Detection;
 pub use detections_file::{DetectionSequence, DetectionsFileError, FrameDetections};
 pub use error::{ConfigError, TrackError};
-pub use file_run::{FileRun, FileRunError, FileRunResult, MAP_EVAL_FILE, prepare_out, run_file};
+pub use file_run::{
+    FileRun, FileRunError, FileRunResult, MAP_EVAL_FILE, prepare_out, read_truth, run_file,
+};
 pub use gated_tracker::{
     GatedTracker, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
     Position3dTracker,

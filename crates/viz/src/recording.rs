@@ -164,26 +164,7 @@ impl TrackingRecording {
     /// Starts a recording to `path` (written to `<path>.tmp` until [`Self::finish`]).
     /// `name` names the recording in the viewer (e.g. the sequence). The folder must exist.
     pub fn create(path: &Path, name: &str) -> Result<Self, VizError> {
-        let bad = |message: String| VizError::Input {
-            what: "recording",
-            path: path.to_path_buf(),
-            message,
-        };
-        if path.file_name().is_none() {
-            return Err(bad("is not a file name".into()));
-        }
-        if path.is_dir() {
-            return Err(bad("is a folder; give a file name such as run.rrd".into()));
-        }
-        let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
-        if let Some(parent) = parent
-            && !parent.is_dir()
-        {
-            return Err(bad(format!(
-                "its folder {} does not exist",
-                parent.display()
-            )));
-        }
+        check_path(path)?;
         let tmp = motdetr_data::atomic::temp_path(path);
         let rec = rerun::RecordingStreamBuilder::new("motdetr")
             .recording_name(name)
@@ -442,6 +423,29 @@ impl Drop for TrackingRecording {
             let _ = std::fs::remove_file(&self.tmp);
         }
     }
+}
+
+/// Refuses a path [`TrackingRecording::create`] would refuse (a folder, a missing folder),
+/// so that a program can check it before a long run.
+pub fn check_path(path: &Path) -> Result<(), VizError> {
+    let bad = |message: String| VizError::Input {
+        what: "recording",
+        path: path.to_path_buf(),
+        message,
+    };
+    if path.file_name().is_none() || path.is_dir() {
+        return Err(bad("is a folder; give a file name such as run.rrd".into()));
+    }
+    let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
+    if let Some(parent) = parent
+        && !parent.is_dir()
+    {
+        return Err(bad(format!(
+            "its folder {} does not exist",
+            parent.display()
+        )));
+    }
+    Ok(())
 }
 
 fn rgb(c: [u8; 3]) -> rerun::Color {

@@ -9,7 +9,8 @@
 //! (`--model`, `motdetr_eval::detect`) into `OUT/detections/`, calls
 //! [`motdetr_eval::evaluate`] with a progress bar ([`progress`]), writes the report
 //! ([`motdetr_eval::write_report`]: tables, `eval.json`, TrackEval folders) and the
-//! HOTA-vs-alpha plots (`OUT/hota_alpha_<experiment>.png`). Errors name the flags: the
+//! HOTA-vs-alpha plots (`OUT/hota_alpha_<experiment>.png`), and with `--rerun` a Rerun
+//! recording of a row replayed over a sequence ([`crate::rerun`]). Errors name the flags: the
 //! library's option fields are mapped by [`flag`]. See docs/EVALUATION.md.
 
 pub mod progress;
@@ -126,6 +127,8 @@ pub struct Args {
     pub boxes: Boxes,
     #[command(flatten)]
     pub box_refine: crate::locate::BoxRefineArgs,
+    #[command(flatten)]
+    pub rerun: crate::rerun::RerunArgs,
 }
 
 /// `--boxes` (`eval.json` records the settings instead: `box_refine`).
@@ -229,6 +232,7 @@ fn check_out(out: &Path, overwrite: bool) -> anyhow::Result<()> {
 /// `cargo xtask eval`: runs the models, reads the detections files, evaluates, writes.
 pub fn run(args: Args) -> anyhow::Result<()> {
     check_out(&args.out, args.overwrite)?;
+    crate::rerun::check(args.rerun.rerun.as_deref(), args.rerun.all())?;
     let mut options = options_from_args(&args)?;
     let mut progress = Progress::default();
     // Pose noise through the network needs every row's network: only without --detections
@@ -256,7 +260,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let report = motdetr_eval::evaluate(&options, &mut progress).map_err(cli_error)?;
     let files = write(&report, &args.out)?;
     print_summary(&report, &files);
-    Ok(())
+    crate::rerun::record_report(&report, &options, &args.rerun)
 }
 
 /// The report's files and the HOTA-vs-alpha plots (after `hota_alpha.json`, whose data
