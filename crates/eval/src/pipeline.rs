@@ -224,16 +224,13 @@ pub struct Replay {
     pub map: ObjectMap,
 }
 
-/// Row `method` of `report` again, online, over the first sequence of the first repetition
-/// of the first experiment drawn: the same detections, rules and tracker as the table's row
-/// ([`Pipeline::replaying`]), so the rows are the row's own. For what a table row does not
-/// keep: overlays per frame and the tracker's final map. `options` are the ones `report`
-/// was computed with (they hold the detection sets).
-pub fn replay(
-    report: &crate::Report,
-    options: &Options,
+/// Row `method` of `report` and the detections set it reads from `options` (the options
+/// `report` was computed with); errors name the `method` and `detections` fields.
+pub(crate) fn row_and_set<'a>(
+    report: &'a crate::Report,
+    options: &'a Options,
     method: usize,
-) -> Result<Replay, EvalError> {
+) -> Result<(&'a Method, &'a ViewDetections), EvalError> {
     let row = report.methods.get(method).ok_or_else(|| {
         EvalError::option(
             "method",
@@ -249,6 +246,20 @@ pub fn replay(
             ),
         )
     })?;
+    Ok((row, set))
+}
+
+/// Row `method` of `report` again, online, over the first sequence of the first repetition
+/// of the first experiment drawn: the same detections, rules and tracker as the table's row
+/// ([`Pipeline::replaying`]), so the rows are the row's own. For what a table row does not
+/// keep: overlays per frame and the tracker's final map. `options` are the ones `report`
+/// was computed with (they hold the detection sets).
+pub fn replay(
+    report: &crate::Report,
+    options: &Options,
+    method: usize,
+) -> Result<Replay, EvalError> {
+    let (row, set) = row_and_set(report, options, method)?;
     let seq = report
         .drawn
         .first()

@@ -17,9 +17,8 @@
 
 use crate::pipeline::{FrameResult, coloured_cloud};
 use crate::{EvalError, Options, Pipeline, Report};
-use motdetr_data::sequences::{SequenceSpec, sequence_gt_rows};
+use motdetr_data::sequences::SequenceSpec;
 use motdetr_data::{Experiment, TOMATO_CATEGORY_ID, ViewRecord};
-use motdetr_metrics::MotRow as MetricsRow;
 use motdetr_metrics::clear::{IdSwitch, id_switches};
 use motdetr_track::ply::read_xyzrgb;
 use motdetr_track::{
@@ -118,21 +117,7 @@ pub fn record_sequence(
     path: &Path,
     cloud_every: usize,
 ) -> Result<RecordingWritten, EvalError> {
-    let row = report.methods.get(method).ok_or_else(|| {
-        EvalError::option(
-            "method",
-            format!("the report has {} rows", report.methods.len()),
-        )
-    })?;
-    let set = options.detections.get(row.detections).ok_or_else(|| {
-        EvalError::option(
-            "detections",
-            format!(
-                "row `{}` reads set {}, which the options lack",
-                row.name, row.detections
-            ),
-        )
-    })?;
+    let (row, set) = crate::pipeline::row_and_set(report, options, method)?;
     let at = format!("recording `{}` on sequence `{}`", row.name, seq.spec.name);
     let dataset = &report.dataset;
     let view = |v: usize| dataset.view(v).map_err(|e| EvalError::data(at.clone(), e));
@@ -143,23 +128,9 @@ pub fn record_sequence(
     for &v in &seq.spec.views {
         rows.extend(pipeline.process(&view(v)?)?.rows);
     }
-    let gt: Vec<MetricsRow> = sequence_gt_rows(dataset, seq.spec)
-        .map_err(|e| EvalError::data(format!("{at}: ground truth"), e))?
-        .into_iter()
-        .map(|r| {
-            let [x, y, w, h] = r.bbox;
-            MetricsRow::new(r.frame, r.id, x, y, w, h)
-        })
-        .collect();
-    let tracker_rows: Vec<MetricsRow> = rows
-        .iter()
-        .map(|r| MetricsRow {
-            frame: r.frame,
-            id: r.id as i64,
-            bbox: r.bbox,
-            conf: r.conf,
-        })
-        .collect();
+    let gt = crate::repetition::gt_metrics_rows(dataset, seq.spec)
+        .map_err(|e| EvalError::data(format!("{at}: ground truth"), e))?;
+    let tracker_rows = crate::repetition::tracker_metrics_rows(&rows);
     let switches =
         id_switches(&gt, &tracker_rows, Some(seq.spec.views.len())).map_err(|source| {
             EvalError::Metrics {

@@ -150,6 +150,32 @@ pub fn run_repetition(
     })
 }
 
+/// The ground truth of `seq` as the metrics crate's rows.
+pub(crate) fn gt_metrics_rows(
+    dataset: &Dataset,
+    seq: &SequenceSpec,
+) -> Result<Vec<MetricsRow>, motdetr_data::DataError> {
+    Ok(sequence_gt_rows(dataset, seq)?
+        .into_iter()
+        .map(|r| {
+            let [x, y, w, h] = r.bbox;
+            MetricsRow::new(r.frame, r.id, x, y, w, h)
+        })
+        .collect())
+}
+
+/// A tracker's rows as the metrics crate's.
+pub(crate) fn tracker_metrics_rows(rows: &[MotRow]) -> Vec<MetricsRow> {
+    rows.iter()
+        .map(|r| MetricsRow {
+            frame: r.frame,
+            id: r.id as i64,
+            bbox: r.bbox,
+            conf: r.conf,
+        })
+        .collect()
+}
+
 /// `at`: the experiment and repetition, for errors.
 fn run_sequence(
     ctx: &RepContext,
@@ -166,28 +192,14 @@ fn run_sequence(
             rep,
         });
     let frames = sequence_frames(ctx.dataset, seq, ctx.sets, noise, ctx.centre_shift)?;
-    let gt: Vec<MetricsRow> = sequence_gt_rows(ctx.dataset, seq)
-        .map_err(|e| EvalError::data(format!("{at}: ground truth of `{}`", seq.name), e))?
-        .into_iter()
-        .map(|r| {
-            let [x, y, w, h] = r.bbox;
-            MetricsRow::new(r.frame, r.id, x, y, w, h)
-        })
-        .collect();
+    let gt = gt_metrics_rows(ctx.dataset, seq)
+        .map_err(|e| EvalError::data(format!("{at}: ground truth of `{}`", seq.name), e))?;
     let truth = true_centres(ctx.dataset, seq);
     let mut scores = Vec::with_capacity(ctx.methods.len());
     for method in ctx.methods {
         let at = format!("{at}: {} on sequence `{}`", method.name, seq.name);
         let (rows, located) = track(method, &frames, ctx.map_min_hits, &at)?;
-        let tracker_rows: Vec<MetricsRow> = rows
-            .iter()
-            .map(|r| MetricsRow {
-                frame: r.frame,
-                id: r.id as i64,
-                bbox: r.bbox,
-                conf: r.conf,
-            })
-            .collect();
+        let tracker_rows = tracker_metrics_rows(&rows);
         let mot =
             evaluate_sequence(&gt, &tracker_rows, Some(seq.views.len())).map_err(|source| {
                 EvalError::Metrics {
