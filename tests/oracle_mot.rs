@@ -40,6 +40,16 @@ fn read_json(path: &Path) -> Value {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// A case's `meta.json`, or null when it has none.
+fn read_meta(case: &Path) -> Value {
+    let path = case.join("meta.json");
+    if path.is_file() {
+        read_json(&path)
+    } else {
+        Value::Null
+    }
+}
+
 /// `num_frames` for a sequence from whatever the case provides: a number, or a
 /// `{seq: number}` map, in `meta.json` or `expected.json`; a per-sequence
 /// `meta.json` or `seqinfo.ini`.
@@ -176,12 +186,7 @@ fn every_oracle_case_matches_trackeval() {
     for case in &cases {
         let name = case.file_name().unwrap().to_string_lossy().into_owned();
         let expected = read_json(&case.join("expected.json"));
-        let meta_path = case.join("meta.json");
-        let meta = if meta_path.is_file() {
-            read_json(&meta_path)
-        } else {
-            Value::Null
-        };
+        let meta = read_meta(case);
         let combined = if let Some(seqs) = expected["sequences"].as_object() {
             let mut results = Vec::new();
             for seq in seqs.keys() {
@@ -227,12 +232,7 @@ fn the_listed_id_switches_number_trackevals_idsw_in_every_case() {
         {
             let name = case.file_name().unwrap().to_string_lossy().into_owned();
             let expected = read_json(&case.join("expected.json"));
-            let meta_path = case.join("meta.json");
-            let meta = if meta_path.is_file() {
-                read_json(&meta_path)
-            } else {
-                Value::Null
-            };
+            let meta = read_meta(&case);
             let runs: Vec<(String, PathBuf, PathBuf, &Value, Option<usize>)> =
                 match expected["sequences"].as_object() {
                     Some(seqs) => seqs

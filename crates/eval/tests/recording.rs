@@ -57,18 +57,7 @@ fn a_replayed_sequence_reads_back_with_its_frames_entities_and_switches() {
             "{}",
             method.name
         );
-        for entity in [
-            paths::CAMERA,
-            paths::BOXES,
-            paths::TRUTH_BOXES,
-            paths::SWITCH_BOXES,
-            paths::POINTS,
-            paths::TRACKS,
-            paths::MAP,
-            paths::TRUTH,
-            paths::SWITCHES,
-            paths::SWITCH_COUNT,
-        ] {
+        for entity in paths::PER_FRAME {
             assert_eq!(
                 summary.entities.get(entity),
                 Some(&LEN),

@@ -60,6 +60,19 @@ pub mod paths {
     pub const SWITCHES: &str = "world/switches";
     pub const SWITCH_LOG: &str = "id_switches";
     pub const SWITCH_COUNT: &str = "metrics/id_switches";
+    /// The entities logged at every frame (empty when the frame has nothing for them).
+    pub const PER_FRAME: [&str; 10] = [
+        CAMERA,
+        BOXES,
+        TRUTH_BOXES,
+        SWITCH_BOXES,
+        POINTS,
+        TRACKS,
+        MAP,
+        TRUTH,
+        SWITCHES,
+        SWITCH_COUNT,
+    ];
 }
 
 /// Radius of a track's or a true centre's point, metres (a small tomato's).

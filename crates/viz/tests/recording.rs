@@ -111,18 +111,7 @@ fn a_recording_reads_back_with_every_entity_on_every_frame() {
 
     let summary = read_summary(&path).unwrap();
     assert_eq!(summary.frames, (1..=3).collect());
-    for entity in [
-        paths::CAMERA,
-        paths::BOXES,
-        paths::TRUTH_BOXES,
-        paths::SWITCH_BOXES,
-        paths::POINTS,
-        paths::TRACKS,
-        paths::MAP,
-        paths::TRUTH,
-        paths::SWITCHES,
-        paths::SWITCH_COUNT,
-    ] {
+    for entity in paths::PER_FRAME {
         assert_eq!(
             summary.entities.get(entity),
             Some(&3),
