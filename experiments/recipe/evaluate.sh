@@ -128,9 +128,12 @@ echo "$five_r" > "$out/chosen-real.flags"
 
 # The test plants: the paper's settings (detecting once), the chosen ones, Table 6 through the
 # network at the chosen settings, and the trackers on true detections. FairMOT's run
-# (experiments/recipe/fairmot.sh) joins the tables through the network once it has done its
-# schedule; a table made for other models is made again (`eval` updates its own output folder
-# and reuses the detections files in it, so only the new model's views are detected).
+# (experiments/recipe/fairmot.sh) joins the tables at the paper's settings and Table 6 once it
+# has done its schedule, not the tables at the chosen settings: those were chosen on the
+# MOT-DETRs' detections (dropping detections below 0.9 would drop most of FairMOT's, whose
+# heatmap peaks it keeps from 0.4). A table made for other models is made again (`eval`
+# updates its own output folder and reuses the detections files in it, so only the new
+# model's views are detected).
 # shellcheck source=lib.sh
 source "$here/lib.sh"
 T=$M
@@ -139,36 +142,35 @@ if [ "$(done_steps "$runs/fairmot-tiny")" -ge 36000 ]; then
   T=$M,$runs/fairmot-tiny
   N=$N,$runs/fairmot-tiny
 fi
-# stale DIR FILE: true when DIR must be made (again): it lacks FILE, or it was made for other
-# models than $T. DIR.models records the models it is made for; a folder without one was made
-# for the MOT-DETRs alone.
+# stale DIR FILE MODELS: true when DIR must be made (again): it lacks FILE, or it was made for
+# other models than MODELS (DIR.models records them; without it, DIR is remade).
 stale() {
-  if [ -f "$1/$2" ] && [ "$(cat "$1.models" 2>/dev/null || echo "$M")" = "$T" ]; then return 1; fi
+  if [ -f "$1/$2" ] && [ "$(cat "$1.models" 2>/dev/null)" = "$3" ]; then return 1; fi
   rm -f "$1/$2"
-  echo "$T" > "$1.models"
+  echo "$3" > "$1.models"
 }
-# detections DIR: the detections files DIR's `eval --model "$T"` wrote, one per model.
+# detections DIR MODELS: the detections files DIR's `eval --model` wrote for MODELS.
 detections() {
   local r files=""
-  for r in ${T//,/ }; do files=${files:+$files,}$1/detections/$(basename "$r").json; done
+  for r in ${2//,/ }; do files=${files:+$files,}$1/detections/$(basename "$r").json; done
   echo "$files"
 }
 st="--data data/synth-test --experiment synthetic-random --reps 5 --len 100 --seed 0"
 rt="--data data/real-test --experiment all --reps 5 --len 100 --seed 0"
 t=$out/test
-stale "$t/synthetic" table.csv && $X eval --model "$T" $st --out "$t/synthetic" > "$t/synthetic.log"
-stale "$t/real" table.csv && $X eval --model "$T" $rt --out "$t/real" > "$t/real.log"
-stale "$t/synthetic-tuned" table.csv && $X eval --detections "$(detections "$t/synthetic")" $st \
-  --out "$t/synthetic-tuned" $five_s > "$t/synthetic-tuned.log"
-stale "$t/real-tuned" table.csv && $X eval --detections "$(detections "$t/real")" $rt \
+stale "$t/synthetic" table.csv "$T" && $X eval --model "$T" $st --out "$t/synthetic" > "$t/synthetic.log"
+stale "$t/real" table.csv "$T" && $X eval --model "$T" $rt --out "$t/real" > "$t/real.log"
+stale "$t/synthetic-tuned" table.csv "$M" && $X eval --detections "$(detections "$t/synthetic" "$M")" \
+  $st --out "$t/synthetic-tuned" $five_s > "$t/synthetic-tuned.log"
+stale "$t/real-tuned" table.csv "$M" && $X eval --detections "$(detections "$t/real" "$M")" $rt \
   --out "$t/real-tuned" $five_r > "$t/real-tuned.log"
 # Pose noise through the network re-detects every view, which the depth box refinement and
 # the recomputed positions do not support (they work on the files' boxes): Table 6 at the
 # chosen settings without them (the files' positions).
 nobox() { sed -E 's/ --boxes depth( --box-[a-z-]+ [0-9.]+)*//; s/ --positions [a-z]+//' <<< "$1"; }
-stale "$t/noise-synthetic" pose_noise.csv && $X eval --model "$N" $st \
+stale "$t/noise-synthetic" pose_noise.csv "$N" && $X eval --model "$N" $st \
   --pose-noise 0.001,0.01,0.05 --out "$t/noise-synthetic" $(nobox "$five_s") > "$t/noise-synthetic.log"
-stale "$t/noise-real" pose_noise.csv && $X eval --model "$N" \
+stale "$t/noise-real" pose_noise.csv "$N" && $X eval --model "$N" \
   --data data/real-test --experiment real-random --reps 5 --len 100 --seed 0 \
   --pose-noise 0.001,0.01,0.05 --out "$t/noise-real" $(nobox "$five_r") > "$t/noise-real.log"
 mkdir -p "$out/gt"
