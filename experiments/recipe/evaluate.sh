@@ -128,19 +128,19 @@ echo "$five_r" > "$out/chosen-real.flags"
 
 # The test plants: the paper's settings (detecting once), the chosen ones, Table 6 through the
 # network at the chosen settings, and the trackers on true detections. FairMOT's run
-# (experiments/recipe/fairmot.sh) joins the tables at the paper's settings and Table 6 once it
-# has done its schedule, not the tables at the chosen settings: those were chosen on the
-# MOT-DETRs' detections (dropping detections below 0.9 would drop most of FairMOT's, whose
+# (experiments/recipe/fairmot.sh) joins the tables at the paper's settings once it has done its
+# schedule, and gets its own Table 6 at those settings; not the settings chosen on the
+# MOT-DETRs' detections (their floor of 0.9 on the score would drop most of FairMOT's, whose
 # heatmap peaks it keeps from 0.4). A table made for other models is made again (`eval`
 # updates its own output folder and reuses the detections files in it, so only the new
 # model's views are detected).
 # shellcheck source=lib.sh
 source "$here/lib.sh"
 T=$M
-N=$runs/tiny-3d
+F=
 if [ "$(done_steps "$runs/fairmot-tiny")" -ge 36000 ]; then
-  T=$M,$runs/fairmot-tiny
-  N=$N,$runs/fairmot-tiny
+  F=$runs/fairmot-tiny
+  T=$M,$F
 fi
 # stale DIR FILE MODELS: true when DIR must be made (again): it lacks FILE, or it was made for
 # other models than MODELS (DIR.models records them; without it, DIR is remade).
@@ -168,11 +168,19 @@ stale "$t/real-tuned" table.csv "$M" && $X eval --detections "$(detections "$t/r
 # the recomputed positions do not support (they work on the files' boxes): Table 6 at the
 # chosen settings without them (the files' positions).
 nobox() { sed -E 's/ --boxes depth( --box-[a-z-]+ [0-9.]+)*//; s/ --positions [a-z]+//' <<< "$1"; }
+N=$runs/tiny-3d
 stale "$t/noise-synthetic" pose_noise.csv "$N" && $X eval --model "$N" $st \
   --pose-noise 0.001,0.01,0.05 --out "$t/noise-synthetic" $(nobox "$five_s") > "$t/noise-synthetic.log"
 stale "$t/noise-real" pose_noise.csv "$N" && $X eval --model "$N" \
   --data data/real-test --experiment real-random --reps 5 --len 100 --seed 0 \
   --pose-noise 0.001,0.01,0.05 --out "$t/noise-real" $(nobox "$five_r") > "$t/noise-real.log"
+if [ -n "$F" ]; then
+  stale "$t/noise-synthetic-fairmot" pose_noise.csv "$F" && $X eval --model "$F" $st \
+    --pose-noise 0.001,0.01,0.05 --out "$t/noise-synthetic-fairmot" > "$t/noise-synthetic-fairmot.log"
+  stale "$t/noise-real-fairmot" pose_noise.csv "$F" && $X eval --model "$F" \
+    --data data/real-test --experiment real-random --reps 5 --len 100 --seed 0 \
+    --pose-noise 0.001,0.01,0.05 --out "$t/noise-real-fairmot" > "$t/noise-real-fairmot.log"
+fi
 mkdir -p "$out/gt"
 [ -f "$out/gt/synth-test.json" ] || $X gt-detections --data data/synth-test --out "$out/gt/synth-test.json"
 [ -f "$t/gt-synthetic/table.csv" ] || $X eval --detections "$out/gt/synth-test.json" $st \
@@ -198,7 +206,9 @@ res=$here/results
 mkdir -p "$res"
 cp "$record" "$out/chosen-synthetic.flags" "$out/chosen-real.flags" "$out/embedding-check.txt" \
   "$out/eval-settings.json" "$res/"
-for d in synthetic real synthetic-tuned real-tuned noise-synthetic noise-real gt-synthetic; do
+for d in synthetic real synthetic-tuned real-tuned noise-synthetic noise-real \
+  noise-synthetic-fairmot noise-real-fairmot gt-synthetic; do
+  [ -d "$t/$d" ] || continue
   mkdir -p "$res/$d"
   for f in table.md table.csv eval.json pose_noise.md pose_noise.csv; do
     [ -f "$t/$d/$f" ] && cp "$t/$d/$f" "$res/$d/"
