@@ -5,6 +5,6 @@
 # behind (the next `--resume` rewrites them).
 done_steps() {
   local n
-  n=$(sed -n 's/^ *"iteration": *\([0-9][0-9]*\).*/\1/p' "$1/last/train_state.json" 2>/dev/null | head -n 1)
+  n=$(sed -n 's/^[{ ]*"iteration": *\([0-9][0-9]*\).*/\1/p' "$1/last/train_state.json" 2>/dev/null | head -n 1)
   echo "${n:-0}"
 }
