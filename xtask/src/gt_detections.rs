@@ -9,13 +9,14 @@
 //!
 //! ```text
 //! cargo xtask gt-detections --data TEST_DATASET --out gt.json [--label gt] [--input 3d]
+//!   [--network motdetr|fairmot]
 //! ```
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use motdetr_data::Dataset;
-use motdetr_eval::{Input, oracle_detections};
+use motdetr_eval::{Input, Network, oracle_detections};
 
 use crate::eval::cli_error;
 
@@ -36,6 +37,10 @@ pub struct Args {
     /// Which MOT-DETR tracker the rows use: 3d (positions + appearance) or 2d.
     #[arg(long, default_value = "3d", value_parser = ["3d", "2d"])]
     pub input: String,
+    /// Whose rows the file gets: `motdetr` (MOT-DETR's tracker and the baselines) or
+    /// `fairmot` (one FairMOT row, tracked by JDE: its tracker on perfect detections).
+    #[arg(long, default_value = "motdetr", value_parser = ["motdetr", "fairmot"])]
+    pub network: String,
 }
 
 /// A detections file (`--out`) replaces an existing file only with `--overwrite`: it may be
@@ -66,7 +71,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         Input::ThreeD
     };
-    let set = oracle_detections(&dataset, &args.label, input).map_err(cli_error)?;
+    let mut set = oracle_detections(&dataset, &args.label, input).map_err(cli_error)?;
+    if args.network == "fairmot" {
+        set.network = Network::FairMot;
+    }
     let boxes: usize = set.views.values().map(Vec::len).sum();
     set.write(&args.out).map_err(cli_error)?;
     println!(

@@ -8,8 +8,8 @@
 
 use anyhow::anyhow;
 use motdetr_track::{
-    FileRun, FileRunError, PlyFormat, PlyOptions, PositionFilterParams, PositionNormalisation,
-    Tracker, TrackerKind, TrackerOptions, prepare_out, run_file,
+    FileRun, FileRunError, JdeMotion, PlyFormat, PlyOptions, PositionFilterParams,
+    PositionNormalisation, Tracker, TrackerKind, TrackerOptions, prepare_out, run_file,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -38,6 +38,21 @@ impl FilterArgs {
             process_variance: self.process_variance,
         }
     }
+}
+
+/// FairMOT's JDE tracker (`track --tracker jde` and the FairMOT rows of `eval`): its two
+/// rules that assume video, published by default.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct JdeArgs {
+    /// JDE: report a new track from its first detection. FairMOT waits for a second
+    /// detection overlapping the first (IoU >= 0.3) in the next frame, which views far
+    /// apart seldom give.
+    #[arg(long)]
+    pub jde_activate_at_birth: bool,
+    /// JDE: the embedding stage's motion term: `fused` (FairMOT's box-Kalman gate and
+    /// 0.98 / 0.02 mix) or `appearance-only` (the cosine distance, no gate).
+    #[arg(long, value_enum, default_value = "fused")]
+    pub jde_motion: JdeMotion,
 }
 
 #[derive(clap::Args)]
@@ -79,6 +94,8 @@ pub struct Args {
     pub min_iou: f64,
     #[command(flatten)]
     pub filter: FilterArgs,
+    #[command(flatten)]
+    pub jde: JdeArgs,
     /// PLY: sphere radius of each tomato (m).
     #[arg(long, default_value_t = 0.03)]
     pub sphere_radius: f64,
@@ -116,6 +133,8 @@ fn build_tracker(args: &Args) -> anyhow::Result<Box<dyn Tracker>> {
         max_age: args.max_age,
         min_hits: Some(args.min_hits),
         min_iou: Some(args.min_iou),
+        jde_activate_at_birth: Some(args.jde.jde_activate_at_birth),
+        jde_motion: Some(args.jde.jde_motion),
         filter: Some(args.filter.params()),
     };
     Ok(args.tracker.build(&options)?)

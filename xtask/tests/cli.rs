@@ -174,6 +174,58 @@ fn track_writes_mot_rows_and_a_map_for_every_tracker() {
     }
 }
 
+/// `track --tracker jde` with FairMOT's video rules lifted (`--jde-activate-at-birth
+/// --jde-motion appearance-only`): the sample's views are far apart, so the published rules
+/// report only the first frame's tracks and the lifted ones report more rows.
+#[test]
+fn track_jde_flags_lift_the_video_rules() {
+    let rows = |name: &str, extra: &[&str]| {
+        let d = tmp(name);
+        let mut args = vec![
+            "track",
+            "--detections",
+            "assets/sample-detections.jsonl",
+            "--tracker",
+            "jde",
+            "--out",
+            d.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let out = xtask(&args);
+        assert!(
+            out.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        std::fs::read_to_string(d.join("tracker.txt"))
+            .unwrap()
+            .lines()
+            .count()
+    };
+    let published = rows("jde-published", &[]);
+    let lifted = rows(
+        "jde-lifted",
+        &["--jde-activate-at-birth", "--jde-motion", "appearance-only"],
+    );
+    assert!(
+        lifted > published,
+        "{lifted} rows lifted, {published} published"
+    );
+    let bad = xtask(&[
+        "track",
+        "--detections",
+        "assets/sample-detections.jsonl",
+        "--tracker",
+        "jde",
+        "--jde-motion",
+        "none",
+        "--out",
+        tmp("jde-bad").to_str().unwrap(),
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--jde-motion"));
+}
+
 /// `track --map-min-hits N`: map_eval.json scores exactly the objects of map.json with at
 /// least N hits and a position (map.json keeps them all); 0 exits 2 naming the flag.
 #[test]

@@ -574,6 +574,61 @@ fn min_score_drops_low_scoring_detections_for_every_method() {
     }
 }
 
+/// `gt-detections --network fairmot`: one FairMOT row, tracked by JDE on perfect
+/// detections. Between random views the published video rules (confirmation by overlap in
+/// the next frame, the box motion gate) drop most of them; `--jde-activate-at-birth
+/// --jde-motion appearance-only` lifts both and the one-hot embeddings track perfectly.
+/// `eval.json` records the rules.
+#[test]
+fn jde_on_perfect_detections_with_and_without_the_video_rules() {
+    let data = robot_data();
+    let dir = tmp("gt-jde");
+    let file = dir.join("gt.json");
+    ok(&xtask(&[
+        "gt-detections",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        file.to_str().unwrap(),
+        "--label",
+        "oracle",
+        "--network",
+        "fairmot",
+    ]));
+    let hota = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        ok(&xtask(&eval_args(
+            file.to_str().unwrap(),
+            data,
+            "real-random",
+            &out,
+            extra,
+        )));
+        let metrics = read_json(&out.join("real-random-r1/metrics.json"));
+        let names: Vec<&str> = metrics["methods"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m["method"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, ["FairMOT (oracle)"], "one JDE row only");
+        let eval_json = read_json(&out.join("eval.json"));
+        let c = &method(&metrics, "FairMOT (oracle)")["combined"];
+        (c["HOTA"].as_f64().unwrap(), eval_json["options"].clone())
+    };
+    let (published, o) = hota("published", &[]);
+    assert_eq!(o["jde_activate_at_birth"], false, "{o}");
+    assert_eq!(o["jde_motion"], "fused", "{o}");
+    let (lifted, o) = hota(
+        "lifted",
+        &["--jde-activate-at-birth", "--jde-motion", "appearance-only"],
+    );
+    assert_eq!(o["jde_activate_at_birth"], true, "{o}");
+    assert_eq!(o["jde_motion"], "appearance_only", "{o}");
+    assert!(lifted > 0.999, "lifted rules: HOTA {lifted}");
+    assert!(published < 0.9, "published rules: HOTA {published}");
+}
+
 /// `gt-detections` writes the oracle detector's file: evaluated, MOT-DETR's row (perfect
 /// boxes and one-hot identities) scores 1 and its map sits on the true centres; the
 /// baselines' rows are perfect in detection. A missing dataset exits 2 naming it.

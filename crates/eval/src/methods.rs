@@ -7,7 +7,8 @@
 //! * every FairMOT detections file (`network: fairmot`) gives one **FairMOT** row in its
 //!   place, `FairMOT (<model>)`, tracked by FairMOT's own association (JDE: box Kalman
 //!   filter, fused embedding and motion cost, then IoU; `JdeConfig::default()`, the published
-//!   thresholds), as the paper's FairMOT row;
+//!   thresholds, unless [`TrackerSettings`] lifts its two video rules), as the paper's
+//!   FairMOT row;
 //! * the **first 3D file** also feeds three baselines, so they see exactly the boxes,
 //!   embeddings and positions MOT-DETR-3D saw and the comparison isolates association:
 //!   `Hybrid (<model>)` (the authors' code: 0.5 x normalised Mahalanobis² + 0.5 x cosine,
@@ -21,8 +22,8 @@
 use crate::{EvalError, Input, Network, ViewDetections};
 use motdetr_data::sequences::sanitise_name;
 use motdetr_track::{
-    COSINE_GATE, HybridConfig, PositionFilterParams, PositionNormalisation, Tracker, TrackerKind,
-    TrackerOptions,
+    COSINE_GATE, HybridConfig, JdeMotion, PositionFilterParams, PositionNormalisation, Tracker,
+    TrackerKind, TrackerOptions,
 };
 use serde::Serialize;
 
@@ -45,6 +46,11 @@ pub struct TrackerSettings {
     /// The 3D position filter of every track: Hybrid's and 3D position's association, and
     /// every tracker's map (SORT associates on its own box filter).
     pub filter: PositionFilterParams,
+    /// FairMOT's JDE: report new tracks from their first detection (published: `false`).
+    pub jde_activate_at_birth: bool,
+    /// FairMOT's JDE: the embedding stage's motion term (published: fused).
+    #[serde(serialize_with = "serialize_jde_motion")]
+    pub jde_motion: JdeMotion,
 }
 
 impl Default for TrackerSettings {
@@ -56,8 +62,14 @@ impl Default for TrackerSettings {
             hybrid_weight: hybrid.weight,
             hybrid_normalisation: hybrid.normalisation,
             filter: PositionFilterParams::default(),
+            jde_activate_at_birth: false,
+            jde_motion: JdeMotion::Fused,
         }
     }
+}
+
+fn serialize_jde_motion<S: serde::Serializer>(m: &JdeMotion, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(m.name())
 }
 
 fn serialize_normalisation<S: serde::Serializer>(
@@ -103,6 +115,8 @@ impl Method {
             hybrid_weight: Some(s.hybrid_weight),
             normalisation: Some(s.hybrid_normalisation),
             filter: Some(s.filter),
+            jde_activate_at_birth: Some(s.jde_activate_at_birth),
+            jde_motion: Some(s.jde_motion),
             ..TrackerOptions::default()
         };
         self.tracker.build(&options).map_err(at)

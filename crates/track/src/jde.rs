@@ -9,7 +9,8 @@
 //!    track's smoothed embedding and the detection's, fused with the motion
 //!    (`fuse_motion`): a pair whose squared Mahalanobis distance exceeds
 //!    `gating_threshold` is forbidden, otherwise
-//!    `cost = lambda * cosine + (1 - lambda) * mahalanobis`. Linear assignment
+//!    `cost = lambda * cosine + (1 - lambda) * mahalanobis`
+//!    ([`JdeMotion::AppearanceOnly`] keeps the cosine alone). Linear assignment
 //!    with `embedding_thresh`. A matched lost track is re-found with its id.
 //! 3. **IoU stage.** The pool's unmatched *tracked* tracks (lost ones stay lost)
 //!    against the remaining detections, cost `1 - IoU` of the predicted box,
@@ -101,6 +102,9 @@ pub struct JdeConfig {
     /// [`crate::SortConfig`]). `true` reports a track from its first detection
     /// and keeps it for re-finding by embedding like any other.
     pub activate_at_birth: bool,
+    /// What the embedding stage's cost holds besides the embedding distance
+    /// ([`JdeMotion::Fused`], published).
+    pub motion: JdeMotion,
     /// The map's 3D filter (fed by detections' positions when present; not used
     /// for association).
     pub filter: PositionFilterParams,
@@ -120,6 +124,7 @@ impl Default for JdeConfig {
             max_time_lost: 30,
             feature_alpha: 0.9,
             activate_at_birth: false,
+            motion: JdeMotion::Fused,
             filter: PositionFilterParams::default(),
         }
     }
@@ -159,6 +164,33 @@ impl JdeConfig {
         unit("duplicate_iou_distance", self.duplicate_iou_distance)?;
         unit("feature_alpha", self.feature_alpha)?;
         check_filter(&self.filter)
+    }
+}
+
+/// The motion term of [`JdeTracker`]'s embedding stage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum JdeMotion {
+    /// FairMOT's `fuse_motion`: a pair whose box is farther than `gating_threshold`
+    /// (squared Mahalanobis) from the track's prediction is forbidden, the others cost
+    /// `lambda * cosine + (1 - lambda) * mahalanobis`. The filter's noise is a few per
+    /// cent of the box height a frame, so a box that jumps more than about its own
+    /// size between frames is never matched by embedding: video's assumption.
+    #[default]
+    Fused,
+    /// The cosine distance alone, no gate: for views far apart, where a fruit's box
+    /// moves by more than its size between frames (the Real-Sort and random sequences
+    /// here). The IoU stages are unchanged.
+    AppearanceOnly,
+}
+
+impl JdeMotion {
+    /// `fused`, `appearance_only` (as in `eval.json`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fused => "fused",
+            Self::AppearanceOnly => "appearance_only",
+        }
     }
 }
 
@@ -445,12 +477,17 @@ impl Tracker for JdeTracker {
                     .prepared
                     .embedding(d)
                     .expect("validated: embeddings are required");
-                let gating = filter.gating_distance(detections[d].bbox);
-                self.cost.push(if gating > config.gating_threshold {
-                    f64::INFINITY
-                } else {
-                    let cosine = (1.0 - dot(smooth, unit) as f64).max(0.0);
-                    config.motion_lambda * cosine + (1.0 - config.motion_lambda) * gating
+                let cosine = (1.0 - dot(smooth, unit) as f64).max(0.0);
+                self.cost.push(match config.motion {
+                    JdeMotion::AppearanceOnly => cosine,
+                    JdeMotion::Fused => {
+                        let gating = filter.gating_distance(detections[d].bbox);
+                        if gating > config.gating_threshold {
+                            f64::INFINITY
+                        } else {
+                            config.motion_lambda * cosine + (1.0 - config.motion_lambda) * gating
+                        }
+                    }
                 });
             }
         }

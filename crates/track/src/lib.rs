@@ -84,7 +84,7 @@ pub use gated_tracker::{
     GatedTracker, HybridConfig, HybridTracker, MotDetrConfig, MotDetrTracker, Position3dConfig,
     Position3dTracker,
 };
-pub use jde::{JdeConfig, JdeStage, JdeTrackState, JdeTracker};
+pub use jde::{JdeConfig, JdeMotion, JdeStage, JdeTrackState, JdeTracker};
 pub use map::{MapObject, ObjectMap};
 pub use map_eval::{MapEvaluation, evaluate_map};
 pub use mot_rows::{MotRow, to_mot_text};

@@ -208,6 +208,8 @@ impl TrackerKind {
                 let d = crate::JdeConfig::default();
                 Box::new(crate::JdeTracker::new(crate::JdeConfig {
                     max_time_lost: o.max_age.unwrap_or(d.max_time_lost),
+                    activate_at_birth: o.jde_activate_at_birth.unwrap_or(d.activate_at_birth),
+                    motion: o.jde_motion.unwrap_or(d.motion),
                     filter,
                     ..d
                 })?)
@@ -236,6 +238,11 @@ pub struct TrackerOptions {
     pub min_hits: Option<u32>,
     /// SORT: smallest IoU of a match.
     pub min_iou: Option<f64>,
+    /// JDE: report a new track from its first detection instead of waiting for its
+    /// second ([`crate::JdeConfig::activate_at_birth`]).
+    pub jde_activate_at_birth: Option<bool>,
+    /// JDE: the embedding stage's motion term ([`crate::JdeMotion`]).
+    pub jde_motion: Option<crate::JdeMotion>,
     /// The 3D position filter of every track (default: the authors').
     pub filter: Option<PositionFilterParams>,
 }

@@ -5,7 +5,8 @@
 use motdetr_geometry::{BoxXywh, iou_xywh};
 use motdetr_track::nalgebra::Vector3;
 use motdetr_track::{
-    Detection, JdeConfig, JdeStage, JdeTrackState, JdeTracker, TrackError, Tracker, TrackerKind,
+    Detection, JdeConfig, JdeMotion, JdeStage, JdeTrackState, JdeTracker, TrackError, Tracker,
+    TrackerKind, TrackerOptions,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -55,6 +56,7 @@ fn defaults_are_fairmots_published_values() {
     );
     assert_eq!((c.max_time_lost, c.feature_alpha), (30, 0.9));
     assert!(!c.activate_at_birth);
+    assert_eq!(c.motion, JdeMotion::Fused);
     let t = jde();
     assert_eq!(t.name(), "jde");
     assert_eq!(TrackerKind::parse("jde"), Some(TrackerKind::Jde));
@@ -228,6 +230,66 @@ fn the_same_embedding_far_away_is_gated_by_the_motion_model() {
     assert_ne!(id_of(&r, 0), 1);
     assert_eq!(t.state(1), Some(JdeTrackState::Lost));
     assert!(!r.assignments[0].unwrap().reported);
+}
+
+/// Views far apart: the box jumps by more than its size, which the published gate
+/// forbids; appearance only matches it by embedding, and a different embedding at the
+/// same place still starts a track of its own.
+#[test]
+fn appearance_only_matches_a_jump_the_motion_gate_forbids() {
+    let mut t = JdeTracker::new(JdeConfig {
+        motion: JdeMotion::AppearanceOnly,
+        ..JdeConfig::default()
+    })
+    .unwrap();
+    for frame in 1..=3 {
+        t.step(frame, &[det(0, 100.0, 100.0)]).unwrap();
+    }
+    let r = t
+        .step(4, &[det(0, 600.0, 100.0), det(1, 100.0, 100.0)])
+        .unwrap();
+    assert_eq!(id_of(&r, 0), 1, "re-found by embedding across the jump");
+    assert_eq!(
+        t.last_stages(),
+        &[Some(JdeStage::Embedding), Some(JdeStage::New)]
+    );
+    assert_eq!(t.state(1), Some(JdeTrackState::Tracked));
+    // The same frames with the published gate: the jump starts a new track, and the
+    // other identity at the old place takes track 1 by IoU (its embedding is too far).
+    let mut t = jde();
+    for frame in 1..=3 {
+        t.step(frame, &[det(0, 100.0, 100.0)]).unwrap();
+    }
+    let r = t
+        .step(4, &[det(0, 600.0, 100.0), det(1, 100.0, 100.0)])
+        .unwrap();
+    assert_eq!(t.last_stages(), &[Some(JdeStage::New), Some(JdeStage::Iou)]);
+    assert_eq!(id_of(&r, 1), 1);
+}
+
+/// `TrackerKind::build` passes the two JDE options on (the command lines' flags).
+#[test]
+fn tracker_options_choose_the_jde_rules() {
+    let frames = |options: &TrackerOptions| {
+        let mut t = TrackerKind::Jde.build(options).unwrap();
+        t.step(1, &[det(0, 100.0, 100.0)]).unwrap();
+        let second = t
+            .step(2, &[det(0, 600.0, 100.0), det(1, 300.0, 300.0)])
+            .unwrap();
+        (
+            second.assignments[0].unwrap().track_id,
+            second.assignments[1].unwrap().reported,
+        )
+    };
+    assert_eq!(frames(&TrackerOptions::default()), (2, false));
+    let lifted = TrackerOptions {
+        jde_activate_at_birth: Some(true),
+        jde_motion: Some(JdeMotion::AppearanceOnly),
+        ..TrackerOptions::default()
+    };
+    assert_eq!(frames(&lifted), (1, true));
+    assert_eq!(JdeMotion::default(), JdeConfig::default().motion);
+    assert_eq!(JdeMotion::AppearanceOnly.name(), "appearance_only");
 }
 
 #[test]

@@ -101,6 +101,8 @@ pub struct Args {
     pub hybrid_normalise: motdetr_track::PositionNormalisation,
     #[command(flatten)]
     pub filter: crate::track::FilterArgs,
+    #[command(flatten)]
+    pub jde: crate::track::JdeArgs,
     /// Move each detection's 3D position this many box radii along the viewing ray, from
     /// the fruit's visible surface (the authors' mean of the box's central half) towards its
     /// centre (radius = half the box's larger side at the point's distance). 0: the
@@ -162,6 +164,8 @@ pub fn options_from_args(args: &Args) -> anyhow::Result<Options> {
         hybrid_weight: args.hybrid_weight,
         hybrid_normalisation: args.hybrid_normalise,
         filter: args.filter.params(),
+        jde_activate_at_birth: args.jde.jde_activate_at_birth,
+        jde_motion: args.jde.jde_motion,
     };
     o.centre_shift = args.centre_shift;
     o.map_min_hits = args.map_min_hits;
