@@ -268,6 +268,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         camera: motdetr_synth::dataset::CameraMode::Random,
         frame: None,
+        grid_lateral: None,
+        grid_height: None,
         width,
         height,
         background_plants: 3,

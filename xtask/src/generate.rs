@@ -39,6 +39,24 @@ pub struct Args {
     /// recipe's committed checkpoints were trained and scored on such sets).
     #[arg(long, value_enum)]
     pub frame: Option<FrameKind>,
+    /// Robot grids: the grid's lateral extent, centred on the stem, as MIN,MAX (m; default
+    /// -0.25,0.25). A smaller grid puts sorted views closer together.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "MIN,MAX"
+    )]
+    pub grid_lateral: Option<Vec<f64>>,
+    /// Robot grids: the camera heights as MIN,MAX (m above the stem's base; default
+    /// 0.25,1.95).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "MIN,MAX"
+    )]
+    pub grid_height: Option<Vec<f64>>,
     /// Image width (the RealSense L515 preset is scaled to it).
     #[arg(long, default_value_t = 960)]
     pub width: u32,
@@ -89,6 +107,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut cfg = GenerateConfig::new(args.plants, args.views, args.seed);
     cfg.camera = args.camera;
     cfg.frame = args.frame;
+    for (flag, range, field) in [
+        (
+            "--grid-lateral",
+            &args.grid_lateral,
+            &mut cfg.robot_path.lateral,
+        ),
+        (
+            "--grid-height",
+            &args.grid_height,
+            &mut cfg.robot_path.height,
+        ),
+    ] {
+        let Some(r) = range else { continue };
+        if args.camera != CameraMode::Robot {
+            anyhow::bail!("{flag} shapes the robot grid: it needs --camera robot");
+        }
+        if !(r.len() == 2 && r.iter().all(|v| v.is_finite()) && r[0] <= r[1]) {
+            anyhow::bail!("{flag} {r:?}: expected MIN,MAX, two finite numbers with MIN <= MAX");
+        }
+        *field = [r[0], r[1]];
+    }
     cfg.intrinsics = intrinsics;
     cfg.drop_rule = DropRule::for_image(args.width, args.height);
     cfg.background_plants = args.background_plants;

@@ -535,6 +535,105 @@ fn errors_say_each_thing_once_and_name_flags() {
     assert!(!huge.exists());
 }
 
+/// `generate --grid-lateral --grid-height`: every robot-grid camera of the plant frame lies in
+/// the ranges, its corners reached; a reversed or one-number range, or the flags without
+/// `--camera robot`, exit 2 naming the flag and write nothing.
+#[test]
+fn generate_grid_ranges_shape_the_robot_grid() {
+    let d = tmp("generate-grid");
+    let data = d.join("data");
+    let args = |out: &Path, extra: &[&str]| {
+        let mut a = vec![
+            "generate",
+            "--plants",
+            "1",
+            "--views",
+            "18",
+            "--width",
+            "48",
+            "--height",
+            "32",
+            "--test-plants",
+            "1",
+            "--no-pcd",
+            "--background-plants",
+            "0",
+            "--frame",
+            "plant",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        xtask(&a)
+    };
+    let grid = ["--grid-lateral", "-0.05,0.05", "--grid-height", "0.8,0.9"];
+    let mut with_camera = vec!["--camera", "robot"];
+    with_camera.extend_from_slice(&grid);
+    let out = args(&data, &with_camera);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (mut zs, mut laterals) = (Vec::new(), Vec::new());
+    for e in std::fs::read_dir(data.join("cameras")).unwrap() {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(e.unwrap().path()).unwrap()).unwrap();
+        let t: Vec<f64> = v["pose"]["translation"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        zs.push(t[2]);
+        // The grid plane is perpendicular to the azimuth's direction; its lateral
+        // coordinate is the camera's distance from the stem's vertical plane through it,
+        // which at 0.4 / 0.6 m plane distance is what is left of the horizontal range.
+        let horizontal = (t[0] * t[0] + t[1] * t[1]).sqrt();
+        let plane = [0.4f64, 0.6]
+            .into_iter()
+            .min_by(|a, b| (horizontal - a).abs().total_cmp(&(horizontal - b).abs()))
+            .unwrap();
+        laterals.push((horizontal * horizontal - plane * plane).max(0.0).sqrt());
+    }
+    assert_eq!(zs.len(), 18);
+    let (lo, hi) = zs
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), &z| (l.min(z), h.max(z)));
+    assert!(
+        (lo - 0.8).abs() < 1e-9 && (hi - 0.9).abs() < 1e-9,
+        "heights {lo}..{hi}"
+    );
+    let widest = laterals.iter().cloned().fold(0.0, f64::max);
+    assert!((widest - 0.05).abs() < 1e-9, "lateral reach {widest}");
+
+    for (name, extra) in [
+        (
+            "reversed",
+            vec!["--camera", "robot", "--grid-height", "0.9,0.8"],
+        ),
+        (
+            "one number",
+            vec!["--camera", "robot", "--grid-lateral", "0.1"],
+        ),
+        (
+            "not a number",
+            vec!["--camera", "robot", "--grid-lateral", "a,0.1"],
+        ),
+        ("random views", vec!["--grid-height", "0.8,0.9"]),
+    ] {
+        let out_dir = d.join(name.replace(' ', "-"));
+        let out = args(&out_dir, &extra);
+        assert_eq!(out.status.code(), Some(2), "{name}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--grid-"), "{name}: {err}");
+        assert!(
+            !out_dir.join("dataset.json").exists(),
+            "{name}: wrote a dataset"
+        );
+    }
+}
+
 /// A dataset of one test plant, 3 views of `width` x `height`, no PCD, no background.
 fn one_test_plant(data: &Path, width: &str, height: &str) {
     let generated = xtask(&[

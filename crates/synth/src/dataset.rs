@@ -200,6 +200,23 @@ impl GenerateConfig {
                 ),
             );
         }
+        let rp = &self.robot_path;
+        let range = |r: [f64; 2]| r[0].is_finite() && r[1].is_finite() && r[0] <= r[1];
+        if !(range(rp.lateral) && range(rp.height)) {
+            return bad(
+                "robot_path",
+                format!(
+                    "lateral {:?} / height {:?} are not finite increasing ranges",
+                    rp.lateral, rp.height
+                ),
+            );
+        }
+        if rp.distances.is_empty() || !rp.distances.iter().all(|d| d.is_finite() && *d > 0.0) {
+            return bad(
+                "robot_path",
+                format!("distances {:?} must be finite and > 0", rp.distances),
+            );
+        }
         Ok(())
     }
 }

@@ -114,4 +114,20 @@ fn bad_input_is_refused_and_nothing_looks_complete() {
     assert!(!busy.join(MANIFEST_FILE).exists());
     // An impossible camera cannot even be made.
     assert!(Intrinsics::new(600.0, 600.0, 0.0, 0.0, 0, 10).is_err());
+    // Robot grids: a NaN or reversed extent, or no plane distance, names the field.
+    let robot = |edit: &dyn Fn(&mut GenerateConfig)| {
+        let mut cfg = small(1, 2, 1);
+        cfg.camera = CameraMode::Robot;
+        edit(&mut cfg);
+        generate(&dir.path().join("robot"), &cfg, &|_, _| {}).unwrap_err()
+    };
+    for err in [
+        robot(&|c| c.robot_path.lateral = [f64::NAN, 0.1]),
+        robot(&|c| c.robot_path.height = [1.0, 0.5]),
+        robot(&|c| c.robot_path.distances.clear()),
+        robot(&|c| c.robot_path.distances = vec![0.4, -0.6]),
+    ] {
+        assert!(err.to_string().contains("robot_path"), "{err}");
+    }
+    assert!(!dir.path().join("robot").join(MANIFEST_FILE).exists());
 }
