@@ -75,7 +75,7 @@ EOF
   done
 done
 # One header for the two grids' view tables.
-awk 'NR <= 2 || !/^\| (grid|---)/' "$views" > "$res/views.md"
+awk 'NR <= 2 || !/^\|( grid |---)/' "$views" > "$res/views.md"
 rm "$views"
 mv "$table" "$res/table.md"
 cat "$res/views.md" "$res/table.md" "$res/dense-table.md"
