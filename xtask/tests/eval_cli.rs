@@ -574,6 +574,21 @@ fn min_score_drops_low_scoring_detections_for_every_method() {
     }
 }
 
+/// `gt-detections` of `data` into `file`, labelled `oracle`, with `extra` flags.
+fn write_oracle(data: &Path, file: &Path, extra: &[&str]) {
+    let mut args = vec![
+        "gt-detections",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        file.to_str().unwrap(),
+        "--label",
+        "oracle",
+    ];
+    args.extend_from_slice(extra);
+    ok(&xtask(&args));
+}
+
 /// `gt-detections --network fairmot`: one FairMOT row, tracked by JDE on perfect
 /// detections. Between random views the published video rules (confirmation by overlap in
 /// the next frame, the box motion gate) drop most of them; `--jde-activate-at-birth
@@ -584,17 +599,7 @@ fn jde_on_perfect_detections_with_and_without_the_video_rules() {
     let data = robot_data();
     let dir = tmp("gt-jde");
     let file = dir.join("gt.json");
-    ok(&xtask(&[
-        "gt-detections",
-        "--data",
-        data.to_str().unwrap(),
-        "--out",
-        file.to_str().unwrap(),
-        "--label",
-        "oracle",
-        "--network",
-        "fairmot",
-    ]));
+    write_oracle(data, &file, &["--network", "fairmot"]);
     let hota = |name: &str, extra: &[&str]| {
         let out = dir.join(name);
         ok(&xtask(&eval_args(
@@ -637,15 +642,7 @@ fn gt_detections_are_the_perfect_detector() {
     let data = robot_data();
     let dir = tmp("gt-detections");
     let file = dir.join("gt.json");
-    ok(&xtask(&[
-        "gt-detections",
-        "--data",
-        data.to_str().unwrap(),
-        "--out",
-        file.to_str().unwrap(),
-        "--label",
-        "oracle",
-    ]));
+    write_oracle(data, &file, &[]);
     let out = dir.join("out");
     ok(&xtask(&eval_args(
         file.to_str().unwrap(),
