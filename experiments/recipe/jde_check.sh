@@ -13,7 +13,7 @@
 # rules and with each of its two video rules lifted (`--jde-activate-at-birth`: report a track
 # from its first detection; `--jde-motion appearance-only`: no box motion gate), then both.
 # Writes experiments/recipe/results/jde-check/{views.md,table.md,dense-table.md}. The
-# dense set's generation and detection take about 10 minutes on the 2-core machine; the rest
+# dense set's generation and detection take about 6 minutes on the 2-core machine; the rest
 # reuses the detections and takes seconds.
 # Usage (repository root, after evaluate.sh): experiments/recipe/jde_check.sh [RUNS] [OUT] [WORK]
 set -euo pipefail
