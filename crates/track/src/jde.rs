@@ -477,15 +477,16 @@ impl Tracker for JdeTracker {
                     .prepared
                     .embedding(d)
                     .expect("validated: embeddings are required");
-                let cosine = (1.0 - dot(smooth, unit) as f64).max(0.0);
+                let cosine = || (1.0 - dot(smooth, unit) as f64).max(0.0);
                 self.cost.push(match config.motion {
-                    JdeMotion::AppearanceOnly => cosine,
+                    JdeMotion::AppearanceOnly => cosine(),
                     JdeMotion::Fused => {
+                        // Gated pairs need no embedding distance, as published.
                         let gating = filter.gating_distance(detections[d].bbox);
                         if gating > config.gating_threshold {
                             f64::INFINITY
                         } else {
-                            config.motion_lambda * cosine + (1.0 - config.motion_lambda) * gating
+                            config.motion_lambda * cosine() + (1.0 - config.motion_lambda) * gating
                         }
                     }
                 });
