@@ -1,16 +1,19 @@
 #!/usr/bin/env bash
 # The paper's Tables 4 and 5 at this machine's scale (docs/RECIPE.md, "Ablations"), each run
 # on the recipe's schedule (experiments/recipe/train.sh: 36,000 iterations, the learning
-# rate halved at 21,600 and 28,800), two runs side by side at one thread each:
+# rate halved at 21,600 and 28,800), at most two runs at a time at one thread each:
 # * Table 4, backbone depth: tiny-3d with ResNet-18-like (2, 2, 2, 2) and ResNet-34-like
 #   (3, 4, 6, 3) blocks at the tiny width (20), against the recipe's tiny-3d (ResNet-10-like,
-#   one block a stage);
+#   one block a stage). With the presets' Kaiming init the ResNet-34-like run did not learn
+#   (docs/RESULTS.md, "Backbone depth"), so the depth series is trained again with
+#   `--residual-init zero` at every depth (`*-zero`), beside the Kaiming runs at 10 and 18;
 # * Table 5, training data: tiny-3d and tiny-2d on the robot grid only, against the recipe's
 #   runs on synthetic + robot grid.
 # The deeper backbones take longer a step (ResNet-34-like: 0.6-0.7 s beside a second run on
-# the 2-core dev machine, against tiny-3d's 0.2 s, so about 6-7 hours for the schedule), so
-# every run stops after MINUTES (default 120) with a checkpoint and the next call resumes it
-# (`--resume --stop-after 36000`); a run that has done its 36,000 iterations is left alone.
+# the 2-core dev machine, against tiny-3d's 0.2-0.3 s, so about 6-7 hours for the schedule),
+# so the call stops its runs MINUTES (default 120) after it started, each with a checkpoint,
+# and the next call resumes them (`--resume --stop-after 36000`); a run that has done its
+# 36,000 iterations is left alone. When a slot frees, the next run in the list starts.
 # When a table's runs are done, it is scored on the robot-grid test plants with the
 # paper's evaluation settings (the ablations' own; the recipe's chosen settings were tuned
 # on the baseline runs) and copied to experiments/recipe/results/table4/ and table5/.
@@ -21,6 +24,7 @@ minutes=${2:-120}
 here=$(cd "$(dirname "$0")" && pwd)
 X=target/release/xtask
 steps=36000
+deadline=$(( $(date +%s) + minutes * 60 ))
 cargo build --release -p xtask
 common="--size-scale 0.5 --queries 30 --lr 5e-4 --backbone-lr-factor 1 --aux-loss \
   --background-weight 0.1 --batch-size 4 --val-views 40 --seed 0 --checkpoint-every 100 \
@@ -32,15 +36,18 @@ grid="--real data/real-train --real-repeat 1 --epochs 520"
 
 # shellcheck source=lib.sh
 source "$here/lib.sh"
-# train NAME FLAGS...: starts the run, resumes it, or leaves it when its schedule is done.
+# train NAME FLAGS...: starts the run, resumes it, or leaves it when its schedule is done;
+# it stops at the call's deadline.
 train() {
   local name=$1 dir=$runs/$1; shift
-  local n; n=$(done_steps "$dir")
+  local n left; n=$(done_steps "$dir")
   if [ "$n" -ge "$steps" ]; then echo "$name: done ($n iterations)"; return; fi
+  left=$(( (deadline - $(date +%s)) / 60 ))
+  if [ "$left" -lt 5 ]; then echo "$name: $n of $steps iterations; no time left in this call"; return; fi
   if [ -f "$dir/run.json" ]; then
-    RAYON_NUM_THREADS=1 $X train --out "$dir" --resume --stop-after $steps --max-minutes "$minutes"
+    RAYON_NUM_THREADS=1 $X train --out "$dir" --resume --stop-after $steps --max-minutes "$left"
   else
-    RAYON_NUM_THREADS=1 $X train --out "$dir" --stop-after $steps --max-minutes "$minutes" "$@"
+    RAYON_NUM_THREADS=1 $X train --out "$dir" --stop-after $steps --max-minutes "$left" "$@"
   fi
 }
 rt="--data data/real-test --experiment all --reps 5 --len 100 --seed 0"
@@ -59,17 +66,26 @@ score() {
   [ -f "$out/$table/table.csv" ] || $X eval --model "$models" $rt --out "$out/$table" > "$out/$table.log"
   mkdir -p "$here/results/$table"
   cp "$out/$table/table.md" "$out/$table/table.csv" "$out/$table/eval.json" "$here/results/$table/"
-  echo "$table: done, $here/results/$table"
+  echo "$table: done, results/$table"
 }
-# shellcheck disable=SC2086 # the flag lists are word lists
-{
-  # Table 5 first: its runs take a tiny-3d / tiny-2d step, so they finish in one call.
-  train tiny-3d-grid --preset tiny-3d $common $grid > "$runs/tiny-3d-grid.log" 2>&1 &
-  train tiny-2d-grid --preset tiny-2d $common $grid > "$runs/tiny-2d-grid.log" 2>&1 &
-  wait
-  score table5 tiny-3d tiny-3d-grid tiny-2d tiny-2d-grid
-  train tiny-3d-r18 --preset tiny-3d --backbone 18 --backbone-width 20 $common $both > "$runs/tiny-3d-r18.log" 2>&1 &
-  train tiny-3d-r34 --preset tiny-3d --backbone 34 --backbone-width 20 $common $both > "$runs/tiny-3d-r34.log" 2>&1 &
-  wait
-  score table4 tiny-3d tiny-3d-r18 tiny-3d-r34
-}
+# The runs, longest first among the unfinished ones, two at a time: NAME then its flags.
+r18="--preset tiny-3d --backbone 18 --backbone-width 20"
+r34="--preset tiny-3d --backbone 34 --backbone-width 20"
+queue=(
+  "tiny-3d-grid --preset tiny-3d $common $grid"
+  "tiny-2d-grid --preset tiny-2d $common $grid"
+  "tiny-3d-r18 $r18 $common $both"
+  "tiny-3d-r34-zero $r34 --residual-init zero $common $both"
+  "tiny-3d-r18-zero $r18 --residual-init zero $common $both"
+  "tiny-3d-zero --preset tiny-3d --residual-init zero $common $both"
+)
+for spec in "${queue[@]}"; do
+  # `wait -n` returns at once (127) for jobs that ended before it; `jobs -r` counts the
+  # ones still running.
+  while [ "$(jobs -rp | wc -l)" -ge 2 ]; do wait -n || true; done
+  # shellcheck disable=SC2086 # the flag lists are word lists
+  train $spec >> "$runs/${spec%% *}.log" 2>&1 &
+done
+wait
+score table5 tiny-3d tiny-3d-grid tiny-2d tiny-2d-grid
+score table4 tiny-3d tiny-3d-r18 tiny-3d-zero tiny-3d-r18-zero tiny-3d-r34-zero

@@ -19,6 +19,7 @@ use std::time::Instant;
 use anyhow::{Context, anyhow, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use motdetr_geometry::{PoseNoise, WorkspaceLimits};
+use motdetr_model::backbone::ResidualInit;
 use motdetr_model::fit::{Fit, FitConfig, FitObserver, FitState, StopAt};
 use motdetr_model::input::{AugmentConfig, InputNormalisation};
 use motdetr_model::run_folder::{
@@ -147,6 +148,12 @@ pub struct Args {
     /// Backbone base width (channels of the stem and the first stage; torchvision: 64).
     #[arg(long)]
     pub backbone_width: Option<usize>,
+    /// How the backbone's residual branches start: kaiming (torchvision's init, the
+    /// presets') or zero (each branch's last convolution at zero, so that a deep backbone
+    /// trained from scratch through frozen batch norms starts at a bounded scale; model
+    /// README, "Backbone init").
+    #[arg(long, value_enum)]
+    pub residual_init: Option<ResidualInit>,
     /// DETR's auxiliary decoder losses (off in the paper presets).
     #[arg(long)]
     pub aux_loss: bool,
@@ -330,7 +337,7 @@ fn print_notes(notes: &[RunNote]) {
 }
 
 /// Flags of MOT-DETR's settings, refused for a FairMOT preset (it has none of them).
-const MOTDETR_ONLY: [&str; 13] = [
+const MOTDETR_ONLY: [&str; 14] = [
     "--layers",
     "--queries",
     "--backbone",
@@ -340,6 +347,7 @@ const MOTDETR_ONLY: [&str; 13] = [
     "--objectness-weight",
     "--id-classes",
     "--backbone-width",
+    "--residual-init",
     "--aux-loss",
     "--background-weight",
     "--ce-weight",
@@ -389,6 +397,9 @@ fn model_config(args: &Args) -> anyhow::Result<NetworkConfig> {
     }
     if let Some(w) = args.backbone_width {
         model.backbone.width = w;
+    }
+    if let Some(init) = args.residual_init {
+        model.backbone.residual_init = init;
     }
     model.aux_loss = args.aux_loss;
     Ok(model.into())

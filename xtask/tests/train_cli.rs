@@ -173,15 +173,17 @@ fn train_resume_eval_and_demo_errors() {
         id_loss(&a, 0)
     );
 
-    // The query source (with the paper recipe's hue jitter): recorded in run.json in
-    // today's shape, and a value that is not one of the choices is refused by the parser,
-    // naming them, before any folder is written.
+    // The query source (with the paper recipe's hue jitter and the zero residual init):
+    // recorded in run.json in today's shape, and a value that is not one of the choices is
+    // refused by the parser, naming them, before any folder is written.
     let r = dir.join("selected");
     let flags = [
         "--query-source",
         "selected-with-content",
         "--hue",
         "0.05",
+        "--residual-init",
+        "zero",
         "--stop-after",
         "1",
     ];
@@ -191,9 +193,26 @@ fn train_resume_eval_and_demo_errors() {
     assert_eq!(run["model"]["queries"], "SelectedWithContent", "{run}");
     assert!(run["model"].get("token_queries").is_none(), "{run}");
     assert_eq!(run["augment"]["hue"], 0.05, "{run}");
+    assert_eq!(run["model"]["backbone"]["residual_init"], "Zero", "{run}");
     let plain: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(a.join("run.json")).unwrap()).unwrap();
     assert_eq!(plain["augment"]["hue"], 0.0, "hue is off by default");
+    assert_eq!(
+        plain["model"]["backbone"]["residual_init"], "Kaiming",
+        "{plain}"
+    );
+    let bad = xtask(&train_args(
+        &data,
+        &dir.join("init-bad"),
+        &["--residual-init", "xavier"],
+    ));
+    assert_eq!(bad.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        stderr.contains("kaiming") && stderr.contains("zero"),
+        "{stderr}"
+    );
+    assert!(!dir.join("init-bad").exists());
     let bad = xtask(&train_args(
         &data,
         &dir.join("selected-bad"),
@@ -840,11 +859,17 @@ fn fairmot_tiny_trains_resumes_and_gets_its_eval_rows() {
     assert_eq!(run["train"]["lr_steps"], serde_json::json!([2]));
     // MOT-DETR's settings are refused for FairMOT, by flag, with nothing written.
     let bad = dir.join("bad");
-    let out = xtask(&args(&bad, &["--queries", "5", "--aux-loss"]));
+    let out = xtask(&args(
+        &bad,
+        &["--queries", "5", "--aux-loss", "--residual-init", "zero"],
+    ));
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("--queries") && err.contains("--aux-loss") && err.contains("FairMOT"),
+        err.contains("--queries")
+            && err.contains("--aux-loss")
+            && err.contains("--residual-init")
+            && err.contains("FairMOT"),
         "{err}"
     );
     assert!(!bad.exists());

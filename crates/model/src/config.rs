@@ -289,15 +289,25 @@ impl MotDetrConfig {
 /// | `backbone.output_stride`   | 32                    |
 /// | `queries`                  | `Learned`             |
 /// | `box_size_init`            | null (default init)   |
+/// | `backbone.residual_init`   | `Kaiming`             |
 pub fn fill_added_fields(config: &mut serde_json::Value) {
     if let Some(obj) = config.as_object_mut() {
         obj.entry("queries")
             .or_insert(serde_json::Value::from("Learned"));
         obj.entry("box_size_init")
             .or_insert(serde_json::Value::Null);
-        if let Some(backbone) = obj.get_mut("backbone").and_then(|b| b.as_object_mut()) {
-            backbone.entry("output_stride").or_insert(32.into());
-        }
+        fill_added_backbone_fields(obj);
+    }
+}
+
+/// The `backbone` fields of [`fill_added_fields`], shared with FairMOT's config, which
+/// holds the same backbone.
+pub(crate) fn fill_added_backbone_fields(config: &mut serde_json::Map<String, serde_json::Value>) {
+    if let Some(backbone) = config.get_mut("backbone").and_then(|b| b.as_object_mut()) {
+        backbone.entry("output_stride").or_insert(32.into());
+        backbone
+            .entry("residual_init")
+            .or_insert(serde_json::Value::from("Kaiming"));
     }
 }
 
@@ -457,6 +467,7 @@ pub fn deserialize_filled<'de, D: serde::Deserializer<'de>>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::backbone::ResidualInit;
 
     /// A misspelled or unknown key (top level or nested) is an error naming it and the
     /// file, not a silent fall back to the preset's value.
@@ -488,15 +499,15 @@ mod tests {
     }
 
     /// Today's tiny-3d config in the shape of the oldest files: without any field added
-    /// since (`queries`, `box_size_init`, `backbone.output_stride`).
+    /// since (`queries`, `box_size_init`, `backbone.output_stride`,
+    /// `backbone.residual_init`).
     fn oldest_shape() -> serde_json::Value {
         let mut v = serde_json::to_value(MotDetrConfig::preset("tiny-3d").unwrap()).unwrap();
         v.as_object_mut().unwrap().remove("queries");
         v.as_object_mut().unwrap().remove("box_size_init");
-        v["backbone"]
-            .as_object_mut()
-            .unwrap()
-            .remove("output_stride");
+        let backbone = v["backbone"].as_object_mut().unwrap();
+        backbone.remove("output_stride");
+        backbone.remove("residual_init");
         v
     }
 
@@ -506,6 +517,7 @@ mod tests {
         assert!(serde_json::from_value::<MotDetrConfig>(v.clone()).is_err());
         let old = load_value(&v).unwrap();
         assert_eq!(old.backbone.output_stride, 32);
+        assert_eq!(old.backbone.residual_init, ResidualInit::Kaiming);
         assert_eq!(old.queries, QuerySource::Learned);
         assert_eq!(old.box_size_init, None);
         // Inside another struct (run.json's `model`).

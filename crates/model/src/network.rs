@@ -282,8 +282,13 @@ impl FairMotConfig {
         Ok(cfg)
     }
 
-    /// The config of a JSON value without its network key, unknown fields refused.
-    fn from_value(value: serde_json::Value) -> Result<Self, String> {
+    /// The config of a JSON value without its network key, unknown fields refused; the
+    /// backbone fields added since the first FairMOT checkpoints are filled with the values
+    /// those were trained with.
+    fn from_value(mut value: serde_json::Value) -> Result<Self, String> {
+        if let Some(obj) = value.as_object_mut() {
+            crate::config::fill_added_backbone_fields(obj);
+        }
         let known = serde_json::to_value(Self::preset("fairmot-tiny").expect("a preset"))
             .expect("a config serialises");
         let unknown = crate::config::unknown_fields_of(&value, &known);
@@ -394,6 +399,33 @@ mod tests {
         }
         let e = NetworkConfig::preset("tiny-4d").unwrap_err().to_string();
         assert!(e.contains("fairmot-tiny") && e.contains("tiny-3d"), "{e}");
+    }
+
+    /// A FairMOT config written before `backbone.residual_init` existed loads with the
+    /// init it was trained with; one that names the field keeps it.
+    #[test]
+    fn an_older_fairmot_config_loads_with_the_kaiming_init() {
+        let f = NetworkConfig::preset("fairmot-tiny").unwrap();
+        let mut v = f.to_value();
+        let backbone = v["backbone"].as_object_mut().unwrap();
+        assert!(backbone.remove("residual_init").is_some());
+        let back: NetworkConfig = serde_json::from_value(v.clone()).unwrap();
+        let NetworkConfig::FairMot(c) = back else {
+            panic!("not FairMOT")
+        };
+        assert_eq!(
+            c.backbone.residual_init,
+            crate::backbone::ResidualInit::Kaiming
+        );
+        v["backbone"]["residual_init"] = "Zero".into();
+        let back: NetworkConfig = serde_json::from_value(v).unwrap();
+        let NetworkConfig::FairMot(c) = back else {
+            panic!("not FairMOT")
+        };
+        assert_eq!(
+            c.backbone.residual_init,
+            crate::backbone::ResidualInit::Zero
+        );
     }
 
     /// Each network's loader refuses the other's config naming the file and both kinds;

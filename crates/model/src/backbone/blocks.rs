@@ -11,6 +11,7 @@ use burn::nn::{Initializer, PaddingConfig2d};
 use burn::prelude::*;
 
 use super::conv_bn::conv_bn;
+use super::resnet::ResidualInit;
 use crate::frozen_bn::{FrozenBatchNorm, FrozenBatchNormConfig};
 
 /// torchvision's ResNet init: `kaiming_normal_(mode="fan_out", nonlinearity="relu")`.
@@ -35,13 +36,42 @@ pub(crate) fn dilated_conv(
     dilation: usize,
     device: &Device,
 ) -> Conv2d {
+    initialised_conv(in_c, out_c, k, stride, dilation, kaiming_fan_out(), device)
+}
+
+/// The last convolution of a residual branch: Kaiming as every other, or zero
+/// ([`ResidualInit`]).
+fn branch_end_conv(
+    in_c: usize,
+    out_c: usize,
+    k: usize,
+    dilation: usize,
+    init: ResidualInit,
+    device: &Device,
+) -> Conv2d {
+    let initializer = match init {
+        ResidualInit::Kaiming => kaiming_fan_out(),
+        ResidualInit::Zero => Initializer::Zeros,
+    };
+    initialised_conv(in_c, out_c, k, 1, dilation, initializer, device)
+}
+
+fn initialised_conv(
+    in_c: usize,
+    out_c: usize,
+    k: usize,
+    stride: usize,
+    dilation: usize,
+    initializer: Initializer,
+    device: &Device,
+) -> Conv2d {
     let p = dilation * (k / 2);
     Conv2dConfig::new([in_c, out_c], [k, k])
         .with_stride([stride, stride])
         .with_dilation([dilation, dilation])
         .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
         .with_bias(false)
-        .with_initializer(kaiming_fan_out())
+        .with_initializer(initializer)
         .init(device)
 }
 
@@ -87,15 +117,23 @@ impl BasicBlock {
     pub const EXPANSION: usize = 1;
 
     /// `in_c` -> `width` channels; the stride sits on the first 3x3 convolution, the
-    /// dilation (1, or 2 in a DC5 last stage) on both 3x3 convolutions.
-    pub fn new(in_c: usize, width: usize, stride: usize, dilation: usize, device: &Device) -> Self {
+    /// dilation (1, or 2 in a DC5 last stage) on both 3x3 convolutions; `init` says how
+    /// `conv2` starts.
+    pub fn new(
+        in_c: usize,
+        width: usize,
+        stride: usize,
+        dilation: usize,
+        init: ResidualInit,
+        device: &Device,
+    ) -> Self {
         let out_c = width * Self::EXPANSION;
         let downsample =
             (stride != 1 || in_c != out_c).then(|| Downsample::new(in_c, out_c, stride, device));
         Self {
             conv1: dilated_conv(in_c, width, 3, stride, dilation, device),
             bn1: bn(width, device),
-            conv2: dilated_conv(width, width, 3, 1, dilation, device),
+            conv2: branch_end_conv(width, width, 3, dilation, init, device),
             bn2: bn(width, device),
             downsample,
         }
@@ -129,8 +167,16 @@ impl Bottleneck {
     /// Output channels per unit of block width.
     pub const EXPANSION: usize = 4;
 
-    /// `in_c` -> `4 * width` channels; stride and dilation sit on the 3x3 convolution.
-    pub fn new(in_c: usize, width: usize, stride: usize, dilation: usize, device: &Device) -> Self {
+    /// `in_c` -> `4 * width` channels; stride and dilation sit on the 3x3 convolution;
+    /// `init` says how `conv3` starts.
+    pub fn new(
+        in_c: usize,
+        width: usize,
+        stride: usize,
+        dilation: usize,
+        init: ResidualInit,
+        device: &Device,
+    ) -> Self {
         let out_c = width * Self::EXPANSION;
         let downsample =
             (stride != 1 || in_c != out_c).then(|| Downsample::new(in_c, out_c, stride, device));
@@ -139,7 +185,7 @@ impl Bottleneck {
             bn1: bn(width, device),
             conv2: dilated_conv(width, width, 3, stride, dilation, device),
             bn2: bn(width, device),
-            conv3: conv(width, out_c, 1, 1, device),
+            conv3: branch_end_conv(width, out_c, 1, 1, init, device),
             bn3: bn(out_c, device),
             downsample,
         }

@@ -8,4 +8,4 @@ pub mod resnet;
 mod winograd;
 
 pub use blocks::{BasicBlock, Bottleneck, Downsample, ResidualBlock};
-pub use resnet::{BlockKind, ResNet, ResNetConfig};
+pub use resnet::{BlockKind, ResNet, ResNetConfig, ResidualInit};

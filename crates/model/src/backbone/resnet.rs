@@ -44,6 +44,30 @@ impl BlockKind {
     }
 }
 
+/// How a freshly built ResNet's residual branches start. The batch norms here are frozen
+/// (DETR's choice, for ImageNet weights whose statistics they carry); at identity
+/// statistics, as a network trained from scratch has them, they normalise nothing, so with
+/// Kaiming weights everywhere each block adds a branch as large as its input, and the
+/// output's scale grows with the block count: at the tiny width, output RMS over input RMS
+/// 0.9 for the tiny presets' 4 blocks, 3.3 for ResNet18's 8 and 32 for ResNet34's 16
+/// (`residual_init_bounds_the_output`). A tiny-3d with ResNet34's blocks did not learn from
+/// that start (docs/RESULTS.md, "Backbone depth"). Weights loaded from a checkpoint or from
+/// ImageNet replace either start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum ResidualInit {
+    /// Every convolution Kaiming-normal (torchvision's default init; every checkpoint
+    /// trained before this choice existed).
+    Kaiming,
+    /// The last convolution of each residual branch at zero, so that each block starts as
+    /// its shortcut and the output's scale does not grow with depth. torchvision's
+    /// `zero_init_residual` (Goyal et al. 2017) zeroes that branch's batch-norm scale
+    /// instead, which a frozen batch norm could never move again; Fixup (Zhang et al.
+    /// 2019) zeroes the convolution, as here. The branch learns from the first step: the
+    /// zero convolution's gradient is its input times the output's.
+    Zero,
+}
+
 /// ResNet architecture. `width = 64` with the standard `layers` is torchvision's network;
 /// smaller widths and fewer blocks give the CPU-sized "tiny" presets.
 #[derive(Config, Debug)]
@@ -62,6 +86,9 @@ pub struct ResNetConfig {
     /// stages dilated).
     #[config(default = 32)]
     pub output_stride: usize,
+    /// How the residual branches start ([`ResidualInit`]).
+    #[config(default = "ResidualInit::Kaiming")]
+    pub residual_init: ResidualInit,
 }
 
 impl ResNetConfig {
@@ -92,7 +119,8 @@ impl ResNetConfig {
         self.width * 8 * self.block.expansion()
     }
 
-    /// Kaiming-initialised network (torchvision's init), batch norm at identity statistics.
+    /// Kaiming-initialised network (torchvision's init; the residual branches' last
+    /// convolutions as `residual_init` says), batch norm at identity statistics.
     pub fn init(&self, device: &Device) -> ResNet {
         let mut in_c = self.width;
         let mut stages: Vec<Vec<ResidualBlock>> = Vec::with_capacity(4);
@@ -124,11 +152,21 @@ impl ResNetConfig {
                 let stride = if b == 0 { first_stride } else { 1 };
                 let dilation = if b == 0 { previous_dilation } else { dilation };
                 let block = match self.block {
-                    BlockKind::Basic => {
-                        ResidualBlock::Basic(BasicBlock::new(in_c, width, stride, dilation, device))
-                    }
+                    BlockKind::Basic => ResidualBlock::Basic(BasicBlock::new(
+                        in_c,
+                        width,
+                        stride,
+                        dilation,
+                        self.residual_init,
+                        device,
+                    )),
                     BlockKind::Bottleneck => ResidualBlock::Bottleneck(Bottleneck::new(
-                        in_c, width, stride, dilation, device,
+                        in_c,
+                        width,
+                        stride,
+                        dilation,
+                        self.residual_init,
+                        device,
                     )),
                 };
                 in_c = width * self.block.expansion();
@@ -345,6 +383,132 @@ mod tests {
         assert_eq!(
             pytorch_param_count(&os8),
             pytorch_param_count(&cfg.init(&device))
+        );
+    }
+
+    /// `net` with every convolution kernel that is not constant drawn again from `seed` as
+    /// its init draws it (Kaiming-normal, fan-out, gain sqrt(2)), so that the scales below
+    /// do not depend on Burn's process-wide RNG; the zeroed kernels stay zero.
+    fn kaiming_redrawn(net: ResNet, seed: u64) -> ResNet {
+        use burn::module::{ModuleMapper, Param};
+        use rand::{RngExt, SeedableRng};
+        struct Redraw(rand_chacha::ChaCha8Rng);
+        impl ModuleMapper for Redraw {
+            fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
+                let (id, tensor, mapper) = p.consume();
+                let values = crate::loss::matcher::to_f32(tensor.clone());
+                if D != 4 || values.iter().all(|v| *v == values[0]) {
+                    return Param::from_mapped_value(id, tensor, mapper);
+                }
+                let dims = tensor.dims();
+                let std = (2.0 / (dims[0] * dims[2] * dims[3]) as f64).sqrt();
+                let fresh: Vec<f32> = (0..values.len())
+                    .map(|_| {
+                        let u1: f64 = 1.0 - self.0.random::<f64>();
+                        let u2: f64 = self.0.random::<f64>();
+                        let n = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+                        (n * std) as f32
+                    })
+                    .collect();
+                let t = Tensor::from_data(TensorData::new(fresh, dims), &tensor.device());
+                Param::from_mapped_value(id, t, mapper)
+            }
+        }
+        net.map(&mut Redraw(rand_chacha::ChaCha8Rng::seed_from_u64(seed)))
+    }
+
+    /// Why [`ResidualInit::Zero`] exists: at the tiny width (20) with the tiny presets'
+    /// stride 16, the output's RMS over the input's grows with the block count under the
+    /// Kaiming init (measured: 0.90, 3.35 and 31.8 for 4, 8 and 16 blocks); with the
+    /// branches at zero every block without a projection shortcut is exactly the identity,
+    /// and the 16-block network starts below the 4-block Kaiming one (0.21), whose preset
+    /// trains.
+    #[test]
+    fn residual_init_bounds_the_output() {
+        let device = Device::flex();
+        let x = crate::backend::testing::signed([1, 3, 96, 96], 3, &device);
+        let rms = |t: Tensor<4>| {
+            let v = crate::loss::matcher::to_f32(t);
+            (v.iter().map(|a| (a * a) as f64).sum::<f64>() / v.len() as f64).sqrt()
+        };
+        let x_rms = rms(x.clone());
+        let net = |layers: [usize; 4], init: ResidualInit| {
+            let cfg = ResNetConfig::new(BlockKind::Basic, layers)
+                .with_width(20)
+                .with_output_stride(16)
+                .with_residual_init(init);
+            kaiming_redrawn(cfg.init(&device), 11)
+        };
+        let depths = [[1, 1, 1, 1], [2, 2, 2, 2], [3, 4, 6, 3]];
+        let kaiming = depths.map(|l| rms(net(l, ResidualInit::Kaiming).forward(x.clone())) / x_rms);
+        let deep = net([3, 4, 6, 3], ResidualInit::Zero);
+        let zero = rms(deep.forward(x.clone())) / x_rms;
+        eprintln!(
+            "output RMS / input RMS, 4 / 8 / 16 blocks: Kaiming {kaiming:?}, zero (16) {zero}"
+        );
+        assert!(kaiming[2] > 8.0 * kaiming[0], "{kaiming:?}");
+        assert!(kaiming[1] > 2.0 * kaiming[0], "{kaiming:?}");
+        assert!(zero < kaiming[0], "zero {zero}, Kaiming {kaiming:?}");
+        // Block by block: the stem's output is non-negative (ReLU), so an identity block
+        // (shortcut + ReLU of a zero branch) passes it on unchanged.
+        let h = conv_bn(&deep.conv1, Some(&deep.bn1), x.clone(), None, true);
+        let mut h = max_pool(&deep.maxpool, h);
+        for block in deep
+            .layer1
+            .iter()
+            .chain(&deep.layer2)
+            .chain(&deep.layer3)
+            .chain(&deep.layer4)
+        {
+            let ResidualBlock::Basic(b) = block else {
+                panic!("a basic block")
+            };
+            let out = block.forward(h.clone());
+            if b.downsample.is_none() {
+                let (a, o) = (
+                    crate::loss::matcher::to_f32(h.clone()),
+                    crate::loss::matcher::to_f32(out.clone()),
+                );
+                assert_eq!(a, o, "an identity block changed its input");
+            }
+            h = out;
+        }
+        // The zero goes into each branch's last convolution only (the others, and the
+        // shortcut, stay Kaiming, so the branch's input, and with it the zero kernel's
+        // gradient, is not zero).
+        let one = ResNetConfig::new(BlockKind::Basic, [1, 1, 1, 1])
+            .with_width(4)
+            .with_residual_init(ResidualInit::Zero)
+            .init(&device);
+        let ResidualBlock::Basic(block) = &one.layer1[0] else {
+            panic!("a basic block")
+        };
+        assert!(
+            crate::loss::matcher::to_f32(block.conv2.weight.val())
+                .iter()
+                .all(|w| *w == 0.0)
+        );
+        assert!(
+            crate::loss::matcher::to_f32(block.conv1.weight.val())
+                .iter()
+                .any(|w| *w != 0.0)
+        );
+        let bottleneck = ResNetConfig::new(BlockKind::Bottleneck, [1, 1, 1, 1])
+            .with_width(4)
+            .with_residual_init(ResidualInit::Zero)
+            .init(&device);
+        let ResidualBlock::Bottleneck(block) = &bottleneck.layer1[0] else {
+            panic!("a bottleneck block")
+        };
+        assert!(
+            crate::loss::matcher::to_f32(block.conv3.weight.val())
+                .iter()
+                .all(|w| *w == 0.0)
+        );
+        assert!(
+            crate::loss::matcher::to_f32(block.conv2.weight.val())
+                .iter()
+                .any(|w| *w != 0.0)
         );
     }
 }
