@@ -306,6 +306,32 @@ pub struct Fit {
     /// The data-parallel devices, the trainer's own first ([`Fit::with_devices`]); empty:
     /// every step on the trainer's device.
     devices: Vec<Device>,
+    /// `run.json`, open and exclusively locked while this `Fit` lives ([`lock_run`]).
+    _lock: Option<std::fs::File>,
+}
+
+/// Locks the run in `dir` for one trainer: an exclusive advisory lock on its `run.json`
+/// (written once, at the start, so the file stays the same), so that a second process
+/// training the same folder, which would interleave its checkpoints and logs with this
+/// one's, is refused naming the file. The operating system releases the lock when the
+/// process ends, however it ends, so a killed run leaves no stale lock. `None` where the
+/// file system has no locks (some network file systems): the run goes on unlocked.
+fn lock_run(dir: &Path) -> Result<Option<std::fs::File>, ModelError> {
+    let path = dir.join(RUN_FILE);
+    let file = std::fs::File::open(&path).map_err(|source| ModelError::Io {
+        path: path.clone(),
+        source,
+    })?;
+    match file.try_lock() {
+        Ok(()) => Ok(Some(file)),
+        Err(std::fs::TryLockError::WouldBlock) => Err(ModelError::Input {
+            what: path.display().to_string(),
+            message: "is locked: another process is training this run; wait for it to end \
+                      or stop it, then resume"
+                .into(),
+        }),
+        Err(std::fs::TryLockError::Error(_)) => Ok(None),
+    }
 }
 
 impl Fit {
@@ -336,6 +362,7 @@ impl Fit {
             source,
         })?;
         write_json(&dir.join(RUN_FILE), &spec)?;
+        let lock = lock_run(dir)?;
         let network = spec.model.kind();
         Ok(Self {
             dir: dir.to_path_buf(),
@@ -346,6 +373,7 @@ impl Fit {
                 ..FitState::default()
             },
             devices: Vec::new(),
+            _lock: lock,
         })
     }
 
@@ -357,6 +385,7 @@ impl Fit {
     /// Resumes the run in `dir` from `last/` on `device` (an autodiff device).
     pub fn resume(dir: &Path, device: Device) -> Result<Self, ModelError> {
         let spec = Self::read_spec(dir)?;
+        let lock = lock_run(dir)?;
         let last = Trainer::checkpoint_dir(&dir.join("last"));
         if !last.exists() {
             return Err(ModelError::Input {
@@ -386,6 +415,7 @@ impl Fit {
             trainer,
             state,
             devices: Vec::new(),
+            _lock: lock,
         })
     }
 
@@ -1346,6 +1376,31 @@ mod tests {
             std::fs::write(&path, &good).unwrap();
         }
         Fit::resume(&dir, Device::flex().autodiff()).unwrap();
+    }
+
+    /// While a run trains, a second trainer of the same folder (another process, or here
+    /// another `Fit`) is refused naming `run.json`; once the first is gone it resumes.
+    #[test]
+    fn a_run_being_trained_is_not_resumed_beside_it() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("a");
+        let (mut fit, set, val) = setup(&dir);
+        let stop = StopAt {
+            iteration: Some(1),
+            wall_seconds: None,
+        };
+        fit.run(&set, &val, stop, &mut Quiet).unwrap();
+        let err = Fit::resume(&dir, Device::flex().autodiff())
+            .err()
+            .expect("a run resumed beside its trainer");
+        let text = err.to_string();
+        assert!(
+            text.contains(RUN_FILE) && text.contains("another process"),
+            "{text}"
+        );
+        drop(fit);
+        let resumed = Fit::resume(&dir, Device::flex().autodiff()).unwrap();
+        assert_eq!(resumed.state().steps.len(), 1);
     }
 
     /// A new run never writes into a folder holding anything but nothing: its log.csv and
