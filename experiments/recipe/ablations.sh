@@ -4,9 +4,11 @@
 # rate halved at 21,600 and 28,800), at most two runs at a time at one thread each:
 # * Table 4, backbone depth: tiny-3d with ResNet-18-like (2, 2, 2, 2) and ResNet-34-like
 #   (3, 4, 6, 3) blocks at the tiny width (20), against the recipe's tiny-3d (ResNet-10-like,
-#   one block a stage). With the presets' Kaiming init the ResNet-34-like run did not learn
-#   (docs/RESULTS.md, "Backbone depth"), so the depth series is trained again with
-#   `--residual-init zero` at every depth (`*-zero`), beside the Kaiming runs at 10 and 18;
+#   one block a stage). At the recipe's settings (Kaiming init, backbone learning-rate factor
+#   1) the ResNet-34-like run does not learn; it needs the zero residual init and DETR's
+#   factor 0.1 together (deep_backbone_check.sh; docs/RESULTS.md, "Backbone depth"), so the
+#   depth series is trained with both at every depth (`*-zero-bb0.1`), beside the recipe's
+#   tiny-3d and a ResNet-18-like run at the recipe's settings;
 # * Table 5, training data: tiny-3d and tiny-2d on the robot grid only, against the recipe's
 #   runs on synthetic + robot grid.
 # The deeper backbones take longer a step (ResNet-34-like: 0.6-0.7 s beside a second run on
@@ -26,7 +28,7 @@ X=target/release/xtask
 steps=36000
 deadline=$(( $(date +%s) + minutes * 60 ))
 cargo build --release -p xtask
-common="--size-scale 0.5 --queries 30 --lr 5e-4 --backbone-lr-factor 1 --aux-loss \
+common="--size-scale 0.5 --queries 30 --lr 5e-4 --aux-loss \
   --background-weight 0.1 --batch-size 4 --val-views 40 --seed 0 --checkpoint-every 100 \
   --query-source selected-with-content --box-size-init 0.05 --id-classes sequence \
   --lr-steps 21600,28800"
@@ -69,15 +71,17 @@ score() {
   echo "$table: done, results/$table"
 }
 # The runs, longest first among the unfinished ones, two at a time: NAME then its flags.
+recipe="--backbone-lr-factor 1"
+deep="--residual-init zero --backbone-lr-factor 0.1"
 r18="--preset tiny-3d --backbone 18 --backbone-width 20"
 r34="--preset tiny-3d --backbone 34 --backbone-width 20"
 queue=(
-  "tiny-3d-grid --preset tiny-3d $common $grid"
-  "tiny-2d-grid --preset tiny-2d $common $grid"
-  "tiny-3d-r18 $r18 $common $both"
-  "tiny-3d-r34-zero $r34 --residual-init zero $common $both"
-  "tiny-3d-r18-zero $r18 --residual-init zero $common $both"
-  "tiny-3d-zero --preset tiny-3d --residual-init zero $common $both"
+  "tiny-3d-grid --preset tiny-3d $recipe $common $grid"
+  "tiny-2d-grid --preset tiny-2d $recipe $common $grid"
+  "tiny-3d-r18 $r18 $recipe $common $both"
+  "tiny-3d-r34-zero-bb0.1 $r34 $deep $common $both"
+  "tiny-3d-r18-zero-bb0.1 $r18 $deep $common $both"
+  "tiny-3d-zero-bb0.1 --preset tiny-3d $deep $common $both"
 )
 for spec in "${queue[@]}"; do
   # `wait -n` returns at once (127) for jobs that ended before it; `jobs -r` counts the
@@ -88,4 +92,4 @@ for spec in "${queue[@]}"; do
 done
 wait
 score table5 tiny-3d tiny-3d-grid tiny-2d tiny-2d-grid
-score table4 tiny-3d tiny-3d-r18 tiny-3d-zero tiny-3d-r18-zero tiny-3d-r34-zero
+score table4 tiny-3d tiny-3d-r18 tiny-3d-zero-bb0.1 tiny-3d-r18-zero-bb0.1 tiny-3d-r34-zero-bb0.1

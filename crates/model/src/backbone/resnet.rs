@@ -51,8 +51,9 @@ impl BlockKind {
 /// output's scale grows with the block count: at the tiny width, output RMS over input RMS
 /// 0.9 for the tiny presets' 4 blocks, 3.3 for ResNet18's 8 and 32 for ResNet34's 16
 /// (`residual_init_bounds_the_output`). A tiny-3d with ResNet34's blocks did not learn from
-/// that start (docs/RESULTS.md, "Backbone depth"). Weights loaded from a checkpoint or from
-/// ImageNet replace either start.
+/// that start; it learnt with [`ResidualInit::Zero`] and a backbone learning rate a tenth
+/// of the transformer's together, and with neither alone (docs/RESULTS.md, "Backbone
+/// depth"). Weights loaded from a checkpoint or from ImageNet replace either start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum ResidualInit {
