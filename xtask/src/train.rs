@@ -329,6 +329,34 @@ fn cli_error(e: RunFolderError, out: &Path) -> anyhow::Error {
     }
 }
 
+/// Blocks from which a backbone trained from scratch needs [`deep_backbone_warning`]'s
+/// settings: ResNet34's 16 (ResNet18's 8 learnt at the recipe's).
+const DEEP_BACKBONE_BLOCKS: usize = 16;
+
+/// A warning for a MOT-DETR backbone of ResNet34's depth or more trained from scratch
+/// without both settings that a tiny-3d with ResNet34's blocks needed to learn: the zero
+/// residual init and a backbone learning rate of at most a tenth of --lr (docs/RESULTS.md,
+/// "Backbone depth"). A warning, not a refusal: with other data, widths or schedules it may
+/// learn.
+fn deep_backbone_warning(model: &NetworkConfig, args: &Args) -> Option<String> {
+    let NetworkConfig::MotDetr(m) = model else {
+        return None;
+    };
+    let blocks: usize = m.backbone.layers.iter().sum();
+    let kaiming = m.backbone.residual_init == ResidualInit::Kaiming;
+    let fast = args.backbone_lr_factor > 0.1 + 1e-9;
+    if args.backbone_weights.is_some() || blocks < DEEP_BACKBONE_BLOCKS || !(kaiming || fast) {
+        return None;
+    }
+    Some(format!(
+        "a {blocks}-block backbone trained from scratch with --residual-init {} and \
+         --backbone-lr-factor {}: a ResNet-34-like tiny-3d learnt only with --residual-init \
+         zero and --backbone-lr-factor 0.1 together (docs/RESULTS.md, \"Backbone depth\")",
+        if kaiming { "kaiming" } else { "zero" },
+        args.backbone_lr_factor
+    ))
+}
+
 /// Prints what the library noted while loading the data.
 fn print_notes(notes: &[RunNote]) {
     for note in notes {
@@ -486,6 +514,9 @@ fn start(
         queries_explicit: args.queries.is_some(),
         backbone_weights: args.backbone_weights.clone(),
     };
+    if let Some(warning) = deep_backbone_warning(&run.model, args) {
+        println!("warning: {warning}");
+    }
     let started = run
         .start(&args.out, stop, device)
         .map_err(|e| cli_error(e, &args.out))?;

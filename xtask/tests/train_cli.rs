@@ -930,3 +930,47 @@ fn params_counts_fairmot_presets_by_part() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--layers"));
 }
+
+/// A backbone of ResNet34's depth trained from scratch is warned about at the settings under
+/// which the ResNet-34-like tiny-3d did not learn (Kaiming init, or a backbone learning rate
+/// above a tenth), and not with both of the settings that made it learn, nor at ResNet18's.
+#[test]
+fn a_deep_backbone_from_scratch_is_warned_about_at_the_settings_that_did_not_learn() {
+    let dir = tmp("deep-backbone");
+    let data = dir.join("data");
+    generate(&data, "0");
+    let deep = [
+        "--backbone",
+        "34",
+        "--backbone-width",
+        "4",
+        "--stop-after",
+        "1",
+    ];
+    let cases: [(&str, &[&str], bool); 4] = [
+        ("kaiming", &[], true),
+        (
+            "fast",
+            &["--residual-init", "zero", "--backbone-lr-factor", "1"],
+            true,
+        ),
+        ("both", &["--residual-init", "zero"], false),
+        ("r18", &["--backbone", "18"], false),
+    ];
+    for (name, extra, warned) in cases {
+        let mut flags: Vec<&str> = if name == "r18" {
+            vec!["--backbone-width", "4", "--stop-after", "1"]
+        } else {
+            deep.to_vec()
+        };
+        flags.extend_from_slice(extra);
+        let out = xtask(&train_args(&data, &dir.join(name), &flags));
+        ok(&out);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(
+            stdout.contains("16-block backbone trained from scratch"),
+            warned,
+            "{name}: {stdout}"
+        );
+    }
+}
