@@ -1049,6 +1049,17 @@ mod tests {
     }
 
     /// A run in `dir` (inside a test's own temporary folder: the initial weights go beside it).
+    /// [`setup`]'s run in `dir` after one iteration, its checkpoint written.
+    fn one_step_run(dir: &Path) -> Fit {
+        let (mut fit, set, val) = setup(dir);
+        let stop = StopAt {
+            iteration: Some(1),
+            wall_seconds: None,
+        };
+        fit.run(&set, &val, stop, &mut Quiet).unwrap();
+        fit
+    }
+
     fn setup(dir: &Path) -> (Fit, TrainingSet, Vec<TrainingView>) {
         setup_with(dir, TrainConfig::new().with_lr(1e-3))
     }
@@ -1346,12 +1357,7 @@ mod tests {
     fn a_damaged_last_checkpoint_does_not_resume() {
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path().join("a");
-        let (mut fit, set, val) = setup(&dir);
-        let stop = StopAt {
-            iteration: Some(1),
-            wall_seconds: None,
-        };
-        fit.run(&set, &val, stop, &mut Quiet).unwrap();
+        let fit = one_step_run(&dir);
         drop(fit);
         let last = dir.join("last");
         let sums = std::fs::read_to_string(last.join(crate::checkpoint::CHECKSUMS_FILE)).unwrap();
@@ -1384,12 +1390,7 @@ mod tests {
     fn a_run_being_trained_is_not_resumed_beside_it() {
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path().join("a");
-        let (mut fit, set, val) = setup(&dir);
-        let stop = StopAt {
-            iteration: Some(1),
-            wall_seconds: None,
-        };
-        fit.run(&set, &val, stop, &mut Quiet).unwrap();
+        let fit = one_step_run(&dir);
         let err = Fit::resume(&dir, Device::flex().autodiff())
             .err()
             .expect("a run resumed beside its trainer");

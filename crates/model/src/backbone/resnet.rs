@@ -477,39 +477,24 @@ mod tests {
         // The zero goes into each branch's last convolution only (the others, and the
         // shortcut, stay Kaiming, so the branch's input, and with it the zero kernel's
         // gradient, is not zero).
-        let one = ResNetConfig::new(BlockKind::Basic, [1, 1, 1, 1])
-            .with_width(4)
-            .with_residual_init(ResidualInit::Zero)
-            .init(&device);
-        let ResidualBlock::Basic(block) = &one.layer1[0] else {
+        let first_block = |kind: BlockKind| {
+            let net = ResNetConfig::new(kind, [1, 1, 1, 1])
+                .with_width(4)
+                .with_residual_init(ResidualInit::Zero)
+                .init(&device);
+            net.layer1.into_iter().next().expect("one block")
+        };
+        let zero = |conv: &Conv2d| {
+            let w = crate::loss::matcher::to_f32(conv.weight.val());
+            w.iter().all(|v| *v == 0.0)
+        };
+        let ResidualBlock::Basic(b) = first_block(BlockKind::Basic) else {
             panic!("a basic block")
         };
-        assert!(
-            crate::loss::matcher::to_f32(block.conv2.weight.val())
-                .iter()
-                .all(|w| *w == 0.0)
-        );
-        assert!(
-            crate::loss::matcher::to_f32(block.conv1.weight.val())
-                .iter()
-                .any(|w| *w != 0.0)
-        );
-        let bottleneck = ResNetConfig::new(BlockKind::Bottleneck, [1, 1, 1, 1])
-            .with_width(4)
-            .with_residual_init(ResidualInit::Zero)
-            .init(&device);
-        let ResidualBlock::Bottleneck(block) = &bottleneck.layer1[0] else {
+        assert!(zero(&b.conv2) && !zero(&b.conv1));
+        let ResidualBlock::Bottleneck(b) = first_block(BlockKind::Bottleneck) else {
             panic!("a bottleneck block")
         };
-        assert!(
-            crate::loss::matcher::to_f32(block.conv3.weight.val())
-                .iter()
-                .all(|w| *w == 0.0)
-        );
-        assert!(
-            crate::loss::matcher::to_f32(block.conv2.weight.val())
-                .iter()
-                .any(|w| *w != 0.0)
-        );
+        assert!(zero(&b.conv3) && !zero(&b.conv2) && !zero(&b.conv1));
     }
 }
