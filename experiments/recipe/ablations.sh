@@ -92,4 +92,7 @@ for spec in "${queue[@]}"; do
 done
 wait
 score table5 tiny-3d tiny-3d-grid tiny-2d tiny-2d-grid
+# Depth at the recipe's settings (its ResNet-34-like run does not learn, so it has 10 and 18),
+# scored as soon as the ResNet-18-like run is done; then the depth series.
+score table4-recipe tiny-3d tiny-3d-r18
 score table4 tiny-3d tiny-3d-r18 tiny-3d-zero-bb0.1 tiny-3d-r18-zero-bb0.1 tiny-3d-r34-zero-bb0.1
