@@ -211,18 +211,25 @@ impl ResNet {
     /// `[B, C_in, H, W]` -> `[B, out_channels, ceil(H / s), ceil(W / s)]`, `s` the output
     /// stride (exactly as PyTorch: each stride-2 step maps `n` to `floor((n - 1) / 2) + 1`).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        self.blocks()
+            .fold(self.stem(x), |x, block| block.forward(x))
+    }
+
+    /// The stem: 7x7/2 convolution, frozen batch norm, ReLU, 3x3/2 max pooling.
+    /// `[B, C_in, H, W]` -> `[B, width, H / 4, W / 4]`.
+    pub(crate) fn stem(&self, x: Tensor<4>) -> Tensor<4> {
         let x = conv_bn(&self.conv1, Some(&self.bn1), x, None, true);
-        let mut x = max_pool(&self.maxpool, x);
-        for block in self
-            .layer1
+        max_pool(&self.maxpool, x)
+    }
+
+    /// Every residual block, `layer1` to `layer4`, in the order [`ResNet::forward`] runs
+    /// them.
+    pub fn blocks(&self) -> impl Iterator<Item = &ResidualBlock> {
+        self.layer1
             .iter()
             .chain(&self.layer2)
             .chain(&self.layer3)
             .chain(&self.layer4)
-        {
-            x = block.forward(x);
-        }
-        x
     }
 
     /// The four stage outputs `[C2, C3, C4, C5]` (after `layer1` .. `layer4`), for networks
@@ -231,8 +238,7 @@ impl ResNet {
     /// stride 32; dilated stages keep their input's stride). The last one is exactly
     /// [`ResNet::forward`]'s output.
     pub fn forward_stages(&self, x: Tensor<4>) -> [Tensor<4>; 4] {
-        let x = conv_bn(&self.conv1, Some(&self.bn1), x, None, true);
-        let x = max_pool(&self.maxpool, x);
+        let x = self.stem(x);
         let run = |stage: &[ResidualBlock], x: Tensor<4>| {
             stage.iter().fold(x, |x, block| block.forward(x))
         };
@@ -452,15 +458,8 @@ mod tests {
         assert!(zero < kaiming[0], "zero {zero}, Kaiming {kaiming:?}");
         // Block by block: the stem's output is non-negative (ReLU), so an identity block
         // (shortcut + ReLU of a zero branch) passes it on unchanged.
-        let h = conv_bn(&deep.conv1, Some(&deep.bn1), x.clone(), None, true);
-        let mut h = max_pool(&deep.maxpool, h);
-        for block in deep
-            .layer1
-            .iter()
-            .chain(&deep.layer2)
-            .chain(&deep.layer3)
-            .chain(&deep.layer4)
-        {
+        let mut h = deep.stem(x.clone());
+        for block in deep.blocks() {
             let ResidualBlock::Basic(b) = block else {
                 panic!("a basic block")
             };
