@@ -316,7 +316,7 @@ pub struct Fit {
 /// one's, is refused naming the file. The operating system releases the lock when the
 /// process ends, however it ends, so a killed run leaves no stale lock. `None` where the
 /// file system has no locks (some network file systems): the run goes on unlocked.
-fn lock_run(dir: &Path) -> Result<Option<std::fs::File>, ModelError> {
+pub(crate) fn lock_run(dir: &Path) -> Result<Option<std::fs::File>, ModelError> {
     let path = dir.join(RUN_FILE);
     let file = std::fs::File::open(&path).map_err(|source| ModelError::Io {
         path: path.clone(),
@@ -1048,7 +1048,6 @@ mod tests {
             .collect()
     }
 
-    /// A run in `dir` (inside a test's own temporary folder: the initial weights go beside it).
     /// [`setup`]'s run in `dir` after one iteration, its checkpoint written.
     fn one_step_run(dir: &Path) -> Fit {
         let (mut fit, set, val) = setup(dir);
@@ -1060,6 +1059,7 @@ mod tests {
         fit
     }
 
+    /// A run in `dir` (inside a test's own temporary folder: the initial weights go beside it).
     fn setup(dir: &Path) -> (Fit, TrainingSet, Vec<TrainingView>) {
         setup_with(dir, TrainConfig::new().with_lr(1e-3))
     }

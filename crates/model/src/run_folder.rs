@@ -302,6 +302,12 @@ pub enum NewFolder {
 /// (`log.csv`, `best/`, ...) would overwrite ([`RunFolderError::NotEmpty`]).
 pub fn prepare_new(dir: &Path) -> Result<NewFolder, RunFolderError> {
     if never_saved(dir) {
+        // A run before its first checkpoint may still be training: its files are not
+        // removed under it (the lock is only tried here, and let go at once).
+        crate::fit::lock_run(dir).map_err(|source| RunFolderError::Model {
+            at: format!("starting a run in {}", dir.display()),
+            source,
+        })?;
         for name in NEVER_SAVED {
             let path = dir.join(name);
             let removed = if path.is_dir() {
@@ -887,6 +893,12 @@ mod tests {
         std::fs::create_dir_all(never.join("last.tmp")).unwrap();
         std::fs::write(never.join(RUN_FILE), b"{}").unwrap();
         assert!(never_saved(&never));
+        // Still training before its first checkpoint (its trainer holds the lock): kept.
+        let held = crate::fit::lock_run(&never).unwrap();
+        let e = prepare_new(&never).unwrap_err();
+        assert!(e.to_string().contains("another process"), "{e}");
+        assert!(never.join(RUN_FILE).exists() && never.join("last.tmp").exists());
+        drop(held);
         assert_eq!(prepare_new(&never).unwrap(), NewFolder::Restarted);
         assert!(never.is_dir() && std::fs::read_dir(&never).unwrap().next().is_none());
     }
