@@ -54,7 +54,7 @@ python3 "$here/training_curves.py" 580,870,$steps "${refs[@]}" \
 cat "$here/results/table4/deep-backbone.md"
 if [ "${LONG:-0}" = 1 ]; then
   probe kaiming 1 16820 > "$out/kaiming-1-long.log" 2>&1
-  python3 "$here/training_curves.py" 2900,8700,16530 "${refs[@]}" "$out/r34-kaiming-bb1" \
+  python3 "$here/training_curves.py" 2900,8700,16820 "${refs[@]}" "$out/r34-kaiming-bb1" \
     > "$here/results/table4/kaiming-long.md"
   cat "$here/results/table4/kaiming-long.md"
 fi
