@@ -139,7 +139,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     cfg.render.shadows = args.shadows;
     cfg.overwrite = args.overwrite;
     // Checked here too, to name the flag (the writer's own refusal names its option).
-    crate::refuse_non_empty_dataset_out(&args.out, args.overwrite)?;
+    crate::refuse_non_empty_dataset_out(&args.out, args.overwrite, "to write the dataset into it")?;
 
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(t) = args.threads {

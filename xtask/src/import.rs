@@ -19,7 +19,8 @@ pub struct Args {
     /// The authors' folder: a COCO file with `seq` / `track_id`, one PCD per image.
     #[arg(long)]
     pub from: PathBuf,
-    /// Output dataset folder (created; must be empty unless --overwrite).
+    /// Output dataset folder (created; must be empty unless --overwrite; never --from or a
+    /// folder holding it).
     #[arg(long)]
     pub out: PathBuf,
     /// The COCO file, relative to --from.
@@ -42,7 +43,8 @@ pub struct Args {
     /// Seed of the split.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Replace an existing dataset folder.
+    /// Replace --out when it is an earlier dataset (it holds dataset.json); any other
+    /// non-empty folder is refused, so that nothing else is lost.
     #[arg(long)]
     pub overwrite: bool,
     /// How the PCDs map to image pixels; default: detected once for the whole folder.
@@ -52,7 +54,11 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     // Checked here too, to name the flag (the library's refusal names its option).
-    crate::refuse_non_empty_dataset_out(&args.out, args.overwrite)?;
+    crate::refuse_non_empty_dataset_out(
+        &args.out,
+        args.overwrite,
+        "to replace it when it is an earlier dataset",
+    )?;
     if !(0.0..=1.0).contains(&args.val_fraction) {
         bail!("--val-fraction {} must be in [0, 1]", args.val_fraction);
     }
@@ -104,6 +110,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "  left out:     {} images without tomatoes whose sequence is unknown (no `seq`, \
              no `plant`; first: {first}): give them a `seq` or `plant` field to keep them",
             s.skipped_without_sequence.len()
+        );
+    }
+    if s.plants_from_sequences && args.test_plants > 0 {
+        println!(
+            "  warning:      no image has a `plant` field, so each sequence counted as a plant: \
+             if one plant was captured in several sequences (distances), its other sequences \
+             may be in train / val beside its test one; give the images `plant` (or `split`)"
         );
     }
     println!("  intrinsics:   {}", s.intrinsics_from);

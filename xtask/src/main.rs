@@ -119,11 +119,16 @@ fn main() {
 
 /// Refuses a non-empty `--out` for a new dataset unless `--overwrite` is given (`generate`,
 /// `import`): checked before the library's own refusal, which names its option, not the flag.
-fn refuse_non_empty_dataset_out(out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
+/// `overwrite_does` says what `--overwrite` would do.
+fn refuse_non_empty_dataset_out(
+    out: &std::path::Path,
+    overwrite: bool,
+    overwrite_does: &str,
+) -> anyhow::Result<()> {
     if !overwrite && std::fs::read_dir(out).is_ok_and(|mut entries| entries.next().is_some()) {
         anyhow::bail!(
-            "--out {} exists and is not empty: pass --overwrite to write the dataset into it, \
-             or choose another --out",
+            "--out {} exists and is not empty: pass --overwrite {overwrite_does}, or choose \
+             another --out",
             out.display()
         );
     }

@@ -151,6 +151,14 @@ fn an_imported_set_trains_and_evaluates_like_a_generated_one() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--overwrite"));
     ok(&import(&imported, &["--overwrite"]));
+    // --overwrite never replaces the source, nor a folder that is not a dataset.
+    for not_ours in [&authors, &dir.to_path_buf()] {
+        let out = import(not_ours, &["--overwrite"]);
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("holds the source folder"), "{err}");
+        assert!(authors.join("annotations.json").is_file());
+    }
     // A missing piece is named: the PCD of one image.
     std::fs::remove_file(
         authors

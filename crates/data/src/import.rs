@@ -30,13 +30,19 @@
 //! view (`capture: robot_path`), in the frame [`ImportOptions::world_frame`] names
 //! (default: the robot-base frame with the real limits).
 //!
-//! Everything is checked before anything is written; a missing or inconsistent piece is an
-//! error naming the file and the field (`images[3].seq`, `VIEWPOINT`, ...). The dataset is
-//! written into a temporary sibling folder and renamed into place at the end, so `out` is
-//! either the complete import or untouched (an existing `out` is replaced only with
-//! `overwrite`).
+//! The annotations carry one class, the tomato: the source's only category, or the one named
+//! `tomato` when it lists several (any other category, a crowd region or a box without area
+//! is an error naming `annotations[k]`); it becomes category 1 of the dataset.
+//!
+//! The COCO file, the sequences, view names, PCD paths, splits and the PCD layout are
+//! checked before anything is written; each view's own files (its PCD's header, size and
+//! VIEWPOINT, its PNG) as it is written. A missing or inconsistent piece is an error naming
+//! the file and the field (`images[3].seq`, `VIEWPOINT`, ...). The dataset is written into a
+//! temporary sibling folder and renamed into place at the end, so `out` is either the
+//! complete import or untouched. An existing `out` is replaced only with `overwrite`, and
+//! only when it is a dataset (it holds `dataset.json`), never when it is `from` or holds it.
 
-use crate::coco::{CocoAnnotation, CocoFile, CocoImage, SeqId};
+use crate::coco::{CocoAnnotation, CocoFile, CocoImage, SeqId, TOMATO_CATEGORY_ID};
 use crate::error::{DataError, Result};
 use crate::pcd::{LayoutHint, PcdLayout, read_pcd};
 use crate::png_io::read_rgb_png;
@@ -68,7 +74,7 @@ pub struct ImportOptions {
     pub val_fraction: f64,
     /// Seed of the split plan.
     pub seed: u64,
-    /// Replace a non-empty `out`.
+    /// Replace `out` when it is an existing dataset (module docs).
     pub overwrite: bool,
     /// The dataset's name in its manifest.
     pub name: String,
@@ -112,6 +118,10 @@ pub struct ImportSummary {
     /// Where the intrinsics came from (for the user).
     pub intrinsics_from: String,
     pub splits: BTreeMap<Split, usize>,
+    /// No image has a `plant` field, so each sequence counted as its own plant. When one
+    /// plant was captured in several sequences (the authors' two distances), whole "test
+    /// plants" are then sequences, and the plant's other sequences may be in train / val.
+    pub plants_from_sequences: bool,
 }
 
 /// One image, checked, before writing.
@@ -151,12 +161,13 @@ pub fn import_authors_layout(
         .limits
         .validate()
         .map_err(|e| DataError::invalid(from, "world_frame.limits", e.to_string()))?;
-    check_out(out, options.overwrite)?;
+    let out = &checked_out(from, out, options.overwrite)?;
     let coco_path = from.join(&options.annotations);
     let coco = CocoFile::read(&coco_path)?;
     if coco.images.is_empty() {
         return Err(DataError::invalid(&coco_path, "images", "no images"));
     }
+    check_annotations(&coco, &coco_path)?;
     let (intrinsics, intrinsics_from) = intrinsics(from, &coco, &coco_path, options)?;
     let by_image = coco.annotations_by_image();
     let mut planned = Vec::with_capacity(coco.images.len());
@@ -205,13 +216,16 @@ pub fn import_authors_layout(
         };
         let seq = seq.unwrap_or_else(|| SeqId::Str(plant.clone()));
         let name = view_name(&image.file_name);
-        if let Some(j) = names.insert(name.clone(), i) {
+        // Compared without case: on macOS' and Windows' file systems `rgb/A.png` and
+        // `rgb/a.png` are one file, so one view's files would overwrite the other's.
+        if let Some(j) = names.insert(name.to_ascii_lowercase(), i) {
             return Err(DataError::invalid(
                 &coco_path,
                 at("file_name"),
                 format!(
                     "view name `{name}` (from `{}`) is also images[{j}]'s: file names must \
-                     differ in more than their folders and characters outside [A-Za-z0-9_.-]",
+                     differ in more than their folders, their case and characters outside \
+                     [A-Za-z0-9_.-]",
                     image.file_name
                 ),
             ));
@@ -307,31 +321,122 @@ pub fn import_authors_layout(
             pcd_layout_from: pcd_layout_from.clone(),
             intrinsics_from: intrinsics_from.clone(),
             splits: manifest.splits,
+            plants_from_sequences: planned.iter().all(|p| p.image.plant.is_none()),
         })
     })();
-    let summary = match written {
-        Ok(s) => s,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(e);
-        }
-    };
-    replace_dir(&tmp, out)?;
-    Ok(summary)
+    let summary = written.and_then(|s| replace_dir(&tmp, out).map(|()| s));
+    if summary.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    summary
 }
 
-/// `out` must be missing or empty unless `overwrite`.
-fn check_out(out: &Path, overwrite: bool) -> Result<()> {
-    if out.exists() && !out.is_dir() {
+/// `out` as the import writes it: missing, empty, or (with `overwrite`) an existing dataset
+/// that neither is `from` nor holds it. An existing `out` comes back canonical, so that its
+/// temporary sibling is beside it even for `.` or `..`.
+fn checked_out(from: &Path, out: &Path, overwrite: bool) -> Result<PathBuf> {
+    if !out.exists() {
+        if out.file_name().is_none() {
+            return Err(DataError::invalid(out, "out", "names no folder"));
+        }
+        return Ok(out.to_path_buf());
+    }
+    if !out.is_dir() {
         return Err(DataError::invalid(out, "out", "exists and is not a folder"));
+    }
+    let canonical = |p: &Path| p.canonicalize().map_err(|e| DataError::io(p, e));
+    let (out_c, from_c) = (canonical(out)?, canonical(from)?);
+    if from_c.starts_with(&out_c) {
+        return Err(DataError::invalid(
+            out,
+            "out",
+            format!(
+                "holds the source folder {}: the import would replace its own source",
+                from.display()
+            ),
+        ));
+    }
+    if out_c.file_name().is_none() {
+        return Err(DataError::invalid(out, "out", "is the file system's root"));
     }
     let non_empty = std::fs::read_dir(out).is_ok_and(|mut e| e.next().is_some());
     if non_empty && !overwrite {
         return Err(DataError::invalid(
             out,
             "out",
-            "exists and is not empty (set overwrite to replace it)",
+            "exists and is not empty (set overwrite to replace it when it is a dataset)",
         ));
+    }
+    if non_empty && !out.join(crate::manifest::MANIFEST_FILE).is_file() {
+        return Err(DataError::invalid(
+            out,
+            "out",
+            format!(
+                "is not a dataset (no {}): only a dataset is replaced, so that nothing else \
+                 is lost; choose another folder",
+                crate::manifest::MANIFEST_FILE
+            ),
+        ));
+    }
+    Ok(out_c)
+}
+
+/// The source's tomato category (module docs), and every annotation checked against the
+/// dataset's rules, named by its index in the COCO file.
+fn check_annotations(coco: &CocoFile, coco_path: &Path) -> Result<()> {
+    let tomato = match coco.categories.as_slice() {
+        [] => coco.annotations.first().map(|a| a.category_id),
+        [only] => Some(only.id),
+        several => Some(
+            several
+                .iter()
+                .find(|c| c.name.eq_ignore_ascii_case("tomato"))
+                .ok_or_else(|| {
+                    DataError::invalid(
+                        coco_path,
+                        "categories",
+                        format!(
+                            "{} categories and none named `tomato`: a dataset holds one class, \
+                             the tomato",
+                            several.len()
+                        ),
+                    )
+                })?
+                .id,
+        ),
+    };
+    for (k, a) in coco.annotations.iter().enumerate() {
+        let field = |f: &str| format!("annotations[{k}].{f}");
+        if Some(a.category_id) != tomato {
+            return Err(DataError::invalid(
+                coco_path,
+                field("category_id"),
+                format!(
+                    "{} is not the tomato category ({}): a dataset holds one class, so remove \
+                     the other classes' annotations",
+                    a.category_id,
+                    tomato.expect("an annotation exists")
+                ),
+            ));
+        }
+        if a.iscrowd != 0 {
+            return Err(DataError::invalid(
+                coco_path,
+                field("iscrowd"),
+                format!(
+                    "{}: crowd regions are not tomatoes with an identity, and a dataset has \
+                     none",
+                    a.iscrowd
+                ),
+            ));
+        }
+        if !a.bbox_xywh().is_valid() {
+            return Err(DataError::invalid(
+                coco_path,
+                field("bbox"),
+                format!("{:?} has no area", a.bbox),
+            ));
+        }
     }
     Ok(())
 }
@@ -355,7 +460,11 @@ fn replace_dir(tmp: &Path, out: &Path) -> Result<()> {
             std::fs::remove_dir_all(&old).map_err(|e| DataError::io(&old, e))?;
         }
         std::fs::rename(out, &old).map_err(|e| DataError::io(out, e))?;
-        std::fs::rename(tmp, out).map_err(|e| DataError::io(out, e))?;
+        if let Err(e) = std::fs::rename(tmp, out) {
+            // The earlier dataset goes back, so that `out` stays as it was.
+            let _ = std::fs::rename(&old, out);
+            return Err(DataError::io(out, e));
+        }
         std::fs::remove_dir_all(&old).map_err(|e| DataError::io(&old, e))?;
     } else {
         if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
@@ -566,7 +675,6 @@ fn frames(planned: &[Planned<'_>]) -> Vec<u32> {
     out
 }
 
-/// Reads one planned view's PCD (and PNG) into a record.
 /// How many clouds [`detect_folder_layout`] reads.
 const LAYOUT_SAMPLE: usize = 16;
 
@@ -596,6 +704,7 @@ fn detect_folder_layout(
     Ok((layout, format!("detected on {}", path.display())))
 }
 
+/// Reads one planned view's PCD (and PNG) into a record.
 fn view_record(
     from: &Path,
     p: &Planned<'_>,
@@ -648,21 +757,33 @@ fn view_record(
         }
         rgb
     } else {
-        pcd.rgb.clone().ok_or_else(|| {
-            DataError::pcd(
+        pcd.rgb.clone().ok_or_else(|| match &pcd.rgb_unreadable {
+            Some(why) => DataError::pcd(
+                &p.pcd,
+                "rgb",
+                format!(
+                    "{why}, and image {} is not an existing PNG: the view has no colours",
+                    p.image.file_name
+                ),
+            ),
+            None => DataError::pcd(
                 &p.pcd,
                 "FIELDS",
                 format!(
                     "no rgb field, and image {} is not an existing PNG: the view has no colours",
                     p.image.file_name
                 ),
-            )
+            ),
         })?
     };
+    // The source's tomato category (checked in `check_annotations`) is the dataset's.
     let annotations = p
         .annotations
         .iter()
-        .map(|&a| ViewAnnotation::from(a))
+        .map(|&a| ViewAnnotation {
+            category_id: TOMATO_CATEGORY_ID,
+            ..ViewAnnotation::from(a)
+        })
         .collect();
     Ok(ViewRecord {
         name: p.name.clone(),

@@ -95,8 +95,12 @@ pub struct PcdCloud {
     /// `image_height x image_width` points, image row-major, as stored (camera frame for
     /// our files).
     pub cloud: OrganisedCloud,
-    /// Colours in the same pixel order, when the file has an `rgb`/`rgba` field.
+    /// Colours in the same pixel order, when the file has a readable `rgb`/`rgba` field.
     pub rgb: Option<RgbImage>,
+    /// Why `rgb` is `None` although the file has a colour field: an ASCII float colour
+    /// written as `nan` (PCL's colours with alpha 255 and red >= 128 are NaN floats, whose
+    /// bits the text lost), naming the first such data line.
+    pub rgb_unreadable: Option<String>,
     /// `VIEWPOINT tx ty tz qw qx qy qz` (identity `0 0 0 1 0 0 0` when absent).
     pub viewpoint: [f64; 7],
     /// The layout that was used to read the file.
@@ -489,6 +493,7 @@ pub fn parse_pcd(bytes: &[u8], path: &Path, hint: LayoutHint) -> Result<PcdCloud
     check_body_holds_points(&h, &slots, body, path)?;
     let mut pts = vec![NO_RETURN; n];
     let mut cols: Option<Vec<u32>> = slots.rgb.map(|_| vec![0u32; n]);
+    let mut rgb_unreadable = None;
     match h.data.as_str() {
         "binary" => {
             for i in 0..n {
@@ -579,6 +584,16 @@ pub fn parse_pcd(bytes: &[u8], path: &Path, hint: LayoutHint) -> Result<PcdCloud
                     })?;
                 }
                 if let (Some((_, idx, ty)), Some(c)) = (slots.rgb, cols.as_mut()) {
+                    if ty == 'F' && toks[idx].to_ascii_lowercase().contains("nan") {
+                        rgb_unreadable = Some(format!(
+                            "data line {}: the float colour `{}` lost its bits in the text",
+                            line_no + 1,
+                            toks[idx]
+                        ));
+                        cols = None;
+                        i += 1;
+                        continue;
+                    }
                     c[i] = parse_ascii_colour(toks[idx], ty).ok_or_else(|| {
                         DataError::pcd(
                             path,
@@ -642,6 +657,7 @@ pub fn parse_pcd(bytes: &[u8], path: &Path, hint: LayoutHint) -> Result<PcdCloud
     Ok(PcdCloud {
         cloud,
         rgb,
+        rgb_unreadable,
         viewpoint: h.viewpoint,
         layout,
     })
@@ -748,11 +764,8 @@ fn parse_ascii_colour(t: &str, ty: char) -> Option<u32> {
             .ok()
             .or_else(|| t.parse::<i64>().ok().map(|v| v as u32));
     }
-    // A float whose bits are the colour; parse as f32 directly so denormals stay exact.
-    let l = t.to_ascii_lowercase();
-    if l.contains("nan") {
-        return Some(0xFFFF_FFFF);
-    }
+    // A float whose bits are the colour; parse as f32 directly so denormals stay exact. A
+    // `nan` never reaches here: its bits are lost (the caller marks the colours unreadable).
     t.parse::<f32>().ok().map(f32::to_bits)
 }
 
@@ -997,6 +1010,25 @@ mod tests {
         assert!(c.cloud.points()[1][0].is_nan());
         assert_eq!(c.rgb.as_ref().unwrap().pixel(0, 0), [255, 0, 0]);
         assert_eq!(c.viewpoint, [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn an_ascii_nan_colour_makes_the_colours_unreadable_not_white() {
+        // PCL's float colour with alpha 255 and red 255 is a NaN: as text its bits are gone.
+        let text = "VERSION .7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\n\
+                    WIDTH 2\nHEIGHT 1\nPOINTS 2\nDATA ascii\n1 2 3 4.2e-41\n1 2 4 nan\n";
+        let c = parse_pcd(text.as_bytes(), Path::new("t.pcd"), LayoutHint::default()).unwrap();
+        assert_eq!(c.cloud.points()[1], [1.0, 2.0, 4.0], "the points are kept");
+        assert_eq!(c.rgb, None);
+        let why = c.rgb_unreadable.expect("the reason is kept");
+        assert!(
+            why.contains("data line 2") && why.contains("`nan`"),
+            "{why}"
+        );
+        // A readable file says nothing.
+        let fine = text.replace("nan", "4.2e-41");
+        let c = parse_pcd(fine.as_bytes(), Path::new("t.pcd"), LayoutHint::default()).unwrap();
+        assert!(c.rgb.is_some() && c.rgb_unreadable.is_none());
     }
 
     #[test]

@@ -17,7 +17,7 @@
 //! the views by name and numbers images and annotations from 1 in that order.
 
 use crate::camera_file::CameraFile;
-use crate::coco::{CocoAnnotation, CocoCategory, CocoFile, CocoImage, SeqId};
+use crate::coco::{CocoAnnotation, CocoCategory, CocoFile, CocoImage, SeqId, TOMATO_CATEGORY_ID};
 use crate::error::{DataError, Result};
 use crate::manifest::{
     FORMAT_NAME, FORMAT_VERSION, MANIFEST_FILE, Manifest, PcdStorage, PlantEntry,
@@ -320,6 +320,17 @@ impl DatasetWriter {
         }
         let mut ids = HashSet::new();
         for (k, a) in v.annotations.iter().enumerate() {
+            // The file lists one category, the tomato: any other id would name none.
+            if a.category_id != TOMATO_CATEGORY_ID {
+                return Err(DataError::invalid(
+                    p,
+                    format!("annotations[{k}].category_id"),
+                    format!(
+                        "{}: a dataset holds one class, the tomato (category {TOMATO_CATEGORY_ID})",
+                        a.category_id
+                    ),
+                ));
+            }
             if !a.bbox.is_valid() {
                 return Err(DataError::invalid(
                     p,

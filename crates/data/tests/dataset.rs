@@ -183,6 +183,11 @@ fn bad_views_are_refused_with_the_field() {
             .to_string()
             .contains("annotations[0].bbox")
     );
+    // The file lists the tomato only: another class would name no category.
+    let mut v = views[1].clone();
+    v.annotations[0].category_id = 2;
+    let e = w.add_view(&v).unwrap_err().to_string();
+    assert!(e.contains("annotations[0].category_id"), "{e}");
 }
 
 #[test]

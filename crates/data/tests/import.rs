@@ -2,7 +2,8 @@
 //! `track_id`, PCD files with the image rows in WIDTH and the pose in VIEWPOINT, an
 //! intrinsics file) imports into a dataset that reads back exactly; every missing or
 //! inconsistent piece is an error naming the file and the field; `out` is written
-//! atomically and never over a non-empty folder without `overwrite`.
+//! atomically, never over a non-empty folder without `overwrite`, and with it only over an
+//! earlier dataset, never over the source.
 
 use std::path::{Path, PathBuf};
 
@@ -184,12 +185,19 @@ fn out_is_refused_when_not_empty_and_replaced_whole_with_overwrite() {
     let err = import_authors_layout(&sample.dir, &out, &options(), &|_, _| {}).unwrap_err();
     assert!(err.to_string().contains("not empty"), "{err}");
     assert_eq!(std::fs::read(out.join("mine.txt")).unwrap(), b"mine");
-    // A failing import with overwrite leaves the old folder as it was.
-    std::fs::remove_file(sample.dir.join("clouds/p1_v2.pcd")).unwrap();
+    // With overwrite, a folder that is not a dataset is still refused.
     let opts = ImportOptions {
         overwrite: true,
         ..options()
     };
+    let err = import_authors_layout(&sample.dir, &out, &opts, &|_, _| {}).unwrap_err();
+    assert!(err.to_string().contains("is not a dataset"), "{err}");
+    assert_eq!(std::fs::read(out.join("mine.txt")).unwrap(), b"mine");
+    // An earlier dataset is replaced whole; a failing import leaves it as it was.
+    std::fs::remove_dir_all(&out).unwrap();
+    import_authors_layout(&sample.dir, &out, &options(), &|_, _| {}).unwrap();
+    std::fs::write(out.join("mine.txt"), b"mine").unwrap();
+    std::fs::remove_file(sample.dir.join("clouds/p1_v2.pcd")).unwrap();
     assert!(import_authors_layout(&sample.dir, &out, &opts, &|_, _| {}).is_err());
     assert_eq!(std::fs::read(out.join("mine.txt")).unwrap(), b"mine");
     let sample = write_sample(&sample.dir);
@@ -199,6 +207,130 @@ fn out_is_refused_when_not_empty_and_replaced_whole_with_overwrite() {
         "the folder is replaced whole"
     );
     assert_eq!(Dataset::open(&out).unwrap().len(), 6);
+    let left: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(left.len(), 2, "no temporary folder is left: {left:?}");
+}
+
+#[test]
+fn overwrite_never_replaces_the_source() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sample = write_sample(&tmp.path().join("authors"));
+    let opts = ImportOptions {
+        overwrite: true,
+        ..options()
+    };
+    // The source itself, the folder that holds it, and that folder by a path without a
+    // folder name of its own.
+    for out in [
+        sample.dir.clone(),
+        tmp.path().to_path_buf(),
+        sample.dir.join(".."),
+    ] {
+        let err = import_authors_layout(&sample.dir, &out, &opts, &|_, _| {}).unwrap_err();
+        assert!(err.to_string().contains("holds the source folder"), "{err}");
+        assert!(sample.dir.join("annotations.json").is_file());
+        assert!(sample.dir.join("clouds/p0_v0.pcd").is_file());
+    }
+    // A dataset inside the source folder is fine: nothing of the source is replaced.
+    let inside = sample.dir.join("imported");
+    import_authors_layout(&sample.dir, &inside, &opts, &|_, _| {}).unwrap();
+    assert_eq!(Dataset::open(&inside).unwrap().len(), 6);
+}
+
+#[test]
+fn the_tomato_category_becomes_category_1_and_other_classes_are_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sample = write_sample(&tmp.path().join("authors"));
+    let out = tmp.path().join("out");
+    // The source's only category, whatever its id.
+    sample.rewrite_coco(|c| {
+        c["categories"] = json!([{"id": 0, "name": "fruit"}]);
+        for a in c["annotations"].as_array_mut().unwrap() {
+            a["category_id"] = 0.into();
+        }
+    });
+    import_authors_layout(&sample.dir, &out, &options(), &|_, _| {}).unwrap();
+    let ds = Dataset::open(&out).unwrap();
+    let v = ds.view(0).unwrap();
+    assert!(!v.annotations.is_empty());
+    assert!(v.annotations.iter().all(|a| a.category_id == 1));
+    std::fs::remove_dir_all(&out).unwrap();
+    // Two classes: the one named tomato is kept, an annotation of the other is named.
+    sample.rewrite_coco(|c| {
+        c["categories"] = json!([{"id": 3, "name": "Tomato"}, {"id": 4, "name": "peduncle"}]);
+        for a in c["annotations"].as_array_mut().unwrap() {
+            a["category_id"] = 3.into();
+        }
+        c["annotations"][7]["category_id"] = 4.into();
+    });
+    let err = error_of(&sample, &out);
+    assert!(
+        err.contains("annotations[7].category_id") && err.contains("not the tomato category (3)"),
+        "{err}"
+    );
+    // Several classes and none is the tomato.
+    sample.rewrite_coco(|c| {
+        c["categories"] = json!([{"id": 1, "name": "leaf"}, {"id": 2, "name": "stem"}]);
+    });
+    let err = error_of(&sample, &out);
+    assert!(
+        err.contains("categories") && err.contains("none named `tomato`"),
+        "{err}"
+    );
+}
+
+#[test]
+fn crowd_regions_empty_boxes_and_names_equal_but_for_case_are_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sample = write_sample(&tmp.path().join("authors"));
+    let out = tmp.path().join("out");
+    sample.rewrite_coco(|c| c["annotations"][9]["iscrowd"] = 1.into());
+    let err = error_of(&sample, &out);
+    assert!(err.contains("annotations[9].iscrowd"), "{err}");
+    // A box the COCO reader accepts (w = 0) but that holds no tomato, named by its index
+    // in the file.
+    sample.rewrite_coco(|c| c["annotations"][10]["bbox"] = json!([1.0, 2.0, 0.0, 5.0]));
+    let err = error_of(&sample, &out);
+    assert!(
+        err.contains("annotations[10].bbox") && err.contains("no area"),
+        "{err}"
+    );
+    sample.rewrite_coco(|c| c["images"][1]["file_name"] = "clouds/P0_V0.png".into());
+    let err = error_of(&sample, &out);
+    assert!(
+        err.contains("images[1].file_name") && err.contains("images[0]'s"),
+        "{err}"
+    );
+}
+
+#[test]
+fn plants_taken_from_sequences_are_reported() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sample = write_sample(&tmp.path().join("authors"));
+    let out = tmp.path().join("out");
+    let s = import_authors_layout(&sample.dir, &out, &options(), &|_, _| {}).unwrap();
+    assert!(
+        s.plants_from_sequences,
+        "the sample's images carry no `plant`"
+    );
+    std::fs::remove_dir_all(&out).unwrap();
+    // Both sequences are one plant's: one plant, and it cannot be a test plant beside a
+    // train plant, so no test plants are asked for.
+    sample.rewrite_coco(|c| {
+        for im in c["images"].as_array_mut().unwrap() {
+            im["plant"] = "p".into();
+        }
+    });
+    let opts = ImportOptions {
+        test_plants: 0,
+        ..options()
+    };
+    let s = import_authors_layout(&sample.dir, &out, &opts, &|_, _| {}).unwrap();
+    assert!(!s.plants_from_sequences);
+    assert_eq!((s.plants, s.sequences), (1, 2));
 }
 
 /// Runs an import of the (edited) sample and returns the error text.
