@@ -7,8 +7,11 @@
 //! perturbed by the paper's 6-DoF Gaussian before the cloud is built, so the network sees the
 //! noisy XYZ image and the 3D positions come from the noisy cloud, as in the paper's Table 6.
 //! The draw for a view depends on the seed and the view's name only, not the level (common
-//! random numbers: the levels differ in scale only). An existing file for the same model
-//! label and dataset, newer than the checkpoint, is reused (delete it to force a new pass).
+//! random numbers: the levels differ in scale only). An existing file is reused only when
+//! it records ([`DetectedFrom`]) the same checkpoint folder and weights (SHA-256 of
+//! `model.bpk`), the same dataset folder, manifest and COCO file (their SHA-256), input
+//! scale and pose noise; a file that records none of it (written before the field) is
+//! recomputed, not trusted. Delete a file to force a new pass anyway.
 //!
 //! Each dataset's clouds are normalised by the limits of its own world frame (its
 //! `dataset.json`'s `world_frame`; the model's training limits for a dataset that records
@@ -17,13 +20,16 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use motdetr_data::manifest::MANIFEST_FILE;
 use motdetr_data::split::{mix_seed, stable_hash};
 use motdetr_data::{Dataset, Split, ViewRecord};
 use motdetr_geometry::PoseNoise;
 pub use motdetr_model::Backend;
+use motdetr_model::checkpoint::{WEIGHTS_FILE, read_checksums, sha256_hex};
 use motdetr_model::input::InputNormalisation;
 use motdetr_model::{LocatedDetection, NetworkKind, TrainedModel};
 
+use crate::detections::DetectedFrom;
 use crate::pipeline::ViewDetector;
 use crate::{EvalError, EvalObserver, Input, Network, ViewDetection, ViewDetections};
 
@@ -144,20 +150,22 @@ pub fn detect_test_views(
         "loading the model of {}",
         run.display()
     )))?;
-    if let Ok(existing) = ViewDetections::read(&file)
-        && existing.dataset == data.display().to_string()
-        && existing.model == label
-        && existing.network == network_of(&model)
-    {
-        // Same label and dataset: reuse only if the checkpoint is older than the file.
-        let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
-        if modified(&model.checkpoint.join("model.bpk")) <= modified(&file) {
-            observer.detected(&file, true);
-            return Ok(existing);
-        }
-    }
     let ds = Dataset::open(data)
         .map_err(|e| EvalError::data(format!("opening {}", data.display()), e))?;
+    let from = detected_from(
+        &model.checkpoint,
+        data,
+        &ds.manifest().annotations_file,
+        noise,
+        input_scale,
+    )?;
+    // An unreadable or invalid file is computed again, as a missing one.
+    if let Ok(existing) = ViewDetections::read(&file)
+        && reusable(&existing, &label, network_of(&model), &from)
+    {
+        observer.detected(&file, true);
+        return Ok(existing);
+    }
     let test: Vec<usize> = (0..ds.len())
         .filter(|&i| ds.split(i) == Split::Test)
         .collect();
@@ -199,11 +207,72 @@ pub fn detect_test_views(
         network: network_of(&model),
         dataset: data.display().to_string(),
         views,
+        detected_from: Some(from),
         source: Some(file.clone()),
     };
     set.write(&file)?;
     observer.detected(&file, false);
     Ok(set)
+}
+
+/// What a pass with the weights in `checkpoint` over the dataset `data` (its COCO file
+/// `annotations_file`, relative to it) is computed from. The weights' digest is the one
+/// `checksums.sha256` lists (loading the model has checked it against the file), else the
+/// file's own; errors name the file that could not be read.
+pub fn detected_from(
+    checkpoint: &Path,
+    data: &Path,
+    annotations_file: &str,
+    noise: Option<PassNoise>,
+    input_scale: f64,
+) -> Result<DetectedFrom, EvalError> {
+    let canonical = |p: &Path| {
+        std::fs::canonicalize(p)
+            .map(|c| c.display().to_string())
+            .map_err(|e| EvalError::io(p, e))
+    };
+    let file_sha256 = |p: &Path| {
+        std::fs::read(p)
+            .map(|bytes| sha256_hex(&bytes))
+            .map_err(|e| EvalError::io(p, e))
+    };
+    let listed = read_checksums(checkpoint)
+        .map_err(|source| EvalError::Model {
+            at: format!("reading the checksums of {}", checkpoint.display()),
+            source,
+        })?
+        .and_then(|entries| {
+            entries
+                .into_iter()
+                .find_map(|(name, hex)| (name == WEIGHTS_FILE).then_some(hex))
+        });
+    let weights_sha256 = match listed {
+        Some(hex) => hex,
+        None => file_sha256(&checkpoint.join(WEIGHTS_FILE))?,
+    };
+    Ok(DetectedFrom {
+        checkpoint: canonical(checkpoint)?,
+        weights_sha256,
+        dataset: canonical(data)?,
+        manifest_sha256: file_sha256(&data.join(MANIFEST_FILE))?,
+        annotations_sha256: file_sha256(&data.join(annotations_file))?,
+        input_scale,
+        pose_noise: noise.map(|n| (n.t_noise, n.seed)),
+    })
+}
+
+/// `existing` is the pass that `label`'s `network` would compute from `from`: the same label
+/// and network, and a recorded origin equal to `from` (a file that records none is not
+/// trusted).
+pub fn reusable(
+    existing: &ViewDetections,
+    label: &str,
+    network: Network,
+    from: &DetectedFrom,
+) -> bool {
+    existing.model == label
+        && existing.network == network
+        && existing.detected_from.as_ref() == Some(from)
 }
 
 /// [`detect_test_views`] for every run of `runs`, in order.
@@ -310,5 +379,126 @@ impl ViewDetector for ModelDetector {
             None,
             self.input_scale,
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A checkpoint folder holding only weights of `bytes` (the digest needs no network).
+    fn checkpoint(dir: &Path, bytes: &[u8]) -> PathBuf {
+        std::fs::create_dir_all(dir).unwrap();
+        std::fs::write(dir.join(WEIGHTS_FILE), bytes).unwrap();
+        dir.to_path_buf()
+    }
+
+    /// A dataset folder holding only the two files the fingerprint reads.
+    fn dataset(dir: &Path, coco: &str) -> PathBuf {
+        std::fs::create_dir_all(dir).unwrap();
+        std::fs::write(dir.join(MANIFEST_FILE), "{\"name\": \"d\"}").unwrap();
+        std::fs::write(dir.join("coco.json"), coco).unwrap();
+        dir.to_path_buf()
+    }
+
+    fn pass(model: &str, from: Option<DetectedFrom>) -> ViewDetections {
+        ViewDetections {
+            model: model.into(),
+            input: Input::ThreeD,
+            network: Network::MotDetr,
+            dataset: "data".into(),
+            views: BTreeMap::new(),
+            detected_from: from,
+            source: None,
+        }
+    }
+
+    /// `runs/a/best` and `runs/b/best` share the label `best`; a dataset regenerated in place
+    /// keeps its path: neither may reuse the other's pass, and a file that records no origin
+    /// is never trusted.
+    #[test]
+    fn a_pass_is_reused_only_for_the_same_weights_dataset_scale_and_noise() {
+        let tmp = tempfile::tempdir().unwrap();
+        let a = checkpoint(&tmp.path().join("runs/a/best"), b"weights a");
+        let b = checkpoint(&tmp.path().join("runs/b/best"), b"weights a");
+        let data = dataset(&tmp.path().join("data"), "{\"images\": []}");
+        let from = |ckpt: &Path, noise, scale| {
+            detected_from(ckpt, &data, "coco.json", noise, scale).unwrap()
+        };
+        let of_a = from(&a, None, 1.0);
+        assert_eq!(label(&a), label(&b));
+        assert_eq!(of_a.weights_sha256, sha256_hex(b"weights a"));
+        assert_eq!(
+            of_a,
+            from(&a, None, 1.0),
+            "the same inputs, the same origin"
+        );
+        let written = pass("best", Some(of_a.clone()));
+        assert!(reusable(&written, "best", Network::MotDetr, &of_a));
+
+        // Another checkpoint folder, even with equal bytes; other weights in the same folder.
+        assert!(!reusable(
+            &written,
+            "best",
+            Network::MotDetr,
+            &from(&b, None, 1.0)
+        ));
+        std::fs::write(a.join(WEIGHTS_FILE), b"weights a, retrained").unwrap();
+        let retrained = from(&a, None, 1.0);
+        assert!(!reusable(&written, "best", Network::MotDetr, &retrained));
+        // The digest `checksums.sha256` lists is the one recorded.
+        let listed = "0123456789abcdef".repeat(4);
+        std::fs::write(a.join("checksums.sha256"), format!("{listed}  model.bpk\n")).unwrap();
+        assert_eq!(from(&a, None, 1.0).weights_sha256, listed);
+        std::fs::remove_file(a.join("checksums.sha256")).unwrap();
+
+        // The dataset regenerated at the same path; the same bytes at another path.
+        std::fs::write(data.join("coco.json"), "{\"images\": [1]}").unwrap();
+        assert!(!reusable(
+            &written,
+            "best",
+            Network::MotDetr,
+            &from(&a, None, 1.0)
+        ));
+        std::fs::write(data.join("coco.json"), "{\"images\": []}").unwrap();
+        std::fs::write(a.join(WEIGHTS_FILE), b"weights a").unwrap();
+        assert!(reusable(
+            &written,
+            "best",
+            Network::MotDetr,
+            &from(&a, None, 1.0)
+        ));
+        let moved = dataset(&tmp.path().join("data2"), "{\"images\": []}");
+        let elsewhere = detected_from(&a, &moved, "coco.json", None, 1.0).unwrap();
+        assert!(!reusable(&written, "best", Network::MotDetr, &elsewhere));
+
+        // Scale and noise; another label or network; a file without an origin.
+        let noise = PassNoise {
+            t_noise: 0.01,
+            seed: 3,
+        };
+        for other in [from(&a, None, 0.5), from(&a, Some(noise), 1.0)] {
+            assert!(!reusable(&written, "best", Network::MotDetr, &other));
+        }
+        assert!(!reusable(&written, "other", Network::MotDetr, &of_a));
+        assert!(!reusable(&written, "best", Network::FairMot, &of_a));
+        assert!(!reusable(
+            &pass("best", None),
+            "best",
+            Network::MotDetr,
+            &of_a
+        ));
+
+        // The origin survives the file; a missing input is an error naming it.
+        let file = tmp.path().join("out/best.json");
+        written.write(&file).unwrap();
+        assert_eq!(
+            ViewDetections::read(&file).unwrap().detected_from,
+            Some(of_a)
+        );
+        let e = detected_from(&a, &data, "missing.json", None, 1.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing.json"), "{e}");
     }
 }

@@ -19,6 +19,11 @@
 //!   absent for MOT-DETR's, as in every file written before FairMOT, which read unchanged.
 //! * `dataset`: the dataset folder the detector ran on (informational: views are matched
 //!   by name, so a moved folder still works).
+//! * `detected_from` (optional, [`DetectedFrom`]): what a trained network's pass
+//!   ([`crate::detect`]) was computed from: the checkpoint folder and its weights' SHA-256, the
+//!   dataset folder and the SHA-256 of its manifest and COCO file, the input scale and the
+//!   pose noise. A pass is reused only when all of them match; absent in files from other
+//!   detectors and in files written before the field, which read unchanged.
 //! * `views`: keyed by [`motdetr_data::Dataset::name`] (the image file stem). Every view the
 //!   detector processed is present, with an empty list when nothing was detected; a view
 //!   a sequence needs but the file lacks is an error (absence is not "no detections").
@@ -119,6 +124,28 @@ impl ViewDetection {
     }
 }
 
+/// What a trained network's detections file was computed from ([`crate::detect`] writes
+/// and compares it), so that a file is reused only for the same weights on the same dataset:
+/// a label (the run folder's name) and a dataset path alone do not say that (`runs/a/best`
+/// and `runs/b/best` share the label `best`; a dataset regenerated in place keeps its path).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DetectedFrom {
+    /// The checkpoint folder, as a canonical path.
+    pub checkpoint: String,
+    /// SHA-256 (lowercase hex) of its `model.bpk`.
+    pub weights_sha256: String,
+    /// The dataset folder, as a canonical path.
+    pub dataset: String,
+    /// SHA-256 of its manifest (`dataset.json`).
+    pub manifest_sha256: String,
+    /// SHA-256 of its COCO annotations file.
+    pub annotations_sha256: String,
+    /// The factor the input was resized by (1: native resolution).
+    pub input_scale: f64,
+    /// The camera-pose noise level and seed (`None`: the recorded poses).
+    pub pose_noise: Option<(f64, u64)>,
+}
+
 /// A whole detections file (see the module docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ViewDetections {
@@ -130,6 +157,9 @@ pub struct ViewDetections {
     pub dataset: String,
     /// Sorted by view name, so a written file is byte-for-byte reproducible.
     pub views: BTreeMap<String, Vec<ViewDetection>>,
+    /// What a network's pass was computed from (absent: not recorded, never reused).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detected_from: Option<DetectedFrom>,
     /// The file it was read from (not part of the format), so later errors can name it.
     #[serde(skip)]
     pub source: Option<PathBuf>,
@@ -270,6 +300,7 @@ mod tests {
             network: Network::MotDetr,
             dataset: "d".into(),
             views: BTreeMap::from([("a".to_string(), vec![d.clone()]), ("b".into(), vec![])]),
+            detected_from: None,
             source: None,
         }
     }

@@ -164,7 +164,8 @@ pub(crate) fn map_views(
 }
 
 impl ViewDetections {
-    /// An empty set with this set's label, input, dataset and source.
+    /// An empty set with this set's label, input, dataset and source; without its
+    /// `detected_from`, because the new set is no longer the network's pass as it came out.
     pub(crate) fn clone_meta(&self) -> ViewDetections {
         ViewDetections {
             model: self.model.clone(),
@@ -172,6 +173,7 @@ impl ViewDetections {
             network: self.network,
             dataset: self.dataset.clone(),
             views: BTreeMap::new(),
+            detected_from: None,
             source: self.source.clone(),
         }
     }

@@ -203,6 +203,7 @@ mod tests {
             network: crate::detections::Network::MotDetr,
             dataset: String::new(),
             views: BTreeMap::new(),
+            detected_from: None,
             source: None,
         }
     }

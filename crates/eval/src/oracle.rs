@@ -63,6 +63,7 @@ pub fn oracle_detections(
         network: crate::detections::Network::MotDetr,
         dataset: dataset.dir().display().to_string(),
         views,
+        detected_from: None,
         source: None,
     })
 }
