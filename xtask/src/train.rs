@@ -175,7 +175,8 @@ pub struct Args {
     /// Validate on at most this many val views (evenly spaced).
     #[arg(long)]
     pub val_views: Option<usize>,
-    /// Stop (with a checkpoint) after this many minutes of this invocation.
+    /// Stop (with a checkpoint) after this many minutes of this invocation, data loading
+    /// included (the first step that ends past them is the last).
     #[arg(long)]
     pub max_minutes: Option<f64>,
     /// Stop (with a checkpoint) once this many iterations are done.
@@ -299,6 +300,7 @@ fn flag(field: &'static str) -> String {
         "repeat" => "--real-repeat".into(),
         "model.num_queries" => "--queries".into(),
         "stop.wall_seconds" => "--max-minutes (in seconds)".into(),
+        "stop.iteration" => "--stop-after".into(),
         f => crate::field_flag(f),
     }
 }
@@ -625,13 +627,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         epochs: spec.fit.epochs,
         epoch_start: Instant::now(),
     };
+    // --max-minutes counts the whole invocation, the data loading before the first step too.
+    let stop = StopAt {
+        wall_seconds: stop
+            .wall_seconds
+            .map(|s| (s - started.elapsed().as_secs_f64()).max(0.0)),
+        ..stop
+    };
     let result = fit.run(&data.set, &data.val, stop, &mut progress);
     progress.bar.finish_and_clear();
     result?;
     let state = fit.state();
     let best = state
         .best
-        .map(|(e, m)| format!("epoch {} (val mAP@0.5 {m:.4})", e + 1))
+        .map(|(e, m)| match m {
+            Some(m) => format!("epoch {} (val mAP@0.5 {m:.4})", e + 1),
+            None => format!("epoch {} (the latest: no validation views)", e + 1),
+        })
         .unwrap_or_else(|| "none yet".into());
     println!(
         "{} {}: iteration {}, epoch {}/{}, best {best}; {:.1} min this call",

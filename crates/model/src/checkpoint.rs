@@ -69,6 +69,16 @@ pub fn read_checksums(dir: &Path) -> Result<Option<Vec<(String, String)>>, Model
             }
         }
     }
+    // Every checkpoint lists at least its weights: an empty file is a damaged one (a write
+    // lost to a power cut), and must not turn the verification off.
+    if entries.is_empty() {
+        return Err(ModelError::Weights {
+            path,
+            message: "lists no file: damaged (a checkpoint lists at least its weights); \
+                      restore the checkpoint from a copy or retrain"
+                .into(),
+        });
+    }
     Ok(Some(entries))
 }
 
@@ -130,6 +140,41 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), ModelError> {
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// Flushes every file of `dir`, then the folder itself, to disk (`fsync`). A checkpoint
+/// folder is synced before it is swapped in, and its parent after, so that a power cut
+/// never leaves a truncated checkpoint once the previous one has been removed.
+pub(crate) fn sync_folder(dir: &Path) -> Result<(), ModelError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| ModelError::Io { path, source }
+    };
+    for entry in std::fs::read_dir(dir).map_err(io(dir))? {
+        let path = entry.map_err(io(dir))?.path();
+        if path.is_file() {
+            std::fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .open(&path)
+                .and_then(|f| f.sync_all())
+                .map_err(io(&path))?;
+        }
+    }
+    sync_dir(dir)
+}
+
+/// `fsync` of a folder, so that its renames reach the disk. Unix only: elsewhere a folder
+/// cannot be opened as a file (and the platforms' renames are journaled with the metadata).
+pub(crate) fn sync_dir(dir: &Path) -> Result<(), ModelError> {
+    #[cfg(unix)]
+    std::fs::File::open(dir)
+        .and_then(|f| f.sync_all())
+        .map_err(|source| ModelError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    Ok(())
 }
 
 fn tmp_path(path: &Path) -> PathBuf {
@@ -259,7 +304,9 @@ fn load_weights<M: ModuleSnapshot>(dir: &Path, model: &mut M) -> Result<(), Mode
             path: weights.clone(),
             message: e.to_string(),
         })?;
-    if !result.errors.is_empty() || !result.missing.is_empty() {
+    // `unused`: tensors the config has no place for (say, weights of a deeper network than
+    // config.json describes); loading the rest would be a different network, silently.
+    if !result.errors.is_empty() || !result.missing.is_empty() || !result.unused.is_empty() {
         return Err(ModelError::Weights {
             path: weights,
             message: format!("{result}"),
@@ -337,6 +384,45 @@ mod tests {
         let line = format!("{} *model.bpk\n", sha256_hex(&good).to_uppercase());
         std::fs::write(dir.path().join(CHECKSUMS_FILE), line).unwrap();
         load_checkpoint(dir.path(), &device).unwrap();
+        // An empty checksums file (a write lost to a power cut) is damage, not "no checksum".
+        std::fs::write(dir.path().join(CHECKSUMS_FILE), "").unwrap();
+        let err = load_checkpoint(dir.path(), &device)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(CHECKSUMS_FILE) && err.contains("lists no file"),
+            "{err}"
+        );
+    }
+
+    /// Weights of a bigger network than config.json describes are refused (loading the
+    /// tensors it has room for would be another network, silently), and so is a bad value
+    /// in config.json, naming the file.
+    #[test]
+    fn weights_and_config_must_describe_one_network() {
+        let device = Device::flex();
+        let cfg = MotDetrConfig::preset("tiny-2d").unwrap().with_num_ids(9);
+        assert!(cfg.layers > 1);
+        let dir = tempfile::tempdir().unwrap();
+        save_checkpoint(dir.path(), &cfg.init(&device), &cfg).unwrap();
+        let config = dir.path().join(CONFIG_FILE);
+        let mut json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&config).unwrap()).unwrap();
+        json["layers"] = (cfg.layers - 1).into();
+        std::fs::write(&config, json.to_string()).unwrap();
+        let err = load_checkpoint(dir.path(), &device)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("model.bpk"), "{err}");
+        json["layers"] = 0.into();
+        std::fs::write(&config, json.to_string()).unwrap();
+        let err = load_checkpoint(dir.path(), &device)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("config.json") && err.contains("layers"),
+            "{err}"
+        );
     }
 
     /// A write that fails leaves no temporary file behind.

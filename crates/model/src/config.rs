@@ -265,7 +265,7 @@ impl MotDetrConfig {
         }
         fill_added_fields(&mut value);
         let cfg: Self = serde_json::from_value(value).map_err(json)?;
-        cfg.validate()?;
+        cfg.validate().map_err(|e| input(e.to_string()))?;
         Ok(cfg)
     }
 

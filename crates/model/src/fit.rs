@@ -29,7 +29,7 @@ use motdetr_metrics::coco::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::checkpoint::{save_network, write_atomically};
+use crate::checkpoint::{save_network, sync_dir, sync_folder, write_atomically};
 use crate::error::ModelError;
 use crate::inference::{Detector, ImageView};
 use crate::input::batcher::stream_seed;
@@ -127,8 +127,9 @@ pub struct FitState {
     pub epoch: usize,
     /// Next batch of the current epoch.
     pub batch: usize,
-    /// Best validation mAP@0.5 so far and its epoch.
-    pub best: Option<(usize, f64)>,
+    /// The best epoch so far and its validation mAP@0.5 (`None` for a run without
+    /// validation views, where the latest epoch counts as the best: JSON has no NaN).
+    pub best: Option<(usize, Option<f64>)>,
     pub steps: Vec<StepRecord>,
     pub epochs: Vec<EpochRecord>,
 }
@@ -398,7 +399,7 @@ impl Fit {
         }
         // `Trainer::resume` verifies the weights' and the optimizer state's checksums.
         let trainer = Trainer::resume(&last, device)?;
-        let state: FitState = read_json(&last.join(STATE_FILE))?;
+        let mut state: FitState = read_json(&last.join(STATE_FILE))?;
         if state.steps.len() != trainer.iteration() {
             return Err(ModelError::Input {
                 what: last.join(STATE_FILE).display().to_string(),
@@ -408,6 +409,27 @@ impl Fit {
                     trainer.iteration()
                 ),
             });
+        }
+        let best = dir.join("best");
+        let best_old = dir.join("best.old");
+        // A `best/` swap killed between its two renames left the previous best as
+        // `best.old` only: it goes back, so the run never ends without a `best/`.
+        if !best.exists() && best_old.is_dir() {
+            std::fs::rename(&best_old, &best).map_err(|source| ModelError::Io {
+                path: best_old.clone(),
+                source,
+            })?;
+        }
+        // A kill after an epoch's `best/` and before its `last/` leaves `best/` ahead of the
+        // checkpoint: the epoch is trained again and must beat that `best/`, not the older
+        // best the checkpoint knew (on CPU the rerun is bit-identical; on a GPU it may not
+        // be, and a worse epoch would replace a better `best/`).
+        let best_file = best.join(BEST_FILE);
+        if best_file.is_file() {
+            let saved: SavedBest = read_json(&best_file)?;
+            if saved.iteration > trainer.iteration() {
+                state.best = Some((saved.epoch, saved.val_map50));
+            }
         }
         Ok(Self {
             dir: dir.to_path_buf(),
@@ -606,12 +628,11 @@ impl Fit {
             });
             // Without validation views the latest epoch counts as the best.
             let improved = match (val_map50, self.state.best) {
-                (None, _) => true,
-                (Some(m), Some((_, b))) => m > b,
-                (Some(_), None) => true,
+                (Some(m), Some((_, Some(b)))) => m > b,
+                _ => true,
             };
             if improved {
-                self.state.best = Some((epoch, val_map50.unwrap_or(f64::NAN)));
+                self.state.best = Some((epoch, val_map50));
                 self.save_best(epoch, val_map50)?;
             }
             self.state.epoch += 1;
@@ -689,6 +710,7 @@ impl Fit {
                 "normalisation": self.spec.normalisation,
             }),
         )?;
+        sync_folder(&tmp)?;
         // Swap: the old best stays readable as `best.old` until the new one is in place.
         let old = self.dir.join("best.old");
         if best.exists() {
@@ -699,6 +721,7 @@ impl Fit {
         }
         std::fs::rename(&tmp, &best).map_err(io(&best))?;
         if old.exists() {
+            sync_dir(&self.dir)?;
             std::fs::remove_dir_all(&old).map_err(io(&old))?;
         }
         Ok(())
@@ -867,6 +890,14 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<(), ModelError> {
         source,
     })?;
     write_atomically(path, text.as_bytes())
+}
+
+/// The fields of `best/best.json` that a resume compares.
+#[derive(Deserialize)]
+struct SavedBest {
+    epoch: usize,
+    iteration: usize,
+    val_map50: Option<f64>,
 }
 
 pub(crate) fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, ModelError> {
@@ -1223,6 +1254,69 @@ mod tests {
             )
             .is_err()
         );
+    }
+
+    /// Without validation views every epoch counts as the best (JSON has no NaN for its
+    /// mAP): the run saves, resumes and finishes.
+    #[test]
+    fn a_run_without_validation_views_resumes() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("run");
+        let (mut fit, set, _) = setup(&dir);
+        fit.spec.validation_views = 0;
+        write_json(&dir.join(RUN_FILE), &fit.spec).unwrap();
+        let at_four = StopAt {
+            iteration: Some(4),
+            wall_seconds: None,
+        };
+        fit.run(&set, &[], at_four, &mut Quiet).unwrap();
+        assert_eq!(fit.state().best, Some((0, None)));
+        drop(fit);
+        let mut fit = Fit::resume(&dir, Device::flex().autodiff()).unwrap();
+        assert_eq!(fit.state().best, Some((0, None)));
+        fit.run(&set, &[], StopAt::default(), &mut Quiet).unwrap();
+        assert!(fit.finished());
+        assert_eq!(fit.state().best, Some((1, None)));
+        let best: serde_json::Value = read_json(&dir.join("best").join(BEST_FILE)).unwrap();
+        assert_eq!(
+            (best["epoch"].as_u64(), &best["val_map50"]),
+            (Some(1), &serde_json::Value::Null)
+        );
+    }
+
+    /// A kill in the middle of saving `best/`: between its two renames (only `best.old`
+    /// is left), or after it and before the epoch's `last/` (`best/` ahead of the
+    /// checkpoint). A resume puts the old best back, and compares the retrained epoch with
+    /// the `best/` on disk.
+    #[test]
+    fn a_resume_repairs_an_interrupted_best() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("run");
+        let (mut fit, set, val) = setup(&dir);
+        let at_four = StopAt {
+            iteration: Some(4),
+            wall_seconds: None,
+        };
+        fit.run(&set, &val, at_four, &mut Quiet).unwrap();
+        let (epoch, map) = fit.state().best.unwrap();
+        drop(fit);
+        std::fs::rename(dir.join("best"), dir.join("best.old")).unwrap();
+        // Loaded for inference meanwhile, the run is still its best epoch, not `last/`.
+        let trained = crate::trained::TrainedModel::load(&dir, Device::flex()).unwrap();
+        assert_eq!(trained.checkpoint, dir.join("best.old"));
+        let fit = Fit::resume(&dir, Device::flex().autodiff()).unwrap();
+        assert!(dir.join("best").join("model.bpk").is_file() && !dir.join("best.old").exists());
+        assert_eq!(fit.state().best, Some((epoch, map)));
+        drop(fit);
+        // `best/` of a later epoch than the checkpoint knows (here written by hand).
+        let best_file = dir.join("best").join(BEST_FILE);
+        let mut best: serde_json::Value = read_json(&best_file).unwrap();
+        best["epoch"] = 1.into();
+        best["iteration"] = 6.into();
+        best["val_map50"] = 0.75.into();
+        write_json(&best_file, &best).unwrap();
+        let fit = Fit::resume(&dir, Device::flex().autodiff()).unwrap();
+        assert_eq!(fit.state().best, Some((1, Some(0.75))));
     }
 
     /// FairMOT through the same loop: a few steps of fairmot-tiny on the same views and

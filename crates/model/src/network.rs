@@ -278,7 +278,11 @@ impl FairMotConfig {
             what: path.display().to_string(),
             message,
         })?;
-        cfg.validate()?;
+        // The file is named: a bad value in it is found where the user can fix it.
+        cfg.validate().map_err(|e| ModelError::Input {
+            what: path.display().to_string(),
+            message: e.to_string(),
+        })?;
         Ok(cfg)
     }
 

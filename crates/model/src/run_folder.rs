@@ -230,6 +230,14 @@ pub fn check_settings(
         positive,
         "finite and > 0",
     )?;
+    // A run stopped at iteration 0 would write its logs and no checkpoint.
+    if stop.iteration == Some(0) {
+        return Err(RunFolderError::Count {
+            field: "stop.iteration",
+            value: 0,
+            min: 1,
+        });
+    }
     for (field, value) in [
         ("fit.batch_size", fit.batch_size),
         ("fit.epochs", fit.epochs),
@@ -271,9 +279,10 @@ pub fn check_settings(
     })
 }
 
-/// Files a run writes before its first checkpoint (`run.json`) or while saving one (the
-/// `.tmp` folders): a folder holding only these is a run that never saved.
-pub const NEVER_SAVED: [&str; 3] = [RUN_FILE, "last.tmp", "best.tmp"];
+/// Files a run writes before its first checkpoint: `run.json`, the first epoch's `best/`
+/// (saved just before `last/`, and in a swap `best.old`) and the folders of a save in
+/// progress (`.tmp`). A folder holding only these is a run that never saved a checkpoint.
+pub const NEVER_SAVED: [&str; 5] = [RUN_FILE, "last.tmp", "best.tmp", "best", "best.old"];
 
 /// Whether `dir` holds a run that was stopped (killed, or failed) before its first
 /// checkpoint: nothing but [`NEVER_SAVED`] files, `run.json` among them.
@@ -811,7 +820,7 @@ mod tests {
             e.to_string(),
             "setting `train.lr` NaN must be finite and > 0"
         );
-        let cases: [(fn(&mut Settings), &str); 12] = [
+        let cases: [(fn(&mut Settings), &str); 13] = [
             (|s| s.1.lr = f64::NAN, "--lr NaN must be finite and > 0"),
             (|s| s.0.dropout = 1.5, "--dropout 1.5 must be in [0, 1)"),
             (
@@ -828,6 +837,10 @@ mod tests {
             (
                 |s| s.4.wall_seconds = Some(-1.0),
                 "--wall-seconds -1 must be finite and > 0",
+            ),
+            (
+                |s| s.4.iteration = Some(0),
+                "--iteration 0 must be at least 1",
             ),
             (
                 |s| s.3.sizes = vec![[8, 8]],
@@ -901,6 +914,13 @@ mod tests {
         drop(held);
         assert_eq!(prepare_new(&never).unwrap(), NewFolder::Restarted);
         assert!(never.is_dir() && std::fs::read_dir(&never).unwrap().next().is_none());
+        // Killed after its first epoch's `best/` and before its first `last/`: nothing to
+        // resume, so it restarts too (else neither a resume nor a new start would take it).
+        std::fs::create_dir_all(never.join("best")).unwrap();
+        std::fs::write(never.join(RUN_FILE), b"{}").unwrap();
+        assert!(never_saved(&never));
+        assert_eq!(prepare_new(&never).unwrap(), NewFolder::Restarted);
+        assert!(std::fs::read_dir(&never).unwrap().next().is_none());
     }
 
     #[test]

@@ -20,7 +20,8 @@ use burn::tensor::Bytes;
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{
-    load_network, record_checksums, save_network, verify_checksum, write_atomically,
+    CHECKSUMS_FILE, load_network, record_checksums, save_network, sync_dir, sync_folder,
+    verify_checksum, write_atomically,
 };
 use crate::error::ModelError;
 use crate::fairmot::{FairMotLossConfig, FairMotTargets};
@@ -344,6 +345,7 @@ impl Trainer {
         for (name, bytes) in extra {
             write_atomically(&tmp.join(name), bytes)?;
         }
+        sync_folder(&tmp)?;
         if dir.exists() {
             if old.exists() {
                 std::fs::remove_dir_all(&old).map_err(io(&old))?;
@@ -352,6 +354,10 @@ impl Trainer {
         }
         std::fs::rename(&tmp, dir).map_err(io(dir))?;
         if old.exists() {
+            // The new folder is on disk before the previous one goes.
+            if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+                sync_dir(parent)?;
+            }
             std::fs::remove_dir_all(&old).map_err(io(&old))?;
         }
         Ok(())
@@ -377,7 +383,14 @@ impl Trainer {
             path: optim_path.clone(),
             source,
         })?;
-        verify_checksum(&dir, OPTIMIZER_FILE, &bytes)?;
+        if !verify_checksum(&dir, OPTIMIZER_FILE, &bytes)? {
+            eprintln!(
+                "warning: {} has no checksum in {} (written before checkpoints listed it): \
+                 loaded unverified",
+                optim_path.display(),
+                CHECKSUMS_FILE
+            );
+        }
         let record = OptimizerRecord::from_bytes(Bytes::from_bytes_vec(bytes)).map_err(|e| {
             ModelError::Weights {
                 path: optim_path,

@@ -16,6 +16,7 @@ use crate::inference::{Detection, Detector, ImageView};
 use crate::input::augment::resize;
 use crate::input::{InputNormalisation, NetworkInput, Sample};
 use crate::network::{NetworkConfig, NetworkKind};
+use crate::train::Trainer;
 
 /// A detection with its 3D position (world frame, metres; `None` when the central half of
 /// the box has no valid point, or for a view without depth).
@@ -43,10 +44,14 @@ impl TrainedModel {
     /// folder (`model.bpk` + `config.json`). The normalisation comes from the checkpoint's
     /// `best.json`, else the run's `run.json`.
     pub fn load(path: &Path, device: Device) -> Result<Self, ModelError> {
-        let checkpoint = if path.join("best").join("model.bpk").is_file() {
-            path.join("best")
-        } else if path.join("last").join("model.bpk").is_file() {
-            path.join("last")
+        // `best.old` / `last.old` when a save was killed between its two renames: the
+        // previous best is still the best, not `last/`.
+        let best = Trainer::checkpoint_dir(&path.join("best"));
+        let last = Trainer::checkpoint_dir(&path.join("last"));
+        let checkpoint = if best.join("model.bpk").is_file() {
+            best
+        } else if last.join("model.bpk").is_file() {
+            last
         } else {
             path.to_path_buf()
         };
