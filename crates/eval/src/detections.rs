@@ -24,11 +24,13 @@
 //!   dataset folder and the SHA-256 of its manifest and COCO file, the input scale and the
 //!   pose noise. A pass is reused only when all of them match; absent in files from other
 //!   detectors and in files written before the field, which read unchanged.
-//! * `views`: keyed by [`motdetr_data::Dataset::name`] (the image file stem). Every view the
+//! * `views`: keyed by [`motdetr_data::Dataset::name`] (the image file stem), each view once
+//!   (a name given twice is refused rather than one entry dropped). Every view the
 //!   detector processed is present, with an empty list when nothing was detected; a view
 //!   a sequence needs but the file lacks is an error (absence is not "no detections").
 //! * per detection: `bbox` `[x, y, w, h]` in pixels (top-left corner, finite, `w, h > 0`),
-//!   `score` (finite), `embedding` (finite, non-empty, the same length in the whole file),
+//!   `score` (finite), `embedding` (finite, non-empty, not all zeros: the trackers' cosine
+//!   distance needs a direction; the same length in the whole file),
 //!   `position` `[x, y, z]` in world metres, or `null` when the box had no valid 3D point.
 //!
 //! Errors name the file, the view and the detection index, so a detector bug is found at
@@ -49,6 +51,7 @@
 use crate::EvalError;
 use motdetr_geometry::BoxXywh;
 use motdetr_track::Detection;
+use motdetr_track::embedding::{EmbeddingProblem, normalise_into};
 use motdetr_track::nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -155,7 +158,9 @@ pub struct ViewDetections {
     #[serde(default, skip_serializing_if = "Network::is_motdetr")]
     pub network: Network,
     pub dataset: String,
-    /// Sorted by view name, so a written file is byte-for-byte reproducible.
+    /// Sorted by view name, so a written file is byte-for-byte reproducible. A view named
+    /// twice is refused on reading ([`unique_views`]).
+    #[serde(deserialize_with = "unique_views")]
     pub views: BTreeMap<String, Vec<ViewDetection>>,
     /// What a network's pass was computed from (absent: not recorded, never reused).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -163,6 +168,40 @@ pub struct ViewDetections {
     /// The file it was read from (not part of the format), so later errors can name it.
     #[serde(skip)]
     pub source: Option<PathBuf>,
+}
+
+/// `views` as a map that refuses a view named twice: a plain map keeps the last entry and
+/// silently drops the other's detections (two detector outputs concatenated, a hand edit).
+/// The error names the view; [`ViewDetections::read`] adds the file, line and column.
+fn unique_views<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+) -> Result<BTreeMap<String, Vec<ViewDetection>>, D::Error> {
+    struct Views;
+    impl<'de> serde::de::Visitor<'de> for Views {
+        type Value = BTreeMap<String, Vec<ViewDetection>>;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("an object of view name -> list of detections")
+        }
+
+        fn visit_map<A: serde::de::MapAccess<'de>>(
+            self,
+            mut map: A,
+        ) -> Result<Self::Value, A::Error> {
+            let mut views = BTreeMap::new();
+            while let Some(view) = map.next_key::<String>()? {
+                if views.contains_key(&view) {
+                    return Err(serde::de::Error::custom(format!(
+                        "`views` names view `{view}` twice (one entry would be lost)"
+                    )));
+                }
+                let detections = map.next_value()?;
+                views.insert(view, detections);
+            }
+            Ok(views)
+        }
+    }
+    deserializer.deserialize_map(Views)
 }
 
 impl ViewDetections {
@@ -222,6 +261,7 @@ impl ViewDetections {
             return Err("`model` is empty".into());
         }
         let mut dim: Option<(usize, &str)> = None;
+        let mut unit = Vec::new();
         for (view, detections) in &self.views {
             for (k, d) in detections.iter().enumerate() {
                 let at = format!("view `{view}`, detection {k}");
@@ -240,6 +280,15 @@ impl ViewDetections {
                 }
                 if let Some(i) = d.embedding.iter().position(|v| !v.is_finite()) {
                     return Err(format!("{at}: `embedding[{i}]` is {}", d.embedding[i]));
+                }
+                // The trackers' own rule, so a file that passes here cannot fail there
+                // later, in some sequence, without the file and view being named.
+                unit.resize(d.embedding.len(), 0.0);
+                if let Err(EmbeddingProblem::ZeroNorm) = normalise_into(&d.embedding, &mut unit) {
+                    return Err(format!(
+                        "{at}: `embedding` is all zeros (zero norm), so its cosine distance \
+                         is undefined"
+                    ));
                 }
                 match dim {
                     None => dim = Some((d.embedding.len(), view)),
@@ -332,6 +381,34 @@ mod tests {
         assert_eq!(d.embedding.as_deref(), Some(&[1.0f32, 0.0][..]));
     }
 
+    /// A view named twice would keep one entry and drop the other's detections unseen.
+    #[test]
+    fn a_view_named_twice_is_refused_naming_the_file_and_the_view() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("twice.json");
+        let det = r#"{"bbox": [1, 2, 3, 4], "score": 0.5, "embedding": [1.0], "position": null}"#;
+        std::fs::write(
+            &path,
+            format!(
+                r#"{{"model": "m", "input": "3d", "dataset": "d",
+                "views": {{"v1": [{det}], "v2": [], "v1": []}}}}"#
+            ),
+        )
+        .unwrap();
+        let e = ViewDetections::read(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("twice.json") && e.contains("view `v1` twice") && e.contains("line 2"),
+            "{e}"
+        );
+        // Distinct names read as before.
+        std::fs::write(
+            &path,
+            format!(r#"{{"model": "m", "input": "3d", "dataset": "d", "views": {{"v1": [{det}], "v2": []}}}}"#),
+        )
+        .unwrap();
+        assert_eq!(ViewDetections::read(&path).unwrap().views.len(), 2);
+    }
+
     #[test]
     fn refusals_name_file_view_and_field() {
         let mut s = sample();
@@ -363,6 +440,17 @@ mod tests {
                 .to_string()
                 .contains("embedding[1]")
         );
+        for zero in [vec![0.0, 0.0], vec![-0.0, 0.0]] {
+            let mut s = sample();
+            s.views.get_mut("a").unwrap()[0].embedding = zero;
+            let e = s.validate().unwrap_err().to_string();
+            assert!(
+                e.contains("model `m`")
+                    && e.contains("view `a`, detection 0")
+                    && e.contains("all zeros"),
+                "{e}"
+            );
+        }
         let e = sample().view("zz").unwrap_err().to_string();
         assert!(e.contains("`zz`") && e.contains("`m`"), "{e}");
 
