@@ -125,7 +125,8 @@ impl Method {
 
 /// The rows for these detection sets, in table order: the MOT-DETR rows in file order,
 /// then the baselines, all with `settings`. Errors (field `detections`) without sets, or
-/// when two sets share a model label (rows would collide).
+/// when two sets share a model label or labels that give one row's folder name (its slug)
+/// to two rows (their names or tracker files would collide).
 pub fn methods(
     sets: &[ViewDetections],
     settings: TrackerSettings,
@@ -183,6 +184,26 @@ pub fn methods(
             });
         }
     }
+    // Labels that differ can still give one folder name (`Tiny 3D`, `tiny_3d`: the slug is
+    // lower-case and path-safe), and the rows' tracker files would overwrite each other.
+    for (i, m) in out.iter().enumerate() {
+        if let Some(o) = out[..i].iter().find(|o| o.slug == m.slug) {
+            return Err(EvalError::option(
+                "detections",
+                format!(
+                    "sets {} and {} (model labels `{}` and `{}`) give rows `{}` and `{}` the \
+                     same folder name `{}`; the labels must differ in more than case and symbols",
+                    o.detections + 1,
+                    m.detections + 1,
+                    sets[o.detections].model,
+                    sets[m.detections].model,
+                    o.name,
+                    m.name,
+                    m.slug
+                ),
+            ));
+        }
+    }
     Ok(out)
 }
 
@@ -232,6 +253,38 @@ mod tests {
         assert_eq!(methods(&[set("a", Input::TwoD)], d).unwrap().len(), 1);
         assert!(methods(&[set("a", Input::TwoD), set("a", Input::ThreeD)], d).is_err());
         assert!(methods(&[], d).is_err());
+    }
+
+    /// `Tiny 3D` and `tiny_3d` are different labels with one folder name: refused, naming
+    /// both, rather than one row's tracker files overwriting the other's.
+    #[test]
+    fn labels_that_give_one_folder_name_are_refused_naming_both() {
+        let d = TrackerSettings::default();
+        let e = methods(
+            &[set("Tiny 3D", Input::ThreeD), set("tiny_3d", Input::ThreeD)],
+            d,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("`Tiny 3D`")
+                && e.contains("`tiny_3d`")
+                && e.contains("sets 1 and 2")
+                && e.contains("`motdetr-3d-tiny_3d`"),
+            "{e}"
+        );
+        // Another input or network gives another prefix, so the folders differ.
+        let mut f = set("tiny_3d", Input::TwoD);
+        f.network = Network::FairMot;
+        let m = methods(&[set("Tiny 3D", Input::ThreeD), f], d).unwrap();
+        assert_eq!(m[1].slug, "fairmot-tiny_3d");
+        assert!(
+            methods(
+                &[set("Tiny 3D", Input::TwoD), set("tiny_3d", Input::ThreeD)],
+                d
+            )
+            .is_ok()
+        );
     }
 
     /// A FairMOT set gets a `FairMOT (<label>)` row tracked by JDE, beside the MOT-DETR
