@@ -5,8 +5,10 @@
 //! earlier output (holding the marker). Any other folder is refused, so a mistyped `.` or
 //! `~` cannot be emptied; with `overwrite` the new entries are moved into it one by one
 //! instead, replacing only entries of the same names and leaving everything else (and no
-//! marker) there. A temporary sibling left by a killed run holds the marker and is removed
-//! by the next; one without it is not the program's and is refused.
+//! marker) there. A folder that was empty when the run began is checked again before the
+//! swap: files put there meanwhile are the user's, so it is then refused, and it is only
+//! ever removed while empty. A temporary sibling left by a killed run holds the marker and
+//! is removed by the next; one without it is not the program's and is refused.
 
 use std::path::{Path, PathBuf};
 
@@ -22,6 +24,26 @@ pub enum OutFolderError {
     /// A non-empty folder without the marker, and no `overwrite`: nothing was written.
     #[error("{}: not empty and not an earlier output (it has no {marker} file)", dir.display())]
     NotOurs { dir: PathBuf, marker: String },
+    /// The output folder was empty when the run began and holds entries now (put there
+    /// while the run was working): it is not replaced, so they are not removed with it.
+    #[error(
+        "{}: was empty when this run began but holds files now: not replaced, so they are \
+         kept (move them away and run again)",
+        dir.display()
+    )]
+    NoLongerEmpty { dir: PathBuf },
+    /// The folder an empty output was moved aside to held entries once the new output was
+    /// in place (put there in the moment between the check and the move): kept, not removed.
+    #[error(
+        "{}: the output folder, empty when checked, was moved here and holds files now; they \
+         are kept there ({source})",
+        path.display()
+    )]
+    KeptAside {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     /// A temporary sibling (or the aside copy of an earlier output) that is not the program's.
     #[error(
         "{}: exists but is not this program's (no {marker} file); move it away",
@@ -198,20 +220,26 @@ impl OutFolder {
 
     /// Swaps the finished output in: the old one (empty, or an earlier output) is renamed
     /// aside first and removed only once the new one is in place; into someone else's
-    /// folder (with `overwrite`) each entry but the marker replaces the one of its name.
+    /// folder (with `overwrite`) each entry but the marker replaces the one of its name. An
+    /// output that was empty when planned and holds files now is refused
+    /// ([`OutFolderError::NoLongerEmpty`]), and is never removed with anything in it.
     pub fn finish(mut self) -> Result<(), OutFolderError> {
         if self.merge {
             self.merge_into()?;
         } else if self.replaces {
+            // An output that was empty when planned is not the program's: whatever was put
+            // there since is the user's, so it is checked again before the swap and, once
+            // moved aside, removed only while still empty (`remove_dir`, not `remove_dir_all`).
+            if !self.earlier && !is_empty(&self.out)? {
+                return Err(OutFolderError::NoLongerEmpty {
+                    dir: self.out.clone(),
+                });
+            }
             let mut old = self.tmp.clone().into_os_string();
             old.push("-old");
             let old = PathBuf::from(old);
             if old.exists() {
-                let empty = std::fs::read_dir(&old)
-                    .map_err(io("reading", &old))?
-                    .next()
-                    .is_none();
-                if !old.join(&self.marker).is_file() && !empty {
+                if !old.join(&self.marker).is_file() && !is_empty(&old)? {
                     return Err(OutFolderError::Foreign {
                         path: old,
                         marker: self.marker.clone(),
@@ -223,7 +251,13 @@ impl OutFolder {
                 .map_err(io("moving the earlier output aside:", &self.out))?;
             std::fs::rename(&self.tmp, &self.out)
                 .map_err(io("moving the new output to", &self.out))?;
-            std::fs::remove_dir_all(&old).map_err(io("removing", &old))?;
+            self.finished = true;
+            if self.earlier {
+                std::fs::remove_dir_all(&old).map_err(io("removing", &old))?;
+            } else {
+                std::fs::remove_dir(&old)
+                    .map_err(|source| OutFolderError::KeptAside { path: old, source })?;
+            }
         } else {
             std::fs::rename(&self.tmp, &self.out)
                 .map_err(io("moving the new output to", &self.out))?;
@@ -254,6 +288,14 @@ impl OutFolder {
         }
         std::fs::remove_dir_all(&self.tmp).map_err(io("removing", &self.tmp))
     }
+}
+
+/// `dir` holds no entries.
+fn is_empty(dir: &Path) -> Result<bool, OutFolderError> {
+    Ok(std::fs::read_dir(dir)
+        .map_err(io("reading", dir))?
+        .next()
+        .is_none())
 }
 
 impl Drop for OutFolder {
@@ -313,6 +355,32 @@ mod tests {
             OutFolder::plan(&file, &OWNER, true),
             Err(OutFolderError::NotAFolder { .. })
         ));
+    }
+
+    /// A folder empty when planned is not the program's: files put there while the output
+    /// was being built are kept, and the output is not swapped in over them.
+    #[test]
+    fn files_put_into_an_empty_output_while_building_are_kept() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        std::fs::create_dir(&out).unwrap();
+        let f = OutFolder::create(&out, &OWNER, false).unwrap();
+        std::fs::write(f.work().join("a.txt"), b"new").unwrap();
+        std::fs::write(out.join("mine.txt"), b"mine").unwrap();
+        let e = f.finish().unwrap_err();
+        assert!(matches!(e, OutFolderError::NoLongerEmpty { .. }), "{e}");
+        assert!(e.to_string().contains("holds files now"), "{e}");
+        assert_eq!(std::fs::read(out.join("mine.txt")).unwrap(), b"mine");
+        assert!(!out.join("a.txt").exists() && !out.join(MARK).exists());
+        // Still empty at the end: replaced as before, nothing left aside.
+        std::fs::remove_file(out.join("mine.txt")).unwrap();
+        build(&out, false, "a.txt").unwrap();
+        assert!(out.join("a.txt").is_file() && out.join(MARK).is_file());
+        let names: Vec<_> = std::fs::read_dir(tmp.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["out"]);
     }
 
     #[test]

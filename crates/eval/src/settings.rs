@@ -50,7 +50,9 @@ impl SettingsFile {
     }
 
     /// The settings of a checkpoint folder: `explicit` when given, else the folder's
-    /// [`SETTINGS_FILE`], else the paper's (no flags), with a line saying which.
+    /// [`SETTINGS_FILE`], else (only when there is no such entry at all) the paper's (no
+    /// flags), with a line saying which. A settings file that exists but cannot be read is
+    /// an error naming it.
     pub fn for_checkpoint(
         model_dir: &Path,
         explicit: Option<&Path>,
@@ -59,16 +61,22 @@ impl SettingsFile {
             Some(p) => p.to_path_buf(),
             None => {
                 let p = model_dir.join(SETTINGS_FILE);
-                if !p.is_file() {
-                    return Ok(ChosenSettings {
-                        eval_flags: Vec::new(),
-                        origin: format!(
-                            "the paper's settings ({} has no {SETTINGS_FILE})",
-                            model_dir.display()
-                        ),
-                    });
+                // Only a missing file means the paper's settings. One that exists but cannot
+                // be read (a dangling link, a folder, no permission) is an error naming it:
+                // evaluating with other settings than the chosen ones would go unnoticed.
+                match std::fs::symlink_metadata(&p) {
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                        return Ok(ChosenSettings {
+                            eval_flags: Vec::new(),
+                            origin: format!(
+                                "the paper's settings ({} has no {SETTINGS_FILE})",
+                                model_dir.display()
+                            ),
+                        });
+                    }
+                    Err(e) => return Err(EvalError::io(&p, e)),
+                    Ok(_) => p,
                 }
-                p
             }
         };
         let file = Self::read(&path)?;
@@ -131,5 +139,23 @@ mod tests {
         let missing = dir.path().join("missing.json");
         let e = SettingsFile::for_checkpoint(dir.path(), Some(&missing)).unwrap_err();
         assert!(e.to_string().contains("missing.json"), "{e}");
+    }
+
+    /// A checkpoint's settings file that exists but cannot be read is an error naming it,
+    /// not the paper's settings in silence.
+    #[test]
+    fn a_settings_file_that_exists_but_cannot_be_read_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(SETTINGS_FILE);
+        std::fs::create_dir(&path).unwrap();
+        let e = SettingsFile::for_checkpoint(dir.path(), None).unwrap_err();
+        assert!(e.to_string().contains(SETTINGS_FILE), "{e}");
+        std::fs::remove_dir(&path).unwrap();
+        #[cfg(unix)]
+        {
+            std::os::unix::fs::symlink(dir.path().join("gone.json"), &path).unwrap();
+            let e = SettingsFile::for_checkpoint(dir.path(), None).unwrap_err();
+            assert!(e.to_string().contains(SETTINGS_FILE), "{e}");
+        }
     }
 }
