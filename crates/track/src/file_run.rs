@@ -15,7 +15,7 @@ use crate::detections_file::{DetectionSequence, DetectionsFileError};
 use crate::map::ObjectMap;
 use crate::map_eval::{MapEvalError, MapEvaluation, evaluate_map};
 use crate::outputs::{OUTPUT_FILES, OutputPaths, write_outputs_with};
-use crate::ply::{CloudFileError, PlyOptions, read_xyzrgb};
+use crate::ply::{CloudFileError, MAX_SUBDIVISIONS, PlyOptions, read_xyzrgb};
 use crate::sequence::{SequenceError, SequenceOutput, run_sequence};
 use crate::tracker::Tracker;
 
@@ -69,13 +69,6 @@ pub enum FileRunError {
         #[source]
         source: std::io::Error,
     },
-    /// An earlier run's `map_eval.json` (of another map) could not be removed.
-    #[error("removing the earlier run's {}: {source}", path.display())]
-    StaleScore {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
 }
 
 impl FileRunError {
@@ -94,24 +87,42 @@ fn run_files() -> impl Iterator<Item = &'static str> + Clone {
     OUTPUT_FILES.iter().copied().chain([MAP_EVAL_FILE])
 }
 
-/// Readies `dir` before any work: a file is refused, an earlier run's outputs are replaced
-/// only with `overwrite` (other files are left alone), and the `.tmp` files a killed run
-/// left under the outputs' own names are removed.
+/// The temporary files of [`run_files`] ([`crate::io::tmp_path`]), which a killed run
+/// leaves behind. A file of such a name is not provably this program's, so it counts as an
+/// earlier run's output: refused without `overwrite`, removed with it.
+const RUN_TMP_FILES: [&str; 4] = [
+    "tracker.txt.tmp",
+    "map.json.tmp",
+    "map.ply.tmp",
+    "map_eval.json.tmp",
+];
+
+/// Readies `dir` before any work: a file is refused; an earlier run's outputs, and the
+/// `.tmp` files of their names a killed run leaves, are replaced only with `overwrite`
+/// (refused, untouched, without it; other files are always left alone).
 pub fn prepare_out(dir: &Path, overwrite: bool) -> Result<(), FileRunError> {
     if dir.exists() && !dir.is_dir() {
         return Err(FileRunError::NotAFolder {
             dir: dir.to_path_buf(),
         });
     }
-    let existing: Vec<&'static str> = run_files().filter(|n| dir.join(n).exists()).collect();
-    if !existing.is_empty() && !overwrite {
+    let existing: Vec<&'static str> = run_files()
+        .chain(RUN_TMP_FILES)
+        .filter(|n| dir.join(n).exists())
+        .collect();
+    if existing.is_empty() {
+        return Ok(());
+    }
+    if !overwrite {
         return Err(FileRunError::EarlierRun {
             dir: dir.to_path_buf(),
             files: existing,
         });
     }
-    for n in run_files() {
-        let tmp = crate::io::tmp_path(&dir.join(n));
+    // Writing truncates a leftover `.tmp` anyway; removing it now keeps a failed run from
+    // leaving the old one beside the outputs.
+    for n in RUN_TMP_FILES {
+        let tmp = dir.join(n);
         if tmp.is_file() {
             std::fs::remove_file(&tmp)
                 .map_err(|source| FileRunError::Leftover { path: tmp, source })?;
@@ -137,13 +148,24 @@ pub struct FileRun {
 }
 
 impl FileRun {
-    /// Refuses a non-positive sphere radius or a `map_min_hits` of 0.
+    /// Refuses a non-positive sphere radius, more icosphere subdivisions than
+    /// [`MAX_SUBDIVISIONS`] (each quadruples the PLY's triangles) or a `map_min_hits` of 0.
     pub fn check(&self) -> Result<(), FileRunError> {
         let r = self.ply.sphere_radius;
         if !(r.is_finite() && r > 0.0) {
             return Err(FileRunError::Setting {
                 field: "ply.sphere_radius",
                 message: format!("{r} must be finite and > 0"),
+            });
+        }
+        let s = self.ply.subdivisions;
+        if s > MAX_SUBDIVISIONS {
+            return Err(FileRunError::Setting {
+                field: "ply.subdivisions",
+                message: format!(
+                    "{s} is above the most, {MAX_SUBDIVISIONS} (each step quadruples the \
+                     spheres' triangles)"
+                ),
             });
         }
         if self.map_min_hits == 0 {
@@ -219,22 +241,20 @@ pub fn run_file(
         .iter()
         .map(|t| (MAP_EVAL_FILE, t.as_bytes()))
         .collect();
-    let paths = write_outputs_with(out, &output.rows, &map, &cloud, &run.ply, &extra).map_err(
-        |source| FileRunError::Write {
+    // An earlier run's score of another map goes with the new set's renames, so the new
+    // outputs never stand beside it.
+    let eval_path = out.join(MAP_EVAL_FILE);
+    let removed_stale = (evaluation.is_none() && eval_path.exists()).then(|| eval_path.clone());
+    let stale: &[&str] = if removed_stale.is_some() {
+        &[MAP_EVAL_FILE]
+    } else {
+        &[]
+    };
+    let paths = write_outputs_with(out, &output.rows, &map, &cloud, &run.ply, &extra, stale)
+        .map_err(|source| FileRunError::Write {
             dir: out.to_path_buf(),
             source,
-        },
-    )?;
-    let eval_path = out.join(MAP_EVAL_FILE);
-    let removed_stale = if evaluation.is_none() && eval_path.exists() {
-        std::fs::remove_file(&eval_path).map_err(|source| FileRunError::StaleScore {
-            path: eval_path.clone(),
-            source,
         })?;
-        Some(eval_path.clone())
-    } else {
-        None
-    };
     Ok(FileRunResult {
         detections: sequence.detection_count(),
         located: located.len(),
@@ -303,6 +323,11 @@ mod tests {
             "{e}"
         );
         std::fs::write(out.join("tracker.txt.tmp"), b"1,1,").unwrap();
+        let e = prepare_out(&out, false).unwrap_err();
+        assert!(
+            matches!(&e, FileRunError::EarlierRun { files, .. } if files.contains(&"tracker.txt.tmp")),
+            "{e}"
+        );
         prepare_out(&out, true).unwrap();
         assert!(
             !out.join("tracker.txt.tmp").exists(),
@@ -323,6 +348,36 @@ mod tests {
             prepare_out(&file, true),
             Err(FileRunError::NotAFolder { .. })
         ));
+    }
+
+    /// A `.tmp` of an output's name in a folder without outputs is not provably a killed
+    /// run's: refused and kept without `overwrite`, removed with it.
+    #[test]
+    fn a_tmp_file_of_an_outputs_name_is_touched_only_with_overwrite() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        std::fs::create_dir(&out).unwrap();
+        std::fs::write(out.join("map.json.tmp"), b"mine").unwrap();
+        std::fs::write(out.join("notes.tmp"), b"mine").unwrap();
+        let e = prepare_out(&out, false).unwrap_err();
+        assert!(
+            matches!(&e, FileRunError::EarlierRun { files, .. } if files == &["map.json.tmp"]),
+            "{e}"
+        );
+        assert_eq!(std::fs::read(out.join("map.json.tmp")).unwrap(), b"mine");
+        prepare_out(&out, true).unwrap();
+        assert!(!out.join("map.json.tmp").exists());
+        assert!(
+            out.join("notes.tmp").is_file(),
+            "not an output's name: left alone"
+        );
+        let names: Vec<String> = run_files()
+            .map(|n| crate::io::tmp_path(Path::new(n)).display().to_string())
+            .collect();
+        assert_eq!(
+            names, RUN_TMP_FILES,
+            "one .tmp per output, as the writer names them"
+        );
     }
 
     #[test]
@@ -348,6 +403,16 @@ mod tests {
             e.render(&flag),
             "--sphere-radius NaN must be finite and > 0"
         );
+        let mut bad = run.clone();
+        bad.ply.subdivisions = 16;
+        let e = run_file(&mut tracker, &bad, &out).unwrap_err();
+        assert!(
+            e.render(&flag)
+                .starts_with("--subdivisions 16 is above the most, 6"),
+            "{e}"
+        );
+        bad.ply.subdivisions = MAX_SUBDIVISIONS;
+        bad.check().unwrap();
         let mut bad = run.clone();
         std::fs::write(tmp.path().join("t.json"), "{}").unwrap();
         bad.truth = Some(tmp.path().join("t.json"));

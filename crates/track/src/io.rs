@@ -24,11 +24,31 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// writing (the slow part) leaves the previous files complete and untouched; on error every
 /// temporary file is removed.
 pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> std::io::Result<()> {
+    replace_set(files, &[])
+}
+
+/// [`write_all_atomic`] that also removes `stale`, files of the old set the new one does not
+/// have (a score of another map), after every temporary file is written and before the
+/// renames: a run killed while writing leaves the old set whole, and one killed after never
+/// leaves the new files beside a stale one. A missing stale file is fine; an error removing
+/// one names it.
+pub fn replace_set(files: &[(&Path, &[u8])], stale: &[&Path]) -> std::io::Result<()> {
     let written = (|| {
         for (path, bytes) in files {
             let mut f = std::fs::File::create(tmp_path(path))?;
             f.write_all(bytes)?;
             f.sync_all()?;
+        }
+        for path in stale {
+            match std::fs::remove_file(path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(std::io::Error::new(
+                        e.kind(),
+                        format!("removing the old set's {}: {e}", path.display()),
+                    ));
+                }
+                _ => {}
+            }
         }
         for (path, _) in files {
             std::fs::rename(tmp_path(path), path)?;
@@ -77,5 +97,22 @@ mod tests {
         assert_eq!(std::fs::read(&b).unwrap(), b"b1");
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
         assert_eq!(names.len(), 2, "{names:?}");
+    }
+
+    /// The stale file goes with the renames, not before the new set is written: a failed
+    /// write keeps it with the old set.
+    #[test]
+    fn a_stale_file_is_removed_with_the_set_and_kept_when_the_set_fails() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, stale) = (dir.path().join("a"), dir.path().join("score"));
+        std::fs::write(&stale, b"old score").unwrap();
+        let missing = dir.path().join("missing/b");
+        assert!(replace_set(&[(&a, b"a2"), (&missing, b"b2")], &[&stale]).is_err());
+        assert!(stale.is_file() && !a.exists());
+        replace_set(&[(&a, b"a2")], &[&stale]).unwrap();
+        assert!(!stale.exists());
+        assert_eq!(std::fs::read(&a).unwrap(), b"a2");
+        // Already gone is fine.
+        replace_set(&[(&a, b"a3")], &[&stale]).unwrap();
     }
 }

@@ -89,7 +89,7 @@ pub use map::{MapObject, ObjectMap};
 pub use map_eval::{MapEvaluation, evaluate_map};
 pub use mot_rows::{MotRow, to_mot_text};
 pub use outputs::{OUTPUT_FILES, OutputPaths, write_outputs, write_outputs_with};
-pub use ply::{ColouredPoint, PlyFormat, PlyOptions};
+pub use ply::{ColouredPoint, MAX_SUBDIVISIONS, PlyError, PlyFormat, PlyOptions};
 pub use position_filter::{PositionFilter, PositionFilterParams};
 pub use sequence::{SequenceError, SequenceOutput, run_sequence};
 pub use sort::{SortConfig, SortTracker};

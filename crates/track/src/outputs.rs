@@ -1,9 +1,9 @@
 //! The three files of a tracking run: `tracker.txt`, `map.json`, `map.ply`.
 
-use crate::io::write_all_atomic;
+use crate::io::replace_set;
 use crate::map::ObjectMap;
 use crate::mot_rows::{MotRow, to_mot_text};
-use crate::ply::{ColouredPoint, PlyOptions, map_to_ply};
+use crate::ply::{ColouredPoint, PlyOptions, map_to_ply_io};
 use std::path::{Path, PathBuf};
 
 /// The file names [`write_outputs`] writes into its folder.
@@ -26,13 +26,14 @@ pub fn write_outputs(
     cloud: &[ColouredPoint],
     ply: &PlyOptions,
 ) -> std::io::Result<OutputPaths> {
-    write_outputs_with(dir, rows, map, cloud, ply, &[])
+    write_outputs_with(dir, rows, map, cloud, ply, &[], &[])
 }
 
-/// [`write_outputs`] plus `extra` files (name, bytes) in the same folder. Every file is
-/// written to its `.tmp` first and the renames come last ([`write_all_atomic`]), so a run
-/// killed while writing leaves the previous files complete, never new ones beside
-/// half-written ones.
+/// [`write_outputs`] plus `extra` files (name, bytes) in the same folder, and without the
+/// files named `stale` (an earlier set's files this one does not have). Every file is
+/// written to its `.tmp` first, then the stale ones are removed and the renames come last
+/// ([`replace_set`]), so a run killed while writing leaves the previous files complete,
+/// never new ones beside half-written or stale ones.
 pub fn write_outputs_with(
     dir: &Path,
     rows: &[MotRow],
@@ -40,7 +41,11 @@ pub fn write_outputs_with(
     cloud: &[ColouredPoint],
     ply: &PlyOptions,
     extra: &[(&str, &[u8])],
+    stale: &[&str],
 ) -> std::io::Result<OutputPaths> {
+    // Before anything is written, the folder included: a map the PLY cannot hold leaves
+    // the old set as it was.
+    let ply_bytes = map_to_ply_io(map, cloud, ply)?;
     std::fs::create_dir_all(dir)?;
     let paths = OutputPaths {
         tracker_txt: dir.join(OUTPUT_FILES[0]),
@@ -50,7 +55,6 @@ pub fn write_outputs_with(
     let text = to_mot_text(rows);
     let mut json = map.to_json();
     json.push('\n');
-    let ply_bytes = map_to_ply(map, cloud, ply);
     let extra_paths: Vec<PathBuf> = extra.iter().map(|(name, _)| dir.join(name)).collect();
     let mut files: Vec<(&Path, &[u8])> = vec![
         (&paths.tracker_txt, text.as_bytes()),
@@ -63,6 +67,8 @@ pub fn write_outputs_with(
             .zip(extra)
             .map(|(p, (_, b))| (p.as_path(), *b)),
     );
-    write_all_atomic(&files)?;
+    let stale_paths: Vec<PathBuf> = stale.iter().map(|name| dir.join(name)).collect();
+    let stale_refs: Vec<&Path> = stale_paths.iter().map(PathBuf::as_path).collect();
+    replace_set(&files, &stale_refs)?;
     Ok(paths)
 }

@@ -37,7 +37,8 @@ pub enum PlyFormat {
 pub struct PlyOptions {
     /// Sphere radius, metres (a cherry-to-round tomato is 1.5-4 cm in radius).
     pub sphere_radius: f64,
-    /// Icosphere subdivisions: 0 = icosahedron (12 vertices), 1 = 42, 2 = 162.
+    /// Icosphere subdivisions: 0 = icosahedron (12 vertices), 1 = 42, 2 = 162; at most
+    /// [`MAX_SUBDIVISIONS`].
     pub subdivisions: u32,
     /// Objects with fewer hits are left out (1 keeps every located object).
     pub min_hits: u32,
@@ -55,7 +56,37 @@ impl Default for PlyOptions {
     }
 }
 
-/// A unit icosphere: vertices on the unit sphere and triangles (outward winding).
+/// The most icosphere subdivisions a PLY is drawn with: 6 gives 40,962 vertices and 81,920
+/// triangles a sphere, far smoother than a sphere of a few centimetres needs. Each step
+/// quadruples the triangles, so an unchecked 16 asked for 20 x 4^16 (86 billion) of them:
+/// out of memory, and vertex numbers beyond `u32`.
+pub const MAX_SUBDIVISIONS: u32 = 6;
+
+/// Why a map could not be drawn as a PLY: a setting out of range, or a number the file's
+/// 32-bit floats and indices cannot hold (written, it would be `inf` or a wrapped index).
+#[derive(Debug, Error)]
+pub enum PlyError {
+    #[error("subdivisions {0} is above the most, {MAX_SUBDIVISIONS}")]
+    Subdivisions(u32),
+    #[error("sphere radius {0} must be finite and > 0")]
+    SphereRadius(f64),
+    #[error(
+        "map object {id}: position {position:?} (sphere radius {radius} m) is beyond the \
+         range of the PLY's 32-bit floats"
+    )]
+    OutOfRange {
+        id: u64,
+        position: [f64; 3],
+        radius: f64,
+    },
+    #[error("cloud point {index}: position {position:?} is not finite")]
+    CloudPoint { index: usize, position: [f32; 3] },
+    #[error("{vertices} vertices are more than the PLY's 32-bit vertex indices can number")]
+    TooManyVertices { vertices: usize },
+}
+
+/// A unit icosphere: vertices on the unit sphere and triangles (outward winding). The
+/// counts grow fourfold a subdivision: callers bound it ([`MAX_SUBDIVISIONS`]).
 pub fn unit_icosphere(subdivisions: u32) -> (Vec<Vector3<f64>>, Vec<[u32; 3]>) {
     let t = (1.0 + 5f64.sqrt()) / 2.0;
     let mut vertices: Vec<Vector3<f64>> = [
@@ -137,8 +168,20 @@ pub fn id_colour(id: u64) -> [u8; 3] {
     [to_u8(r), to_u8(g), to_u8(b)]
 }
 
-/// The PLY file's bytes.
-pub fn map_to_ply(map: &ObjectMap, cloud: &[ColouredPoint], options: &PlyOptions) -> Vec<u8> {
+/// The PLY file's bytes. Refuses (naming the map object or cloud point) what the file's
+/// 32-bit floats and indices cannot hold, rather than writing `inf` or wrapped indices.
+pub fn map_to_ply(
+    map: &ObjectMap,
+    cloud: &[ColouredPoint],
+    options: &PlyOptions,
+) -> Result<Vec<u8>, PlyError> {
+    if options.subdivisions > MAX_SUBDIVISIONS {
+        return Err(PlyError::Subdivisions(options.subdivisions));
+    }
+    let radius = options.sphere_radius;
+    if !(radius.is_finite() && radius > 0.0) {
+        return Err(PlyError::SphereRadius(radius));
+    }
     let (unit_v, unit_f) = unit_icosphere(options.subdivisions);
     let objects: Vec<(u64, Vector3<f64>)> = map
         .objects
@@ -148,6 +191,36 @@ pub fn map_to_ply(map: &ObjectMap, cloud: &[ColouredPoint], options: &PlyOptions
         .collect();
     let n_vertex = objects.len() * unit_v.len() + cloud.len();
     let n_face = objects.len() * unit_f.len();
+    if i32::try_from(n_vertex).is_err() {
+        return Err(PlyError::TooManyVertices { vertices: n_vertex });
+    }
+    // Every sphere vertex as the file's f32, checked: a finite f64 beyond f32's range
+    // would become `inf`.
+    let mut sphere_vertices = Vec::with_capacity(objects.len() * unit_v.len());
+    for &(id, centre) in &objects {
+        let colour = id_colour(id);
+        for u in &unit_v {
+            let p = centre + u * radius;
+            let p32 = [p.x as f32, p.y as f32, p.z as f32];
+            if !p32.iter().all(|v| v.is_finite()) {
+                return Err(PlyError::OutOfRange {
+                    id,
+                    position: centre.into(),
+                    radius,
+                });
+            }
+            sphere_vertices.push((p32, colour));
+        }
+    }
+    if let Some(index) = cloud
+        .iter()
+        .position(|p| !p.position.iter().all(|v| v.is_finite()))
+    {
+        return Err(PlyError::CloudPoint {
+            index,
+            position: cloud[index].position,
+        });
+    }
 
     let mut header = String::new();
     let format = match options.format {
@@ -173,13 +246,7 @@ pub fn map_to_ply(map: &ObjectMap, cloud: &[ColouredPoint], options: &PlyOptions
         "element face {n_face}\nproperty list uchar int vertex_indices\nend_header"
     );
 
-    let sphere_vertices = objects.iter().flat_map(|&(id, centre)| {
-        let colour = id_colour(id);
-        unit_v.iter().map(move |u| {
-            let p = centre + u * options.sphere_radius;
-            ([p.x as f32, p.y as f32, p.z as f32], colour)
-        })
-    });
+    let sphere_vertices = sphere_vertices.into_iter();
     let cloud_vertices = cloud.iter().map(|p| (p.position, p.colour));
     let faces = (0..objects.len()).flat_map(|k| {
         let base = (k * unit_v.len()) as u32;
@@ -220,17 +287,29 @@ pub fn map_to_ply(map: &ObjectMap, cloud: &[ColouredPoint], options: &PlyOptions
             }
         }
     }
-    out
+    Ok(out)
 }
 
-/// Writes the PLY atomically.
+/// Writes the PLY atomically; a map [`map_to_ply`] refuses is an
+/// [`std::io::ErrorKind::InvalidData`] error carrying its [`PlyError`], and nothing is
+/// written.
 pub fn write_map_ply(
     path: &Path,
     map: &ObjectMap,
     cloud: &[ColouredPoint],
     options: &PlyOptions,
 ) -> std::io::Result<()> {
-    write_atomic(path, &map_to_ply(map, cloud, options))
+    write_atomic(path, &map_to_ply_io(map, cloud, options)?)
+}
+
+/// [`map_to_ply`] for writers that return [`std::io::Error`].
+pub(crate) fn map_to_ply_io(
+    map: &ObjectMap,
+    cloud: &[ColouredPoint],
+    options: &PlyOptions,
+) -> std::io::Result<Vec<u8>> {
+    map_to_ply(map, cloud, options)
+        .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("map.ply: {e}")))
 }
 
 /// Why a point-cloud text file could not be read.
@@ -345,7 +424,7 @@ mod tests {
             format: PlyFormat::Ascii,
             ..PlyOptions::default()
         };
-        let text = String::from_utf8(map_to_ply(&map_of(3), &cloud, &opts)).unwrap();
+        let text = String::from_utf8(map_to_ply(&map_of(3), &cloud, &opts).unwrap()).unwrap();
         assert!(text.contains("element vertex 127\n"));
         assert!(text.contains("element face 240\n"));
         let body: Vec<&str> = text.split("end_header\n").nth(1).unwrap().lines().collect();
@@ -356,13 +435,58 @@ mod tests {
 
     #[test]
     fn binary_ply_size() {
-        let bytes = map_to_ply(&map_of(2), &[], &PlyOptions::default());
+        let bytes = map_to_ply(&map_of(2), &[], &PlyOptions::default()).unwrap();
         let header_end = bytes
             .windows(11)
             .position(|w| w == b"end_header\n")
             .unwrap()
             + 11;
         assert_eq!(bytes.len() - header_end, 84 * 15 + 160 * 13);
+    }
+
+    /// A finite f64 beyond f32's range would be written as `inf`; too many subdivisions
+    /// would run out of memory: both are refused, naming the object or the setting.
+    #[test]
+    fn what_the_plys_32_bit_numbers_cannot_hold_is_refused() {
+        let mut map = map_of(2);
+        map.objects[1].position = Some([1e39, 0.0, 1.0]);
+        let e = map_to_ply(&map, &[], &PlyOptions::default()).unwrap_err();
+        assert!(
+            matches!(e, PlyError::OutOfRange { id: 2, .. })
+                && e.to_string().contains("map object 2"),
+            "{e}"
+        );
+        // Within range once the sphere is added (f32::MAX minus a radius) is fine.
+        map.objects[1].position = Some([3.0e38, 0.0, 1.0]);
+        map_to_ply(&map, &[], &PlyOptions::default()).unwrap();
+
+        let too_fine = PlyOptions {
+            subdivisions: MAX_SUBDIVISIONS + 1,
+            ..PlyOptions::default()
+        };
+        let e = map_to_ply(&map_of(1), &[], &too_fine).unwrap_err();
+        assert!(matches!(e, PlyError::Subdivisions(7)), "{e}");
+        let finest = PlyOptions {
+            subdivisions: MAX_SUBDIVISIONS,
+            ..PlyOptions::default()
+        };
+        assert!(map_to_ply(&map_of(1), &[], &finest).is_ok());
+
+        let bad_cloud = [ColouredPoint {
+            position: [0.0, f32::INFINITY, 0.0],
+            colour: [0, 0, 0],
+        }];
+        let e = map_to_ply(&map_of(1), &bad_cloud, &PlyOptions::default()).unwrap_err();
+        assert!(matches!(e, PlyError::CloudPoint { index: 0, .. }), "{e}");
+
+        // Through the writer: an InvalidData error naming the object, and no file.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("map.ply");
+        map.objects[1].position = Some([0.0, -1e300, 1.0]);
+        let e = write_map_ply(&path, &map, &[], &PlyOptions::default()).unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::InvalidData);
+        assert!(e.to_string().contains("map object 2"), "{e}");
+        assert!(!path.exists() && !dir.path().join("map.ply.tmp").exists());
     }
 
     #[test]
