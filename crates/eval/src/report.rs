@@ -13,6 +13,12 @@
 //! ```
 //! The `gt/` and `trackers/` folders are TrackEval's layout, so TrackEval (or `cargo xtask
 //! metrics`) scores them to the same numbers.
+//!
+//! Written into an earlier output (a folder holding `eval.json`), the entries of this layout
+//! that the new report does not produce are removed ([`stale_outputs`]): another run's
+//! noise levels, repetitions, experiments, row folders and sequences would otherwise stand
+//! beside the new `eval.json` as if they were its results (TrackEval scores every tracker
+//! folder it finds). Anything else in the folder is left alone.
 
 use crate::columns::{COLUMNS, ExperimentResults, mean_sd, samples};
 use crate::evaluate::DrawnExperiment;
@@ -22,6 +28,7 @@ use motdetr_data::sequences::write_sequences;
 use motdetr_data::{Dataset, Experiment};
 use motdetr_track::to_mot_text;
 use serde::Serialize;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// Everything [`crate::evaluate`] measured.
@@ -84,10 +91,12 @@ struct MethodSummary<'a> {
 }
 
 /// Writes `report` under `out` (see the module docs; folders created, every file written
-/// atomically, files of the same names replaced). Returns the table files written
-/// (table.md, table.csv, hota_alpha.json, pose_noise.*, eval.json), not the per-repetition
-/// folders.
+/// atomically, files of the same names replaced, an earlier output's [`stale_outputs`]
+/// removed before `eval.json`, written last). Returns the table files written (table.md,
+/// table.csv, hota_alpha.json, pose_noise.*, eval.json), not the per-repetition folders.
 pub fn write_report(report: &Report, out: &Path) -> Result<Vec<PathBuf>, EvalError> {
+    // Listed before anything is written: `eval.json` says whether `out` is an earlier output.
+    let stale = stale_outputs(report, out)?;
     let clean = std::iter::once((None, &report.clean));
     let noisy = report.noisy.iter().map(|(t, r)| (Some(*t), r));
     for (t_noise, results) in clean.chain(noisy) {
@@ -146,10 +155,147 @@ pub fn write_report(report: &Report, out: &Path) -> Result<Vec<PathBuf>, EvalErr
             .map(|r| r.experiment.to_string())
             .collect(),
     };
+    for path in &stale {
+        let removed = if std::fs::symlink_metadata(path).is_ok_and(|m| m.is_dir()) {
+            std::fs::remove_dir_all(path)
+        } else {
+            std::fs::remove_file(path)
+        };
+        removed.map_err(|e| EvalError::io(path, e))?;
+    }
     let summary_path = out.join("eval.json");
     write_json(&summary_path, &summary)?;
     files.push(summary_path);
     Ok(files)
+}
+
+/// What [`write_report`] removes from `out` before writing `report`'s `eval.json`: the
+/// entries of the layout (module docs) that an earlier report wrote and this one does not,
+/// sorted. Only in an earlier output (`out/eval.json` exists), and only entries that are
+/// provably the layout's: `pose_noise.md` / `.csv` without noise levels; `pose-noise-<t>/`
+/// of another level holding an `<experiment>.json`; per root (`out` and each level's
+/// folder), `<experiment>.json` of an experiment not run; `<experiment>-r<k>/` not drawn
+/// that holds a `sequences.json`; in a drawn one, `trackers/<slug>/` of another row, and
+/// `gt/<sequence>/` and `trackers/<slug>/data/<sequence>.txt` of a sequence not drawn.
+pub fn stale_outputs(report: &Report, out: &Path) -> Result<Vec<PathBuf>, EvalError> {
+    let mut stale = Vec::new();
+    if !out.join("eval.json").is_file() {
+        return Ok(stale);
+    }
+    if report.noisy.is_empty() {
+        for name in ["pose_noise.md", "pose_noise.csv"] {
+            if out.join(name).is_file() {
+                stale.push(out.join(name));
+            }
+        }
+    }
+    let levels: BTreeSet<String> = report
+        .noisy
+        .iter()
+        .map(|(t, _)| format!("pose-noise-{t}"))
+        .collect();
+    let mut roots = vec![out.to_path_buf()];
+    for (name, path) in dirs(out)? {
+        let is_level = name
+            .strip_prefix("pose-noise-")
+            .is_some_and(|t| t.parse::<f64>().is_ok());
+        if !is_level {
+            continue;
+        }
+        if levels.contains(&name) {
+            roots.push(path);
+        } else if Experiment::ALL
+            .iter()
+            .any(|e| path.join(format!("{}.json", e.as_str())).is_file())
+        {
+            stale.push(path);
+        }
+    }
+    // Per bench folder this report writes: its sequences and its rows' folder names.
+    let mut benches: BTreeMap<String, (BTreeSet<String>, BTreeSet<String>)> = BTreeMap::new();
+    for (drawn, result) in report.drawn.iter().zip(&report.clean) {
+        for (rep, rep_result) in drawn.repetitions.iter().zip(&result.reps) {
+            let sequences = rep.sequences.iter().map(|q| q.name.clone()).collect();
+            let slugs = rep_result.methods.iter().map(|m| m.slug.clone()).collect();
+            benches.insert(rep.bench_name(result.experiment), (sequences, slugs));
+        }
+    }
+    let experiments: BTreeSet<&str> = report.clean.iter().map(|r| r.experiment.as_str()).collect();
+    for root in &roots {
+        for e in Experiment::ALL {
+            let index = root.join(format!("{}.json", e.as_str()));
+            if !experiments.contains(e.as_str()) && index.is_file() {
+                stale.push(index);
+            }
+        }
+        for (name, bench) in dirs(root)? {
+            let is_bench = Experiment::ALL.iter().any(|e| {
+                name.strip_prefix(e.as_str())
+                    .and_then(|rest| rest.strip_prefix("-r"))
+                    .is_some_and(|k| k.parse::<usize>().is_ok())
+            });
+            if !is_bench {
+                continue;
+            }
+            let Some((sequences, slugs)) = benches.get(&name) else {
+                if bench.join("sequences.json").is_file() {
+                    stale.push(bench);
+                }
+                continue;
+            };
+            for (sequence, path) in dirs(&bench.join("gt"))? {
+                if !sequences.contains(&sequence) {
+                    stale.push(path);
+                }
+            }
+            for (slug, tracker) in dirs(&bench.join("trackers"))? {
+                if !slugs.contains(&slug) {
+                    stale.push(tracker);
+                    continue;
+                }
+                let data = tracker.join("data");
+                for file in entries(&data)? {
+                    let name = file.file_name().map(|n| n.to_string_lossy().into_owned());
+                    let drawn = name
+                        .as_deref()
+                        .and_then(|n| n.strip_suffix(".txt"))
+                        .is_none_or(|q| sequences.contains(q));
+                    if !drawn && file.is_file() {
+                        stale.push(file);
+                    }
+                }
+            }
+        }
+    }
+    stale.sort();
+    Ok(stale)
+}
+
+/// The entries of `dir`, sorted; none when it does not exist.
+fn entries(dir: &Path) -> Result<Vec<PathBuf>, EvalError> {
+    let read = match std::fs::read_dir(dir) {
+        Ok(r) => r,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(EvalError::io(dir, e)),
+    };
+    let mut paths = read
+        .map(|e| e.map(|e| e.path()))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| EvalError::io(dir, e))?;
+    paths.sort();
+    Ok(paths)
+}
+
+/// The folders in `dir` (not links to folders) as (name, path), sorted.
+fn dirs(dir: &Path) -> Result<Vec<(String, PathBuf)>, EvalError> {
+    Ok(entries(dir)?
+        .into_iter()
+        .filter(|p| std::fs::symlink_metadata(p).is_ok_and(|m| m.is_dir()))
+        .filter_map(|p| {
+            let name = p.file_name()?.to_str()?.to_string();
+            Some((name, p))
+        })
+        .collect())
 }
 
 /// One experiment's benchmark folders under `root`: the ground truth (data crate), every

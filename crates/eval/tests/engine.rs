@@ -203,6 +203,103 @@ fn the_oracle_scores_hota_one_and_the_report_is_written_as_trackeval_folders() {
     );
 }
 
+/// A report written into an earlier output removes what the earlier one wrote and this one
+/// does not (the noise tables and levels, a repetition, an experiment, a row's and a
+/// sequence's files), and nothing that is not provably of the layout; into a folder that
+/// is not an earlier output it removes nothing.
+#[test]
+fn a_report_over_an_earlier_one_removes_the_earlier_ones_stale_outputs() {
+    let data = data(CameraMode::Robot);
+    let dataset = Dataset::open(data).unwrap();
+    let oracle = oracle_detections(&dataset, "oracle", Input::ThreeD).unwrap();
+    let mut o = options(data, ExperimentChoice::All, vec![oracle]);
+    o.pose_noise = vec![0.01];
+    let report = evaluate(&o, &mut Quiet).unwrap();
+    assert_eq!(report.clean.len(), 2, "Real-Sort and Real-Random");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    write_report(&report, &out).unwrap();
+
+    let experiment = report.clean[0].experiment;
+    let reps = &report.drawn[0].repetitions;
+    let (kept, dropped) = (
+        out.join(reps[0].bench_name(experiment)),
+        out.join(reps[1].bench_name(experiment)),
+    );
+    let slug = &report.clean[0].reps[0].methods[0].slug;
+    let old_row = kept.join("trackers/old-row/data");
+    std::fs::create_dir_all(&old_row).unwrap();
+    std::fs::write(old_row.join("s.txt"), "").unwrap();
+    std::fs::create_dir_all(kept.join("gt/old-seq")).unwrap();
+    let old_seq = kept.join("trackers").join(slug).join("data/old-seq.txt");
+    std::fs::write(&old_seq, "").unwrap();
+    let other_level = out.join("pose-noise-0.5");
+    std::fs::create_dir_all(&other_level).unwrap();
+    std::fs::write(other_level.join("real-sort.json"), "{}").unwrap();
+    // Not provably the program's: a user's file, a bench-named folder without
+    // sequences.json, a level-named folder without an experiment's draw.
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    std::fs::create_dir_all(out.join("real-sort-r9")).unwrap();
+    std::fs::create_dir_all(out.join("pose-noise-0.7")).unwrap();
+
+    // The same run with one experiment, one repetition and no pose noise.
+    let mut second = report.clone();
+    second.noisy.clear();
+    second.drawn.truncate(1);
+    second.clean.truncate(1);
+    second.drawn[0].repetitions.truncate(1);
+    second.clean[0].reps.truncate(1);
+    let other = report.clean[1].experiment.as_str();
+    let mut want: Vec<PathBuf> = vec![
+        dropped.clone(),
+        kept.join("gt/old-seq"),
+        kept.join("trackers/old-row"),
+        old_seq.clone(),
+        out.join(format!("{other}.json")),
+        out.join("pose-noise-0.01"),
+        other_level.clone(),
+        out.join("pose_noise.csv"),
+        out.join("pose_noise.md"),
+    ];
+    want.extend(
+        report.drawn[1]
+            .repetitions
+            .iter()
+            .map(|r| out.join(r.bench_name(report.clean[1].experiment))),
+    );
+    want.sort();
+    assert_eq!(
+        motdetr_eval::report::stale_outputs(&second, &out).unwrap(),
+        want
+    );
+    write_report(&second, &out).unwrap();
+    for path in &want {
+        assert!(!path.exists(), "{} is stale", path.display());
+    }
+    assert_eq!(std::fs::read(out.join("notes.txt")).unwrap(), b"mine");
+    assert!(out.join("real-sort-r9").is_dir() && out.join("pose-noise-0.7").is_dir());
+    assert!(kept.join("metrics.json").is_file() && out.join("eval.json").is_file());
+    let t = &second.clean[0].reps[0].methods[0].tracks[0];
+    assert!(
+        kept.join("trackers")
+            .join(slug)
+            .join(format!("data/{}.txt", t.sequence))
+            .is_file()
+    );
+
+    // A folder without an earlier eval.json: nothing is removed.
+    let user = tmp.path().join("user");
+    std::fs::create_dir_all(&user).unwrap();
+    std::fs::write(user.join("pose_noise.md"), "mine").unwrap();
+    assert!(
+        motdetr_eval::report::stale_outputs(&second, &user)
+            .unwrap()
+            .is_empty()
+    );
+    write_report(&second, &user).unwrap();
+    assert_eq!(std::fs::read(user.join("pose_noise.md")).unwrap(), b"mine");
+}
+
 /// A FairMOT detections set (the oracle's boxes and one-hot embeddings, 2D, recorded as
 /// FairMOT's) gets a `FairMOT (<label>)` row tracked by the JDE tracker, beside the
 /// MOT-DETR rows, in the clean table (Table 3) and the pose-noise table (Table 6), with
