@@ -175,13 +175,17 @@ pub fn write_report(report: &Report, out: &Path) -> Result<Vec<PathBuf>, EvalErr
 /// provably the layout's: `pose_noise.md` / `.csv` without noise levels; `pose-noise-<t>/`
 /// of another level holding an `<experiment>.json`; per root (`out` and each level's
 /// folder), `<experiment>.json` of an experiment not run; `<experiment>-r<k>/` not drawn
-/// that holds a `sequences.json`; in a drawn one, `trackers/<slug>/` of another row, and
-/// `gt/<sequence>/` and `trackers/<slug>/data/<sequence>.txt` of a sequence not drawn.
+/// that holds a `sequences.json`; in a drawn one, `trackers/<slug>/` of a row the earlier
+/// `eval.json` lists and this report has not (a tracker folder a user added for TrackEval
+/// is not the program's, and stays), and `gt/<sequence>/` and
+/// `trackers/<slug>/data/<sequence>.txt` of a sequence not drawn.
 pub fn stale_outputs(report: &Report, out: &Path) -> Result<Vec<PathBuf>, EvalError> {
     let mut stale = Vec::new();
-    if !out.join("eval.json").is_file() {
+    let earlier = out.join("eval.json");
+    if !earlier.is_file() {
         return Ok(stale);
     }
+    let earlier_slugs = earlier_row_slugs(&earlier);
     if report.noisy.is_empty() {
         for name in ["pose_noise.md", "pose_noise.csv"] {
             if out.join(name).is_file() {
@@ -250,7 +254,9 @@ pub fn stale_outputs(report: &Report, out: &Path) -> Result<Vec<PathBuf>, EvalEr
             }
             for (slug, tracker) in dirs(&bench.join("trackers"))? {
                 if !slugs.contains(&slug) {
-                    stale.push(tracker);
+                    if earlier_slugs.contains(&slug) {
+                        stale.push(tracker);
+                    }
                     continue;
                 }
                 let data = tracker.join("data");
@@ -269,6 +275,24 @@ pub fn stale_outputs(report: &Report, out: &Path) -> Result<Vec<PathBuf>, EvalEr
     }
     stale.sort();
     Ok(stale)
+}
+
+/// The row folder names (`methods[].slug`) an earlier `eval.json` lists; none when it
+/// cannot be read (then no row folder counts as the program's).
+fn earlier_row_slugs(eval_json: &Path) -> BTreeSet<String> {
+    #[derive(serde::Deserialize)]
+    struct Row {
+        slug: String,
+    }
+    #[derive(serde::Deserialize)]
+    struct Earlier {
+        methods: Vec<Row>,
+    }
+    std::fs::read(eval_json)
+        .ok()
+        .and_then(|bytes| serde_json::from_slice::<Earlier>(&bytes).ok())
+        .map(|e| e.methods.into_iter().map(|r| r.slug).collect())
+        .unwrap_or_default()
 }
 
 /// The entries of `dir`, sorted; none when it does not exist.

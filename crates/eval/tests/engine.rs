@@ -205,8 +205,9 @@ fn the_oracle_scores_hota_one_and_the_report_is_written_as_trackeval_folders() {
 
 /// A report written into an earlier output removes what the earlier one wrote and this one
 /// does not (the noise tables and levels, a repetition, an experiment, a row's and a
-/// sequence's files), and nothing that is not provably of the layout; into a folder that
-/// is not an earlier output it removes nothing.
+/// sequence's files), and nothing that is not provably of the layout (a tracker folder the
+/// earlier `eval.json` does not list is a user's); into a folder that is not an earlier
+/// output it removes nothing.
 #[test]
 fn a_report_over_an_earlier_one_removes_the_earlier_ones_stale_outputs() {
     let data = data(CameraMode::Robot);
@@ -227,9 +228,19 @@ fn a_report_over_an_earlier_one_removes_the_earlier_ones_stale_outputs() {
         out.join(reps[1].bench_name(experiment)),
     );
     let slug = &report.clean[0].reps[0].methods[0].slug;
-    let old_row = kept.join("trackers/old-row/data");
-    std::fs::create_dir_all(&old_row).unwrap();
-    std::fs::write(old_row.join("s.txt"), "").unwrap();
+    // A row the earlier eval.json lists (here added to it), and one it does not (a user's).
+    let eval_json = out.join("eval.json");
+    let mut earlier: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&eval_json).unwrap()).unwrap();
+    let mut old = earlier["methods"][0].clone();
+    old["slug"] = "old-row".into();
+    earlier["methods"].as_array_mut().unwrap().push(old);
+    std::fs::write(&eval_json, earlier.to_string()).unwrap();
+    for row in ["old-row", "users-row"] {
+        let data = kept.join("trackers").join(row).join("data");
+        std::fs::create_dir_all(&data).unwrap();
+        std::fs::write(data.join("s.txt"), "").unwrap();
+    }
     std::fs::create_dir_all(kept.join("gt/old-seq")).unwrap();
     let old_seq = kept.join("trackers").join(slug).join("data/old-seq.txt");
     std::fs::write(&old_seq, "").unwrap();
@@ -278,6 +289,7 @@ fn a_report_over_an_earlier_one_removes_the_earlier_ones_stale_outputs() {
     }
     assert_eq!(std::fs::read(out.join("notes.txt")).unwrap(), b"mine");
     assert!(out.join("real-sort-r9").is_dir() && out.join("pose-noise-0.7").is_dir());
+    assert!(kept.join("trackers/users-row/data/s.txt").is_file());
     assert!(kept.join("metrics.json").is_file() && out.join("eval.json").is_file());
     let t = &second.clean[0].reps[0].methods[0].tracks[0];
     assert!(
