@@ -138,6 +138,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     cfg.pcd = !args.no_pcd;
     cfg.render.shadows = args.shadows;
     cfg.overwrite = args.overwrite;
+    // The settings' own checks, before the folder or the progress bar, in the flags' words.
+    let total = cfg
+        .validate()
+        .and_then(|()| cfg.total_views())
+        .map_err(|e| match e {
+            motdetr_synth::dataset::SynthError::Config { field, message }
+                if [
+                    "plants",
+                    "views",
+                    "plants x views",
+                    "test_plants",
+                    "val_fraction",
+                ]
+                .contains(&field) =>
+            {
+                let flags: Vec<String> = field.split(" x ").map(crate::field_flag).collect();
+                anyhow::anyhow!("{}: {message}", flags.join(" x "))
+            }
+            e => e.into(),
+        })?;
     // Checked here too, to name the flag (the writer's own refusal names its option).
     crate::refuse_non_empty_dataset_out(&args.out, args.overwrite, "to write the dataset into it")?;
 
@@ -146,7 +166,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         pool = pool.num_threads(t.max(1));
     }
     let pool = pool.build().context("thread pool")?;
-    let bar = ProgressBar::new((args.plants * args.views) as u64);
+    let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template(
             "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} views ({per_sec}, eta {eta})",

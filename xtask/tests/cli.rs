@@ -533,6 +533,28 @@ fn errors_say_each_thing_once_and_name_flags() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--width") && err.contains("pixels"), "{err}");
     assert!(!huge.exists());
+    // So is a view count past the bound, or one whose product wraps: named by flag, before
+    // the folder exists.
+    for (plants, views, flags) in [
+        ("1", "10000001", "--views:"),
+        ("100000", "1000", "--plants x --views:"),
+        ("2", &*usize::MAX.to_string(), "--views:"),
+        ("9223372036854775807", "3", "--plants x --views:"),
+    ] {
+        let out = xtask(&[
+            "generate",
+            "--plants",
+            plants,
+            "--views",
+            views,
+            "--out",
+            huge.to_str().unwrap(),
+        ]);
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(flags) && err.contains("10000000"), "{err}");
+        assert!(!huge.exists());
+    }
 }
 
 /// `generate --grid-lateral --grid-height`: every robot-grid camera of the plant frame lies in

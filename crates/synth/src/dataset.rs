@@ -144,7 +144,9 @@ impl GenerateConfig {
         }
     }
 
-    fn validate(&self) -> Result<(), SynthError> {
+    /// Plants x views per plant, refused (naming the field) when either is 0 or the product
+    /// is above [`MAX_VIEWS`] (or would not fit a `usize`).
+    pub fn total_views(&self) -> Result<usize, SynthError> {
         let bad = |field, message: String| Err(SynthError::Config { field, message });
         if self.plants == 0 {
             return bad("plants", "must be at least 1".into());
@@ -152,6 +154,35 @@ impl GenerateConfig {
         if self.views_per_plant == 0 {
             return bad("views", "must be at least 1".into());
         }
+        if self.views_per_plant > MAX_VIEWS {
+            return bad(
+                "views",
+                format!(
+                    "{} views per plant is more than the {MAX_VIEWS} a dataset may have",
+                    self.views_per_plant
+                ),
+            );
+        }
+        match self.plants.checked_mul(self.views_per_plant) {
+            Some(total) if total <= MAX_VIEWS => Ok(total),
+            total => bad(
+                "plants x views",
+                format!(
+                    "{} plants x {} views per plant is {}, more than the {MAX_VIEWS} views a \
+                     dataset may have",
+                    self.plants,
+                    self.views_per_plant,
+                    total.map_or_else(|| "beyond the machine's integers".into(), |t| t.to_string())
+                ),
+            ),
+        }
+    }
+
+    /// Every setting checked, naming the field: what [`generate`] does before anything is
+    /// allocated or written (public so that a caller can refuse bad flags first).
+    pub fn validate(&self) -> Result<(), SynthError> {
+        let bad = |field, message: String| Err(SynthError::Config { field, message });
+        self.total_views()?;
         if self.camera == CameraMode::Random && self.frame == Some(FrameKind::RobotBase) {
             return bad(
                 "frame",
@@ -220,6 +251,15 @@ impl GenerateConfig {
         Ok(())
     }
 }
+
+/// The most views one dataset may have (plants x views per plant): 10 million, 200 times
+/// the paper's 50 x 1,000. Nothing needs more, and a count past it is a typo (an extra
+/// zero or two) that would otherwise run for weeks before failing: the writer holds every
+/// view's COCO entry in memory until the end (a kilobyte or so a view with its
+/// annotations, ~10 GB at the bound), and a view takes a megabyte or more on disk at the
+/// L515 size even without PCD (~10 TB at the bound). It also keeps `plants x views`
+/// and a view's `frame` (u32) in range on every platform.
+pub const MAX_VIEWS: usize = 10_000_000;
 
 /// The most pixels a rendered view may have: 8192 x 8192, about 20 times the L515's
 /// 1920 x 1080. The renderer allocates its buffers up front, so a mistyped size would
@@ -336,10 +376,13 @@ pub fn generate(
 ) -> Result<GenerateSummary, SynthError> {
     let start = std::time::Instant::now();
     cfg.validate()?;
-    // Every viewpoint first: a degenerate pose is an error before any file exists.
-    let viewpoints: Vec<Vec<Viewpoint>> = (0..cfg.plants)
-        .map(|p| plant_viewpoints(cfg, p))
-        .collect::<Result<_, _>>()?;
+    let total = cfg.total_views()?;
+    // Every viewpoint first: a degenerate pose is an error before any file exists. Checked
+    // plant by plant and drawn again when the plant is rendered (the draws are seeded per
+    // plant), so that only one plant's views are held at a time.
+    for p in 0..cfg.plants {
+        plant_viewpoints(cfg, p)?;
+    }
     let names: Vec<String> = (0..cfg.plants).map(plant_name).collect();
     let plan = SplitPlan::random(&names, cfg.test_plants, cfg.val_fraction, cfg.seed);
     let mut options = WriterOptions::new("motdetr-synth");
@@ -361,7 +404,6 @@ pub fn generate(
     options.overwrite = cfg.overwrite;
     options.world_frame = Some(cfg.world_frame());
     let writer = DatasetWriter::create(dir, options)?;
-    let total = cfg.plants * cfg.views_per_plant;
     let done = AtomicUsize::new(0);
     let annotations = AtomicUsize::new(0);
     let mut tomatoes = 0;
@@ -371,7 +413,7 @@ pub fn generate(
         let scene = Scene::greenhouse(&plant, &cfg.params, cfg.background_plants);
         let splits = plan.splits_for_plant(&names[p], cfg.views_per_plant);
         let to_world = plant_to_world(cfg, p);
-        viewpoints[p]
+        plant_viewpoints(cfg, p)?
             .par_iter()
             .enumerate()
             .try_for_each(|(v, vp)| -> Result<(), SynthError> {

@@ -120,7 +120,10 @@ impl RobotPath {
     /// the remainder); each distance is a serpentine grid with rows of equal height step.
     pub fn views(&self, n: usize) -> Result<Vec<Viewpoint>, PoseError> {
         let k = self.distances.len().max(1);
-        let mut out = Vec::with_capacity(n);
+        // Reserved up to the dataset's bound only: `n` is the caller's, and a mistyped
+        // count should grow the vector (and be stopped by the caller) rather than abort on
+        // one huge allocation. `generate` refuses more than `MAX_VIEWS` before it gets here.
+        let mut out = Vec::with_capacity(n.min(crate::dataset::MAX_VIEWS));
         let towards = Vector3::new(-self.azimuth.cos(), -self.azimuth.sin(), 0.0);
         let lateral_dir = Vector3::new(-self.azimuth.sin(), self.azimuth.cos(), 0.0);
         for (i, &d) in self.distances.iter().enumerate() {

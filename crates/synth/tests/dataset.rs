@@ -131,3 +131,30 @@ fn bad_input_is_refused_and_nothing_looks_complete() {
     }
     assert!(!dir.path().join("robot").join(MANIFEST_FILE).exists());
 }
+
+#[test]
+fn view_counts_past_the_bound_are_refused_before_anything_is_written() {
+    use motdetr_synth::dataset::MAX_VIEWS;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    // One plant with too many views, a product past the bound, and one that wraps a usize:
+    // each is refused naming the field, before the folder (or a viewpoint) exists.
+    for (cfg, field) in [
+        (small(1, MAX_VIEWS + 1, 1), "`views`"),
+        (small(MAX_VIEWS / 1000 + 1, 1000, 1), "`plants x views`"),
+        (small(usize::MAX / 2, 3, 1), "`plants x views`"),
+    ] {
+        assert!(cfg.validate().is_err());
+        let err = generate(&out, &cfg, &|_, _| {}).unwrap_err().to_string();
+        assert!(
+            err.contains(field) && err.contains(&MAX_VIEWS.to_string()),
+            "{err}"
+        );
+        assert!(!out.exists(), "{err}");
+    }
+    // The bound itself is a valid count.
+    assert_eq!(
+        small(MAX_VIEWS / 1000, 1000, 1).total_views().unwrap(),
+        MAX_VIEWS
+    );
+}
