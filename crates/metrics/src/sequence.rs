@@ -297,22 +297,30 @@ impl Relabelled {
         let mut cursor = frame_start.clone();
         let mut ids = vec![0u32; rows.len()];
         let mut boxes = vec![BoxXyxy::default(); rows.len()];
-        // `last_frame[id]` finds duplicates in O(1) per row.
-        let mut last_frame = vec![0u32; unique.len()];
         for (r, &p) in rows.iter().zip(&provisional) {
-            let label = rank[p as usize] as usize;
-            if last_frame[label] == r.frame {
-                return Err(MetricsError::DuplicateId {
-                    side,
-                    frame: r.frame,
-                    id: r.id,
-                });
-            }
-            last_frame[label] = r.frame;
             let slot = &mut cursor[r.frame as usize - 1];
-            ids[*slot] = label as u32;
+            ids[*slot] = rank[p as usize];
             boxes[*slot] = r.bbox.to_xyxy();
             *slot += 1;
+        }
+        // Duplicates are looked for on the frame-sorted ids, so that rows in any order
+        // are checked (in input order, `(f2, 1), (f1, 1), (f2, 1)` would hide the second
+        // `(f2, 1)` from a "same frame as the last time" test): frames come in ascending
+        // order here, so `last_frame[id] == frame` finds a repeat in O(1) per row.
+        let mut last_frame = vec![0u32; unique.len()];
+        for t in 0..num_frames {
+            let frame = t as u32 + 1;
+            for &label in &ids[frame_start[t]..frame_start[t + 1]] {
+                let seen = &mut last_frame[label as usize];
+                if *seen == frame {
+                    return Err(MetricsError::DuplicateId {
+                        side,
+                        frame,
+                        id: unique[order[label as usize] as usize],
+                    });
+                }
+                *seen = frame;
+            }
         }
         frame_start.truncate(num_frames + 1);
         Ok(Self {
@@ -428,6 +436,32 @@ mod tests {
                 .unwrap_err()
                 .to_string();
             assert!(e.contains(what) && e.contains("tracker"), "{e}");
+        }
+        // Rows built in code in any order: a duplicate after a row of an earlier frame
+        // is found too, and named by its original id.
+        let rows = [
+            MotRow::new(2, 17, 0.0, 0.0, 1.0, 1.0),
+            MotRow::new(1, 17, 0.0, 0.0, 1.0, 1.0),
+            MotRow::new(2, 5, 0.0, 0.0, 1.0, 1.0),
+            MotRow::new(2, 17, 5.0, 5.0, 1.0, 1.0),
+        ];
+        for (gt, tr) in [(&rows[..], &[][..]), (&[][..], &rows[..])] {
+            let e = SequenceData::from_rows(gt, tr, None).unwrap_err();
+            assert!(
+                matches!(
+                    e,
+                    MetricsError::DuplicateId {
+                        frame: 2,
+                        id: 17,
+                        ..
+                    }
+                ),
+                "{e}"
+            );
+            assert!(
+                e.to_string().contains("id 17 appears twice in frame 2"),
+                "{e}"
+            );
         }
         // Duplicates in GT count even when one of them is zero-marked.
         let gt = vec![ok, MotRow { conf: 0.0, ..ok }];
