@@ -14,7 +14,7 @@
 use std::path::{Path, PathBuf};
 
 use motdetr_eval::out_folder::{Owner, reuse};
-use motdetr_synth::render_bench::{RenderBench, RenderBenchConfig};
+use motdetr_synth::render_bench::{RenderBench, RenderBenchConfig, RenderBenchError};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -79,11 +79,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         height: args.height,
         background_plants: args.background_plants,
     };
-    // Checked before the scratch folder is touched.
-    if [args.width, args.height].contains(&0) || [args.views, args.reps, args.threads].contains(&0)
-    {
-        anyhow::bail!("--width, --height, --views, --reps and --threads must be at least 1");
-    }
+    // Checked before the scratch folder is touched, in the flags' words.
+    config.validate().map_err(|e| {
+        let flags = |field: &str| {
+            let flags: Vec<String> = field.split(" x ").map(crate::field_flag).collect();
+            flags.join(" x ")
+        };
+        match e {
+            RenderBenchError::Config { field } => {
+                anyhow::anyhow!("{} must be at least 1", flags(field))
+            }
+            RenderBenchError::TooLarge { field, message } => {
+                anyhow::anyhow!("{}: {message}", flags(field))
+            }
+            e => e.into(),
+        }
+    })?;
     prepare_out(&args.out, args.overwrite)?;
     let bench = RenderBench::measure(&config)?;
     let inputs = bench.write_open3d_inputs(&args.out)?;

@@ -819,6 +819,31 @@ fn bench_render_writes_only_into_its_own_scratch_folder() {
     assert_eq!(std::fs::read(user.join("keep.txt")).unwrap(), b"mine");
     assert!(!user.join(marker).exists());
     assert!(names(&user).len() > 1, "{:?}", names(&user));
+    // Images past the dataset's pixel bound (100000 x 100000 would take 70 GB) and more
+    // views than the kept depth maps may hold are refused naming the flags, before the
+    // scratch folder exists.
+    let fresh = dir.join("fresh");
+    for (size, views, flags) in [
+        (["100000", "100000"], "1", "--width x --height:"),
+        (["960", "540"], "100000", "--views:"),
+        (["0", "540"], "1", "--width must be at least 1"),
+    ] {
+        let out = xtask(&[
+            "bench-render",
+            "--width",
+            size[0],
+            "--height",
+            size[1],
+            "--views",
+            views,
+            "--out",
+            fresh.to_str().unwrap(),
+        ]);
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(flags), "{err}");
+        assert!(!fresh.exists(), "{err}");
+    }
 }
 
 #[test]

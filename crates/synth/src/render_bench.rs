@@ -44,6 +44,61 @@ pub struct RenderBenchConfig {
     pub background_plants: usize,
 }
 
+/// The most depth pixels the benchmark keeps over all its views (views x width x height):
+/// 2^28, 1 GiB of `f32` in memory and as many bytes of the peer's depth files on disk (517
+/// views at 960 x 540, 4 at the largest image). Every view's depth map is kept for the
+/// comparison with the peer, so an unbounded `views` would grow both until the machine
+/// runs out; a timing needs a handful of views.
+pub const MAX_KEPT_DEPTH_PIXELS: u64 = 1 << 28;
+
+impl RenderBenchConfig {
+    /// Every setting checked, naming the field: a zero count or size, an image above the
+    /// dataset's [`crate::dataset::MAX_IMAGE_PIXELS`], or views whose depth maps together
+    /// pass [`MAX_KEPT_DEPTH_PIXELS`]. What [`RenderBench::measure`] checks first; public so
+    /// that a caller can refuse bad flags before it creates anything.
+    pub fn validate(&self) -> Result<(), RenderBenchError> {
+        for (field, v) in [
+            ("width", self.width as usize),
+            ("height", self.height as usize),
+            ("views", self.views),
+            ("reps", self.reps),
+            ("threads", self.threads),
+        ] {
+            if v == 0 {
+                return Err(RenderBenchError::Config { field });
+            }
+        }
+        let max_image = crate::dataset::MAX_IMAGE_PIXELS;
+        let pixels = u64::from(self.width) * u64::from(self.height);
+        if pixels > max_image {
+            return Err(RenderBenchError::TooLarge {
+                field: "width x height",
+                message: format!(
+                    "{} x {} images are more than the {max_image} pixels a view may have",
+                    self.width, self.height
+                ),
+            });
+        }
+        let kept = u64::try_from(self.views)
+            .ok()
+            .and_then(|v| v.checked_mul(pixels));
+        if kept.is_none_or(|k| k > MAX_KEPT_DEPTH_PIXELS) {
+            return Err(RenderBenchError::TooLarge {
+                field: "views",
+                message: format!(
+                    "{} views of {} x {} keep more than the {MAX_KEPT_DEPTH_PIXELS} depth \
+                     pixels the benchmark holds (at most {} views at this size)",
+                    self.views,
+                    self.width,
+                    self.height,
+                    MAX_KEPT_DEPTH_PIXELS / pixels
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
 impl Default for RenderBenchConfig {
     fn default() -> Self {
         Self {
@@ -63,6 +118,13 @@ impl Default for RenderBenchConfig {
 pub enum RenderBenchError {
     #[error("`{field}` must be at least 1")]
     Config { field: &'static str },
+    /// A size past the benchmark's bounds ([`crate::dataset::MAX_IMAGE_PIXELS`] a view,
+    /// [`MAX_KEPT_DEPTH_PIXELS`] over the views): `field` names the setting(s).
+    #[error("`{field}`: {message}")]
+    TooLarge {
+        field: &'static str,
+        message: String,
+    },
     #[error("camera: {0}")]
     Camera(#[from] CameraError),
     #[error("views: {0}")]
@@ -181,17 +243,7 @@ pub enum PeerError {
 impl RenderBench {
     /// Builds the scene and times the three rows (one untimed warm-up render first).
     pub fn measure(config: &RenderBenchConfig) -> Result<Self, RenderBenchError> {
-        for (field, v) in [
-            ("width", config.width as usize),
-            ("height", config.height as usize),
-            ("views", config.views),
-            ("reps", config.reps),
-            ("threads", config.threads),
-        ] {
-            if v == 0 {
-                return Err(RenderBenchError::Config { field });
-            }
-        }
+        config.validate()?;
         let camera = Intrinsics::realsense_l515_960x540().resized(config.width, config.height)?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(config.threads)
@@ -485,6 +537,34 @@ mod tests {
             let e = RenderBench::measure(&cfg).err().unwrap();
             assert!(e.to_string().contains(field), "{e}");
         }
+    }
+
+    /// The audit's cases: 100000 x 100000 images (70 GB of buffers) and 100000 views kept
+    /// are refused by `validate`, before anything is allocated; the bounds themselves pass.
+    #[test]
+    fn sizes_past_the_bounds_are_refused_naming_the_field() {
+        let big = |width, height, views| RenderBenchConfig {
+            width,
+            height,
+            views,
+            ..tiny()
+        };
+        for (cfg, field) in [
+            (big(100_000, 100_000, 1), "`width x height`"),
+            (big(8193, 8192, 1), "`width x height`"),
+            (big(960, 540, 100_000), "`views`"),
+            (big(8192, 8192, 5), "`views`"),
+            (big(1, 1, usize::MAX), "`views`"),
+        ] {
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.starts_with(field), "{e}");
+            let e = RenderBench::measure(&cfg).err().unwrap().to_string();
+            assert!(e.starts_with(field), "{e}");
+        }
+        big(8192, 8192, 4).validate().unwrap();
+        big(960, 540, 517).validate().unwrap();
+        let e = big(960, 540, 518).validate().unwrap_err().to_string();
+        assert!(e.contains("at most 517 views"), "{e}");
     }
 
     /// The peer's output as the script writes it, without Python: our own depth maps
