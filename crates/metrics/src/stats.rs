@@ -14,6 +14,9 @@
 //! Degenerate inputs, defined here because scipy answers NaN:
 //! * fewer than 2 values in a group, or a NaN/infinite value: an error (a
 //!   variance cannot be estimated, so no test is possible);
+//! * a group whose values are all equal has exactly that value as mean and
+//!   variance exactly 0 (a naive mean can round: ten times 0.1 averages to
+//!   0.09999999999999999, which made equal constant samples differ);
 //! * both groups with zero variance: different means are significant
 //!   (`t = ±inf`, `p = 0`, as scipy), equal means are not (`t = 0`, `p = 1`,
 //!   where scipy gives NaN); `df` is then undefined and reported as 1, as scipy.
@@ -72,10 +75,32 @@ fn mean_var(x: &[f64], what: &str) -> Result<(f64, f64), MetricsError> {
             message: format!("value [{i}] is {}", x[i]),
         });
     }
+    if is_constant(x) {
+        // Exactly 0, not the rounding residue of a naive mean (`[0.1; 10]` has mean
+        // 0.09999999999999999 and variance ~2e-34 that way, which made two equal
+        // constant samples "significantly different"); see [`mean`].
+        return Ok((x[0], 0.0));
+    }
     let n = x.len() as f64;
-    let mean = x.iter().sum::<f64>() / n;
+    let mean = mean(x);
     let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0);
     Ok((mean, var))
+}
+
+/// All values equal (an empty slice is not constant).
+fn is_constant(x: &[f64]) -> bool {
+    x.first().is_some_and(|&x0| x.iter().all(|&v| v == x0))
+}
+
+/// The sample mean: the value itself for a constant sample, where the naive sum can
+/// round away from it; otherwise the naive `sum / n`, unchanged, so that the
+/// numbers compared with scipy (and the letters of existing tables) stay as they were.
+fn mean(x: &[f64]) -> f64 {
+    if is_constant(x) {
+        x[0]
+    } else {
+        x.iter().sum::<f64>() / x.len() as f64
+    }
 }
 
 /// Two-sided Welch t-test (unequal variances), as
@@ -170,12 +195,8 @@ pub fn compact_letter_display<S: AsRef<[f64]>>(
     }
     let tests = pairwise_welch(samples)?;
     let n = samples.len();
-    let means: Vec<f64> = (0..n)
-        .map(|i| {
-            let s = samples[i].as_ref();
-            s.iter().sum::<f64>() / s.len() as f64
-        })
-        .collect();
+    // The tests' means, so that the ranking agrees with them.
+    let means: Vec<f64> = samples.iter().map(|s| mean(s.as_ref())).collect();
     let mut ranking: Vec<usize> = (0..n).collect();
     // Stable: equal means keep the input order.
     ranking.sort_by(|&i, &j| {
@@ -377,6 +398,25 @@ mod tests {
         // scipy gives NaN here; defined as "no difference".
         let r = welch_t_test(&[1.0, 1.0], &[1.0, 1.0, 1.0]).unwrap();
         assert_eq!((r.t, r.p_value), (0.0, 1.0));
+        // Equal constant samples whose naive mean rounds (ten times 0.1 sums to
+        // 0.9999999999999999): still no difference, and the exact value as mean.
+        for (a, b) in [
+            (&[0.1; 10][..], &[0.1; 2][..]),
+            (&[0.1; 2], &[0.1; 10]),
+            (&[0.7; 3], &[0.7; 7]),
+        ] {
+            let r = welch_t_test(a, b).unwrap();
+            assert_eq!((r.t, r.p_value, r.df), (0.0, 1.0, 1.0), "{a:?} {b:?}");
+            assert_eq!((r.mean_a, r.mean_b), (a[0], b[0]));
+        }
+        assert_eq!(
+            compact_letter_display(&[&[0.1; 10][..], &[0.1; 2]], Better::Higher, PAPER_ALPHA)
+                .unwrap(),
+            ["a", "a"]
+        );
+        // A constant sample against a different constant one is still significant.
+        let r = welch_t_test(&[0.1; 10], &[0.1 + 1e-16; 2]).unwrap();
+        assert_eq!((r.t, r.p_value), (f64::NEG_INFINITY, 0.0));
         let e = welch_t_test(&[1.0], &[1.0, 2.0]).unwrap_err().to_string();
         assert!(e.contains("group a") && e.contains("at least 2"), "{e}");
         assert!(welch_t_test(&[1.0, f64::NAN], &[1.0, 2.0]).is_err());
