@@ -12,7 +12,8 @@
 //! * spaces around fields and one trailing comma are tolerated (TrackEval's
 //!   `skipinitialspace` and trailing-field handling); blank lines are skipped;
 //! * `frame` an integer in `1..=`[`MAX_FRAMES`], `id` an integer (written `7` or `7.0`);
-//! * coordinates finite, `width > 0`, `height > 0`, `conf` finite;
+//! * coordinates finite, `width > 0`, `height > 0`, `conf` finite; `x + w`, `y + h`
+//!   and the area finite too (a box of `1e200 x 1e200` would give NaN IoUs);
 //! * an id at most once per frame;
 //! * an empty (0-byte) file is valid and has no rows.
 //!
@@ -204,6 +205,7 @@ fn parse_line_fast(b: &[u8], start: usize) -> Option<(MotRow, usize)> {
     let [frame, id] = ints;
     let [_, _, x, y, w, h, conf] = values;
     let conf = if field >= 7 { conf } else { 1.0 };
+    // No `box_overflow` test needed: numbers of at most 15 digits cannot overflow.
     if field < 6 || frame < 1 || frame > MAX_FRAMES as i64 || !positive(w) || !positive(h) {
         return None;
     }
@@ -214,6 +216,25 @@ fn parse_line_fast(b: &[u8], start: usize) -> Option<(MotRow, usize)> {
         conf,
     };
     Some((row, p))
+}
+
+/// Why a box with finite coordinates still cannot be evaluated: its corner
+/// `x + w` / `y + h` or its area `(x1 - x0) * (y1 - y0)`, computed as the IoU computes
+/// them (TrackEval's arithmetic), overflows to infinity (`1,1,0,0,1e200,1e200`). Such a
+/// box gives NaN IoUs (`inf - inf` in the union), on which TrackEval's
+/// `linear_sum_assignment` raises; here a NaN would be stored as an overlap and poison
+/// every metric in silence. With both areas finite no IoU can be NaN (the intersection
+/// is at most either area; a union that overflows gives IoU 0, as in TrackEval).
+pub(crate) fn box_overflow(b: BoxXywh) -> Option<String> {
+    let c = b.to_xyxy();
+    let area = (c.x1 - c.x0) * (c.y1 - c.y0);
+    (!area.is_finite()).then(|| {
+        format!(
+            "box {},{},{},{} is too large: its corner ({}, {}) or area {area} overflows \
+             (the IoU would be NaN)",
+            b.x, b.y, b.w, b.h, c.x1, c.y1
+        )
+    })
 }
 
 /// `v > 0`, false for NaN (a width or height must be a positive number).
@@ -356,6 +377,9 @@ fn parse_line(line: &str) -> Result<MotRow, String> {
     let h = parse_number(head[5], "height")?;
     if !positive(w) || !positive(h) {
         return Err(format!("width and height must be > 0, found {w} x {h}"));
+    }
+    if let Some(message) = box_overflow(BoxXywh::new(x, y, w, h)) {
+        return Err(message);
     }
     let conf = if count == 7 {
         parse_number(head[6], "conf")?
@@ -639,6 +663,9 @@ mod tests {
             ("1,1,0,0,1,NaN\n", ":1:", "finite"),
             ("1,1,0,0,0,1\n", ":1:", "> 0"),
             ("1,1,0,0,-2,1\n", ":1:", "> 0"),
+            ("1,1,0,0,1,1\n1,2,0,0,1e200,1e200\n", ":2:", "too large"),
+            ("1,1,1e308,0,1.7e308,1\n", ":1:", "too large"),
+            ("1,1,0,-1e308,2,1.5e308\n", ":1:", "too large"),
             ("0,1,0,0,1,1\n", ":1:", ">= 1"),
             ("1.5,1,0,0,1,1\n", ":1:", "frame must be an integer"),
             ("1,1.5,0,0,1,1\n", ":1:", "id must be an integer"),

@@ -220,6 +220,8 @@ fn validate(rows: &[MotRow], side: Side) -> Result<(), MetricsError> {
             format!("box must be finite, found {b:?}")
         } else if !(b.w > 0.0 && b.h > 0.0) {
             format!("width and height must be > 0, found {} x {}", b.w, b.h)
+        } else if let Some(message) = crate::motchallenge::box_overflow(b) {
+            message
         } else if !r.conf.is_finite() {
             format!("conf must be finite, found {}", r.conf)
         } else {
@@ -428,6 +430,11 @@ mod tests {
             (vec![MotRow { frame: 0, ..ok }], "frame must be >= 1"),
             (vec![MotRow::new(1, 1, f64::NAN, 0.0, 1.0, 1.0)], "finite"),
             (vec![MotRow::new(1, 1, 0.0, 0.0, 0.0, 1.0)], "> 0"),
+            (vec![MotRow::new(1, 1, 0.0, 0.0, 1e200, 1e200)], "too large"),
+            (
+                vec![MotRow::new(1, 1, 1e308, 0.0, 1.7e308, 1.0)],
+                "too large",
+            ),
             (vec![ok, ok], "twice in frame 1"),
             (vec![MotRow { frame: 9, ..ok }], "only 5 frames"),
         ];
