@@ -192,7 +192,7 @@ pub fn evaluate_files(
         };
         let (gt, tracker) = rayon::join(
             || motchallenge::read_file_with_lines(&files.gt),
-            || motchallenge::read_file_with_lines(&files.tracker),
+            || motchallenge::read_tracker_file_with_lines(&files.tracker),
         );
         let ((gt, gt_lines), (tracker, tracker_lines)) = (gt?, tracker?);
         mot::evaluate_sequence(&gt, &tracker, num_frames).map_err(|e| match e {
@@ -406,5 +406,13 @@ mod tests {
         write(&tr, "1,1,0,0,10\n");
         let err = evaluate_paths(&gt, &tr, None).unwrap_err().to_string();
         assert!(err.contains("t.txt:1"), "{err}");
+        // The tracker's class column is checked as TrackEval does (the GT's is not).
+        write(&gt, "1,1,0,0,10,10,1,2,1\n");
+        write(&tr, "1,1,0,0,10,10,1,-1,-1,-1\n1,2,0,0,10,10,1,2,-1,-1\n");
+        let err = evaluate_paths(&gt, &tr, None).unwrap_err().to_string();
+        assert!(
+            err.contains("seq7") && err.contains("t.txt:2: class (column 8) is 2"),
+            "{err}"
+        );
     }
 }

@@ -15,6 +15,8 @@
 //! * coordinates finite, `width > 0`, `height > 0`, `conf` finite; `x + w`, `y + h`
 //!   and the area finite too (a box of `1e200 x 1e200` would give NaN IoUs);
 //! * an id at most once per frame;
+//! * tracker files only ([`parse_tracker_str`], [`read_tracker_file`]): the class
+//!   (column 8) at most 1 after truncation, as TrackEval requires;
 //! * an empty (0-byte) file is valid and has no rows.
 //!
 //! Rows come back in file order: TrackEval keeps file order within a frame, and
@@ -81,6 +83,43 @@ pub fn parse_str_with_lines(
     text: &str,
     source: &str,
 ) -> Result<(Vec<MotRow>, Vec<u32>), MetricsError> {
+    parse_text(text, source, false)
+}
+
+/// [`parse_str`] for a tracker's output, which also checks the class column
+/// (column 8) as TrackEval's MotChallenge2DBox does: a row whose class, cast to an
+/// integer (`astype(int)`, truncation), is above 1 is refused ("Evaluation is only
+/// valid for pedestrian class"); `-1` (unset), `0`, `1` and rows without a column 8
+/// (class 1) are accepted. Ground truth is not checked: its classes only matter to
+/// TrackEval's preprocessing, which these metrics do not run.
+pub fn parse_tracker_str(text: &str, source: &str) -> Result<Vec<MotRow>, MetricsError> {
+    parse_text(text, source, true).map(|(rows, _)| rows)
+}
+
+/// [`parse_tracker_str`] plus each row's 1-based line number.
+pub fn parse_tracker_str_with_lines(
+    text: &str,
+    source: &str,
+) -> Result<(Vec<MotRow>, Vec<u32>), MetricsError> {
+    parse_text(text, source, true)
+}
+
+/// The class a tracker row may have: TrackEval raises when `max(classes) > 1` after
+/// `astype(int)`. NaN compares false (numpy casts it to a negative integer, accepted).
+fn class_error(class: f64) -> Option<String> {
+    (class.trunc() > 1.0).then(|| {
+        format!(
+            "class (column 8) is {class}: evaluation is only valid for the pedestrian class \
+             (1, or -1 / 0 for unset), as in TrackEval's MotChallenge2DBox"
+        )
+    })
+}
+
+fn parse_text(
+    text: &str,
+    source: &str,
+    tracker: bool,
+) -> Result<(Vec<MotRow>, Vec<u32>), MetricsError> {
     let b = text.as_bytes();
     let mut rows = Vec::with_capacity(b.len() / 32);
     let mut lines: Vec<u32> = Vec::with_capacity(b.len() / 32);
@@ -91,7 +130,14 @@ pub fn parse_str_with_lines(
     // other line is cut out and parsed (or refused, with a message) on its own.
     while pos < b.len() {
         line_no += 1;
-        if let Some((row, next)) = parse_line_fast(b, pos) {
+        if let Some((row, class, next)) = parse_line_fast(b, pos) {
+            if tracker && let Some(message) = class_error(class) {
+                return Err(MetricsError::Parse {
+                    source_name: source.to_string(),
+                    line: line_no as usize,
+                    message,
+                });
+            }
             rows.push(row);
             lines.push(line_no);
             pos = next;
@@ -107,11 +153,15 @@ pub fn parse_str_with_lines(
         if line.is_empty() {
             continue;
         }
-        let row = parse_line(line).map_err(|message| MetricsError::Parse {
+        let parse_error = |message| MetricsError::Parse {
             source_name: source.to_string(),
             line: line_no as usize,
             message,
-        })?;
+        };
+        let (row, class) = parse_line(line).map_err(parse_error)?;
+        if tracker && let Some(message) = class_error(class) {
+            return Err(parse_error(message));
+        }
         rows.push(row);
         lines.push(line_no);
     }
@@ -139,6 +189,23 @@ pub fn read_file_with_lines(
         cause: source,
     })?;
     parse_str_with_lines(&text, &path.display().to_string())
+}
+
+/// Reads a tracker's output, checking its class column ([`parse_tracker_str`]).
+pub fn read_tracker_file(path: impl AsRef<Path>) -> Result<Vec<MotRow>, MetricsError> {
+    read_tracker_file_with_lines(path).map(|(rows, _)| rows)
+}
+
+/// [`read_tracker_file`] plus each row's 1-based line number.
+pub fn read_tracker_file_with_lines(
+    path: impl AsRef<Path>,
+) -> Result<(Vec<MotRow>, Vec<u32>), MetricsError> {
+    let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
+        path: path.to_path_buf(),
+        cause: source,
+    })?;
+    parse_tracker_str_with_lines(&text, &path.display().to_string())
 }
 
 /// Rows as MOTChallenge text, one line each, in the given order.
@@ -169,22 +236,23 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MetricsError
 }
 
 /// One pass over a well-formed line starting at `b[start]`: comma-separated
-/// numbers without spaces, numbers parsed while scanning. Returns the row and the
+/// numbers without spaces, numbers parsed while scanning. Returns the row, the
+/// class (column 8; 1 when absent, as TrackEval assumes for trackers) and the
 /// position after the line's end. `None` for anything unusual (spaces, tabs,
 /// exponents, long numbers, a trailing comma, invalid values, an empty line...),
 /// which then goes through [`parse_line`]: that one accepts the same lines with
 /// the same results, and words the errors.
-fn parse_line_fast(b: &[u8], start: usize) -> Option<(MotRow, usize)> {
+fn parse_line_fast(b: &[u8], start: usize) -> Option<(MotRow, f64, usize)> {
     let mut p = start;
     let mut ints = [0i64; 2];
-    let mut values = [0f64; 7];
+    let mut values = [0f64; 8];
     let mut field = 0;
     loop {
         let (number, next) = number_at(b, p, field >= 2)?;
         p = next;
         match field {
             0 | 1 => ints[field] = number.integer()?,
-            2..=6 => values[field] = number.value(),
+            2..=7 => values[field] = number.value(),
             _ => {}
         }
         field += 1;
@@ -203,8 +271,9 @@ fn parse_line_fast(b: &[u8], start: usize) -> Option<(MotRow, usize)> {
         }
     }
     let [frame, id] = ints;
-    let [_, _, x, y, w, h, conf] = values;
+    let [_, _, x, y, w, h, conf, class] = values;
     let conf = if field >= 7 { conf } else { 1.0 };
+    let class = if field >= 8 { class } else { 1.0 };
     // No `box_overflow` test needed: numbers of at most 15 digits cannot overflow.
     if field < 6 || frame < 1 || frame > MAX_FRAMES as i64 || !positive(w) || !positive(h) {
         return None;
@@ -215,7 +284,7 @@ fn parse_line_fast(b: &[u8], start: usize) -> Option<(MotRow, usize)> {
         bbox: BoxXywh::new(x, y, w, h),
         conf,
     };
-    Some((row, p))
+    Some((row, class, p))
 }
 
 /// Why a box with finite coordinates still cannot be evaluated: its corner
@@ -325,7 +394,8 @@ fn number_at(b: &[u8], mut p: usize, fraction: bool) -> Option<(Decimal, usize)>
     ))
 }
 
-fn parse_line(line: &str) -> Result<MotRow, String> {
+/// One line: the row and its class (column 8, 1 when absent).
+fn parse_line(line: &str) -> Result<(MotRow, f64), String> {
     // MOTChallenge is comma separated; whitespace-only separation is accepted
     // too, as TrackEval's dialect sniffing would. No allocation on the good path:
     // this runs millions of times.
@@ -387,6 +457,7 @@ fn parse_line(line: &str) -> Result<MotRow, String> {
         1.0
     };
     // Extra columns must be numbers (TrackEval converts whole rows to float).
+    let mut class = 1.0;
     if rest < end {
         let extra = line[rest + 1..end]
             .split(move |c: char| {
@@ -399,17 +470,21 @@ fn parse_line(line: &str) -> Result<MotRow, String> {
             .filter(|f| comma || !f.is_empty())
             .map(str::trim_ascii);
         for (k, f) in extra.enumerate() {
-            if fast_decimal(f).is_none() && f.parse::<f64>().is_err() {
+            let Some(v) = fast_decimal(f).or_else(|| f.parse::<f64>().ok()) else {
                 return Err(format!("column {} must be a number, found {f:?}", k + 8));
+            };
+            if k == 0 {
+                class = v;
             }
         }
     }
-    Ok(MotRow {
+    let row = MotRow {
         frame,
         id,
         bbox: BoxXywh::new(x, y, w, h),
         conf,
-    })
+    };
+    Ok((row, class))
 }
 
 fn parse_frame(s: &str) -> Result<u32, String> {
@@ -763,7 +838,7 @@ mod tests {
             "3,4,1,2,3,4,1,1,0.75",
         ] {
             assert_eq!(
-                parse_line_fast(line.as_bytes(), 0).map(|(_, e)| e),
+                parse_line_fast(line.as_bytes(), 0).map(|(_, _, e)| e),
                 Some(line.len()),
                 "{line}"
             );
@@ -809,10 +884,42 @@ mod tests {
                 text.push(',');
             }
             let text = text.trim_ascii();
-            if let Some((fast, end)) = parse_line_fast(text.as_bytes(), 0) {
+            if let Some((fast, class, end)) = parse_line_fast(text.as_bytes(), 0) {
                 assert_eq!(end, text.len());
-                assert_eq!(parse_line(text), Ok(fast), "{text:?}");
+                assert_eq!(parse_line(text), Ok((fast, class)), "{text:?}");
             }
+        }
+    }
+
+    /// TrackEval's MotChallenge2DBox refuses a tracker row of a class above 1 (after
+    /// `astype(int)`); -1, 0, 1 and no column 8 are fine. Both line parsers agree, and
+    /// the ground truth reader does not check classes.
+    #[test]
+    fn tracker_class_above_one_is_refused_naming_file_and_line() {
+        let ok = "1,1,0,0,1,1,0.9,-1,-1,-1\n2,1,0,0,1,1,0.9,1,-1,-1\n3,1,0,0,1,1,0.9,0\n\
+                  4,1,0,0,1,1,0.9\n5,1,0,0,1,1\n6,1,0,0,1,1,0.9,1.5,-1,-1\n7, 1, 0, 0, 1, 1, 1, 1\n";
+        assert_eq!(parse_tracker_str(ok, "t.txt").unwrap().len(), 7);
+        for (bad, class) in [
+            ("8,1,0,0,1,1,0.9,2,-1,-1\n", "2"),
+            ("8,1,0,0,1,1,0.9,7\n", "7"),
+            ("8, 1, 0, 0, 1, 1, 0.9, 3, -1, -1\n", "3"),
+            ("8,1,0,0,1,1,0.9,2.0e0,-1,-1\n", "2"),
+        ] {
+            let text = format!("{ok}{bad}");
+            let e = parse_tracker_str(&text, "trk/seq.txt")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with("trk/seq.txt:8: class (column 8) is ")
+                    && e.contains(&format!("is {class}:"))
+                    && e.contains("pedestrian"),
+                "{bad:?}: {e}"
+            );
+            assert_eq!(
+                parse_str(&text, "gt.txt").unwrap().len(),
+                8,
+                "GT: not checked"
+            );
         }
     }
 
