@@ -35,7 +35,10 @@ pub struct Args {
     /// only with --overwrite.
     #[arg(long)]
     pub out: PathBuf,
-    /// Replace the benchmark folders and index of an earlier run in --out.
+    /// Replace the sequences and index of an earlier run in --out: each benchmark folder's
+    /// gt/ is swapped for the new one whole (no earlier sequence stays), its seqmap and
+    /// sequences.json rewritten; a folder or file of those names that the command did not
+    /// write is refused, and other files in a benchmark folder are left alone.
     #[arg(long)]
     pub overwrite: bool,
 }

@@ -683,7 +683,8 @@ fn one_test_plant(data: &Path, width: &str, height: &str) {
     );
 }
 
-/// `sequences --out` replaces an earlier run's benchmark folders only with `--overwrite`.
+/// `sequences --out` replaces an earlier run's benchmark folders only with `--overwrite`,
+/// and then whole: a rerun with another dataset leaves none of the earlier sequences.
 #[test]
 fn sequences_refuses_to_overwrite_without_the_flag() {
     let d = tmp("sequences-overwrite");
@@ -730,6 +731,64 @@ fn sequences_refuses_to_overwrite_without_the_flag() {
         String::from_utf8_lossy(&forced.stderr)
     );
     assert_ne!(std::fs::read(&index).unwrap(), before);
+    // Another dataset (two test plants) and back (one): with --overwrite the benchmark's
+    // sequences are the new dataset's only, no earlier one stays for `metrics` to score.
+    let two = d.join("two");
+    let generated = xtask(&[
+        "generate",
+        "--plants",
+        "2",
+        "--views",
+        "3",
+        "--test-plants",
+        "2",
+        "--width",
+        "48",
+        "--height",
+        "32",
+        "--no-pcd",
+        "--background-plants",
+        "0",
+        "--out",
+        two.to_str().unwrap(),
+    ]);
+    assert!(
+        generated.status.success(),
+        "{}",
+        String::from_utf8_lossy(&generated.stderr)
+    );
+    let gt_names = || -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(out.join("synthetic-random-r1/gt"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    for (dataset, want) in [
+        (&two, &["plant_000", "plant_001"][..]),
+        (&data, &["plant_000"][..]),
+    ] {
+        let mut a = vec!["sequences", "--data", dataset.to_str().unwrap()];
+        a.extend([
+            "--experiment",
+            "synthetic-random",
+            "--reps",
+            "1",
+            "--len",
+            "3",
+            "--overwrite",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let rerun = xtask(&a);
+        assert!(
+            rerun.status.success(),
+            "{}",
+            String::from_utf8_lossy(&rerun.stderr)
+        );
+        assert_eq!(gt_names(), want);
+    }
     // A repetition count beyond the limit is refused, naming the flag, before any work.
     let many = d.join("many");
     let huge = xtask(&[

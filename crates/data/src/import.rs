@@ -46,6 +46,7 @@ use crate::coco::{CocoAnnotation, CocoFile, CocoImage, SeqId, TOMATO_CATEGORY_ID
 use crate::error::{DataError, Result};
 use crate::pcd::{LayoutHint, PcdLayout, read_pcd};
 use crate::png_io::read_rgb_png;
+use crate::replace::{replace_dir, sibling};
 use crate::split::SplitPlan;
 use crate::view::{CaptureKind, RgbImage, Split, ViewAnnotation, ViewRecord};
 use crate::world_frame::WorldFrame;
@@ -437,40 +438,6 @@ fn check_annotations(coco: &CocoFile, coco_path: &Path) -> Result<()> {
                 format!("{:?} has no area", a.bbox),
             ));
         }
-    }
-    Ok(())
-}
-
-/// `<parent>/.<name>.<what>`: beside `out`, so that the final rename stays on one file
-/// system.
-fn sibling(out: &Path, what: &str) -> PathBuf {
-    let name = out
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "dataset".into());
-    out.with_file_name(format!(".{name}.{what}"))
-}
-
-/// Moves the finished `tmp` to `out`; an existing `out` is moved aside first and removed
-/// only once the new folder is in place.
-fn replace_dir(tmp: &Path, out: &Path) -> Result<()> {
-    if out.exists() {
-        let old = sibling(out, "replaced");
-        if old.exists() {
-            std::fs::remove_dir_all(&old).map_err(|e| DataError::io(&old, e))?;
-        }
-        std::fs::rename(out, &old).map_err(|e| DataError::io(out, e))?;
-        if let Err(e) = std::fs::rename(tmp, out) {
-            // The earlier dataset goes back, so that `out` stays as it was.
-            let _ = std::fs::rename(&old, out);
-            return Err(DataError::io(out, e));
-        }
-        std::fs::remove_dir_all(&old).map_err(|e| DataError::io(&old, e))?;
-    } else {
-        if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|e| DataError::io(parent, e))?;
-        }
-        std::fs::rename(tmp, out).map_err(|e| DataError::io(out, e))?;
     }
     Ok(())
 }

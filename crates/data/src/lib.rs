@@ -12,6 +12,7 @@
 //!   dataset's poses and the workspace limits of its clouds.
 //! * [`split`]: train / val / test by plant (Table 1 of the paper).
 //! * [`import`]: the authors' real-data folder (COCO + PCD with VIEWPOINT) into a dataset.
+//! * [`replace`]: a folder built in a temporary sibling and swapped in whole.
 //! * [`tour`], [`sequences`], [`mot_gt`]: Real-Sort, Real-Random and Synthetic-Random
 //!   sequences, written as MOTChallenge ground truth in TrackEval's layout.
 //!
@@ -27,6 +28,7 @@ pub mod manifest;
 pub mod mot_gt;
 pub mod pcd;
 pub mod png_io;
+pub mod replace;
 pub mod sequences;
 pub mod split;
 pub mod tour;

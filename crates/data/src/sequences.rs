@@ -42,6 +42,7 @@ use crate::coco::SeqId;
 use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
 use crate::mot_gt::{GtRow, SeqInfo, write_seqmap, write_sequence_gt};
+use crate::replace::{replace_dir, sibling};
 use crate::split::{mix_seed, stable_hash};
 use crate::tour::short_path_order;
 use crate::view::{CaptureKind, Split};
@@ -339,33 +340,161 @@ pub fn taken_outputs(out: &Path, reps: &[Repetition], experiment: Experiment) ->
 
 /// Writes every repetition's benchmark under `out` (see the module docs); returns the
 /// benchmark folders.
+///
+/// Everything is checked before anything is written: every sequence and its ground truth,
+/// and every output of the same name already in `out`, which must be this function's own
+/// (an index that reads as an [`ExperimentIndex`]; a benchmark folder whose `sequences.json`
+/// reads as this experiment's repetition, its `gt/` holding nothing but sequence folders
+/// of [`write_sequence_gt`]'s files). Anything else is refused, naming it, and left alone.
+///
+/// A new benchmark folder is built in a temporary sibling (`.<bench>.writing`) and renamed
+/// into place. In an earlier one, `gt/` is built as `.gt.writing` and swapped in whole, so
+/// that no sequence of the earlier draw (or dataset) stays beside the new ones, and the
+/// seqmap and `sequences.json` are replaced; what else the folder holds (an evaluation's
+/// `trackers/` and `metrics.json`, a user's files) is left as it was.
 pub fn write_sequences(
     dataset: &Dataset,
     reps: &[Repetition],
     options: &SequenceOptions,
     out: &Path,
 ) -> Result<Vec<PathBuf>> {
+    let ipath = out.join(format!("{}.json", options.experiment));
+    if std::fs::symlink_metadata(&ipath).is_ok() {
+        let ours = crate::atomic::read_bytes(&ipath)
+            .ok()
+            .is_some_and(|b| serde_json::from_slice::<ExperimentIndex>(&b).is_ok());
+        if !ours {
+            return Err(DataError::invalid(
+                &ipath,
+                "out",
+                "exists and is not an earlier sequences index: nothing was written; move it \
+                 away or choose another folder",
+            ));
+        }
+    }
+    for rep in reps {
+        check_bench_out(out, rep, options.experiment)?;
+        let bdir = out.join(rep.bench_name(options.experiment));
+        for seq in &rep.sequences {
+            if seq.views.is_empty() {
+                return Err(DataError::invalid(
+                    &bdir,
+                    "sequence",
+                    format!("`{}` is empty", seq.name),
+                ));
+            }
+            sequence_gt_rows(dataset, seq)?;
+        }
+    }
     let mut benches = Vec::new();
     for rep in reps {
-        let bench = rep.bench_name(options.experiment);
-        let bdir = out.join(&bench);
+        benches.push(write_bench(dataset, rep, options, out)?);
+    }
+    let index = ExperimentIndex {
+        options: *options,
+        benches: reps
+            .iter()
+            .map(|r| r.bench_name(options.experiment))
+            .collect(),
+    };
+    write_atomic(
+        &ipath,
+        &serde_json::to_vec_pretty(&index).map_err(|e| DataError::json(&ipath, e))?,
+    )?;
+    Ok(benches)
+}
+
+/// Refuses a benchmark folder (or a temporary folder of its name) in `out` that
+/// [`write_sequences`] would replace but did not write (its docs).
+fn check_bench_out(out: &Path, rep: &Repetition, experiment: Experiment) -> Result<()> {
+    let bench = rep.bench_name(experiment);
+    let bdir = out.join(&bench);
+    let refuse = |path: &Path, why: &str| {
+        Err(DataError::invalid(
+            path,
+            "out",
+            format!(
+                "{why}, so it is not of an earlier sequences output: nothing was written; \
+                 move it away or choose another folder"
+            ),
+        ))
+    };
+    let staged = sibling(&bdir, "writing");
+    if std::fs::symlink_metadata(&staged).is_ok()
+        && let Some(foreign) = foreign_in_staged_bench(&staged, &bench)?
+    {
+        return refuse(&foreign, "is not a file sequences writes");
+    }
+    let Ok(meta) = std::fs::symlink_metadata(&bdir) else {
+        return Ok(());
+    };
+    if !meta.is_dir() {
+        return refuse(&bdir, "is not a folder");
+    }
+    let mpath = bdir.join("sequences.json");
+    let manifest = crate::atomic::read_bytes(&mpath)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<SequenceManifest>(&b).ok());
+    if !manifest.is_some_and(|m| m.experiment == experiment && m.repetition == rep.index) {
+        return refuse(
+            &bdir,
+            &format!(
+                "holds no sequences.json of {experiment} repetition {}",
+                rep.index
+            ),
+        );
+    }
+    let gt = bdir.join("gt");
+    for dir in [
+        gt.clone(),
+        sibling(&gt, "writing"),
+        sibling(&gt, "replaced"),
+    ] {
+        match std::fs::symlink_metadata(&dir) {
+            Err(_) => {}
+            Ok(m) if !m.is_dir() => return refuse(&dir, "is not a folder"),
+            Ok(_) => {
+                if let Some(foreign) = foreign_in_gt(&dir)? {
+                    return refuse(&foreign, "is not a file sequences writes");
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Writes one repetition's benchmark folder (see [`write_sequences`]).
+fn write_bench(
+    dataset: &Dataset,
+    rep: &Repetition,
+    options: &SequenceOptions,
+    out: &Path,
+) -> Result<PathBuf> {
+    let bench = rep.bench_name(options.experiment);
+    let bdir = out.join(&bench);
+    let earlier = bdir.is_dir();
+    // A new folder is built whole beside its place; an earlier one gets a new gt/.
+    let (root, gt_root) = if earlier {
+        (bdir.clone(), sibling(&bdir.join("gt"), "writing"))
+    } else {
+        let staged = sibling(&bdir, "writing");
+        (staged.clone(), staged.join("gt"))
+    };
+    let stale = if earlier { &gt_root } else { &root };
+    if stale.exists() {
+        // An interrupted run's, checked to be of this layout (check_bench_out).
+        std::fs::remove_dir_all(stale).map_err(|e| DataError::io(stale, e))?;
+    }
+    let written = (|| -> Result<()> {
         let mut entries = Vec::new();
         for seq in &rep.sequences {
-            let first = *seq.views.first().ok_or_else(|| {
-                DataError::invalid(&bdir, "sequence", format!("`{}` is empty", seq.name))
-            })?;
-            let im = dataset.image(first);
+            let im = dataset.image(seq.views[0]);
             let info = SeqInfo {
                 length: seq.views.len() as u32,
                 width: im.width,
                 height: im.height,
             };
-            write_sequence_gt(
-                &bdir.join("gt"),
-                &seq.name,
-                info,
-                &sequence_gt_rows(dataset, seq)?,
-            )?;
+            write_sequence_gt(&gt_root, &seq.name, info, &sequence_gt_rows(dataset, seq)?)?;
             entries.push(SequenceEntry {
                 name: seq.name.clone(),
                 pool: seq.pool.clone(),
@@ -382,8 +511,13 @@ pub fn write_sequences(
                     .collect(),
             });
         }
+        // `Repetition` is public: one without sequences still gets an (empty) gt/ to swap in.
+        std::fs::create_dir_all(&gt_root).map_err(|e| DataError::io(&gt_root, e))?;
+        if earlier {
+            replace_dir(&gt_root, &bdir.join("gt"))?;
+        }
         let names: Vec<String> = rep.sequences.iter().map(|s| s.name.clone()).collect();
-        write_seqmap(&bdir.join("seqmaps").join(format!("{bench}.txt")), &names)?;
+        write_seqmap(&root.join("seqmaps").join(format!("{bench}.txt")), &names)?;
         let manifest = SequenceManifest {
             experiment: options.experiment,
             repetition: rep.index,
@@ -393,24 +527,91 @@ pub fn write_sequences(
             dataset_name: dataset.manifest().name.clone(),
             sequences: entries,
         };
-        let mpath = bdir.join("sequences.json");
+        let mpath = root.join("sequences.json");
         write_atomic(
             &mpath,
             &serde_json::to_vec_pretty(&manifest).map_err(|e| DataError::json(&mpath, e))?,
         )?;
-        benches.push(bdir);
+        if !earlier {
+            replace_dir(&root, &bdir)?;
+        }
+        Ok(())
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_dir_all(if earlier { &gt_root } else { &root });
     }
-    let index = ExperimentIndex {
-        options: *options,
-        benches: reps
-            .iter()
-            .map(|r| r.bench_name(options.experiment))
-            .collect(),
-    };
-    let ipath = out.join(format!("{}.json", options.experiment));
-    write_atomic(
-        &ipath,
-        &serde_json::to_vec_pretty(&index).map_err(|e| DataError::json(&ipath, e))?,
-    )?;
-    Ok(benches)
+    written.map(|()| bdir)
+}
+
+/// The entries of `dir` as (name, path, type; not following links), sorted; a name that
+/// is not UTF-8 comes as `None`.
+fn entries(dir: &Path) -> Result<Vec<(Option<String>, PathBuf, std::fs::FileType)>> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).map_err(|e| DataError::io(dir, e))? {
+        let e = e.map_err(|e| DataError::io(dir, e))?;
+        let t = e.file_type().map_err(|err| DataError::io(&e.path(), err))?;
+        out.push((e.file_name().to_str().map(String::from), e.path(), t));
+    }
+    out.sort_by(|a, b| a.1.cmp(&b.1));
+    Ok(out)
+}
+
+/// The first entry of a `gt/` folder that [`write_sequence_gt`] does not write (a sequence
+/// folder holding only `gt/gt.txt` and `seqinfo.ini`, or their temporary files).
+fn foreign_in_gt(gt: &Path) -> Result<Option<PathBuf>> {
+    for (_, seq, t) in entries(gt)? {
+        if !t.is_dir() {
+            return Ok(Some(seq));
+        }
+        for (name, path, t) in entries(&seq)? {
+            let ours = match name.as_deref() {
+                Some("seqinfo.ini" | "seqinfo.ini.tmp") => t.is_file(),
+                Some("gt") if t.is_dir() => {
+                    if let Some((_, inner, _)) = entries(&path)?.into_iter().find(|(n, _, t)| {
+                        !(t.is_file() && matches!(n.as_deref(), Some("gt.txt" | "gt.txt.tmp")))
+                    }) {
+                        return Ok(Some(inner));
+                    }
+                    true
+                }
+                _ => false,
+            };
+            if !ours {
+                return Ok(Some(path));
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// The first entry of an interrupted run's `.<bench>.writing` folder that [`write_bench`]
+/// does not write.
+fn foreign_in_staged_bench(dir: &Path, bench: &str) -> Result<Option<PathBuf>> {
+    if !std::fs::symlink_metadata(dir).is_ok_and(|m| m.is_dir()) {
+        return Ok(Some(dir.to_path_buf()));
+    }
+    let seqmap = format!("{bench}.txt");
+    let seqmap_tmp = format!("{bench}.txt.tmp");
+    for (name, path, t) in entries(dir)? {
+        let ours = match name.as_deref() {
+            Some("sequences.json" | "sequences.json.tmp") => t.is_file(),
+            Some("gt") if t.is_dir() => match foreign_in_gt(&path)? {
+                Some(foreign) => return Ok(Some(foreign)),
+                None => true,
+            },
+            Some("seqmaps") if t.is_dir() => {
+                if let Some((_, inner, _)) = entries(&path)?.into_iter().find(|(n, _, t)| {
+                    !(t.is_file() && n.as_deref().is_some_and(|n| n == seqmap || n == seqmap_tmp))
+                }) {
+                    return Ok(Some(inner));
+                }
+                true
+            }
+            _ => false,
+        };
+        if !ours {
+            return Ok(Some(path));
+        }
+    }
+    Ok(None)
 }

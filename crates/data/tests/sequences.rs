@@ -283,3 +283,113 @@ fn repetitions_of_a_recipe_sized_pool_are_fresh_draws() {
         );
     }
 }
+
+/// A second run with another dataset into the same `out` replaces the benchmarks'
+/// sequences whole: no sequence of the first dataset stays for `metrics` to score (it
+/// lists the gt folders), the result reads as a fresh write, and what the program did not
+/// write (a tracker folder, a note) stays. A folder it did not write is refused untouched.
+#[test]
+fn a_rerun_with_another_dataset_replaces_the_sequences_and_keeps_the_rest() {
+    let dir = tempfile::tempdir().unwrap();
+    let first = dataset(&dir.path().join("first"));
+    let views: Vec<_> = common::all_views(20, 15, 9)
+        .into_iter()
+        .filter(|v| v.plant != "p1")
+        .collect();
+    let mut o = WriterOptions::new("second");
+    o.pcd = None;
+    common::write_dataset(&dir.path().join("second"), &views, o);
+    let second = Dataset::open(dir.path().join("second")).unwrap();
+    let opts = SequenceOptions {
+        experiment: Experiment::SyntheticRandom,
+        reps: 2,
+        len: 5,
+        seed: 3,
+    };
+    let out = dir.path().join("out");
+    let reps = build_sequences(&first, &opts).unwrap();
+    write_sequences(&first, &reps, &opts, &out).unwrap();
+    let b1 = out.join("synthetic-random-r1");
+    assert!(b1.join("gt/p1").is_dir() && b1.join("gt/p2").is_dir());
+    let mine = b1.join("trackers/mine/data/p1.txt");
+    std::fs::create_dir_all(mine.parent().unwrap()).unwrap();
+    std::fs::write(&mine, b"1,1,0,0,1,1,1,-1,-1,-1\n").unwrap();
+    std::fs::write(b1.join("notes.txt"), b"mine").unwrap();
+
+    let reps2 = build_sequences(&second, &opts).unwrap();
+    write_sequences(&second, &reps2, &opts, &out).unwrap();
+    let names = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    for r in 1..=2 {
+        assert_eq!(
+            names(&out.join(format!("synthetic-random-r{r}/gt"))),
+            ["p2"]
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(b1.join("seqmaps/synthetic-random-r1.txt")).unwrap(),
+        "name\np2\n"
+    );
+    assert_eq!(std::fs::read(&mine).unwrap(), b"1,1,0,0,1,1,1,-1,-1,-1\n");
+    assert_eq!(std::fs::read(b1.join("notes.txt")).unwrap(), b"mine");
+    // Apart from those, the folder is what a fresh write gives; no temporary folder stays.
+    let fresh = dir.path().join("fresh");
+    write_sequences(&second, &reps2, &opts, &fresh).unwrap();
+    let ours = |d: &Path| -> Vec<(String, Vec<u8>)> {
+        read_tree(d)
+            .into_iter()
+            .filter(|(p, _)| {
+                !p.starts_with("synthetic-random-r1/trackers") && !p.ends_with("notes.txt")
+            })
+            .collect()
+    };
+    assert_eq!(ours(&out), ours(&fresh));
+    assert_eq!(
+        names(&out),
+        [
+            "synthetic-random-r1",
+            "synthetic-random-r2",
+            "synthetic-random.json"
+        ]
+    );
+    assert_eq!(
+        names(&b1),
+        ["gt", "notes.txt", "seqmaps", "sequences.json", "trackers"]
+    );
+
+    // Not the program's: a benchmark folder without its sequences.json, a file in gt/ it
+    // does not write, an index that is not one. Each is refused before anything is written.
+    let before = read_tree(&out);
+    let user = dir.path().join("user");
+    std::fs::create_dir_all(user.join("synthetic-random-r1/gt/p2")).unwrap();
+    std::fs::write(user.join("synthetic-random-r1/gt/p2/keep.txt"), b"mine").unwrap();
+    let e = write_sequences(&first, &reps, &opts, &user)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("sequences.json") && e.contains("synthetic-random-r1"),
+        "{e}"
+    );
+    assert_eq!(names(&user), ["synthetic-random-r1"]);
+    std::fs::write(b1.join("gt/p2/gt/extra.txt"), b"mine").unwrap();
+    let e = write_sequences(&first, &reps, &opts, &out)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("extra.txt"), "{e}");
+    std::fs::remove_file(b1.join("gt/p2/gt/extra.txt")).unwrap();
+    assert_eq!(read_tree(&out), before);
+    let other = dir.path().join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::write(other.join("synthetic-random.json"), b"{\"mine\": 1}").unwrap();
+    let e = write_sequences(&first, &reps, &opts, &other)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("synthetic-random.json"), "{e}");
+    assert_eq!(names(&other), ["synthetic-random.json"]);
+}

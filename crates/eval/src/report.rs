@@ -156,7 +156,13 @@ pub fn write_report(report: &Report, out: &Path) -> Result<Vec<PathBuf>, EvalErr
             .collect(),
     };
     for path in &stale {
-        let removed = if std::fs::symlink_metadata(path).is_ok_and(|m| m.is_dir()) {
+        // A stale `gt/<sequence>/` is already gone: `write_sequences` swaps in each bench
+        // folder's `gt/` whole.
+        let meta = match std::fs::symlink_metadata(path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            meta => meta.map_err(|e| EvalError::io(path, e))?,
+        };
+        let removed = if meta.is_dir() {
             std::fs::remove_dir_all(path)
         } else {
             std::fs::remove_file(path)
