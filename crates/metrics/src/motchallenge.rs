@@ -218,21 +218,38 @@ pub fn to_text(rows: &[MotRow]) -> String {
     s
 }
 
-/// Writes rows as a MOTChallenge file, atomically (`<path>.tmp`, then rename).
+/// Writes rows as a MOTChallenge file, atomically (`<path>.tmp`, then rename), creating
+/// missing parent folders.
 pub fn write_file(path: impl AsRef<Path>, rows: &[MotRow]) -> Result<(), MetricsError> {
     write_atomic(path.as_ref(), to_text(rows).as_bytes())
 }
 
-/// Writes `bytes` to `<path>.tmp`, then renames it to `path`.
+/// Writes `bytes` to `<path>.tmp`, then renames it to `path`, so that a reader never
+/// sees half a file. Missing parent folders are created. On failure the `.tmp` is
+/// removed (a half-written one would otherwise stay behind next to the output) and
+/// `path` is left as it was.
+///
+/// Kept here rather than shared with `motdetr-data`'s writer: the metrics crate sits
+/// below it and depends on `motdetr-geometry` only.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MetricsError> {
-    let io = |source| MetricsError::Io {
-        path: path.to_path_buf(),
-        cause: source,
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |cause| MetricsError::Io { path, cause }
     };
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(io(parent))?;
+    }
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(".tmp");
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    let tmp = std::path::PathBuf::from(tmp);
+    let result = std::fs::write(&tmp, bytes)
+        .map_err(io(&tmp))
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(io(path)));
+    if result.is_err() {
+        // Best effort: the write's or rename's error is the one to report.
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
 
 /// One pass over a well-formed line starting at `b[start]`: comma-separated
@@ -765,6 +782,31 @@ mod tests {
     fn read_file_reports_missing_path() {
         let e = read_file("/nonexistent/gt.txt").unwrap_err().to_string();
         assert!(e.contains("/nonexistent/gt.txt"), "{e}");
+    }
+
+    #[test]
+    fn write_file_creates_folders_and_leaves_no_tmp_on_failure() {
+        let dir = tempfile::tempdir().unwrap();
+        let rows = [MotRow::new(1, 1, 0.0, 0.0, 1.0, 1.0)];
+        let path = dir.path().join("a/b/seq.txt");
+        write_file(&path, &rows).unwrap();
+        assert_eq!(read_file(&path).unwrap(), rows);
+        assert!(!dir.path().join("a/b/seq.txt.tmp").exists());
+        // The rename fails (a non-empty folder is in the way): the error names the
+        // output, the folder is untouched and no `.tmp` is left behind.
+        let blocked = dir.path().join("blocked");
+        std::fs::create_dir_all(blocked.join("inside")).unwrap();
+        let e = write_file(&blocked, &rows).unwrap_err().to_string();
+        assert!(e.contains("blocked"), "{e}");
+        assert!(blocked.join("inside").is_dir());
+        assert!(!dir.path().join("blocked.tmp").exists());
+        // A parent that is a file: the error names it.
+        let file = dir.path().join("file");
+        std::fs::write(&file, "x").unwrap();
+        let e = write_file(file.join("seq.txt"), &rows)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("file"), "{e}");
     }
 
     #[test]
