@@ -11,6 +11,10 @@
 //!   to floats;
 //! * spaces around fields and one trailing comma are tolerated (TrackEval's
 //!   `skipinitialspace` and trailing-field handling); blank lines are skipped;
+//! * lines end with `\n`, `\r\n` or a lone `\r` (old Mac files), mixed or not, as
+//!   Python's universal newlines read them in TrackEval;
+//! * a UTF-8 byte order mark is refused by name (TrackEval cannot read the first
+//!   row either);
 //! * `frame` an integer in `1..=`[`MAX_FRAMES`], `id` an integer (written `7` or `7.0`);
 //! * coordinates finite, `width > 0`, `height > 0`, `conf` finite; `x + w`, `y + h`
 //!   and the area finite too (a box of `1e200 x 1e200` would give NaN IoUs);
@@ -120,14 +124,22 @@ fn parse_text(
     source: &str,
     tracker: bool,
 ) -> Result<(Vec<MotRow>, Vec<u32>), MetricsError> {
+    if text.starts_with(BOM) {
+        return Err(MetricsError::Parse {
+            source_name: source.to_string(),
+            line: 1,
+            message: bom_message(),
+        });
+    }
     let b = text.as_bytes();
     let mut rows = Vec::with_capacity(b.len() / 32);
     let mut lines: Vec<u32> = Vec::with_capacity(b.len() / 32);
     let mut pos = 0;
     let mut line_no = 0u32;
-    // Lines as `str::lines` cuts them: at '\n', a trailing '\r' removed, no empty
-    // last line. Well-formed lines are parsed in one pass from the buffer; any
-    // other line is cut out and parsed (or refused, with a message) on its own.
+    // Lines as Python's universal newlines cut them (TrackEval opens the files in
+    // text mode): at "\n", "\r\n" or a lone "\r"; no empty last line. Well-formed
+    // lines are parsed in one pass from the buffer; any other line is cut out and
+    // parsed (or refused, with a message) on its own.
     while pos < b.len() {
         line_no += 1;
         if let Some((row, class, next)) = parse_line_fast(b, pos) {
@@ -145,11 +157,10 @@ fn parse_text(
         }
         let end = b[pos..]
             .iter()
-            .position(|&c| c == b'\n')
+            .position(|&c| c == b'\n' || c == b'\r')
             .map_or(b.len(), |k| pos + k);
-        let raw = &text[pos..end];
-        pos = end + 1;
-        let line = raw.strip_suffix('\r').unwrap_or(raw).trim_ascii();
+        let line = text[pos..end].trim_ascii();
+        pos = end + 1 + (b.get(end) == Some(&b'\r') && b.get(end + 1) == Some(&b'\n')) as usize;
         if line.is_empty() {
             continue;
         }
@@ -279,8 +290,8 @@ fn parse_line_fast(b: &[u8], start: usize) -> Option<(MotRow, f64, usize)> {
                 p += 1;
                 break;
             }
-            Some(b'\r') if b.get(p + 1) == Some(&b'\n') => {
-                p += 2;
+            Some(b'\r') => {
+                p += 1 + (b.get(p + 1) == Some(&b'\n')) as usize;
                 break;
             }
             None => break,
@@ -329,14 +340,39 @@ fn positive(v: f64) -> bool {
     v > 0.0
 }
 
-/// Whether `pos` is at the end of the line: end of text, "\n" or "\r\n".
+/// Whether `pos` is at the end of the line: end of text, "\n", "\r\n" or "\r".
 #[inline(always)]
 fn at_line_end(b: &[u8], pos: usize) -> bool {
-    match b.get(pos) {
-        None | Some(b'\n') => true,
-        Some(b'\r') => b.get(pos + 1) == Some(&b'\n'),
-        _ => false,
-    }
+    matches!(b.get(pos), None | Some(b'\n') | Some(b'\r'))
+}
+
+/// A UTF-8 byte order mark, as some Windows editors put at the start of a file.
+const BOM: char = '\u{feff}';
+
+fn bom_message() -> String {
+    "the file starts with a UTF-8 byte order mark (BOM), which TrackEval cannot read \
+     either (Python opens it as text without stripping the mark); save it without the BOM"
+        .to_string()
+}
+
+/// The lines of `text` as Python's universal newlines cut them: at "\n", "\r\n" or a
+/// lone "\r", the terminator removed, no empty last line.
+fn universal_lines(text: &str) -> impl Iterator<Item = &str> {
+    let mut rest = text;
+    std::iter::from_fn(move || {
+        if rest.is_empty() {
+            return None;
+        }
+        let end = rest.find(['\n', '\r']).unwrap_or(rest.len());
+        let line = &rest[..end];
+        let skip = if rest[end..].starts_with("\r\n") {
+            2
+        } else {
+            1
+        };
+        rest = &rest[(end + skip).min(rest.len())..];
+        Some(line)
+    })
 }
 
 /// A number as scanned: `[-]digits[.digits]`, at most 15 digits in all.
@@ -608,12 +644,24 @@ pub struct SeqInfo {
 ///
 /// Hand-written rather than an INI crate: we need five keys of one section, and
 /// Python's configparser conventions (case-insensitive keys, `=` or `:`, `;`/`#`
-/// comments) fit in a few lines.
+/// comments) fit in a few lines. As configparser (strict, its default, which
+/// TrackEval uses) does, a section given twice or a key given twice within a section
+/// (`seqLength` and `seqlength` are the same key) is an error naming the line,
+/// not "the last one wins". Lines end with `\n`, `\r\n` or `\r` (universal newlines).
+/// A leading byte order mark is refused by name: configparser, reading the file as
+/// TrackEval opens it, does not strip it and then finds no section header.
 pub fn parse_seqinfo(text: &str, path: &Path) -> Result<SeqInfo, MetricsError> {
     let err = |message: String| MetricsError::SeqInfo {
         path: path.to_path_buf(),
         message,
     };
+    if text.starts_with(BOM) {
+        return Err(err(format!("line 1: {}", bom_message())));
+    }
+    // First line of each section and of each (section, key), for the duplicate errors.
+    let mut sections: std::collections::HashMap<String, usize> = Default::default();
+    let mut keys: std::collections::HashMap<(String, String), usize> = Default::default();
+    let mut section: Option<String> = None;
     let mut in_sequence = false;
     let mut seen_section = false;
     let mut seq_length = None;
@@ -624,17 +672,38 @@ pub fn parse_seqinfo(text: &str, path: &Path) -> Result<SeqInfo, MetricsError> {
         im_width: None,
         im_height: None,
     };
-    for (i, raw) in text.lines().enumerate() {
+    for (i, raw) in universal_lines(text).enumerate() {
         let line = raw.trim();
         if line.is_empty() || line.starts_with(';') || line.starts_with('#') {
             continue;
         }
-        if let Some(section) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
-            in_sequence = section.trim() == "Sequence";
+        if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            let name = name.trim().to_string();
+            if let Some(first) = sections.insert(name.clone(), i + 1) {
+                return Err(err(format!(
+                    "line {}: section [{name}] appears a second time (first at line {first}); \
+                     Python's configparser, with which TrackEval reads seqinfo.ini, refuses \
+                     this too",
+                    i + 1
+                )));
+            }
+            in_sequence = name == "Sequence";
             seen_section |= in_sequence;
+            section = Some(name);
             continue;
         }
+        let Some(section) = &section else {
+            continue;
+        };
         if !in_sequence {
+            // Other sections are not read, but a key given twice is refused there too,
+            // as configparser does; a line without a delimiter stays tolerated.
+            if let Some((key, _)) = line.split_once(['=', ':']) {
+                let key = key.trim().to_lowercase();
+                if let Some(first) = keys.insert((section.clone(), key.clone()), i + 1) {
+                    return Err(duplicate_key(&err, i + 1, first, &key, section));
+                }
+            }
             continue;
         }
         let Some((key, value)) = line.split_once(['=', ':']) else {
@@ -643,7 +712,11 @@ pub fn parse_seqinfo(text: &str, path: &Path) -> Result<SeqInfo, MetricsError> {
                 i + 1
             )));
         };
-        let (key, value) = (key.trim().to_ascii_lowercase(), value.trim());
+        // configparser's `optionxform` lower-cases keys.
+        let (key, value) = (key.trim().to_lowercase(), value.trim());
+        if let Some(first) = keys.insert((section.clone(), key.clone()), i + 1) {
+            return Err(duplicate_key(&err, i + 1, first, &key, section));
+        }
         let bad = |what: &str| {
             err(format!(
                 "line {}: {what} must be a number, found {value:?}",
@@ -674,6 +747,20 @@ pub fn parse_seqinfo(text: &str, path: &Path) -> Result<SeqInfo, MetricsError> {
     }
     info.seq_length = seq_length.ok_or_else(|| err("[Sequence] has no seqLength".into()))?;
     Ok(info)
+}
+
+fn duplicate_key(
+    err: &impl Fn(String) -> MetricsError,
+    line: usize,
+    first: usize,
+    key: &str,
+    section: &str,
+) -> MetricsError {
+    err(format!(
+        "line {line}: key {key:?} appears a second time in section [{section}] (first at \
+         line {first}; keys are case-insensitive); Python's configparser, with which \
+         TrackEval reads seqinfo.ini, refuses this too"
+    ))
 }
 
 /// Reads a `seqinfo.ini` file.
@@ -878,6 +965,8 @@ mod tests {
             "12,1000,0,5.5,10,20,1,-1,-1,-1",
             "3,4,1,2,3,4",
             "3,4,1,2,3,4,1,1,0.75",
+            "3,4,1,2,3,4,1,1,0.75\r",
+            "3,4,1,2,3,4,1,1,0.75\r\n",
         ] {
             assert_eq!(
                 parse_line_fast(line.as_bytes(), 0).map(|(_, _, e)| e),
@@ -1010,6 +1099,79 @@ mod tests {
         }
         let info = parse_seqinfo(&format!("[Sequence]\nseqLength={MAX_FRAMES}\n"), p).unwrap();
         assert_eq!(info.seq_length, MAX_FRAMES);
+    }
+
+    /// configparser (strict) refuses a key or a section given twice; so do we, naming
+    /// both lines, instead of taking the last value.
+    #[test]
+    fn seqinfo_duplicates_bom_and_line_ends() {
+        let p = Path::new("s/seqinfo.ini");
+        let e = |text: &str| parse_seqinfo(text, p).unwrap_err().to_string();
+        let d = e("[Sequence]\nseqLength=600\nname=a\nseqlength=700\n");
+        assert!(
+            d.starts_with("s/seqinfo.ini: line 4:")
+                && d.contains("\"seqlength\" appears a second time")
+                && d.contains("first at line 2"),
+            "{d}"
+        );
+        let d = e("[Sequence]\nseqLength=600\n\n[Sequence]\nseqLength=700\n");
+        assert!(
+            d.contains("line 4: section [Sequence] appears a second time (first at line 1)"),
+            "{d}"
+        );
+        let d = e("[Other]\nx=1\nX : 2\n[Sequence]\nseqLength=3\n");
+        assert!(d.contains("line 3:") && d.contains("[Other]"), "{d}");
+        // The same key in two sections is fine (configparser too).
+        let info = parse_seqinfo("[Other]\nseqLength=1\n[Sequence]\nseqLength=3\n", p).unwrap();
+        assert_eq!(info.seq_length, 3);
+        // A BOM is named, not reported as a missing section.
+        let d = e("\u{feff}[Sequence]\nseqLength=3\n");
+        assert!(d.contains("line 1") && d.contains("byte order mark"), "{d}");
+        // CR-only and mixed line ends are read as universal newlines.
+        for text in [
+            "[Sequence]\rname=a\rseqLength=7\r",
+            "[Sequence]\r\nname=a\rseqLength=7",
+            "[Sequence]\n\rname=a\r\n\nseqLength=7\n",
+        ] {
+            let info = parse_seqinfo(text, p).unwrap();
+            assert_eq!(
+                (info.seq_length, info.name.as_deref()),
+                (7, Some("a")),
+                "{text:?}"
+            );
+        }
+        let d = e("[Sequence]\r\rseqLength=x\r");
+        assert!(d.contains("line 3"), "{d}");
+    }
+
+    /// Lone "\r" line ends (old Mac files) are read like "\n" (TrackEval's universal
+    /// newlines), in both parsers, and line numbers count them; a BOM is named.
+    #[test]
+    fn cr_only_line_ends_and_bom() {
+        let want = parse_str("1,1,0,0,1,1\n2,1,0,0,1,1,0.5\n3, 2, 0, 0, 1, 1\n", "x").unwrap();
+        for text in [
+            "1,1,0,0,1,1\r2,1,0,0,1,1,0.5\r3, 2, 0, 0, 1, 1\r",
+            "1,1,0,0,1,1\r2,1,0,0,1,1,0.5\r3, 2, 0, 0, 1, 1",
+            "1,1,0,0,1,1,\r\r2,1,0,0,1,1,0.5\r\n3, 2, 0, 0, 1, 1 \r",
+            "1,1,0,0,1,1\r\n2,1,0,0,1,1,0.5\n\r3, 2, 0, 0, 1, 1\n",
+        ] {
+            assert_eq!(parse_str(text, "x").unwrap(), want, "{text:?}");
+        }
+        let e = err_text("1,1,0,0,1,1\r\r2,1,0,0,1\r");
+        assert!(
+            e.starts_with("seq/gt.txt:3:") && e.contains("at least 6"),
+            "{e}"
+        );
+        let e = err_text("1,1,0,0,1,1\r2,1,0,0,1,1\r1,1,5,5,1,1\r");
+        assert!(
+            e.starts_with("seq/gt.txt:3:") && e.contains("first at line 1"),
+            "{e}"
+        );
+        let e = err_text("\u{feff}1,1,0,0,1,1\n");
+        assert!(
+            e.starts_with("seq/gt.txt:1:") && e.contains("byte order mark"),
+            "{e}"
+        );
     }
 
     /// Frame numbers above [`MAX_FRAMES`] are an error naming file and line, in both
