@@ -9,7 +9,9 @@
 //! for this; every optimal solution of it has the same IDFN and IDFP (see
 //! `max_weight_matching`), so we solve the equivalent problem on the connected
 //! components of the overlap graph, and keep TrackEval's construction as the
-//! test reference.
+//! test reference. The overlap graph is built sparsely, from the IoU >= 0.5 pairs
+//! of the frames: memory grows with the overlaps, not with `num_gt_ids *
+//! num_tracker_ids` (a dense count matrix asked for 80 GB at 100,000 ids each).
 
 use motdetr_geometry::linear_sum_assignment;
 
@@ -62,8 +64,10 @@ pub fn eval_sequence(data: &SequenceData) -> Result<IdentityResult, MetricsError
     }
     let (ng, nt) = (data.num_gt_ids, data.num_tracker_ids);
 
-    // potential[g * nt + k]: frames where GT g and tracker k overlap with IoU >= 0.5.
-    let mut potential = vec![0.0f64; ng * nt];
+    // One `(g << 32) | k` key per frame where GT g and tracker k overlap with
+    // IoU >= 0.5; sorted and counted, they are the non-zero entries of TrackEval's
+    // `potential_matches_count`, in its row-major order.
+    let mut keys: Vec<u64> = Vec::new();
     let mut gt_id_count = vec![0.0f64; ng];
     let mut tracker_id_count = vec![0.0f64; nt];
     for frame in &data.frames {
@@ -73,7 +77,7 @@ pub fn eval_sequence(data: &SequenceData) -> Result<IdentityResult, MetricsError
                     frame.gt_ids[o.gt as usize],
                     frame.tracker_ids[o.tracker as usize],
                 );
-                potential[g as usize * nt + k as usize] += 1.0;
+                keys.push((g as u64) << 32 | k as u64);
             }
         }
         for &g in &frame.gt_ids {
@@ -81,6 +85,19 @@ pub fn eval_sequence(data: &SequenceData) -> Result<IdentityResult, MetricsError
         }
         for &k in &frame.tracker_ids {
             tracker_id_count[k as usize] += 1.0;
+        }
+    }
+    keys.sort_unstable();
+    let mut potential: Vec<Potential> = Vec::new();
+    for key in keys {
+        let (g, k) = ((key >> 32) as u32, key as u32);
+        match potential.last_mut() {
+            Some(p) if (p.gt, p.tracker) == (g, k) => p.frames += 1.0,
+            _ => potential.push(Potential {
+                gt: g,
+                tracker: k,
+                frames: 1.0,
+            }),
         }
     }
 
@@ -96,7 +113,17 @@ pub fn eval_sequence(data: &SequenceData) -> Result<IdentityResult, MetricsError
     ))
 }
 
-/// The largest total `potential` of a one-to-one pairing of GT and tracker ids.
+/// A non-zero entry of TrackEval's `potential_matches_count`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Potential {
+    gt: u32,
+    tracker: u32,
+    /// Frames where the pair overlaps with IoU >= 0.5 (an integer, exact in f64).
+    frames: f64,
+}
+
+/// The largest total `potential` of a one-to-one pairing of GT and tracker ids
+/// (`potential`: the non-zero entries, sorted by GT id then tracker id, each pair once).
 ///
 /// TrackEval solves a dense `(ng + nt)`-square assignment (each id paired with
 /// another or with its own dummy; [`dense_trackeval_counts`] below builds it). In
@@ -109,7 +136,7 @@ pub fn eval_sequence(data: &SequenceData) -> Result<IdentityResult, MetricsError
 /// sequences (~190 GT and ~750 tracker ids) this replaces an O((ng + nt)^3)
 /// solve of a 900-square matrix by a few tiny ones. The potentials are integers,
 /// so both routes are exact; `tests::sparse_equals_dense_trackeval` checks it.
-fn max_weight_matching(potential: &[f64], ng: usize, nt: usize) -> Result<f64, MetricsError> {
+fn max_weight_matching(potential: &[Potential], ng: usize, nt: usize) -> Result<f64, MetricsError> {
     // Union-find over GT ids 0..ng and tracker ids ng..ng+nt.
     let mut parent: Vec<usize> = (0..ng + nt).collect();
     fn find(parent: &mut [usize], mut x: usize) -> usize {
@@ -119,39 +146,49 @@ fn max_weight_matching(potential: &[f64], ng: usize, nt: usize) -> Result<f64, M
         }
         x
     }
-    for g in 0..ng {
-        for k in 0..nt {
-            if potential[g * nt + k] > 0.0 {
-                let (a, b) = (find(&mut parent, g), find(&mut parent, ng + k));
-                if a != b {
-                    parent[a] = b;
-                }
-            }
+    for p in potential {
+        let (a, b) = (
+            find(&mut parent, p.gt as usize),
+            find(&mut parent, ng + p.tracker as usize),
+        );
+        if a != b {
+            parent[a] = b;
         }
     }
-    // Members of each component with at least one pair.
-    let mut gts: Vec<Vec<usize>> = vec![Vec::new(); ng + nt];
-    let mut trks: Vec<Vec<usize>> = vec![Vec::new(); ng + nt];
-    for g in 0..ng {
-        let r = find(&mut parent, g);
-        gts[r].push(g);
-    }
-    for k in 0..nt {
-        let r = find(&mut parent, ng + k);
-        trks[r].push(k);
-    }
+    // The pairs grouped by component; stable, so within a component they stay sorted
+    // by GT id then tracker id. Ids without a pair take no part (they only ever sit
+    // on their dummies).
+    let mut by_component: Vec<(usize, Potential)> = potential
+        .iter()
+        .map(|&p| (find(&mut parent, p.gt as usize), p))
+        .collect();
+    by_component.sort_by_key(|&(root, _)| root);
     let mut total = 0.0;
-    let mut weights = Vec::new();
-    for (cg, ck) in gts.iter().zip(&trks) {
-        if cg.is_empty() || ck.is_empty() {
-            continue;
-        }
+    let (mut gts, mut trks, mut weights) = (Vec::new(), Vec::new(), Vec::new());
+    for component in by_component.chunk_by(|a, b| a.0 == b.0) {
+        // Rows: the component's GT ids ascending; columns: its tracker ids ascending
+        // (the matrix the dense construction restricted to the component gives).
+        gts.clear();
+        gts.extend(component.iter().map(|(_, p)| p.gt));
+        gts.dedup();
+        trks.clear();
+        trks.extend(component.iter().map(|(_, p)| p.tracker));
+        trks.sort_unstable();
+        trks.dedup();
         weights.clear();
-        for &g in cg {
-            weights.extend(ck.iter().map(|&k| potential[g * nt + k]));
+        weights.resize(gts.len() * trks.len(), 0.0);
+        let mut row = 0;
+        for (_, p) in component {
+            while gts[row] != p.gt {
+                row += 1;
+            }
+            let col = trks
+                .binary_search(&p.tracker)
+                .expect("a tracker id of the component");
+            weights[row * trks.len() + col] = p.frames;
         }
-        for (r, c) in linear_sum_assignment(&weights, cg.len(), ck.len(), true)? {
-            total += weights[r * ck.len() + c];
+        for (r, c) in linear_sum_assignment(&weights, gts.len(), trks.len(), true)? {
+            total += weights[r * trks.len() + c];
         }
     }
     Ok(total)
@@ -278,7 +315,15 @@ mod tests {
                     }
                 })
                 .collect();
-            let matched = max_weight_matching(&potential, ng, nt).unwrap();
+            let sparse: Vec<Potential> = (0..ng * nt)
+                .filter(|&i| potential[i] > 0.0)
+                .map(|i| Potential {
+                    gt: (i / nt) as u32,
+                    tracker: (i % nt) as u32,
+                    frames: potential[i],
+                })
+                .collect();
+            let matched = max_weight_matching(&sparse, ng, nt).unwrap();
             let (sum_g, sum_t): (f64, f64) = (gc.iter().sum(), tc.iter().sum());
             let want = dense_trackeval_counts(&potential, &gc, &tc);
             assert_eq!(
@@ -287,6 +332,38 @@ mod tests {
                 "trial {trial}"
             );
         }
+    }
+
+    /// Many ids: 200,000 GT and 300,000 tracker ids (a dense id-by-id matrix would
+    /// be 480 GB); memory follows the overlaps. Every GT id is tracked by its own
+    /// tracker id for 2 frames, half of them with a second tracker id for a third frame.
+    #[test]
+    fn many_ids_are_counted_sparsely() {
+        let n = 200_000u32;
+        let per_frame = 1000;
+        let (mut gt, mut tr) = (Vec::new(), Vec::new());
+        for i in 0..n {
+            let (frame, x) = (1 + 3 * (i / per_frame), 20.0 * (i % per_frame) as f64);
+            for t in 0..3 {
+                gt.push(MotRow::new(frame + t, i as i64, x, 0.0, 10.0, 10.0));
+            }
+            for t in 0..2 {
+                tr.push(MotRow::new(frame + t, i as i64, x, 0.0, 10.0, 10.0));
+            }
+            if i % 2 == 0 {
+                tr.push(MotRow::new(
+                    frame + 2,
+                    n as i64 + i as i64,
+                    x,
+                    0.0,
+                    10.0,
+                    10.0,
+                ));
+            }
+        }
+        let r = eval(&gt, &tr);
+        let half = n as u64 / 2;
+        assert_eq!((r.idtp, r.idfn, r.idfp), (2 * n as u64, n as u64, half));
     }
 
     #[test]
