@@ -6,8 +6,9 @@
 //!                      [--val-fraction F] [--no-pcd] [--shadows] [--overwrite] [--threads J]
 //! ```
 //! Splits follow the data crate: whole test plants (default a tenth, at least one of two or
-//! more), a seeded `F` of each other plant's views for val. The folder is complete only when
-//! its `dataset.json` exists (written last); a failed run leaves none.
+//! more), a seeded `F` of each other plant's views for val. The dataset is written into a
+//! temporary sibling (`.<name>.generating`) and moved into place when complete: a failed or
+//! killed run leaves `--out` as it was.
 
 use std::path::PathBuf;
 
@@ -26,7 +27,8 @@ pub struct Args {
     /// Views per plant (the paper: 1,000).
     #[arg(long)]
     pub views: usize,
-    /// Output dataset folder (created; must be empty unless --overwrite).
+    /// Output dataset folder (created; must be missing or empty, or with --overwrite an
+    /// earlier dataset).
     #[arg(long)]
     pub out: PathBuf,
     #[arg(long, default_value_t = 0)]
@@ -77,7 +79,9 @@ pub struct Args {
     /// Cast sun shadows (about 60 % slower; the paper's renders have none).
     #[arg(long)]
     pub shadows: bool,
-    /// Replace an existing dataset folder.
+    /// Replace --out when it is an earlier dataset (it holds dataset.json): whole, once the
+    /// new one is complete. Any other non-empty folder is refused, so that nothing else is
+    /// lost.
     #[arg(long)]
     pub overwrite: bool,
     /// Worker threads (default: all cores).
@@ -159,7 +163,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             e => e.into(),
         })?;
     // Checked here too, to name the flag (the writer's own refusal names its option).
-    crate::refuse_non_empty_dataset_out(&args.out, args.overwrite, "to write the dataset into it")?;
+    crate::refuse_non_empty_dataset_out(&args.out, args.overwrite)?;
 
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(t) = args.threads {

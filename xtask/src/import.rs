@@ -54,11 +54,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     // Checked here too, to name the flag (the library's refusal names its option).
-    crate::refuse_non_empty_dataset_out(
-        &args.out,
-        args.overwrite,
-        "to replace it when it is an earlier dataset",
-    )?;
+    crate::refuse_non_empty_dataset_out(&args.out, args.overwrite)?;
     if !(0.0..=1.0).contains(&args.val_fraction) {
         bail!("--val-fraction {} must be in [0, 1]", args.val_fraction);
     }

@@ -119,17 +119,16 @@ fn main() {
 
 /// Refuses a non-empty `--out` for a new dataset unless `--overwrite` is given (`generate`,
 /// `import`): checked before the library's own refusal, which names its option, not the flag.
-/// `overwrite_does` says what `--overwrite` would do.
-fn refuse_non_empty_dataset_out(
-    out: &std::path::Path,
-    overwrite: bool,
-    overwrite_does: &str,
-) -> anyhow::Result<()> {
+/// Both replace only an earlier dataset, with `--overwrite`; the library refuses any other
+/// folder then (`motdetr_data::replace::checked_out`).
+fn refuse_non_empty_dataset_out(out: &std::path::Path, overwrite: bool) -> anyhow::Result<()> {
     if !overwrite && std::fs::read_dir(out).is_ok_and(|mut entries| entries.next().is_some()) {
         anyhow::bail!(
-            "--out {} exists and is not empty: pass --overwrite {overwrite_does}, or choose \
-             another --out",
-            out.display()
+            "--out {} exists and is not empty: pass --overwrite to replace it when it is an \
+             earlier dataset (it holds {}; any other folder is refused), or choose another \
+             --out",
+            out.display(),
+            motdetr_data::MANIFEST_FILE
         );
     }
     Ok(())

@@ -513,6 +513,26 @@ fn errors_say_each_thing_once_and_name_flags() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--overwrite"), "{err}");
     assert_eq!(std::fs::read(d.join("keep.txt")).unwrap(), b"mine");
+    // --overwrite replaces only an earlier dataset: this folder (like `--out .`) is refused.
+    let out = xtask(&[
+        "generate",
+        "--plants",
+        "1",
+        "--views",
+        "1",
+        "--overwrite",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("not a dataset"), "{err}");
+    assert_eq!(std::fs::read(d.join("keep.txt")).unwrap(), b"mine");
+    assert_eq!(
+        std::fs::read_dir(&*d).unwrap().count(),
+        2,
+        "bad.txt and keep.txt only"
+    );
     // An image size whose buffers cannot exist is refused, naming the flags, instead of
     // aborting on allocation.
     let huge = d.join("huge");

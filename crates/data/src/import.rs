@@ -46,7 +46,7 @@ use crate::coco::{CocoAnnotation, CocoFile, CocoImage, SeqId, TOMATO_CATEGORY_ID
 use crate::error::{DataError, Result};
 use crate::pcd::{LayoutHint, PcdLayout, read_pcd};
 use crate::png_io::read_rgb_png;
-use crate::replace::{replace_dir, sibling};
+use crate::replace::{checked_out, write_dir};
 use crate::split::SplitPlan;
 use crate::view::{CaptureKind, RgbImage, Split, ViewAnnotation, ViewRecord};
 use crate::world_frame::WorldFrame;
@@ -162,7 +162,7 @@ pub fn import_authors_layout(
         .limits
         .validate()
         .map_err(|e| DataError::invalid(from, "world_frame.limits", e.to_string()))?;
-    let out = &checked_out(from, out, options.overwrite)?;
+    let out = &checked_out(out, options.overwrite, Some(from))?;
     let coco_path = from.join(&options.annotations);
     let coco = CocoFile::read(&coco_path)?;
     if coco.images.is_empty() {
@@ -273,11 +273,7 @@ pub fn import_authors_layout(
     };
     let frames = frames(&planned);
 
-    // Write into a temporary sibling, then move it into place.
-    let tmp = sibling(out, "importing");
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(|e| DataError::io(&tmp, e))?;
-    }
+    // Written into a temporary sibling, then moved into place.
     let mut writer_options = WriterOptions::new(options.name.clone());
     writer_options.description = Some(format!(
         "imported from the authors' layout: {} images of {}",
@@ -285,8 +281,8 @@ pub fn import_authors_layout(
         coco_path.display()
     ));
     writer_options.world_frame = Some(options.world_frame);
-    let written = (|| -> Result<ImportSummary> {
-        let writer = DatasetWriter::create(&tmp, writer_options)?;
+    write_dir(out, "importing", |tmp| -> Result<ImportSummary> {
+        let writer = DatasetWriter::create(tmp, writer_options)?;
         let mut tomatoes = std::collections::HashSet::new();
         let mut annotations = 0;
         for (k, p) in planned.iter().enumerate() {
@@ -324,62 +320,7 @@ pub fn import_authors_layout(
             splits: manifest.splits,
             plants_from_sequences: planned.iter().all(|p| p.image.plant.is_none()),
         })
-    })();
-    let summary = written.and_then(|s| replace_dir(&tmp, out).map(|()| s));
-    if summary.is_err() {
-        let _ = std::fs::remove_dir_all(&tmp);
-    }
-    summary
-}
-
-/// `out` as the import writes it: missing, empty, or (with `overwrite`) an existing dataset
-/// that neither is `from` nor holds it. An existing `out` comes back canonical, so that its
-/// temporary sibling is beside it even for `.` or `..`.
-fn checked_out(from: &Path, out: &Path, overwrite: bool) -> Result<PathBuf> {
-    if !out.exists() {
-        if out.file_name().is_none() {
-            return Err(DataError::invalid(out, "out", "names no folder"));
-        }
-        return Ok(out.to_path_buf());
-    }
-    if !out.is_dir() {
-        return Err(DataError::invalid(out, "out", "exists and is not a folder"));
-    }
-    let canonical = |p: &Path| p.canonicalize().map_err(|e| DataError::io(p, e));
-    let (out_c, from_c) = (canonical(out)?, canonical(from)?);
-    if from_c.starts_with(&out_c) {
-        return Err(DataError::invalid(
-            out,
-            "out",
-            format!(
-                "holds the source folder {}: the import would replace its own source",
-                from.display()
-            ),
-        ));
-    }
-    if out_c.file_name().is_none() {
-        return Err(DataError::invalid(out, "out", "is the file system's root"));
-    }
-    let non_empty = std::fs::read_dir(out).is_ok_and(|mut e| e.next().is_some());
-    if non_empty && !overwrite {
-        return Err(DataError::invalid(
-            out,
-            "out",
-            "exists and is not empty (set overwrite to replace it when it is a dataset)",
-        ));
-    }
-    if non_empty && !out.join(crate::manifest::MANIFEST_FILE).is_file() {
-        return Err(DataError::invalid(
-            out,
-            "out",
-            format!(
-                "is not a dataset (no {}): only a dataset is replaced, so that nothing else \
-                 is lost; choose another folder",
-                crate::manifest::MANIFEST_FILE
-            ),
-        ));
-    }
-    Ok(out_c)
+    })
 }
 
 /// The source's tomato category (module docs), and every annotation checked against the

@@ -44,17 +44,13 @@ pub struct WriterOptions {
     pub pcd: Option<PcdStorage>,
     /// 16-bit depth PNGs (the compact form).
     pub depth_png: bool,
-    /// Allow a folder that already has files: its `dataset.json` is removed first (so the
-    /// folder reads as incomplete while it is rewritten) and files of the same names are
-    /// replaced. Without it a non-empty folder is an error.
-    pub overwrite: bool,
     /// The frame of the poses and the limits of the clouds, recorded in the manifest
     /// (`None`: not recorded; readers then supply the limits).
     pub world_frame: Option<WorldFrame>,
 }
 
 impl WriterOptions {
-    /// Binary PCD in the standard layout, depth PNGs, no overwrite.
+    /// Binary PCD in the standard layout, depth PNGs.
     pub fn new(name: impl Into<String>) -> Self {
         Self {
             name: name.into(),
@@ -64,7 +60,6 @@ impl WriterOptions {
                 layout: PcdLayout::Standard,
             }),
             depth_png: true,
-            overwrite: false,
             world_frame: None,
         }
     }
@@ -101,7 +96,10 @@ pub fn is_valid_view_name(name: &str) -> bool {
 }
 
 impl DatasetWriter {
-    /// Creates (or, with `overwrite`, reopens) the folder `dir`.
+    /// Creates the folder `dir`, which must be missing or empty: the writer never writes
+    /// into an earlier dataset (that left a killed rewrite with neither the old nor the new
+    /// one, and a smaller rewrite with the old views' files). To replace a dataset, write
+    /// into a temporary sibling and swap it in ([`crate::replace::write_dir`]).
     pub fn create(dir: impl AsRef<Path>, options: WriterOptions) -> Result<Self> {
         let dir = dir.as_ref().to_path_buf();
         if let Some(w) = &options.world_frame {
@@ -112,17 +110,12 @@ impl DatasetWriter {
         if dir.exists() {
             let mut entries = std::fs::read_dir(&dir).map_err(|e| DataError::io(&dir, e))?;
             if entries.next().is_some() {
-                if !options.overwrite {
-                    return Err(DataError::invalid(
-                        &dir,
-                        "folder",
-                        "exists and is not empty (set overwrite to replace it)",
-                    ));
-                }
-                let m = dir.join(MANIFEST_FILE);
-                if m.exists() {
-                    std::fs::remove_file(&m).map_err(|e| DataError::io(&m, e))?;
-                }
+                return Err(DataError::invalid(
+                    &dir,
+                    "folder",
+                    "exists and is not empty (a dataset is replaced through a temporary \
+                     sibling: motdetr_data::replace::write_dir)",
+                ));
             }
         }
         for sub in ["rgb", "cameras"]

@@ -138,21 +138,57 @@ fn half_written_dataset_is_refused() {
         msg.contains("dataset.json") && msg.contains("not a complete dataset"),
         "{msg}"
     );
-    // A non-empty folder is not silently reused...
-    assert!(DatasetWriter::create(dir.path(), WriterOptions::new("x")).is_err());
-    // ...unless asked; overwriting a complete one makes it incomplete until finish().
-    let mut o = WriterOptions::new("x");
-    o.overwrite = true;
-    let w = DatasetWriter::create(dir.path(), o.clone()).unwrap();
-    w.add_view(&views[0]).unwrap();
-    w.finish().unwrap();
-    assert_eq!(Dataset::open(dir.path()).unwrap().len(), 1);
-    let w = DatasetWriter::create(dir.path(), o).unwrap();
-    assert!(matches!(
-        Dataset::open(dir.path()),
-        Err(DataError::Incomplete { .. })
-    ));
-    drop(w);
+    // A non-empty folder is never written into: a dataset is replaced through a
+    // temporary sibling (motdetr_data::replace), so a killed rewrite leaves the earlier one.
+    let e = DatasetWriter::create(dir.path(), WriterOptions::new("x"))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("not empty") && e.contains("replace::write_dir"),
+        "{e}"
+    );
+}
+
+/// A dataset rewritten through `replace::write_dir` is the new one whole (a smaller
+/// rewrite leaves none of the earlier views' files); a rewrite that fails half-way leaves
+/// the earlier dataset as it was.
+#[test]
+fn a_dataset_is_replaced_whole_or_not_at_all() {
+    use motdetr_data::replace::{checked_out, write_dir};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ds");
+    let views = common::all_views(2, 1, 3);
+    let write = |views: &[motdetr_data::ViewRecord], fail: bool| {
+        let out_c = checked_out(&out, true, None)?;
+        write_dir(&out_c, "writing", |tmp| {
+            let w = DatasetWriter::create(tmp, WriterOptions::new("x"))?;
+            for v in views {
+                w.add_view(v)?;
+            }
+            if fail {
+                return Err(DataError::Io {
+                    path: tmp.to_path_buf(),
+                    source: std::io::Error::other("killed"),
+                });
+            }
+            w.finish().map(|_| ())
+        })
+    };
+    write(&views, false).unwrap();
+    let all = Dataset::open(&out).unwrap().len();
+    assert_eq!(all, views.len());
+    write(&views[..2], true).unwrap_err();
+    assert_eq!(Dataset::open(&out).unwrap().len(), all);
+    write(&views[..2], false).unwrap();
+    assert_eq!(Dataset::open(&out).unwrap().len(), 2);
+    let rgb = std::fs::read_dir(out.join("rgb")).unwrap().count();
+    assert_eq!(rgb, 2, "no earlier view's file stays");
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names, ["ds"], "no temporary folder stays");
 }
 
 #[test]

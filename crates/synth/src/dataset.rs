@@ -16,12 +16,15 @@
 //!
 //! Views are rendered and written in parallel (rayon); the writer is thread-safe and sorts
 //! by name, so the output does not depend on the thread count. Nothing is written before
-//! every input is checked; a failure half-way leaves the folder without its manifest
-//! (`dataset.json`), which readers refuse as incomplete.
+//! every input is checked. The dataset is written into a temporary sibling
+//! (`.<name>.generating`) and swapped in at the end (`motdetr_data::replace`): the output
+//! folder is either the complete new dataset or as it was, and with `overwrite` only an
+//! earlier dataset is replaced (whole: a smaller rerun leaves no earlier view's file).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use motdetr_data::replace::{checked_out, write_dir};
 use motdetr_data::split::{SplitPlan, mix_seed};
 use motdetr_data::{
     CaptureKind, DataError, DatasetWriter, DepthMap, FrameKind, Manifest, RgbImage, SeqId, Split,
@@ -98,7 +101,8 @@ pub struct GenerateConfig {
     pub val_fraction: f64,
     /// Write PCD files (the real data's format; 8.3 MB a view at 960 x 540).
     pub pcd: bool,
-    /// Replace an existing dataset folder.
+    /// Replace the output folder when it is an earlier dataset (it holds `dataset.json`);
+    /// any other non-empty folder is refused even then ([`generate`]).
     pub overwrite: bool,
     pub random_views: RandomViews,
     pub robot_path: RobotPath,
@@ -367,8 +371,10 @@ pub fn render_view(
     }
 }
 
-/// Generates the dataset into `dir`. `progress(done_views, total_views)` is called after
-/// each written view (from worker threads).
+/// Generates the dataset into `dir`: missing, empty, or with `cfg.overwrite` an earlier
+/// dataset, replaced whole once the new one is complete (module docs); any other non-empty
+/// folder is refused. `progress(done_views, total_views)` is called after each written
+/// view (from worker threads).
 pub fn generate(
     dir: &Path,
     cfg: &GenerateConfig,
@@ -401,8 +407,34 @@ pub fn generate(
     if !cfg.pcd {
         options.pcd = None;
     }
-    options.overwrite = cfg.overwrite;
     options.world_frame = Some(cfg.world_frame());
+    // Checked before anything is rendered; written into `.<name>.generating` and swapped
+    // in at the end, so `dir` is the earlier dataset until the new one is complete.
+    let dir = &checked_out(dir, cfg.overwrite, None)?;
+    let (manifest, annotations, tomatoes) = write_dir(dir, "generating", |tmp| {
+        write_views(tmp, cfg, options, &plan, &names, total, progress)
+    })?;
+    Ok(GenerateSummary {
+        views: manifest.num_views,
+        annotations,
+        tomatoes,
+        manifest,
+        bytes_on_disk: dir_size(dir),
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Renders every view into the new dataset folder `dir`; the manifest, the annotations
+/// written and the distinct tomatoes.
+fn write_views(
+    dir: &Path,
+    cfg: &GenerateConfig,
+    options: WriterOptions,
+    plan: &SplitPlan,
+    names: &[String],
+    total: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(Manifest, usize, usize), SynthError> {
     let writer = DatasetWriter::create(dir, options)?;
     let done = AtomicUsize::new(0);
     let annotations = AtomicUsize::new(0);
@@ -426,14 +458,7 @@ pub fn generate(
             })?;
     }
     let manifest = writer.finish()?;
-    Ok(GenerateSummary {
-        views: manifest.num_views,
-        annotations: annotations.into_inner(),
-        tomatoes,
-        manifest,
-        bytes_on_disk: dir_size(dir),
-        seconds: start.elapsed().as_secs_f64(),
-    })
+    Ok((manifest, annotations.into_inner(), tomatoes))
 }
 
 /// The data crate's record of a rendered view, its pose and 3D centres moved from the plant

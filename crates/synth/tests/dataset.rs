@@ -158,3 +158,50 @@ fn view_counts_past_the_bound_are_refused_before_anything_is_written() {
         MAX_VIEWS
     );
 }
+
+/// `overwrite` replaces an earlier dataset whole and only once the new one is complete: a
+/// regeneration killed half-way leaves the earlier dataset readable, a smaller rerun leaves
+/// none of the earlier views' files, and a folder that is not a dataset is refused even
+/// with `overwrite`.
+#[test]
+fn overwrite_replaces_an_earlier_dataset_whole_and_nothing_else() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ds");
+    generate(&out, &small(2, 3, 1), &|_, _| {}).unwrap();
+    let mut again = small(1, 2, 2);
+    assert!(
+        generate(&out, &again, &|_, _| {}).is_err(),
+        "needs overwrite"
+    );
+    again.overwrite = true;
+    // Killed while writing (a panic in the progress callback): the earlier set stays.
+    let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        generate(&out, &again, &|done, _| assert!(done < 2, "killed"))
+    }));
+    assert!(killed.is_err());
+    assert_eq!(Dataset::open(&out).unwrap().len(), 6);
+    // The rerun replaces it (and the killed run's temporary folder goes).
+    let s = generate(&out, &again, &|_, _| {}).unwrap();
+    assert_eq!((s.views, Dataset::open(&out).unwrap().len()), (2, 2));
+    let fresh = dir.path().join("fresh");
+    generate(&fresh, &small(1, 2, 2), &|_, _| {}).unwrap();
+    assert_eq!(
+        files(&out),
+        files(&fresh),
+        "nothing of the earlier set stays"
+    );
+    let mut left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["ds", "fresh"]);
+    // A user's folder is not a dataset: refused with overwrite too, left as it was.
+    let user = dir.path().join("user");
+    std::fs::create_dir(&user).unwrap();
+    std::fs::write(user.join("keep.txt"), b"mine").unwrap();
+    let e = generate(&user, &again, &|_, _| {}).unwrap_err().to_string();
+    assert!(e.contains("not a dataset"), "{e}");
+    assert_eq!(std::fs::read(user.join("keep.txt")).unwrap(), b"mine");
+    assert_eq!(std::fs::read_dir(&user).unwrap().count(), 1);
+}
