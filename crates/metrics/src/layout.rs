@@ -10,8 +10,13 @@
 //! TR/<seq>.txt              the tracker's output for each GT sequence
 //! ```
 //!
-//! Every sub-folder of `GT` holding `gt/gt.txt` is a sequence; a sequence without
-//! a tracker file is an error (as in TrackEval); extra tracker files are ignored.
+//! Every sub-folder of `GT` is a sequence and must hold `gt/gt.txt`: TrackEval takes
+//! its sequences from a seqmap and refuses a listed one without GT, so a sub-folder
+//! without it is an error here (skipping it would drop a sequence from the combined
+//! numbers in silence). Not sequences: `GT/seqmaps` (where TrackEval looks for its
+//! seqmap when the GT folder is the sequences' folder), hidden folders (`.name`) and
+//! plain files. A sequence without a tracker file is an error (as in TrackEval);
+//! extra tracker files are ignored (`unmatched_tracker_files` lists them).
 //! A sequence's length is its `seqinfo.ini` `seqLength`, else the caller's
 //! default, else its last frame with a row. Sequences are evaluated in parallel
 //! (rayon) and combined in name order.
@@ -118,12 +123,31 @@ pub fn discover(gt_root: &Path, tracker_root: &Path) -> Result<Vec<SequenceFiles
         }
     };
     let mut names = Vec::new();
+    let mut without_gt = Vec::new();
     for entry in std::fs::read_dir(gt_root).map_err(io(gt_root))? {
         let entry = entry.map_err(io(gt_root))?;
         let path = entry.path();
+        let name = entry.file_name().to_string_lossy().into_owned();
         if path.join("gt").join("gt.txt").is_file() {
-            names.push(entry.file_name().to_string_lossy().into_owned());
+            names.push(name);
+        } else if path.is_dir() && name != "seqmaps" && !name.starts_with('.') {
+            without_gt.push(path);
         }
+    }
+    without_gt.sort();
+    if let Some(first) = without_gt.first() {
+        let more = match without_gt.len() - 1 {
+            0 => String::new(),
+            n => format!(" ({n} more sub-folders like it)"),
+        };
+        return Err(MetricsError::Layout {
+            path: first.clone(),
+            message: format!(
+                "a sub-folder of the ground truth without gt/gt.txt{more}: every sub-folder is \
+                 a sequence (TrackEval too refuses a sequence of its seqmap without GT); add \
+                 gt/gt.txt or move the folder out"
+            ),
+        });
     }
     if names.is_empty() {
         return Err(MetricsError::Layout {
@@ -345,6 +369,29 @@ mod tests {
             e.contains(&format!("{}:4:", tr.join("a.txt").display()))
                 && e.contains("frame 3")
                 && e.contains("seqLength"),
+            "{e}"
+        );
+    }
+
+    /// A GT sub-folder without gt/gt.txt is an error naming it, not a sequence
+    /// dropped in silence; `seqmaps/`, hidden folders and files are not sequences.
+    #[test]
+    fn a_gt_folder_without_gt_txt_is_an_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let (gt, tr) = (dir.path().join("gt"), dir.path().join("tr"));
+        write(&gt.join("a/gt/gt.txt"), "1,1,0,0,1,1\n");
+        write(&gt.join("seqmaps/MOT17-train.txt"), "name\na\n");
+        write(&gt.join(".cache/x"), "");
+        write(&gt.join("README.md"), "");
+        write(&tr.join("a.txt"), "1,1,0,0,1,1\n");
+        assert_eq!(evaluate_paths(&gt, &tr, None).unwrap().sequences.len(), 1);
+        write(&gt.join("c/seqinfo.ini"), "[Sequence]\nseqLength=2\n");
+        write(&gt.join("b/gt/gt.txt.gz"), "");
+        let e = evaluate_paths(&gt, &tr, None).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!("{}: ", gt.join("b").display()))
+                && e.contains("without gt/gt.txt (1 more")
+                && e.contains("TrackEval"),
             "{e}"
         );
     }
