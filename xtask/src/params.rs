@@ -4,7 +4,6 @@
 //! 1x1 projections, queries, heads and the ID classifier), in PyTorch's convention (frozen
 //! batch-norm running statistics are buffers, not parameters).
 
-use anyhow::Context;
 use motdetr_model::{MotDetrConfig, ParamCounts};
 
 #[derive(clap::Args)]
@@ -43,7 +42,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         (None, None) => anyhow::bail!("give --preset or --config"),
     };
-    cfg.validate().context("the network's settings")?;
+    cfg.validate()
+        .map_err(|e| flag_error(e, args.config.is_none()))?;
     // Parameters are created lazily by Burn: counting allocates no weights.
     let model = cfg.init(&motdetr_model::Backend::Flex.device()?);
     let c = ParamCounts::of(&model);
@@ -71,6 +71,9 @@ fn fairmot(preset: &str, args: &Args) -> anyhow::Result<()> {
     }
     let mut cfg = motdetr_model::fairmot::FairMotConfig::preset(preset)?;
     cfg.num_ids = args.num_ids;
+    // As training checks it: a network it would refuse (fewer than 3 identities) has no
+    // counts to print.
+    cfg.validate().map_err(|e| flag_error(e, true))?;
     let c = cfg.param_counts();
     if args.json {
         println!("{}", serde_json::to_string(&c)?);
@@ -89,4 +92,17 @@ fn fairmot(preset: &str, args: &Args) -> anyhow::Result<()> {
         println!("{part:<14}{n:>12}  ({:.2} M)", m(n));
     }
     Ok(())
+}
+
+/// A network setting's refusal; with `flags` (a preset's settings come from the command
+/// line) the fields `--layers` and `--num-ids` set are named as those flags.
+fn flag_error(e: motdetr_model::ModelError, flags: bool) -> anyhow::Error {
+    match e {
+        motdetr_model::ModelError::Config { field, message }
+            if flags && ["layers", "num_ids"].contains(&field) =>
+        {
+            anyhow::anyhow!("{} {message}", crate::field_flag(field))
+        }
+        e => anyhow::Error::new(e).context("the network's settings"),
+    }
 }

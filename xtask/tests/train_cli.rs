@@ -929,6 +929,30 @@ fn params_counts_fairmot_presets_by_part() {
     let bad = xtask(&["params", "--preset", "fairmot-34", "--layers", "3"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--layers"));
+    // Settings training refuses are refused here too, naming the flag: FairMOT's classifier
+    // needs 3 identities, a transformer at most MAX_LAYERS (64) layers.
+    for (args, want) in [
+        (
+            &["--preset", "fairmot-tiny", "--num-ids", "2"][..],
+            "--num-ids 2 < 3",
+        ),
+        (
+            &["--preset", "tiny-2d", "--layers", "65"][..],
+            "--layers 65 is not in [1, 64]",
+        ),
+        (
+            &["--preset", "paper-3d", "--layers", "100000000"][..],
+            "--layers 100000000 is not in [1, 64]",
+        ),
+    ] {
+        let mut a = vec!["params"];
+        a.extend(args);
+        let bad = xtask(&a);
+        assert_eq!(bad.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&bad.stderr);
+        assert!(err.contains(want), "{err}");
+    }
+    ok(&xtask(&["params", "--preset", "tiny-2d", "--layers", "64"]));
 }
 
 /// A backbone of ResNet34's depth trained from scratch is warned about at the settings under

@@ -85,6 +85,12 @@ pub enum QuerySource {
 /// allocation.
 pub const MAX_QUERIES: usize = 10_000;
 
+/// The most encoder (and, equally, decoder) layers a network may have: 64, ten times the
+/// paper's 6 (its code and table; its text says 3). Each layer's weights are drawn when the
+/// network is built and its activations held for the backward pass, so a mistyped count
+/// (an extra digit or two) is refused naming the field instead of running out of memory.
+pub const MAX_LAYERS: usize = 64;
+
 /// Everything needed to build a [`crate::MotDetr`]. Saved as JSON next to every checkpoint.
 #[derive(Config, Debug)]
 pub struct MotDetrConfig {
@@ -213,8 +219,11 @@ impl MotDetrConfig {
                 format!("{} is not in [1, {MAX_QUERIES}]", self.num_queries),
             );
         }
-        if self.layers == 0 {
-            return bad("layers", "must be positive".into());
+        if self.layers == 0 || self.layers > MAX_LAYERS {
+            return bad(
+                "layers",
+                format!("{} is not in [1, {MAX_LAYERS}]", self.layers),
+            );
         }
         if !matches!(self.backbone.output_stride, 8 | 16 | 32) {
             return bad(
@@ -685,6 +694,27 @@ mod tests {
                 field: "n_heads", ..
             }) => {}
             other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn layers_are_bounded() {
+        let mut cfg = MotDetrConfig::preset("tiny-2d").unwrap();
+        for (layers, ok) in [
+            (0, false),
+            (1, true),
+            (MAX_LAYERS, true),
+            (MAX_LAYERS + 1, false),
+        ] {
+            cfg.layers = layers;
+            match cfg.validate() {
+                Ok(()) if ok => {}
+                Err(ModelError::Config {
+                    field: "layers",
+                    message,
+                }) if !ok => assert!(message.contains("[1, 64]"), "{message}"),
+                other => panic!("{layers}: {other:?}"),
+            }
         }
     }
 }
