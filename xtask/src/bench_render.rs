@@ -33,6 +33,7 @@ pub struct Args {
     pub width: u32,
     #[arg(long, default_value_t = 540)]
     pub height: u32,
+    /// Extra plants in the scene (at most 20, as `generate`).
     #[arg(long, default_value_t = 3)]
     pub background_plants: usize,
     /// Python with open3d and numpy: a program found on PATH or a path (for example a

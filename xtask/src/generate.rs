@@ -64,7 +64,8 @@ pub struct Args {
     pub width: u32,
     #[arg(long, default_value_t = 540)]
     pub height: u32,
-    /// Extra plants in the background of every view.
+    /// Extra plants in the background of every view (at most 20: more do not fit 0.75 m
+    /// apart around every plant; a count that does not fit is refused, not cut).
     #[arg(long, default_value_t = 3)]
     pub background_plants: usize,
     /// Test plants (default: a tenth of the plants, at least one when there are two).
@@ -154,6 +155,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     "plants x views",
                     "test_plants",
                     "val_fraction",
+                    "background_plants",
                 ]
                 .contains(&field) =>
             {

@@ -193,6 +193,13 @@ impl GenerateConfig {
                 "random 5-DoF views have no robot: the robot-base frame is for robot grids".into(),
             );
         }
+        if self.background_plants > crate::scene::MAX_BACKGROUND_PLANTS {
+            // The bound; whether that many fit around each plant is checked per plant.
+            return bad(
+                "background_plants",
+                crate::scene::check_background_plants(0, self.background_plants).unwrap_err(),
+            );
+        }
         let (w, h) = (self.intrinsics.width(), self.intrinsics.height());
         if u64::from(w) * u64::from(h) > MAX_IMAGE_PIXELS {
             return bad(
@@ -386,8 +393,15 @@ pub fn generate(
     // Every viewpoint first: a degenerate pose is an error before any file exists. Checked
     // plant by plant and drawn again when the plant is rendered (the draws are seeded per
     // plant), so that only one plant's views are held at a time.
+    // So are the background plants: a scene places only what fits, and a dataset with
+    // fewer than asked for around some plants would not be the one its settings describe.
     for p in 0..cfg.plants {
         plant_viewpoints(cfg, p)?;
+        crate::scene::check_background_plants(mix_seed(cfg.seed, p as u64), cfg.background_plants)
+            .map_err(|m| SynthError::Config {
+                field: "background_plants",
+                message: format!("{}: {m}", plant_name(p)),
+            })?;
     }
     let names: Vec<String> = (0..cfg.plants).map(plant_name).collect();
     let plan = SplitPlan::random(&names, cfg.test_plants, cfg.val_fraction, cfg.seed);

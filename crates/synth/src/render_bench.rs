@@ -68,6 +68,13 @@ impl RenderBenchConfig {
                 return Err(RenderBenchError::Config { field });
             }
         }
+        // The scene's plant is generated from `seed` (RenderBench::measure).
+        crate::scene::check_background_plants(self.seed, self.background_plants).map_err(
+            |message| RenderBenchError::TooLarge {
+                field: "background_plants",
+                message,
+            },
+        )?;
         let max_image = crate::dataset::MAX_IMAGE_PIXELS;
         let pixels = u64::from(self.width) * u64::from(self.height);
         if pixels > max_image {
@@ -565,6 +572,12 @@ mod tests {
         big(960, 540, 517).validate().unwrap();
         let e = big(960, 540, 518).validate().unwrap_err().to_string();
         assert!(e.contains("at most 517 views"), "{e}");
+        let crowded = RenderBenchConfig {
+            background_plants: crate::scene::MAX_BACKGROUND_PLANTS + 1,
+            ..tiny()
+        };
+        let e = crowded.validate().unwrap_err().to_string();
+        assert!(e.starts_with("`background_plants`"), "{e}");
     }
 
     /// The peer's output as the script writes it, without Python: our own depth maps

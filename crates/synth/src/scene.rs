@@ -326,14 +326,50 @@ impl Scene {
     }
 }
 
+/// Draws [`background_placements`] makes before it stops short of `n`: enough that every
+/// count up to [`MAX_BACKGROUND_PLANTS`] fits for every seed tried (tested), so that only a
+/// count the ring cannot hold runs out. It was 200, which stopped short silently at crowded
+/// counts; a count that was fully placed then is placed in the same draws now (the same
+/// scene, byte for byte).
+const PLACEMENT_TRIES: usize = 20_000;
+
+/// The most background plants a scene may have: 20 plants kept 0.75 m apart cover about
+/// 55 % of the 1.3-2.6 m ring, about where random placement jams (asked for 25, as few as
+/// 23 fit over 2,000 seeds), so larger counts would fit for some plants and not others.
+/// The paper's scenes have 3 (the default).
+pub const MAX_BACKGROUND_PLANTS: usize = 20;
+
+/// Refuses `n` background plants around the plant of `seed` (its `Plant::seed`) when `n`
+/// is above [`MAX_BACKGROUND_PLANTS`] or fewer than `n` fit: the reason, for the caller's
+/// error naming its field. [`Scene::greenhouse`] places what fits, so a caller checks
+/// first rather than render fewer plants than it was asked for.
+pub fn check_background_plants(seed: u64, n: usize) -> Result<(), String> {
+    if n > MAX_BACKGROUND_PLANTS {
+        return Err(format!(
+            "{n} is more than the {MAX_BACKGROUND_PLANTS} background plants that fit 0.75 m \
+             apart in the 1.3-2.6 m ring around a plant"
+        ));
+    }
+    let placed = background_placements(seed, n).len();
+    if placed < n {
+        return Err(format!(
+            "only {placed} of {n} background plants fit 0.75 m apart in the 1.3-2.6 m ring \
+             around the plant of seed {seed}"
+        ));
+    }
+    Ok(())
+}
+
 /// Rigid placements of `n` background plants: azimuth uniform, distance 1.3-2.6 m from the
-/// main stem, at least 0.75 m apart, random rotation about z.
+/// main stem, at least 0.75 m apart, random rotation about z. Fewer than `n` when they do
+/// not fit within [`PLACEMENT_TRIES`] draws: callers refuse such a count (at most
+/// [`MAX_BACKGROUND_PLANTS`] is asked for) rather than render fewer plants than set.
 pub fn background_placements(seed: u64, n: usize) -> Vec<Isometry3<f64>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6267_706c_616e_7473);
     let mut placed: Vec<Vector3<f64>> = Vec::new();
     let mut out = Vec::new();
     let mut tries = 0;
-    while out.len() < n && tries < 200 {
+    while out.len() < n && tries < PLACEMENT_TRIES {
         tries += 1;
         let a = rng.random::<f64>() * std::f64::consts::TAU;
         let d = 1.3 + 1.3 * rng.random::<f64>();
@@ -349,4 +385,39 @@ pub fn background_placements(seed: u64, n: usize) -> Vec<Isometry3<f64>> {
         out.push(Isometry3::from_parts(Translation3::from(p), rot));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every count up to the bound fits, for the plants of many seeds (the seeds
+    /// `generate` gives its plants); a count the ring cannot hold is refused, not cut.
+    #[test]
+    fn every_count_up_to_the_bound_fits_and_more_is_refused() {
+        for base in 0..100u64 {
+            for p in 0..5 {
+                let seed = motdetr_data::split::mix_seed(base, p);
+                assert_eq!(
+                    background_placements(seed, MAX_BACKGROUND_PLANTS).len(),
+                    MAX_BACKGROUND_PLANTS,
+                    "seed {seed}"
+                );
+                check_background_plants(seed, MAX_BACKGROUND_PLANTS).unwrap();
+            }
+        }
+        let e = check_background_plants(1, MAX_BACKGROUND_PLANTS + 1).unwrap_err();
+        assert!(e.contains("more than the 20"), "{e}");
+        // Past the bound the ring is full: fewer are placed than asked for.
+        assert!(background_placements(1, 60).len() < 60);
+        // The placements are at least 0.75 m apart, in the ring.
+        let pts: Vec<_> = background_placements(7, MAX_BACKGROUND_PLANTS)
+            .iter()
+            .map(|i| i.translation.vector)
+            .collect();
+        for (i, a) in pts.iter().enumerate() {
+            assert!((1.3..=2.6).contains(&a.norm()));
+            assert!(pts[..i].iter().all(|b| (a - b).norm() >= 0.75));
+        }
+    }
 }

@@ -157,6 +157,17 @@ fn view_counts_past_the_bound_are_refused_before_anything_is_written() {
         small(MAX_VIEWS / 1000, 1000, 1).total_views().unwrap(),
         MAX_VIEWS
     );
+    // Background plants that cannot be placed are refused, not silently fewer.
+    let mut crowded = small(2, 1, 1);
+    crowded.background_plants = motdetr_synth::scene::MAX_BACKGROUND_PLANTS + 1;
+    let err = generate(&out, &crowded, &|_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("`background_plants`") && err.contains("20"),
+        "{err}"
+    );
+    assert!(!out.exists(), "{err}");
 }
 
 /// `overwrite` replaces an earlier dataset whole and only once the new one is complete: a
