@@ -15,7 +15,7 @@
 //! cases are `motdetr_model::bench_case`).
 
 use anyhow::Context;
-use motdetr_model::bench_case::{time_runs, time_training_step};
+use motdetr_model::bench_case::{CASES, time_runs, time_training_step};
 use motdetr_model::burn::prelude::*;
 use motdetr_model::burn::tensor::Distribution;
 use motdetr_model::{Backend, MotDetrConfig};
@@ -50,17 +50,36 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    // Every flag checked before the first case is timed (a run takes minutes): no timed
+    // run, a training case or a preset that does not exist.
+    if args.runs == 0 {
+        anyhow::bail!("--runs must be at least 1 (the timed runs the median is taken over)");
+    }
+    let train: &[String] = if args.no_train { &[] } else { &args.train };
+    if let Some(case) = train.iter().find(|c| !CASES.contains(&c.as_str())) {
+        anyhow::bail!("--train {case}: known cases are {}", CASES.join(", "));
+    }
+    let presets = args
+        .presets
+        .iter()
+        .filter(|_| !args.no_forward)
+        .map(|preset| {
+            // A trained network's config.json times that network (its queries and heads).
+            let cfg = if preset.ends_with(".json") {
+                MotDetrConfig::load_json(std::path::Path::new(preset))?
+            } else {
+                MotDetrConfig::preset(preset)?
+            };
+            cfg.validate()
+                .with_context(|| format!("--preset {preset}"))?;
+            Ok((preset, cfg))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let backend = Backend::parse(&args.backend)?;
     let device = backend.device()?;
     let name = args.backend.as_str();
     motdetr_model::set_training_kernels(args.flex_kernels);
-    for preset in args.presets.iter().filter(|_| !args.no_forward) {
-        // A trained network's config.json times that network (its queries and heads).
-        let cfg = if preset.ends_with(".json") {
-            MotDetrConfig::load_json(std::path::Path::new(preset))?
-        } else {
-            MotDetrConfig::preset(preset)?
-        };
+    for (preset, cfg) in presets {
         let model = cfg.init(&device);
         // 480 x 270: the tiny presets' data (the recipe's); 960 x 540: the paper's camera.
         for (h, w) in [(256, 256), (270, 480), (540, 960)] {
@@ -69,16 +88,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let ms = time_runs(args.runs, args.warmup, || {
                 // Reading the boxes back waits for the backend to finish.
                 let _ = model.forward(rgb.clone(), xyz.clone()).boxes.into_data();
-            });
+            })?;
             say(format!("{name} {preset} forward {w}x{h} batch 1: {ms}"));
             // The CNN part alone (backbones + input projections), to see where time goes.
             let ms = time_runs(args.runs, args.warmup, || {
                 let _ = model.features(rgb.clone(), xyz.clone()).into_data();
-            });
+            })?;
             say(format!("{name} {preset} backbones {w}x{h} batch 1: {ms}"));
         }
     }
-    if args.no_train {
+    if train.is_empty() {
         return Ok(());
     }
     let device = backend.training_device()?;
@@ -87,7 +106,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         "burn-ops"
     };
-    for case in &args.train {
+    for case in train {
         let t = time_training_step(case, args.runs, args.warmup, &device)
             .with_context(|| format!("--train {case}"))?;
         let ([b, h, w], p) = (t.batch, t.phases);

@@ -85,12 +85,16 @@ pub struct Args {
     /// lost.
     #[arg(long)]
     pub overwrite: bool,
-    /// Worker threads (default: all cores).
+    /// Worker threads, at least 1 (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.threads == Some(0) {
+        // It used to run on 1 thread in silence; leaving the flag out means all cores.
+        anyhow::bail!("--threads 0: give at least 1, or leave --threads out for all cores");
+    }
     if args.width == 0 || args.height == 0 {
         anyhow::bail!(
             "image size {} x {} is empty: --width and --height must be at least 1",
@@ -169,7 +173,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let mut pool = rayon::ThreadPoolBuilder::new();
     if let Some(t) = args.threads {
-        pool = pool.num_threads(t.max(1));
+        pool = pool.num_threads(t);
     }
     let pool = pool.build().context("thread pool")?;
     let bar = ProgressBar::new(total as u64);

@@ -575,6 +575,22 @@ fn errors_say_each_thing_once_and_name_flags() {
         assert!(err.contains(flags) && err.contains("10000000"), "{err}");
         assert!(!huge.exists());
     }
+    // --threads 0 is refused, not run on one thread in silence.
+    let out = xtask(&[
+        "generate",
+        "--plants",
+        "1",
+        "--views",
+        "1",
+        "--threads",
+        "0",
+        "--out",
+        huge.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--threads 0"), "{err}");
+    assert!(!huge.exists());
     // More background plants than fit around a plant are refused, not silently fewer.
     let out = xtask(&[
         "generate",

@@ -748,6 +748,32 @@ fn bench_model_rejects_unknown_or_unbuilt_backends() {
         let err = rejected("wgpu");
         assert!(err.contains("gpu"), "{err}");
     }
+    // Flags that cannot be timed are refused before the first case runs (the forwards take
+    // minutes): no timed run (was one in silence), an unknown training case (was found
+    // after every forward), an unknown preset after a known one.
+    for (args, want) in [
+        (&["--runs", "0"][..], "--runs must be at least 1"),
+        (
+            &["--train", "tiny-2d", "--train", "tiny-4d"][..],
+            "--train tiny-4d: known cases are paper-3d, tiny-3d, tiny-2d",
+        ),
+        (
+            &["--preset", "tiny-2d", "--preset", "paper-4d", "--no-train"][..],
+            "paper-4d",
+        ),
+    ] {
+        let mut a = vec!["bench-model", "--warmup", "0"];
+        a.extend(args);
+        let out = xtask(&a);
+        assert_eq!(out.status.code(), Some(2), "{a:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(want), "{err}");
+        assert!(
+            out.stdout.is_empty(),
+            "nothing was timed: {}",
+            String::from_utf8_lossy(&out.stdout)
+        );
+    }
 }
 
 /// `train --devices`: each batch cut over a device list (two shards on flex: gradient

@@ -142,17 +142,30 @@ fn median_fastest(mut ms: Vec<f64>) -> Timing {
     }
 }
 
-/// Runs `f` `warmup` times untimed, then `runs` times (at least once) timed.
-pub fn time_runs(runs: usize, warmup: usize, mut f: impl FnMut()) -> Timing {
+/// Refuses zero timed runs: there would be no time to report (it used to time one run
+/// instead, in silence).
+fn check_runs(runs: usize) -> Result<(), ModelError> {
+    if runs == 0 {
+        return Err(ModelError::Config {
+            field: "runs",
+            message: "must be at least 1 (the timed runs the median is taken over)".into(),
+        });
+    }
+    Ok(())
+}
+
+/// Runs `f` `warmup` times untimed, then `runs` (at least 1) times timed.
+pub fn time_runs(runs: usize, warmup: usize, mut f: impl FnMut()) -> Result<Timing, ModelError> {
+    check_runs(runs)?;
     for _ in 0..warmup {
         f();
     }
-    let ms = (0..runs.max(1)).map(|_| {
+    let ms = (0..runs).map(|_| {
         let t = Instant::now();
         f();
         t.elapsed().as_secs_f64() * 1e3
     });
-    median_fastest(ms.collect())
+    Ok(median_fastest(ms.collect()))
 }
 
 /// One case's timed training steps.
@@ -165,14 +178,15 @@ pub struct StepTiming {
     pub batch: [usize; 3],
 }
 
-/// Times `runs` training steps of the case `case` ([`CASES`]) after `warmup` steps, on
-/// `device` (an autodiff device), with their phases.
+/// Times `runs` (at least 1) training steps of the case `case` ([`CASES`]) after `warmup`
+/// steps, on `device` (an autodiff device), with their phases.
 pub fn time_training_step(
     case: &str,
     runs: usize,
     warmup: usize,
     device: &Device,
 ) -> Result<StepTiming, ModelError> {
+    check_runs(runs)?;
     let Some((model, train, batch)) = training_case(case, device) else {
         return Err(ModelError::Config {
             field: "case",
@@ -182,7 +196,7 @@ pub fn time_training_step(
     let mut trainer = Trainer::new(model, train, device.clone())?;
     let mut ms = Vec::new();
     let mut phases = Vec::new();
-    for k in 0..warmup + runs.max(1) {
+    for k in 0..warmup + runs {
         let t = Instant::now();
         let (_, p) = trainer.step_timed(&batch)?;
         if k >= warmup {
@@ -234,9 +248,13 @@ mod tests {
     #[test]
     fn timing_counts_warm_ups_apart_and_names_an_unknown_case() {
         let mut calls = 0;
-        let t = time_runs(3, 2, || calls += 1);
+        let t = time_runs(3, 2, || calls += 1).unwrap();
         assert_eq!(calls, 5);
         assert!(t.fastest_ms <= t.median_ms);
+        // No timed run is refused before anything runs, not turned into one.
+        let e = time_runs(0, 2, || calls += 1).unwrap_err().to_string();
+        assert!(e.contains("`runs`"), "{e}");
+        assert_eq!(calls, 5);
         // (A known case draws its images and weights from the device's generator, which
         // unit tests never touch: `cargo xtask bench-model` runs the cases, tested in
         // xtask/tests.)
@@ -246,5 +264,7 @@ mod tests {
             e.to_string().contains("tiny-4d") && e.to_string().contains("tiny-2d"),
             "{e}"
         );
+        let e = time_training_step("tiny-2d", 0, 0, &device).unwrap_err();
+        assert!(e.to_string().contains("`runs`"), "{e}");
     }
 }
