@@ -104,7 +104,9 @@ pub fn checked_out(out: &Path, overwrite: bool, source: Option<&Path>) -> Result
 /// Writes the folder `out` (as [`checked_out`] gave it) through `write`, which gets the
 /// temporary sibling `.<name>.<what>` to create and fill, and swaps it in whole at the end
 /// ([`replace_dir`]). When `write` or the swap fails, the sibling is removed and `out` is
-/// as it was; a killed writer leaves only the sibling, which the next run removes.
+/// as it was; a killed writer leaves only the sibling, which the next run removes. An `out`
+/// that [`checked_out`] found empty is checked again before the swap: files put into it
+/// while the dataset was written are a user's, so it is then not replaced.
 pub fn write_dir<T, E: From<DataError>>(
     out: &Path,
     what: &str,
@@ -114,7 +116,20 @@ pub fn write_dir<T, E: From<DataError>>(
     if std::fs::symlink_metadata(&tmp).is_ok() {
         std::fs::remove_dir_all(&tmp).map_err(|e| DataError::io(&tmp, e))?;
     }
-    let written = write(&tmp).and_then(|t| replace_dir(&tmp, out).map(|()| t).map_err(E::from));
+    let written = write(&tmp).and_then(|t| {
+        let now_ours = !out.exists()
+            || out.join(MANIFEST_FILE).is_file()
+            || std::fs::read_dir(out).is_ok_and(|mut e| e.next().is_none());
+        if !now_ours {
+            return Err(E::from(DataError::invalid(
+                out,
+                "out",
+                "was empty when the writing began and holds files now: not replaced, so they \
+                 are kept (move them away and run again)",
+            )));
+        }
+        replace_dir(&tmp, out).map(|()| t).map_err(E::from)
+    });
     if written.is_err() {
         let _ = std::fs::remove_dir_all(&tmp);
     }
@@ -189,5 +204,15 @@ mod tests {
         .unwrap();
         assert_eq!(std::fs::read_dir(&out).unwrap().count(), 0);
         assert!(!sibling(&out_c, "writing").exists());
+        // An empty folder that a user fills while the dataset is written is not replaced.
+        let empty = checked_out(&out, false, None).unwrap();
+        let e = write_dir(&empty, "writing", |tmp| {
+            std::fs::create_dir(tmp).map_err(|e| DataError::io(tmp, e))?;
+            std::fs::write(empty.join("notes.txt"), b"mine").map_err(|e| DataError::io(tmp, e))
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("holds files now"), "{e}");
+        assert_eq!(std::fs::read(out.join("notes.txt")).unwrap(), b"mine");
+        assert!(!sibling(&empty, "writing").exists());
     }
 }
