@@ -22,8 +22,9 @@ gen synth-test 500 101 random; gen real-test 600 102 robot
 for pair in synth-test:synthetic-random real-test:real-random; do
     set_=${pair%%:*} experiment=${pair#*:}
     # The detections of every test view of the experiment (one short repetition of tracking
-    # comes with them and is not used here). `eval` reuses a detections file only when it is
-    # newer than its checkpoint, so a file of earlier checkpoints is never scored.
+    # comes with them and is not used here). `eval` reuses a detections file only when it
+    # records the same weights (SHA-256) and dataset, so a file of earlier checkpoints is
+    # never scored.
     $X eval --model "$models/tiny-3d,$models/tiny-2d" \
         --data "data/$set_" --experiment "$experiment" --reps 1 --len 100 --seed 0 \
         --out "$out/$set_" --overwrite > "$out/$set_.log"
