@@ -182,24 +182,15 @@ fn parse_text(
 
 /// Reads and parses a MOTChallenge file.
 pub fn read_file(path: impl AsRef<Path>) -> Result<Vec<MotRow>, MetricsError> {
-    let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
-        path: path.to_path_buf(),
-        cause: source,
-    })?;
-    parse_str(&text, &path.display().to_string())
+    read_file_with_lines(path).map(|(rows, _)| rows)
 }
 
 /// [`read_file`] plus each row's 1-based line number ([`parse_str_with_lines`]).
 pub fn read_file_with_lines(
     path: impl AsRef<Path>,
 ) -> Result<(Vec<MotRow>, Vec<u32>), MetricsError> {
-    let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
-        path: path.to_path_buf(),
-        cause: source,
-    })?;
-    parse_str_with_lines(&text, &path.display().to_string())
+    let (text, source) = read_text(path.as_ref())?;
+    parse_str_with_lines(&text, &source)
 }
 
 /// Reads a tracker's output, checking its class column ([`parse_tracker_str`]).
@@ -211,12 +202,17 @@ pub fn read_tracker_file(path: impl AsRef<Path>) -> Result<Vec<MotRow>, MetricsE
 pub fn read_tracker_file_with_lines(
     path: impl AsRef<Path>,
 ) -> Result<(Vec<MotRow>, Vec<u32>), MetricsError> {
-    let path = path.as_ref();
+    let (text, source) = read_text(path.as_ref())?;
+    parse_tracker_str_with_lines(&text, &source)
+}
+
+/// A file's text and the name its errors give it.
+fn read_text(path: &Path) -> Result<(String, String), MetricsError> {
     let text = std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
         path: path.to_path_buf(),
         cause: source,
     })?;
-    parse_tracker_str_with_lines(&text, &path.display().to_string())
+    Ok((text, path.display().to_string()))
 }
 
 /// Rows as MOTChallenge text, one line each, in the given order.
