@@ -2,23 +2,20 @@
 # The paper's Tables 4 and 5 at this machine's scale (docs/RECIPE.md, "Ablations"), each run
 # on the recipe's schedule (experiments/recipe/train.sh: 36,000 iterations, the learning
 # rate halved at 21,600 and 28,800), at most two runs at a time at one thread each:
-# * Table 4, backbone depth: tiny-3d with ResNet-18-like (2, 2, 2, 2) and ResNet-34-like
-#   (3, 4, 6, 3) blocks at the tiny width (20), against the recipe's tiny-3d (ResNet-10-like,
-#   one block a stage). At the recipe's settings (Kaiming init, backbone learning-rate factor
-#   1) the ResNet-34-like run does not learn; it needs the zero residual init and DETR's
-#   factor 0.1 together (deep_backbone_check.sh; docs/RESULTS.md, "Backbone depth"), so the
-#   depth series is trained with both at every depth (`*-zero-bb0.1`), beside the recipe's
-#   tiny-3d and a ResNet-18-like run at the recipe's settings;
+# * Table 4 at the recipe's settings (Kaiming init, backbone learning-rate factor 1):
+#   tiny-3d with ResNet-18-like (2, 2, 2, 2) blocks at the tiny width (20), against the
+#   recipe's tiny-3d (ResNet-10-like, one block a stage). At these settings a ResNet-34-like
+#   run does not learn (deep_backbone_check.sh; docs/RESULTS.md, "Backbone depth"); the
+#   depth series with all three depths, on the zero residual init and DETR's factor 0.1, is
+#   depth_series.sh (`depth_series.sh RUNS 36000` for this schedule);
 # * Table 5, training data: tiny-3d and tiny-2d on the robot grid only, against the recipe's
 #   runs on synthetic + robot grid.
-# The deeper backbones take longer a step (ResNet-34-like: 0.6-0.7 s beside a second run on
-# the 2-core dev machine, against tiny-3d's 0.2-0.3 s, so about 6-7 hours for the schedule),
-# so the call stops its runs MINUTES (default 120) after it started, each with a checkpoint,
+# The call stops its runs MINUTES (default 120) after it started, each with a checkpoint,
 # and the next call resumes them (`--resume --stop-after 36000`); a run that has done its
 # 36,000 iterations is left alone. When a slot frees, the next run in the list starts.
 # When a table's runs are done, it is scored on the robot-grid test plants with the
 # paper's evaluation settings (the ablations' own; the recipe's chosen settings were tuned
-# on the baseline runs) and copied to experiments/recipe/results/table4/ and table5/.
+# on the baseline runs) and copied to experiments/recipe/results/table4-recipe/ and table5/.
 # Usage (repository root, after train.sh): experiments/recipe/ablations.sh [RUNS] [MINUTES]
 set -euo pipefail
 runs=${1:-runs/recipe}
@@ -72,16 +69,11 @@ score() {
 }
 # The runs, longest first among the unfinished ones, two at a time: NAME then its flags.
 recipe="--backbone-lr-factor 1"
-deep="--residual-init zero --backbone-lr-factor 0.1"
 r18="--preset tiny-3d --backbone 18 --backbone-width 20"
-r34="--preset tiny-3d --backbone 34 --backbone-width 20"
 queue=(
   "tiny-3d-grid --preset tiny-3d $recipe $common $grid"
   "tiny-2d-grid --preset tiny-2d $recipe $common $grid"
   "tiny-3d-r18 $r18 $recipe $common $both"
-  "tiny-3d-r34-zero-bb0.1 $r34 $deep $common $both"
-  "tiny-3d-r18-zero-bb0.1 $r18 $deep $common $both"
-  "tiny-3d-zero-bb0.1 --preset tiny-3d $deep $common $both"
 )
 for spec in "${queue[@]}"; do
   # `wait -n` returns at once (127) for jobs that ended before it; `jobs -r` counts the
@@ -92,7 +84,5 @@ for spec in "${queue[@]}"; do
 done
 wait
 score table5 tiny-3d tiny-3d-grid tiny-2d tiny-2d-grid
-# Depth at the recipe's settings (its ResNet-34-like run does not learn, so it has 10 and 18),
-# scored as soon as the ResNet-18-like run is done; then the depth series.
+# Depth at the recipe's settings (its ResNet-34-like run does not learn, so it has 10 and 18).
 score table4-recipe tiny-3d tiny-3d-r18
-score table4 tiny-3d tiny-3d-r18 tiny-3d-zero-bb0.1 tiny-3d-r18-zero-bb0.1 tiny-3d-r34-zero-bb0.1
