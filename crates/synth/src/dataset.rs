@@ -65,6 +65,28 @@ impl CameraMode {
     }
 }
 
+/// `dataset.json`'s description: plants, views, camera, the frame the poses are written in
+/// (the one `world_frame` records: `--frame` can put robot grids in the plant frame), image
+/// size and seed.
+fn description(cfg: &GenerateConfig) -> String {
+    let frame = match cfg.world_frame().frame {
+        FrameKind::Plant => "plant frame",
+        FrameKind::RobotBase => "robot-base frame",
+    };
+    let camera = match cfg.camera {
+        CameraMode::Random => "random 5-DoF",
+        CameraMode::Robot => "robot-path",
+    };
+    format!(
+        "{} synthetic plants x {} {camera} ({frame}) views, {}x{}, seed {}",
+        cfg.plants,
+        cfg.views_per_plant,
+        cfg.intrinsics.width(),
+        cfg.intrinsics.height(),
+        cfg.seed
+    )
+}
+
 /// Why generation failed.
 #[derive(Debug, thiserror::Error)]
 pub enum SynthError {
@@ -406,18 +428,7 @@ pub fn generate(
     let names: Vec<String> = (0..cfg.plants).map(plant_name).collect();
     let plan = SplitPlan::random(&names, cfg.test_plants, cfg.val_fraction, cfg.seed);
     let mut options = WriterOptions::new("motdetr-synth");
-    options.description = Some(format!(
-        "{} synthetic plants x {} {} views, {}x{}, seed {}",
-        cfg.plants,
-        cfg.views_per_plant,
-        match cfg.camera {
-            CameraMode::Random => "random 5-DoF",
-            CameraMode::Robot => "robot-path (robot-base frame)",
-        },
-        cfg.intrinsics.width(),
-        cfg.intrinsics.height(),
-        cfg.seed
-    ));
+    options.description = Some(description(cfg));
     if !cfg.pcd {
         options.pcd = None;
     }

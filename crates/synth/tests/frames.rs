@@ -58,6 +58,12 @@ fn each_source_is_written_in_its_own_frame_and_fits_its_own_limits() {
             CameraMode::Robot => (WorldFrame::REAL_ROBOT_BASE, WorldFrame::SYNTHETIC_PLANT),
         };
         assert_eq!(ds.world_frame(), Some(&own), "{camera:?}");
+        let description = ds.manifest().description.as_deref().unwrap();
+        let frame = match camera {
+            CameraMode::Random => "(plant frame)",
+            CameraMode::Robot => "(robot-base frame)",
+        };
+        assert!(description.contains(frame), "{description}");
         // The poses written are the rendered (plant-frame) ones moved to the world frame.
         for p in 0..cfg.plants {
             let to_world = plant_to_world(&cfg, p);
@@ -149,6 +155,12 @@ fn robot_grids_can_be_written_in_the_plant_frame() {
     generate(&dir, &cfg, &|_, _| {}).unwrap();
     let ds = Dataset::open(&dir).unwrap();
     assert_eq!(ds.world_frame(), Some(&WorldFrame::SYNTHETIC_PLANT));
+    // The description names the frame written, not the camera's usual one.
+    let description = ds.manifest().description.as_deref().unwrap();
+    assert!(
+        description.contains("robot-path (plant frame)"),
+        "{description}"
+    );
     let vp = &plant_viewpoints(&cfg, 0).unwrap()[0];
     let written = ds
         .camera(ds.index_of("plant_000_00000").unwrap())
