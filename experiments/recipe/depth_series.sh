@@ -72,6 +72,9 @@ table=$here/results/table4/depth-$steps
   > "$out/eval.log" 2>&1
 mkdir -p "$table"
 cp "$out/table/table.md" "$out/table/table.csv" "$out/table/eval.json" "$table/"
-python3 "$here/training_curves.py" "$(( steps / 4 )),$(( steps / 2 )),$steps" \
+# Validation runs once an epoch, so the last mark is the last epoch's end (the iterations
+# after it, short of an epoch, were not validated; the runs share their epochs).
+last=$(tail -n 1 "$out/${names[0]}/epochs.csv" | cut -d, -f2)
+python3 "$here/training_curves.py" "$(( steps / 4 )),$(( steps / 2 )),$last" \
   "$out/${names[0]}" "$out/${names[1]}" "$out/${names[2]}" > "$table/curves.md"
 cat "$table/table.md" "$table/curves.md"
