@@ -556,6 +556,14 @@ fn entries(dir: &Path) -> Result<Vec<(Option<String>, PathBuf, std::fs::FileType
     Ok(out)
 }
 
+/// The first entry of `dir` (sorted) that is not a plain file named one of `names`.
+fn first_not_named_file(dir: &Path, names: &[&str]) -> Result<Option<PathBuf>> {
+    Ok(entries(dir)?
+        .into_iter()
+        .find(|(n, _, t)| !(t.is_file() && n.as_deref().is_some_and(|n| names.contains(&n))))
+        .map(|(_, path, _)| path))
+}
+
 /// The first entry of a `gt/` folder that [`write_sequence_gt`] does not write (a sequence
 /// folder holding only `gt/gt.txt` and `seqinfo.ini`, or their temporary files).
 fn foreign_in_gt(gt: &Path) -> Result<Option<PathBuf>> {
@@ -567,9 +575,7 @@ fn foreign_in_gt(gt: &Path) -> Result<Option<PathBuf>> {
             let ours = match name.as_deref() {
                 Some("seqinfo.ini" | "seqinfo.ini.tmp") => t.is_file(),
                 Some("gt") if t.is_dir() => {
-                    if let Some((_, inner, _)) = entries(&path)?.into_iter().find(|(n, _, t)| {
-                        !(t.is_file() && matches!(n.as_deref(), Some("gt.txt" | "gt.txt.tmp")))
-                    }) {
+                    if let Some(inner) = first_not_named_file(&path, &["gt.txt", "gt.txt.tmp"])? {
                         return Ok(Some(inner));
                     }
                     true
@@ -600,9 +606,7 @@ fn foreign_in_staged_bench(dir: &Path, bench: &str) -> Result<Option<PathBuf>> {
                 None => true,
             },
             Some("seqmaps") if t.is_dir() => {
-                if let Some((_, inner, _)) = entries(&path)?.into_iter().find(|(n, _, t)| {
-                    !(t.is_file() && n.as_deref().is_some_and(|n| n == seqmap || n == seqmap_tmp))
-                }) {
+                if let Some(inner) = first_not_named_file(&path, &[&seqmap, &seqmap_tmp])? {
                     return Ok(Some(inner));
                 }
                 true
